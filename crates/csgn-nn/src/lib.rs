@@ -1,0 +1,1 @@
+//! csgn-nn: a pure-ndarray reverse-mode autodiff with second-order gradients.
