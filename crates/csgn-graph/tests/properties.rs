@@ -200,3 +200,66 @@ proptest! {
         prop_assert_eq!(GraphPyramid::build(&by_parents), GraphPyramid::build(&by_edges));
     }
 }
+
+/// Bare cycles (nothing is marked "stay" when the cycle rule is first checked, so the guard must keep
+/// it from dropping every vertex) and cycles with pendant leaves (where the rule may fire only if every
+/// dropped vertex has a "stay" neighbour).
+#[test]
+fn cycles_with_and_without_pendants() {
+    for n_cycle in 3..=12 {
+        let cycle: Vec<(usize, usize)> = (0..n_cycle).map(|v| (v, (v + 1) % n_cycle)).collect();
+        check_all_properties(&skeleton_from(n_cycle, cycle.clone(), 0)).expect("bare cycle");
+        for n_pendants in 1..=3 {
+            let mut edges = cycle.clone();
+            for p in 0..n_pendants {
+                edges.push((n_cycle + p, (p * n_cycle) / n_pendants));
+            }
+            let skeleton = skeleton_from(n_cycle + n_pendants, edges, 0);
+            check_all_properties(&skeleton).expect("cycle with pendants");
+        }
+    }
+    // A triangle with one pendant: the pendant goes at d = 1, its neighbour stays, and the cycle rule then
+    // drops the other two triangle vertices, as on the NTU level 2.
+    let skeleton = skeleton_from(4, vec![(0, 1), (1, 2), (2, 0), (3, 0)], 0);
+    assert_eq!(GraphPyramid::build(&skeleton).sizes(), vec![4, 1]);
+    // A bare triangle loses one vertex per step: the degree sweep, not the cycle rule.
+    let skeleton = skeleton_from(3, vec![(0, 1), (1, 2), (2, 0)], 0);
+    assert_eq!(GraphPyramid::build(&skeleton).sizes(), vec![3, 2, 1]);
+    // A 6-cycle with one pendant: the rule does not fire (the vertices opposite the pendant have no
+    // "stay" neighbour) and the sweep at d = 2 halves the cycle.
+    let mut edges: Vec<(usize, usize)> = (0..6).map(|v| (v, (v + 1) % 6)).collect();
+    edges.push((6, 0));
+    let pyramid = GraphPyramid::build(&skeleton_from(7, edges, 0));
+    assert_eq!(pyramid.level(1).kept(), &[0, 2, 4]);
+}
+
+#[test]
+fn star_and_complete_graphs() {
+    // A star collapses onto its hub in one step.
+    let star = skeleton_from(30, (1..30).map(|v| (0, v)).collect(), 0);
+    assert_eq!(GraphPyramid::build(&star).sizes(), vec![30, 1]);
+    // The greedy rule removes one vertex per step from a complete graph: n - 1 steps.
+    let n = 6;
+    let complete = skeleton_from(n, (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect(), 0);
+    assert_eq!(GraphPyramid::build(&complete).sizes(), vec![6, 5, 4, 3, 2, 1]);
+    check_all_properties(&complete).expect("complete graph");
+}
+
+#[test]
+fn hop_compat_defaults_to_true_distances() {
+    assert_eq!(HopCompat::default(), HopCompat::TrueDistance);
+    let skeleton = Skeleton::ntu25();
+    let true_distance = skeleton.partition(PartitionStrategy::Spatial, HopCompat::default());
+    let compat = skeleton.partition(PartitionStrategy::Spatial, HopCompat::StgcnCompat);
+    assert_ne!(true_distance, compat);
+    // Both modes agree for uniform and distance, which ignore the centre.
+    for strategy in [PartitionStrategy::Uniform, PartitionStrategy::Distance] {
+        assert_eq!(
+            skeleton.partition(strategy, HopCompat::TrueDistance),
+            skeleton.partition(strategy, HopCompat::StgcnCompat)
+        );
+    }
+    let f32_tensor = csgn_graph::to_f32(&true_distance);
+    assert_eq!(f32_tensor.shape(), true_distance.shape());
+    assert_eq!(f32_tensor[[0, 20, 20]], 0.2_f32);
+}
