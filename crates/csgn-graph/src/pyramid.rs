@@ -1,22 +1,6 @@
 //! The graph pyramid of CSGN (paper section 3.2, Figure 4) and its up- and downsampling operators.
 //!
-//! One coarsening step follows FACTS.md section 2 exactly. For degree d = 1, 2, 3, ... up to the
-//! largest current degree: every vertex whose current degree is d and which is not marked "stay" is
-//! visited in index order; its neighbours are marked "stay" and joined to each other (a clique), and the
-//! vertex is scheduled for removal. After each d the scheduled vertices are removed; then, if what is
-//! left is a single cycle spanning the whole remaining graph, its non-"stay" vertices are dropped too
-//! (each one also joining its neighbours). Kept vertices keep their relative order. Steps repeat until
-//! one vertex is left.
-//!
-//! One guard is ours: the cycle rule applies only when every non-"stay" vertex of the cycle has a
-//! "stay" neighbour (so the paper's requirement that each removed vertex keeps a neighbour in the graph
-//! still holds; a graph that is a bare cycle from the start, with nothing marked yet, is coarsened by the
-//! degree sweep instead). On NTU the rule fires once, on the triangle {LKnee, RKnee, SpineShoulder} of
-//! level 2, which is what makes the top of the pyramid a single vertex.
-//!
-//! Consequences used by the operators: a vertex removed by the degree sweep has all of its neighbours
-//! kept, and any removed vertex has at least one kept neighbour in the finer graph. Each level is
-//! connected, because a removed vertex first joins its neighbours.
+//! See [`GraphPyramid`] for the coarsening rule.
 
 use ndarray::{Array2, Array3};
 use serde::{Deserialize, Serialize};
@@ -164,7 +148,30 @@ impl PyramidLevel {
 }
 
 /// The graph pyramid of a skeleton: `levels[0]` is the full skeleton, each further level the result of
-/// one coarsening step (see the [module documentation](self)), and the last level has one vertex.
+/// one coarsening step, and the last level has one vertex (paper section 3.2, Figure 4).
+///
+/// One coarsening step follows FACTS.md section 2 exactly. For degree d = 1, 2, 3, ... up to the
+/// largest current degree: every vertex whose current degree is d and which is not marked "stay" is
+/// visited in index order; its neighbours are marked "stay" and joined to each other (a clique), and the
+/// vertex is scheduled for removal. After each d the scheduled vertices are removed; then, if what is
+/// left is a single cycle spanning the whole remaining graph, its non-"stay" vertices are dropped too
+/// (each one also joining its neighbours). Kept vertices keep their relative order. Steps repeat until
+/// one vertex is left.
+///
+/// One guard is ours: the cycle rule applies only when every non-"stay" vertex of the cycle has a
+/// "stay" neighbour (so the paper's requirement that each removed vertex keeps a neighbour in the graph
+/// still holds; a graph that is a bare cycle from the start, with nothing marked yet, is coarsened by the
+/// degree sweep instead). On NTU the rule fires once, on the triangle {LKnee, RKnee, SpineShoulder} of
+/// level 2, which is what makes the top of the pyramid a single vertex.
+///
+/// Consequences used by the operators: a vertex removed by the degree sweep has all of its neighbours
+/// kept, and any removed vertex has at least one kept neighbour in the finer graph. Each level is
+/// connected, because a removed vertex first joins its neighbours.
+///
+/// The rule is greedy, not maximal: each step removes at least one vertex (so there are at most V
+/// levels). On the random trees of the test fixtures a step keeps about 40% of the vertices (at most
+/// 54% for levels of 8 or more vertices), but dense graphs shrink slowly (a complete graph on n vertices
+/// takes n - 1 steps).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "RawPyramid", into = "RawPyramid")]
 pub struct GraphPyramid {
