@@ -164,7 +164,13 @@ pub enum GraphError {
         /// The serialiser's message.
         message: String,
     },
-    /// A deserialised pyramid level or pyramid is inconsistent.
+    /// A deserialised pyramid level, on its own, is inconsistent.
+    #[error("invalid pyramid level: {reason}")]
+    InvalidLevel {
+        /// What is wrong.
+        reason: String,
+    },
+    /// A deserialised pyramid is inconsistent.
     #[error("invalid pyramid level {level}: {reason}")]
     InvalidPyramid {
         /// The level index.

@@ -50,19 +50,23 @@ impl TryFrom<RawLevel> for PyramidLevel {
     type Error = GraphError;
 
     fn try_from(raw: RawLevel) -> Result<PyramidLevel, GraphError> {
-        PyramidLevel::new(raw.kept, raw.edges, raw.centre, 0)
+        PyramidLevel::new(raw.kept, raw.edges, raw.centre, None)
     }
 }
 
 impl PyramidLevel {
-    /// Validates and builds a level; `level_idx` is for error messages only.
+    /// Validates and builds a level; `level_idx` (its place in a pyramid, if known) is for error
+    /// messages only.
     fn new(
         kept: Vec<usize>,
         mut edges: Vec<(usize, usize)>,
         centre: usize,
-        level_idx: usize,
+        level_idx: Option<usize>,
     ) -> Result<PyramidLevel, GraphError> {
-        let invalid = |reason: String| GraphError::InvalidPyramid { level: level_idx, reason };
+        let invalid = |reason: String| match level_idx {
+            Some(level) => GraphError::InvalidPyramid { level, reason },
+            None => GraphError::InvalidLevel { reason },
+        };
         let n_vertices = kept.len();
         if n_vertices == 0 {
             return Err(invalid("the level has no vertices".into()));
@@ -180,12 +184,12 @@ pub struct GraphPyramid {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct RawPyramid {
-    levels: Vec<PyramidLevel>,
+    levels: Vec<RawLevel>,
 }
 
 impl From<GraphPyramid> for RawPyramid {
     fn from(pyramid: GraphPyramid) -> RawPyramid {
-        RawPyramid { levels: pyramid.levels }
+        RawPyramid { levels: pyramid.levels.into_iter().map(RawLevel::from).collect() }
     }
 }
 
@@ -195,7 +199,12 @@ impl TryFrom<RawPyramid> for GraphPyramid {
     /// Checks what the operators rely on: level 0 keeps every joint, each level keeps a strict subset
     /// of the previous one, every removed vertex has a kept neighbour, and the top has one vertex.
     fn try_from(raw: RawPyramid) -> Result<GraphPyramid, GraphError> {
-        let levels = raw.levels;
+        let levels = raw
+            .levels
+            .into_iter()
+            .enumerate()
+            .map(|(level_idx, l)| PyramidLevel::new(l.kept, l.edges, l.centre, Some(level_idx)))
+            .collect::<Result<Vec<_>, _>>()?;
         let Some(first) = levels.first() else {
             return Err(GraphError::InvalidPyramid { level: 0, reason: "the pyramid has no levels".into() });
         };
@@ -239,7 +248,7 @@ impl GraphPyramid {
     pub fn build(skeleton: &Skeleton) -> GraphPyramid {
         let n_joints = skeleton.n_joints();
         let base =
-            PyramidLevel::new((0..n_joints).collect(), skeleton.edges().to_vec(), skeleton.centre(), 0)
+            PyramidLevel::new((0..n_joints).collect(), skeleton.edges().to_vec(), skeleton.centre(), Some(0))
                 .expect("a validated skeleton is a valid level");
         let mut levels = vec![base];
         while levels.last().map_or(0, PyramidLevel::n_vertices) > 1 {
@@ -479,7 +488,8 @@ fn coarsen(fine: &PyramidLevel, level_idx: usize) -> PyramidLevel {
         coarse_of[substitute]
     };
     let kept = kept_local.iter().map(|&v| fine.kept[v]).collect();
-    PyramidLevel::new(kept, edges, centre, level_idx).expect("coarsening keeps a level connected and simple")
+    PyramidLevel::new(kept, edges, centre, Some(level_idx))
+        .expect("coarsening keeps a level connected and simple")
 }
 
 /// The mutable graph of one coarsening step, over the finer level's local indices.

@@ -224,3 +224,20 @@ fn deserialising_an_inconsistent_pyramid_fails() {
     let err = serde_json::from_value::<GraphPyramid>(value).unwrap_err();
     assert!(err.to_string().contains("invalid pyramid level"), "{err}");
 }
+
+#[test]
+fn deserialising_an_invalid_level_fails() {
+    let disconnected = r#"{"kept": [0, 3, 5], "edges": [[0, 1]], "centre": 0}"#;
+    let err = serde_json::from_str::<csgn_graph::PyramidLevel>(disconnected).unwrap_err();
+    assert!(err.to_string().contains("vertex 2 cannot be reached"), "{err}");
+    let unsorted = r#"{"kept": [3, 0], "edges": [[0, 1]], "centre": 0}"#;
+    let err = serde_json::from_str::<csgn_graph::PyramidLevel>(unsorted).unwrap_err();
+    assert!(err.to_string().contains("ascending"), "{err}");
+    let bad_centre = r#"{"kept": [0, 3], "edges": [[0, 1]], "centre": 2}"#;
+    assert!(serde_json::from_str::<csgn_graph::PyramidLevel>(bad_centre).is_err());
+    // Inside a pyramid, the error names the level.
+    let mut value = serde_json::to_value(GraphPyramid::build(&Skeleton::ntu25())).expect("serialises");
+    value["levels"][1]["edges"] = serde_json::json!([[0, 0]]);
+    let err = serde_json::from_value::<GraphPyramid>(value).unwrap_err();
+    assert!(err.to_string().contains("invalid pyramid level 1: edge (0, 0)"), "{err}");
+}
