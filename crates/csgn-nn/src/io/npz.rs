@@ -1,0 +1,472 @@
+//! Named arrays in NumPy's `.npz` format (a zip archive of `.npy` files), readable by `np.load`.
+//!
+//! Writes are atomic: the archive goes to a temporary file in the target's directory, is flushed to disk
+//! (`fsync`) and then renamed over the target, so a crash never leaves a half-written file under the
+//! target's name. Reading accepts what `np.savez` and `np.savez_compressed` write (stored or deflated
+//! entries, C or Fortran order, either endianness) for `float32`, `float64` and `int64` arrays.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File};
+use std::io::{self, BufWriter, Cursor, Read, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use ndarray::{ArrayD, IxDyn, ShapeBuilder};
+use npyz::WriterBuilder;
+use zip::write::SimpleFileOptions;
+use zip::{CompressionMethod, ZipArchive, ZipWriter};
+
+/// Failures of reading or writing `.npz` files and of matching their contents against what a caller
+/// expects. Every variant names the file, and the array where one is involved.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NpzError {
+    /// The operating system refused an operation on the file.
+    #[error("{path}: {op} failed: {message}")]
+    Io {
+        /// The file involved.
+        path: PathBuf,
+        /// What was being done (open, create, write, sync, rename, ...).
+        op: &'static str,
+        /// The operating system's message.
+        message: String,
+    },
+    /// The file is not a valid `.npz` archive or one of its arrays is not a valid `.npy` entry.
+    #[error("{path}: array '{array}': {message}")]
+    Format {
+        /// The file involved.
+        path: PathBuf,
+        /// The array entry, or an empty string for the archive itself.
+        array: String,
+        /// What was wrong.
+        message: String,
+    },
+    /// An array the caller needs is not in the file.
+    #[error("{path}: array '{array}' is missing")]
+    Missing {
+        /// The file involved.
+        path: PathBuf,
+        /// The missing array.
+        array: String,
+    },
+    /// The file holds arrays nobody asked for (a checkpoint of a different model, say).
+    #[error("{path}: unexpected arrays {arrays:?}")]
+    Extra {
+        /// The file involved.
+        path: PathBuf,
+        /// Names of the arrays that were left over.
+        arrays: Vec<String>,
+    },
+    /// An array has a different shape than the caller expects.
+    #[error("{path}: array '{array}' has shape {found:?}, expected {expected:?}")]
+    WrongShape {
+        /// The file involved.
+        path: PathBuf,
+        /// The offending array.
+        array: String,
+        /// The shape the caller asked for.
+        expected: Vec<usize>,
+        /// The shape in the file.
+        found: Vec<usize>,
+    },
+    /// An array has a different element type than the caller expects.
+    #[error("{path}: array '{array}' has dtype {found}, expected {expected}")]
+    WrongDType {
+        /// The file involved.
+        path: PathBuf,
+        /// The offending array.
+        array: String,
+        /// The dtype the caller asked for (`float32`, `float64`, `int64`).
+        expected: &'static str,
+        /// The dtype in the file.
+        found: String,
+    },
+    /// Two arrays were given the same name.
+    #[error("array '{array}' is given twice")]
+    Duplicate {
+        /// The repeated name.
+        array: String,
+    },
+    /// A value that must be finite (a loaded parameter, say) is NaN or infinite.
+    #[error("{path}: array '{array}' holds a non-finite value at flat index {index}")]
+    NonFinite {
+        /// The file involved.
+        path: PathBuf,
+        /// The offending array.
+        array: String,
+        /// Flat (row-major) index of the first non-finite value.
+        index: usize,
+    },
+}
+
+/// One array of an `.npz` file, in one of the element types csgn-nn stores.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NpzArray {
+    /// `float32`.
+    F32(ArrayD<f32>),
+    /// `float64`.
+    F64(ArrayD<f64>),
+    /// `int64` (step counters, random-generator state words).
+    I64(ArrayD<i64>),
+}
+
+impl NpzArray {
+    /// Shape of the array.
+    pub fn shape(&self) -> &[usize] {
+        match self {
+            NpzArray::F32(a) => a.shape(),
+            NpzArray::F64(a) => a.shape(),
+            NpzArray::I64(a) => a.shape(),
+        }
+    }
+
+    /// NumPy's name of the element type.
+    pub fn dtype_name(&self) -> &'static str {
+        match self {
+            NpzArray::F32(_) => f32::DTYPE_NAME,
+            NpzArray::F64(_) => f64::DTYPE_NAME,
+            NpzArray::I64(_) => i64::DTYPE_NAME,
+        }
+    }
+}
+
+impl From<ArrayD<f32>> for NpzArray {
+    fn from(a: ArrayD<f32>) -> Self {
+        NpzArray::F32(a)
+    }
+}
+impl From<ArrayD<f64>> for NpzArray {
+    fn from(a: ArrayD<f64>) -> Self {
+        NpzArray::F64(a)
+    }
+}
+impl From<ArrayD<i64>> for NpzArray {
+    fn from(a: ArrayD<i64>) -> Self {
+        NpzArray::I64(a)
+    }
+}
+
+/// Element types an [`NpzArray`] can hold.
+pub trait NpzElement: Copy + Sized + 'static {
+    /// NumPy's name of the type (`float32`, ...).
+    const DTYPE_NAME: &'static str;
+    /// Wraps an array of this type.
+    fn wrap(array: ArrayD<Self>) -> NpzArray;
+    /// Unwraps an array of this type, or gives the array back if it holds another type.
+    fn unwrap(array: NpzArray) -> Result<ArrayD<Self>, NpzArray>;
+    /// Whether the value is finite (always true for integers).
+    fn is_finite_value(self) -> bool;
+}
+
+impl NpzElement for f32 {
+    const DTYPE_NAME: &'static str = "float32";
+    fn wrap(array: ArrayD<Self>) -> NpzArray {
+        NpzArray::F32(array)
+    }
+    fn unwrap(array: NpzArray) -> Result<ArrayD<Self>, NpzArray> {
+        match array {
+            NpzArray::F32(a) => Ok(a),
+            other => Err(other),
+        }
+    }
+    fn is_finite_value(self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl NpzElement for f64 {
+    const DTYPE_NAME: &'static str = "float64";
+    fn wrap(array: ArrayD<Self>) -> NpzArray {
+        NpzArray::F64(array)
+    }
+    fn unwrap(array: NpzArray) -> Result<ArrayD<Self>, NpzArray> {
+        match array {
+            NpzArray::F64(a) => Ok(a),
+            other => Err(other),
+        }
+    }
+    fn is_finite_value(self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl NpzElement for i64 {
+    const DTYPE_NAME: &'static str = "int64";
+    fn wrap(array: ArrayD<Self>) -> NpzArray {
+        NpzArray::I64(array)
+    }
+    fn unwrap(array: NpzArray) -> Result<ArrayD<Self>, NpzArray> {
+        match array {
+            NpzArray::I64(a) => Ok(a),
+            other => Err(other),
+        }
+    }
+    fn is_finite_value(self) -> bool {
+        true
+    }
+}
+
+/// An ordered set of named arrays: what is written to, or was read from, one `.npz` file.
+///
+/// Reading is meant to be consumed: [`NpzBundle::take`] removes an array after checking its dtype and
+/// shape, and [`NpzBundle::finish`] fails if anything the caller did not ask for is left.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NpzBundle {
+    /// The file the arrays came from (used in error messages), if any.
+    path: PathBuf,
+    arrays: BTreeMap<String, NpzArray>,
+}
+
+impl NpzBundle {
+    /// An empty bundle.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Number of arrays.
+    pub fn len(&self) -> usize {
+        self.arrays.len()
+    }
+
+    /// Whether the bundle holds no array.
+    pub fn is_empty(&self) -> bool {
+        self.arrays.is_empty()
+    }
+
+    /// Names of the arrays, sorted.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.arrays.keys().map(String::as_str)
+    }
+
+    /// The array called `name`, if present.
+    pub fn get(&self, name: &str) -> Option<&NpzArray> {
+        self.arrays.get(name)
+    }
+
+    /// Adds an array; fails if the name is taken.
+    pub fn insert(&mut self, name: impl Into<String>, array: impl Into<NpzArray>) -> Result<(), NpzError> {
+        let name = name.into();
+        if self.arrays.contains_key(&name) {
+            return Err(NpzError::Duplicate { array: name });
+        }
+        self.arrays.insert(name, array.into());
+        Ok(())
+    }
+
+    /// Removes and returns the array `name` with element type `T`, checking that it exists and has the
+    /// `expected` shape.
+    pub fn take<T: NpzElement>(&mut self, name: &str, expected: &[usize]) -> Result<ArrayD<T>, NpzError> {
+        let array = self.take_any(name)?;
+        if array.shape() != expected {
+            return Err(NpzError::WrongShape {
+                path: self.path.clone(),
+                array: name.to_string(),
+                expected: expected.to_vec(),
+                found: array.shape().to_vec(),
+            });
+        }
+        T::unwrap(array).map_err(|other| NpzError::WrongDType {
+            path: self.path.clone(),
+            array: name.to_string(),
+            expected: T::DTYPE_NAME,
+            found: other.dtype_name().to_string(),
+        })
+    }
+
+    /// [`NpzBundle::take`], then a check that every value is finite.
+    pub fn take_finite<T: NpzElement>(
+        &mut self,
+        name: &str,
+        expected: &[usize],
+    ) -> Result<ArrayD<T>, NpzError> {
+        let array = self.take::<T>(name, expected)?;
+        if let Some(index) = array.iter().position(|v| !v.is_finite_value()) {
+            return Err(NpzError::NonFinite { path: self.path.clone(), array: name.to_string(), index });
+        }
+        Ok(array)
+    }
+
+    /// Removes and returns the array `name` whatever its type and shape.
+    pub fn take_any(&mut self, name: &str) -> Result<NpzArray, NpzError> {
+        self.arrays
+            .remove(name)
+            .ok_or_else(|| NpzError::Missing { path: self.path.clone(), array: name.to_string() })
+    }
+
+    /// Fails with [`NpzError::Extra`] if arrays are left that nobody took.
+    pub fn finish(self) -> Result<(), NpzError> {
+        if self.arrays.is_empty() {
+            Ok(())
+        } else {
+            Err(NpzError::Extra { path: self.path, arrays: self.arrays.into_keys().collect() })
+        }
+    }
+
+    /// Reads every array of an `.npz` file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, NpzError> {
+        let path = path.as_ref();
+        let bytes = fs::read(path).map_err(|e| io_error(path, "open", &e))?;
+        let format = |array: &str, message: String| NpzError::Format {
+            path: path.to_path_buf(),
+            array: array.to_string(),
+            message,
+        };
+        let mut archive =
+            ZipArchive::new(Cursor::new(bytes)).map_err(|e| format("", format!("not a zip archive: {e}")))?;
+        let mut arrays = BTreeMap::new();
+        for index in 0..archive.len() {
+            let mut entry = archive.by_index(index).map_err(|e| format("", format!("entry {index}: {e}")))?;
+            let entry_name =
+                entry.name().map_err(|e| format("", format!("entry {index}: bad name: {e}")))?.to_string();
+            let Some(name) = entry_name.strip_suffix(".npy") else {
+                return Err(format(&entry_name, "entry is not a .npy file".to_string()));
+            };
+            let name = name.to_string();
+            let mut data = Vec::new();
+            entry.read_to_end(&mut data).map_err(|e| format(&name, format!("cannot read entry: {e}")))?;
+            let array = parse_npy(&data).map_err(|message| format(&name, message))?;
+            if arrays.insert(name.clone(), array).is_some() {
+                return Err(format(&name, "array appears twice".to_string()));
+            }
+        }
+        Ok(Self { path: path.to_path_buf(), arrays })
+    }
+
+    /// Writes every array to an `.npz` file atomically (temporary file in the same directory, `fsync`,
+    /// rename). Entries are stored uncompressed, as `np.savez` does.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), NpzError> {
+        let path = path.as_ref();
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        static COUNTER: AtomicU64 = AtomicU64::new(0);
+        let tmp_path = dir.join(format!(
+            ".{file_name}.tmp.{}.{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        let result = self.write_to(&tmp_path).and_then(|()| {
+            fs::rename(&tmp_path, path).map_err(|e| io_error(path, "rename", &e))?;
+            // Make the rename itself durable. Directories cannot be opened on every platform; a failure
+            // here does not undo the completed rename, so it is ignored.
+            if let Ok(d) = File::open(&dir) {
+                let _ = d.sync_all();
+            }
+            Ok(())
+        });
+        if result.is_err() {
+            let _ = fs::remove_file(&tmp_path);
+        }
+        result
+    }
+
+    fn write_to(&self, tmp_path: &Path) -> Result<(), NpzError> {
+        let file = File::create(tmp_path).map_err(|e| io_error(tmp_path, "create", &e))?;
+        let mut zip = ZipWriter::new(BufWriter::new(file));
+        let options =
+            SimpleFileOptions::default().compression_method(CompressionMethod::Stored).large_file(true);
+        for (name, array) in &self.arrays {
+            let npy = encode_npy(array).map_err(|e| io_error(tmp_path, "encode", &e))?;
+            zip.start_file(format!("{name}.npy"), options).map_err(|e| NpzError::Io {
+                path: tmp_path.to_path_buf(),
+                op: "write",
+                message: format!("array '{name}': {e}"),
+            })?;
+            zip.write_all(&npy).map_err(|e| io_error(tmp_path, "write", &e))?;
+        }
+        let writer = zip.finish().map_err(|e| NpzError::Io {
+            path: tmp_path.to_path_buf(),
+            op: "write",
+            message: e.to_string(),
+        })?;
+        let file = writer.into_inner().map_err(|e| io_error(tmp_path, "flush", e.error()))?;
+        file.sync_all().map_err(|e| io_error(tmp_path, "sync", &e))
+    }
+}
+
+fn io_error(path: &Path, op: &'static str, e: &io::Error) -> NpzError {
+    NpzError::Io { path: path.to_path_buf(), op, message: e.to_string() }
+}
+
+fn encode_npy(array: &NpzArray) -> io::Result<Vec<u8>> {
+    fn encode<T: npyz::AutoSerialize + Copy>(a: &ArrayD<T>) -> io::Result<Vec<u8>> {
+        let mut buf = Cursor::new(Vec::with_capacity(a.len() * size_of::<T>() + 128));
+        let shape: Vec<u64> = a.shape().iter().map(|&d| d as u64).collect();
+        {
+            let mut writer =
+                npyz::WriteOptions::new().default_dtype().shape(&shape).writer(&mut buf).begin_nd()?;
+            // `iter` walks in logical (row-major) order whatever the memory layout.
+            writer.extend(a.iter().copied())?;
+            writer.finish()?;
+        }
+        buf.seek(io::SeekFrom::Start(0))?;
+        Ok(buf.into_inner())
+    }
+    match array {
+        NpzArray::F32(a) => encode(a),
+        NpzArray::F64(a) => encode(a),
+        NpzArray::I64(a) => encode(a),
+    }
+}
+
+fn parse_npy(bytes: &[u8]) -> Result<NpzArray, String> {
+    let npy = npyz::NpyFile::new(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let npyz::DType::Plain(type_str) = npy.dtype() else {
+        return Err(format!("unsupported structured dtype {:?}", npy.dtype()));
+    };
+    fn build<T: npyz::Deserialize>(
+        npy: npyz::NpyFile<&[u8]>,
+        shape: &[usize],
+        fortran: bool,
+    ) -> Result<ArrayD<T>, String> {
+        let values = npy.into_vec::<T>().map_err(|e| format!("cannot read values: {e}"))?;
+        let dim = IxDyn(shape);
+        let array = if fortran {
+            ArrayD::from_shape_vec(dim.f(), values)
+        } else {
+            ArrayD::from_shape_vec(dim, values)
+        };
+        array.map_err(|e| format!("values do not fill shape {shape:?}: {e}"))
+    }
+    match (type_str.type_char(), type_str.size_field()) {
+        (npyz::TypeChar::Float, 4) => {
+            build::<f32>(npy, &shape, fortran).map(|a| NpzArray::F32(a.as_standard_layout().into_owned()))
+        }
+        (npyz::TypeChar::Float, 8) => {
+            build::<f64>(npy, &shape, fortran).map(|a| NpzArray::F64(a.as_standard_layout().into_owned()))
+        }
+        (npyz::TypeChar::Int, 8) => {
+            build::<i64>(npy, &shape, fortran).map(|a| NpzArray::I64(a.as_standard_layout().into_owned()))
+        }
+        _ => Err(format!("unsupported dtype {type_str} (csgn-nn stores float32, float64 and int64)")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::array;
+
+    #[test]
+    fn missing_extra_and_wrong_shape_name_the_array() {
+        let dir = std::env::temp_dir().join(format!("csgn-nn-npz-unit-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("a.npz");
+        let mut bundle = NpzBundle::new();
+        bundle.insert("w", array![[1.0f32, 2.0], [3.0, 4.0]].into_dyn()).unwrap();
+        bundle.insert("step", array![7i64].into_dyn()).unwrap();
+        bundle.save(&path).unwrap();
+        let mut back = NpzBundle::load(&path).unwrap();
+        let err = back.take::<f32>("w", &[4]).unwrap_err();
+        assert!(err.to_string().contains("'w'") && err.to_string().contains("[2, 2]"), "{err}");
+        let mut back = NpzBundle::load(&path).unwrap();
+        assert!(matches!(back.take::<f32>("b", &[2]), Err(NpzError::Missing { .. })));
+        back.take::<f32>("w", &[2, 2]).unwrap();
+        let err = back.finish().unwrap_err();
+        assert!(err.to_string().contains("step"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

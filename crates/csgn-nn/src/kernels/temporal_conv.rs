@@ -1,0 +1,394 @@
+//! Temporal convolution on `(N, C, T, V)` skeleton tensors: a 1-D convolution along the time axis `T`,
+//! applied to every vertex `v` with the same weights (ST-GCN's `(K_t, 1)` convolution, paper Section 3.2).
+//!
+//! With input `x` of shape `(N, C_in, T, V)`, weight `w` of shape `(C_out, C_in, K_t)`, stride `s`,
+//! zero padding `p` and dilation `d`, the output has shape `(N, C_out, T_out, V)` with
+//! `T_out = (T + 2p - d (K_t - 1) - 1) / s + 1` and
+//!
+//! `y[n, o, t, v] = sum_{c, k} w[o, c, k] x[n, c, t s - p + k d, v]` (zero outside `0..T`).
+//!
+//! The fast kernels lower the convolution to matrix products (im2col + GEMM through
+//! [`csgn_linalg`]), run samples in parallel on rayon and are deterministic: every output element is
+//! computed by the same sequence of operations whatever the thread count, and the weight gradient sums
+//! per-chunk partial products in a fixed chunk order whose chunk boundaries do not depend on the thread
+//! count.
+
+use csgn_linalg::faer_engine::gemm_with;
+use csgn_linalg::{Element, Threading};
+use ndarray::{Array2, Array3, Array4, ArrayView2, ArrayView3, ArrayView4, ArrayViewMut2, Axis, Zip};
+use rayon::prelude::*;
+
+/// Samples per partial sum of the weight gradient. Fixed, so that the summation order (and hence the
+/// bits of the result) does not depend on how many threads run.
+const WEIGHT_GRAD_CHUNK: usize = 2;
+
+/// Kernel size, stride, zero padding and dilation of a temporal convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ConvGeometry {
+    /// Temporal kernel size `K_t` (at least 1).
+    pub kernel_size: usize,
+    /// Stride `s` along time (at least 1).
+    pub stride: usize,
+    /// Zero padding `p` added at both ends of the time axis.
+    pub padding: usize,
+    /// Dilation `d` between kernel taps (at least 1).
+    pub dilation: usize,
+}
+
+impl ConvGeometry {
+    /// A geometry with the given kernel size, stride, padding and dilation.
+    ///
+    /// Panics if the kernel size, stride or dilation is zero.
+    pub fn new(kernel_size: usize, stride: usize, padding: usize, dilation: usize) -> Self {
+        assert!(
+            kernel_size >= 1 && stride >= 1 && dilation >= 1,
+            "ConvGeometry: kernel size ({kernel_size}), stride ({stride}) and dilation ({dilation}) must be \
+             at least 1"
+        );
+        Self { kernel_size, stride, padding, dilation }
+    }
+
+    /// Output length `T_out = (T + 2p - d (K_t - 1) - 1) / s + 1`, or `None` when the (padded) input is
+    /// shorter than the dilated kernel.
+    pub fn output_len(&self, t_in: usize) -> Option<usize> {
+        let span = self.dilation * (self.kernel_size - 1) + 1;
+        let padded = t_in + 2 * self.padding;
+        if padded < span { None } else { Some((padded - span) / self.stride + 1) }
+    }
+
+    /// Input time index read by output step `t_out` and tap `k`, or `None` when it falls into the padding.
+    #[inline]
+    pub fn input_index(&self, t_out: usize, k: usize, t_in: usize) -> Option<usize> {
+        let idx = (t_out * self.stride + k * self.dilation) as isize - self.padding as isize;
+        if idx >= 0 && (idx as usize) < t_in { Some(idx as usize) } else { None }
+    }
+
+    fn output_len_or_panic(&self, op: &str, t_in: usize) -> usize {
+        self.output_len(t_in).unwrap_or_else(|| {
+            panic!(
+                "{op}: input length {t_in} with padding {} is shorter than the dilated kernel {self:?}",
+                self.padding
+            )
+        })
+    }
+}
+
+/// Fills `col` (`(C_in K_t, T_out V)`, row-major) with the im2col lowering of one sample `x_n`
+/// (`(C_in, T, V)`, standard layout).
+fn im2col<T: Element>(x_n: ArrayView3<'_, T>, geom: &ConvGeometry, t_out: usize, col: &mut [T]) {
+    let (c_in, t_in, n_vertices) = x_n.dim();
+    let k_t = geom.kernel_size;
+    let x_flat = x_n.as_slice().expect("im2col: input sample must be in standard layout");
+    let row_len = t_out * n_vertices;
+    for c in 0..c_in {
+        for k in 0..k_t {
+            let row = &mut col[(c * k_t + k) * row_len..(c * k_t + k + 1) * row_len];
+            for t in 0..t_out {
+                let dst = &mut row[t * n_vertices..(t + 1) * n_vertices];
+                match geom.input_index(t, k, t_in) {
+                    Some(ti) => {
+                        let src = (c * t_in + ti) * n_vertices;
+                        dst.copy_from_slice(&x_flat[src..src + n_vertices]);
+                    }
+                    None => dst.fill(T::zero()),
+                }
+            }
+        }
+    }
+}
+
+/// Adds the columns `col` (`(C_in K_t, T_out V)`) back onto one input-gradient sample `gx_n`
+/// (`(C_in, T, V)`, standard layout, zero on entry): the adjoint of [`im2col`].
+fn col2im<T: Element>(
+    col: &[T],
+    geom: &ConvGeometry,
+    t_out: usize,
+    gx_n: &mut [T],
+    c_in: usize,
+    t_in: usize,
+    n_vertices: usize,
+) {
+    let k_t = geom.kernel_size;
+    let row_len = t_out * n_vertices;
+    for c in 0..c_in {
+        for k in 0..k_t {
+            let row = &col[(c * k_t + k) * row_len..(c * k_t + k + 1) * row_len];
+            for t in 0..t_out {
+                if let Some(ti) = geom.input_index(t, k, t_in) {
+                    let dst = (c * t_in + ti) * n_vertices;
+                    for (g, &r) in
+                        gx_n[dst..dst + n_vertices].iter_mut().zip(&row[t * n_vertices..(t + 1) * n_vertices])
+                    {
+                        *g = *g + r;
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn check_weight(op: &str, x_shape: &[usize], w_shape: &[usize], geom: &ConvGeometry) {
+    assert!(
+        w_shape[1] == x_shape[1] && w_shape[2] == geom.kernel_size,
+        "{op}: weight {w_shape:?} does not fit input {x_shape:?} with kernel size {}",
+        geom.kernel_size
+    );
+}
+
+/// Forward temporal convolution `y = conv_t(x, w)`: `x` is `(N, C_in, T, V)`, `w` is `(C_out, C_in, K_t)`,
+/// the result is `(N, C_out, T_out, V)`.
+///
+/// Panics (naming both shapes) if the weight does not fit the input or the input is too short.
+pub fn temporal_conv_forward<T: Element>(
+    x: ArrayView4<'_, T>,
+    w: ArrayView3<'_, T>,
+    geom: &ConvGeometry,
+) -> Array4<T> {
+    check_weight("temporal_conv_forward", x.shape(), w.shape(), geom);
+    let (n_batch, c_in, t_in, n_vertices) = x.dim();
+    let c_out = w.shape()[0];
+    let t_out = geom.output_len_or_panic("temporal_conv_forward", t_in);
+    let x = x.as_standard_layout();
+    let w = w.as_standard_layout();
+    let w2 = w.view().into_shape_with_order((c_out, c_in * geom.kernel_size)).expect("weight is contiguous");
+    let mut y = Array4::<T>::zeros((n_batch, c_out, t_out, n_vertices));
+    Zip::from(y.axis_iter_mut(Axis(0))).and(x.axis_iter(Axis(0))).par_for_each(|y_n, x_n| {
+        let mut col = vec![T::zero(); c_in * geom.kernel_size * t_out * n_vertices];
+        im2col(x_n, geom, t_out, &mut col);
+        let col =
+            ArrayView2::from_shape((c_in * geom.kernel_size, t_out * n_vertices), &col).expect("col shape");
+        let y_n: ArrayViewMut2<'_, T> =
+            y_n.into_shape_with_order((c_out, t_out * n_vertices)).expect("output sample is contiguous");
+        gemm_with(y_n, false, w2, col, T::one(), Threading::Sequential);
+    });
+    y
+}
+
+/// Input gradient of the temporal convolution (a transposed convolution): given `gy`
+/// (`(N, C_out, T_out, V)`) and `w` (`(C_out, C_in, K_t)`), returns `gx` (`(N, C_in, t_in, V)`) with
+/// `gx[n, c, t_in, v] = sum_{o, k, t : t s - p + k d = t_in} w[o, c, k] gy[n, o, t, v]`.
+///
+/// `t_in` is needed because several input lengths give the same output length when the stride exceeds 1.
+/// Panics (naming the shapes) if `gy` does not have the output length of `t_in` or the weight does not fit.
+pub fn temporal_conv_input_grad<T: Element>(
+    gy: ArrayView4<'_, T>,
+    w: ArrayView3<'_, T>,
+    geom: &ConvGeometry,
+    t_in: usize,
+) -> Array4<T> {
+    let (n_batch, c_out, t_out, n_vertices) = gy.dim();
+    let (w_out, c_in, k_t) = w.dim();
+    let expected_t_out = geom.output_len_or_panic("temporal_conv_input_grad", t_in);
+    assert!(
+        w_out == c_out && k_t == geom.kernel_size && t_out == expected_t_out,
+        "temporal_conv_input_grad: output gradient {:?} does not fit weight {:?} and input length {t_in} \
+         ({geom:?} gives output length {expected_t_out})",
+        gy.shape(),
+        w.shape()
+    );
+    let gy = gy.as_standard_layout();
+    let w = w.as_standard_layout();
+    let w2 = w.view().into_shape_with_order((c_out, c_in * k_t)).expect("weight is contiguous");
+    let w2t = w2.t();
+    let mut gx = Array4::<T>::zeros((n_batch, c_in, t_in, n_vertices));
+    Zip::from(gx.axis_iter_mut(Axis(0))).and(gy.axis_iter(Axis(0))).par_for_each(|mut gx_n, gy_n| {
+        let gy_n =
+            gy_n.into_shape_with_order((c_out, t_out * n_vertices)).expect("gradient sample is contiguous");
+        let mut col = Array2::<T>::zeros((c_in * k_t, t_out * n_vertices));
+        gemm_with(col.view_mut(), false, w2t, gy_n, T::one(), Threading::Sequential);
+        let gx_slice = gx_n.as_slice_mut().expect("fresh gradient is contiguous");
+        col2im(
+            col.as_slice().expect("fresh col is contiguous"),
+            geom,
+            t_out,
+            gx_slice,
+            c_in,
+            t_in,
+            n_vertices,
+        );
+    });
+    gx
+}
+
+/// Weight gradient of the temporal convolution: given the input `x` (`(N, C_in, T, V)`) and the output
+/// gradient `gy` (`(N, C_out, T_out, V)`), returns `gw` (`(C_out, C_in, K_t)`) with
+/// `gw[o, c, k] = sum_{n, t, v} gy[n, o, t, v] x[n, c, t s - p + k d, v]`.
+///
+/// Panics (naming both shapes) if the shapes do not fit.
+pub fn temporal_conv_weight_grad<T: Element>(
+    x: ArrayView4<'_, T>,
+    gy: ArrayView4<'_, T>,
+    geom: &ConvGeometry,
+) -> Array3<T> {
+    let (n_batch, c_in, t_in, n_vertices) = x.dim();
+    let (gy_batch, c_out, t_out, gy_vertices) = gy.dim();
+    let expected_t_out = geom.output_len_or_panic("temporal_conv_weight_grad", t_in);
+    assert!(
+        gy_batch == n_batch && gy_vertices == n_vertices && t_out == expected_t_out,
+        "temporal_conv_weight_grad: input {:?} and output gradient {:?} do not fit ({geom:?} gives output \
+         length {expected_t_out})",
+        x.shape(),
+        gy.shape()
+    );
+    let k_t = geom.kernel_size;
+    let x = x.as_standard_layout();
+    let gy = gy.as_standard_layout();
+    let n_chunks = n_batch.div_ceil(WEIGHT_GRAD_CHUNK);
+    let partials: Vec<Array2<T>> = (0..n_chunks)
+        .into_par_iter()
+        .map(|chunk| {
+            let mut acc = Array2::<T>::zeros((c_out, c_in * k_t));
+            let mut col = vec![T::zero(); c_in * k_t * t_out * n_vertices];
+            let start = chunk * WEIGHT_GRAD_CHUNK;
+            for n in start..(start + WEIGHT_GRAD_CHUNK).min(n_batch) {
+                im2col(x.index_axis(Axis(0), n), geom, t_out, &mut col);
+                let col_view =
+                    ArrayView2::from_shape((c_in * k_t, t_out * n_vertices), &col).expect("col shape");
+                let gy_n = gy
+                    .index_axis(Axis(0), n)
+                    .into_shape_with_order((c_out, t_out * n_vertices))
+                    .expect("gradient sample is contiguous");
+                gemm_with(acc.view_mut(), n > start, gy_n, col_view.t(), T::one(), Threading::Sequential);
+            }
+            acc
+        })
+        .collect();
+    let mut total = Array2::<T>::zeros((c_out, c_in * k_t));
+    for partial in &partials {
+        total += partial;
+    }
+    total.into_shape_with_order((c_out, c_in, k_t)).expect("weight gradient is contiguous")
+}
+
+/// Slow nested-loop references of the three kernels, written straight from the defining sums.
+pub mod reference {
+    use super::ConvGeometry;
+    use csgn_linalg::Element;
+    use ndarray::{Array3, Array4, ArrayView3, ArrayView4};
+
+    /// `y[n, o, t, v] = sum_{c, k} w[o, c, k] x[n, c, t s - p + k d, v]`.
+    pub fn temporal_conv_forward<T: Element>(
+        x: ArrayView4<'_, T>,
+        w: ArrayView3<'_, T>,
+        geom: &ConvGeometry,
+    ) -> Array4<T> {
+        let (n_batch, c_in, t_in, n_vertices) = x.dim();
+        let c_out = w.shape()[0];
+        let t_out = geom.output_len(t_in).expect("reference forward: input too short");
+        let mut y = Array4::<T>::zeros((n_batch, c_out, t_out, n_vertices));
+        for n in 0..n_batch {
+            for o in 0..c_out {
+                for t in 0..t_out {
+                    for v in 0..n_vertices {
+                        let mut acc = T::zero();
+                        for c in 0..c_in {
+                            for k in 0..geom.kernel_size {
+                                if let Some(ti) = geom.input_index(t, k, t_in) {
+                                    acc = acc + w[[o, c, k]] * x[[n, c, ti, v]];
+                                }
+                            }
+                        }
+                        y[[n, o, t, v]] = acc;
+                    }
+                }
+            }
+        }
+        y
+    }
+
+    /// `gx[n, c, i, v] = sum_{o, k, t : t s - p + k d = i} w[o, c, k] gy[n, o, t, v]`.
+    pub fn temporal_conv_input_grad<T: Element>(
+        gy: ArrayView4<'_, T>,
+        w: ArrayView3<'_, T>,
+        geom: &ConvGeometry,
+        t_in: usize,
+    ) -> Array4<T> {
+        let (n_batch, c_out, t_out, n_vertices) = gy.dim();
+        let c_in = w.shape()[1];
+        let mut gx = Array4::<T>::zeros((n_batch, c_in, t_in, n_vertices));
+        for n in 0..n_batch {
+            for c in 0..c_in {
+                for i in 0..t_in {
+                    for v in 0..n_vertices {
+                        let mut acc = T::zero();
+                        for o in 0..c_out {
+                            for k in 0..geom.kernel_size {
+                                for t in 0..t_out {
+                                    if geom.input_index(t, k, t_in) == Some(i) {
+                                        acc = acc + w[[o, c, k]] * gy[[n, o, t, v]];
+                                    }
+                                }
+                            }
+                        }
+                        gx[[n, c, i, v]] = acc;
+                    }
+                }
+            }
+        }
+        gx
+    }
+
+    /// `gw[o, c, k] = sum_{n, t, v} gy[n, o, t, v] x[n, c, t s - p + k d, v]`.
+    pub fn temporal_conv_weight_grad<T: Element>(
+        x: ArrayView4<'_, T>,
+        gy: ArrayView4<'_, T>,
+        geom: &ConvGeometry,
+    ) -> Array3<T> {
+        let (n_batch, c_in, t_in, n_vertices) = x.dim();
+        let (_, c_out, t_out, _) = gy.dim();
+        let mut gw = Array3::<T>::zeros((c_out, c_in, geom.kernel_size));
+        for o in 0..c_out {
+            for c in 0..c_in {
+                for k in 0..geom.kernel_size {
+                    let mut acc = T::zero();
+                    for n in 0..n_batch {
+                        for t in 0..t_out {
+                            if let Some(ti) = geom.input_index(t, k, t_in) {
+                                for v in 0..n_vertices {
+                                    acc = acc + gy[[n, o, t, v]] * x[[n, c, ti, v]];
+                                }
+                            }
+                        }
+                    }
+                    gw[[o, c, k]] = acc;
+                }
+            }
+        }
+        gw
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::{Array3, Array4};
+
+    fn ramp4(shape: (usize, usize, usize, usize), scale: f64) -> Array4<f64> {
+        Array4::from_shape_fn(shape, |(a, b, c, d)| ((a * 7 + b * 5 + c * 3 + d) as f64 * scale).sin())
+    }
+
+    #[test]
+    fn fast_matches_reference_on_a_strided_dilated_case() {
+        let geom = ConvGeometry::new(3, 2, 2, 2);
+        let x = ramp4((3, 2, 9, 4), 0.37);
+        let w = Array3::from_shape_fn((5, 2, 3), |(a, b, c)| ((a * 3 + b * 2 + c) as f64 * 0.21).cos());
+        let y = temporal_conv_forward(x.view(), w.view(), &geom);
+        let y_ref = reference::temporal_conv_forward(x.view(), w.view(), &geom);
+        assert_eq!(y.dim(), y_ref.dim());
+        assert!(y.iter().zip(y_ref.iter()).all(|(a, b)| (a - b).abs() < 1e-12));
+        let gy = ramp4(y.dim(), 0.11);
+        let gx = temporal_conv_input_grad(gy.view(), w.view(), &geom, 9);
+        let gx_ref = reference::temporal_conv_input_grad(gy.view(), w.view(), &geom, 9);
+        assert!(gx.iter().zip(gx_ref.iter()).all(|(a, b)| (a - b).abs() < 1e-12));
+        let gw = temporal_conv_weight_grad(x.view(), gy.view(), &geom);
+        let gw_ref = reference::temporal_conv_weight_grad(x.view(), gy.view(), &geom);
+        assert!(gw.iter().zip(gw_ref.iter()).all(|(a, b)| (a - b).abs() < 1e-12));
+    }
+
+    #[test]
+    fn output_len_follows_the_formula() {
+        assert_eq!(ConvGeometry::new(9, 1, 4, 1).output_len(64), Some(64));
+        assert_eq!(ConvGeometry::new(9, 2, 4, 1).output_len(64), Some(32));
+        assert_eq!(ConvGeometry::new(3, 1, 0, 3).output_len(6), None);
+    }
+}
