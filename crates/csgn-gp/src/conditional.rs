@@ -34,7 +34,10 @@ impl Observations {
     /// or infinite. Whether the steps lie inside the sequence is checked by [`GpSampler::condition`].
     pub fn new(steps: Vec<usize>, values: Array2<f64>) -> Result<Observations, GpError> {
         if values.ncols() != steps.len() {
-            return Err(GpError::ObservationShape { n_steps_listed: steps.len(), n_value_columns: values.ncols() });
+            return Err(GpError::ObservationShape {
+                n_steps_listed: steps.len(),
+                n_value_columns: values.ncols(),
+            });
         }
         let mut sorted = steps.clone();
         sorted.sort_unstable();
@@ -137,18 +140,19 @@ impl GpSampler {
             .enumerate()
             .map(|(group, &sigma)| {
                 let lags = lag_table(sigma, n_steps);
-                let k_kk = Array2::from_shape_fn((steps.len(), steps.len()), |(i, j)| lags[steps[i].abs_diff(steps[j])]);
+                let k_kk = Array2::from_shape_fn((steps.len(), steps.len()), |(i, j)| {
+                    lags[steps[i].abs_diff(steps[j])]
+                });
                 let prior_jitter = plan.groups[group].prior_jitter();
                 let ladder: Vec<f64> =
                     OBSERVATION_NOISE_LADDER.iter().copied().filter(|&d| d >= prior_jitter).collect();
-                let (lower, noise) = cholesky_with_jitter(k_kk.view(), &ladder).ok_or(
-                    GpError::FactorizationFailed {
+                let (lower, noise) =
+                    cholesky_with_jitter(k_kk.view(), &ladder).ok_or(GpError::FactorizationFailed {
                         what: "observed block K_KK + delta I",
                         sigma,
                         size: steps.len(),
                         max_jitter: OBSERVATION_NOISE_LADDER[OBSERVATION_NOISE_LADDER.len() - 1],
-                    },
-                )?;
+                    })?;
                 // Conditional mean of the unknown steps, K_UK A^-1 z_K, for all channels of the group.
                 let channels = &self.group_channels()[group];
                 let z_k = Array2::from_shape_fn((steps.len(), channels.len()), |(j, g)| {
@@ -240,7 +244,10 @@ impl Conditional {
     /// `K_UU - W^T W` with `W = L^-1 K_KU`, over the unknown steps only.
     fn unknown_covariance(&self, block: &ObservedBlock) -> Array2<f64> {
         let k_ku = cross_kernel(&block.lags, &self.observed, &self.unknown);
-        let w = expect_shapes(csgn_linalg::solve_lower(block.lower.view(), k_ku.view()), "conditional covariance");
+        let w = expect_shapes(
+            csgn_linalg::solve_lower(block.lower.view(), k_ku.view()),
+            "conditional covariance",
+        );
         let wtw = csgn_linalg::matmul(w.t(), w.view());
         Array2::from_shape_fn((self.unknown.len(), self.unknown.len()), |(a, b)| {
             block.lags[self.unknown[a].abs_diff(self.unknown[b])] - wtw[(a, b)]
@@ -290,7 +297,8 @@ impl Conditional {
                     let mut rng = row_rng(seed, 1, sample_idx, channel, n_channels);
                     for (j, &s) in observed.iter().enumerate() {
                         let eps: f64 = rng.sample(StandardNormal);
-                        row[j] = self.values[(channel, j)] - prior[(sample_idx, channel, s)] - noise_scale * eps;
+                        row[j] =
+                            self.values[(channel, j)] - prior[(sample_idx, channel, s)] - noise_scale * eps;
                     }
                 });
                 let beta = expect_shapes(
@@ -330,7 +338,11 @@ impl Conditional {
     /// `batch` conditional samples by the reference path: `mean + L_S xi` with `L_S` the Cholesky factor
     /// of the conditional covariance `S = K_UU - K_UK (K_KK + delta I)^-1 K_KU` (plus the smallest jitter
     /// of the prior's ladder that succeeds) and `xi` drawn sequentially from `rng`, group by group.
-    pub fn sample_reference_batch<R: Rng + ?Sized>(&self, batch: usize, rng: &mut R) -> Result<Array3<f64>, GpError> {
+    pub fn sample_reference_batch<R: Rng + ?Sized>(
+        &self,
+        batch: usize,
+        rng: &mut R,
+    ) -> Result<Array3<f64>, GpError> {
         let n_channels = self.sampler.n_channels();
         let mut out = Array3::<f64>::zeros((batch, n_channels, self.n_steps()));
         for i in 0..batch {

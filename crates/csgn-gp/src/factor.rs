@@ -16,7 +16,10 @@ pub const CHOLESKY_JITTERS: [f64; 10] = [0.0, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1
 
 /// Lower Cholesky factor of `matrix + jitter I` for the first jitter of `jitters` that succeeds, with
 /// the jitter used.
-pub(crate) fn cholesky_with_jitter(matrix: ArrayView2<'_, f64>, jitters: &[f64]) -> Option<(Array2<f64>, f64)> {
+pub(crate) fn cholesky_with_jitter(
+    matrix: ArrayView2<'_, f64>,
+    jitters: &[f64],
+) -> Option<(Array2<f64>, f64)> {
     let n = matrix.nrows();
     for &jitter in jitters {
         let mut a = matrix.to_owned();
@@ -137,7 +140,11 @@ impl CirculantFactor {
             scratch.fft_scratch.resize(scratch_len, Complex::new(0.0, 0.0));
         }
         self.inverse_fft
-            .process_with_scratch(&mut scratch.spectrum, &mut scratch.signal, &mut scratch.fft_scratch[..scratch_len])
+            .process_with_scratch(
+                &mut scratch.spectrum,
+                &mut scratch.signal,
+                &mut scratch.fft_scratch[..scratch_len],
+            )
             .unwrap_or_else(|e| panic!("circulant sample: inverse FFT of length {m}: {e}"));
         &scratch.signal[..n_steps]
     }

@@ -67,7 +67,9 @@ pub enum GpError {
         value: f64,
     },
     /// The value matrix of observations has a column count different from the number of steps.
-    #[error("Observations::new: {n_steps_listed} time steps listed but the values have {n_value_columns} columns")]
+    #[error(
+        "Observations::new: {n_steps_listed} time steps listed but the values have {n_value_columns} columns"
+    )]
     ObservationShape {
         /// Number of time steps listed.
         n_steps_listed: usize,
@@ -107,7 +109,9 @@ pub enum GpError {
         got: usize,
     },
     /// A Cholesky factorization failed with every jitter of its ladder.
-    #[error("{what}: Cholesky of a {size}x{size} matrix (sigma = {sigma}) failed with every jitter up to {max_jitter}")]
+    #[error(
+        "{what}: Cholesky of a {size}x{size} matrix (sigma = {sigma}) failed with every jitter up to {max_jitter}"
+    )]
     FactorizationFailed {
         /// Which matrix.
         what: &'static str,

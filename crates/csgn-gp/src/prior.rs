@@ -110,7 +110,9 @@ impl GpPrior {
     pub(crate) fn channel_scale(&self, channel: usize, op: &str) -> f64 {
         match self.length_scales.get(channel) {
             Some(&sigma) => sigma,
-            None => panic!("{op}: channel {channel} out of range for a prior with {} channels", self.n_channels()),
+            None => {
+                panic!("{op}: channel {channel} out of range for a prior with {} channels", self.n_channels())
+            }
         }
     }
 

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use realfft::RealFftPlanner;
 
 use crate::factor::{
-    CHOLESKY_JITTERS, CirculantFactor, CirculantScratch, circulant_factor, cholesky_with_jitter,
+    CHOLESKY_JITTERS, CirculantFactor, CirculantScratch, cholesky_with_jitter, circulant_factor,
     minimal_embedding_len, toeplitz,
 };
 use crate::prior::lag_table;
@@ -117,9 +117,10 @@ impl GroupFactor {
             GroupFactor::Independent => ChannelMethod::Independent,
             GroupFactor::Constant => ChannelMethod::Constant,
             GroupFactor::Cholesky { jitter, .. } => ChannelMethod::Cholesky { jitter: *jitter },
-            GroupFactor::Circulant(f) => {
-                ChannelMethod::Circulant { embedding_len: f.embedding_len, min_eigen_ratio: f.min_eigen_ratio }
-            }
+            GroupFactor::Circulant(f) => ChannelMethod::Circulant {
+                embedding_len: f.embedding_len,
+                min_eigen_ratio: f.min_eigen_ratio,
+            },
         }
     }
 }
@@ -171,7 +172,13 @@ impl std::fmt::Debug for GpSampler {
 
 /// The ChaCha8 stream of one `(sample, channel)` row; `domain` separates independent uses of the row
 /// (prior draws, observation noise) by starting them 2^64 words apart.
-pub(crate) fn row_rng(seed: u64, domain: u64, sample_idx: usize, channel: usize, n_channels: usize) -> ChaCha8Rng {
+pub(crate) fn row_rng(
+    seed: u64,
+    domain: u64,
+    sample_idx: usize,
+    channel: usize,
+    n_channels: usize,
+) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream((sample_idx as u64).wrapping_mul(n_channels as u64).wrapping_add(channel as u64));
     rng.set_word_pos(u128::from(domain) << 64);
@@ -302,48 +309,54 @@ impl GpSampler {
                 GroupFactor::Cholesky { lower, .. } => {
                     let channels = &inner.group_channels[group];
                     let mut normals = Array2::<f64>::zeros((batch * channels.len(), n_steps));
-                    normals.axis_iter_mut(Axis(0)).into_par_iter().enumerate().for_each(|(row, mut values)| {
-                        let sample_idx = row / channels.len();
-                        let channel = channels[row % channels.len()];
-                        let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
-                        values.iter_mut().for_each(|x| *x = rng.sample(StandardNormal));
-                    });
+                    normals.axis_iter_mut(Axis(0)).into_par_iter().enumerate().for_each(
+                        |(row, mut values)| {
+                            let sample_idx = row / channels.len();
+                            let channel = channels[row % channels.len()];
+                            let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
+                            values.iter_mut().for_each(|x| *x = rng.sample(StandardNormal));
+                        },
+                    );
                     Some(csgn_linalg::matmul(normals.view(), lower.t()))
                 }
                 _ => None,
             })
             .collect();
-        out.par_chunks_mut(n_steps).enumerate().for_each_init(CirculantScratch::default, |scratch, (row, dst)| {
-            let sample_idx = row / n_channels;
-            let channel = row % n_channels;
-            let group = inner.channel_group[channel];
-            match &plan.groups[group] {
-                GroupFactor::Cholesky { .. } => {
-                    let rows = cholesky_rows[group].as_ref().unwrap_or_else(|| unreachable!());
-                    let r = sample_idx * inner.group_channels[group].len() + inner.position_in_group[channel];
-                    for (d, &x) in dst.iter_mut().zip(rows.row(r)) {
-                        *d = E::from_f64(x);
+        out.par_chunks_mut(n_steps).enumerate().for_each_init(
+            CirculantScratch::default,
+            |scratch, (row, dst)| {
+                let sample_idx = row / n_channels;
+                let channel = row % n_channels;
+                let group = inner.channel_group[channel];
+                match &plan.groups[group] {
+                    GroupFactor::Cholesky { .. } => {
+                        let rows = cholesky_rows[group].as_ref().unwrap_or_else(|| unreachable!());
+                        let r =
+                            sample_idx * inner.group_channels[group].len() + inner.position_in_group[channel];
+                        for (d, &x) in dst.iter_mut().zip(rows.row(r)) {
+                            *d = E::from_f64(x);
+                        }
+                    }
+                    GroupFactor::Independent => {
+                        let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
+                        for d in dst.iter_mut() {
+                            *d = E::from_f64(rng.sample(StandardNormal));
+                        }
+                    }
+                    GroupFactor::Constant => {
+                        let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
+                        dst.fill(E::from_f64(rng.sample(StandardNormal)));
+                    }
+                    GroupFactor::Circulant(factor) => {
+                        let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
+                        let values = factor.sample_into(n_steps, scratch, || rng.sample(StandardNormal));
+                        for (d, &x) in dst.iter_mut().zip(values) {
+                            *d = E::from_f64(x);
+                        }
                     }
                 }
-                GroupFactor::Independent => {
-                    let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
-                    for d in dst.iter_mut() {
-                        *d = E::from_f64(rng.sample(StandardNormal));
-                    }
-                }
-                GroupFactor::Constant => {
-                    let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
-                    dst.fill(E::from_f64(rng.sample(StandardNormal)));
-                }
-                GroupFactor::Circulant(factor) => {
-                    let mut rng = row_rng(seed, 0, sample_idx, channel, n_channels);
-                    let values = factor.sample_into(n_steps, scratch, || rng.sample(StandardNormal));
-                    for (d, &x) in dst.iter_mut().zip(values) {
-                        *d = E::from_f64(x);
-                    }
-                }
-            }
-        });
+            },
+        );
     }
 
     /// The factors for `n_steps`, computed (in parallel over length scales) on first use and cached.

@@ -14,7 +14,8 @@ pub fn erfc(x: f64) -> f64 {
                 + t * (0.096_784_18
                     + t * (-0.186_288_06
                         + t * (0.278_868_07
-                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
     let r = t * poly.exp();
     if x >= 0.0 { r } else { 2.0 - r }
 }
@@ -88,7 +89,12 @@ pub fn max_mean_z(samples: ArrayView2<'_, f64>, mean: ArrayView1<'_, f64>, c: &A
 
 /// Asserts that `n` samples (rows) have mean `mean` and covariance `c` within the Bonferroni bound of
 /// [`ALPHA`] over all checked entries.
-pub fn assert_gaussian(label: &str, samples: ArrayView2<'_, f64>, mean: ArrayView1<'_, f64>, c: &Array2<f64>) {
+pub fn assert_gaussian(
+    label: &str,
+    samples: ArrayView2<'_, f64>,
+    mean: ArrayView1<'_, f64>,
+    c: &Array2<f64>,
+) {
     let n = samples.nrows();
     let c_hat = second_moment(samples, mean);
     let (z_cov, n_cov) = max_covariance_z(&c_hat, c, n);
