@@ -45,6 +45,9 @@ pub enum DataError {
         /// What was wrong.
         message: String,
     },
+    /// A skeleton graph could not be built (e.g. from a BVH hierarchy).
+    #[error(transparent)]
+    Graph(#[from] csgn_graph::GraphError),
     /// A file name does not follow an expected pattern (e.g. NTU's `SsssCcccPpppRrrrAaaa`).
     #[error("{name}: {message}")]
     Name {

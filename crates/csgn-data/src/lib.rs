@@ -2,6 +2,7 @@
 //!
 //! - [`synth`]: the embedded synthetic NTU-25 action dataset, generated on the fly from a seed.
 //! - [`ntu25`]: the NTU RGB+D joint order, names and parents.
+//! - [`bvh`]: BVH motion capture: parse, forward kinematics, quaternions, write, skeleton graph.
 //! - [`geom`]: rotations, quaternions and Euler angles.
 //!
 //! ```
@@ -12,6 +13,7 @@
 //! assert_eq!(clip.label, SynthAction::Wave.label());
 //! ```
 
+pub mod bvh;
 pub mod error;
 pub mod geom;
 pub mod ntu25;
