@@ -1,0 +1,360 @@
+//! Elementwise primitives (with NumPy broadcasting) and the elementwise ops composed from them.
+
+use crate::autograd::BackwardOp;
+use crate::ops::arrays::{map_binary, map_unary};
+use crate::tensor::{Float, Tensor};
+
+fn needs(needs_grad: &[bool], i: usize) -> bool {
+    needs_grad.get(i).copied().unwrap_or(true)
+}
+
+fn requires_mask<T: Float>(inputs: &[Tensor<T>]) -> Vec<bool> {
+    inputs.iter().map(Tensor::requires_grad).collect()
+}
+
+/// `a + b`; rule: `(g, g)`.
+struct AddOp;
+impl<T: Float> BackwardOp<T> for AddOp {
+    fn name(&self) -> &'static str {
+        "add"
+    }
+    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.clone()), Some(g.clone())]
+    }
+}
+
+/// `a - b`; rule: `(g, -g)`.
+struct SubOp;
+impl<T: Float> BackwardOp<T> for SubOp {
+    fn name(&self) -> &'static str {
+        "sub"
+    }
+    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        self.backward_needed(inputs, out, g, &requires_mask(inputs))
+    }
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.clone()), needs(needs_grad, 1).then(|| g.neg())]
+    }
+}
+
+/// `a * b`; rule: `(g b, g a)`.
+struct MulOp;
+impl<T: Float> BackwardOp<T> for MulOp {
+    fn name(&self) -> &'static str {
+        "mul"
+    }
+    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        self.backward_needed(inputs, out, g, &requires_mask(inputs))
+    }
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        vec![needs(needs_grad, 0).then(|| g.mul(&inputs[1])), needs(needs_grad, 1).then(|| g.mul(&inputs[0]))]
+    }
+}
+
+/// `a / b`; rule: `(g / b, -(g / b) (a / b))`.
+struct DivOp;
+impl<T: Float> BackwardOp<T> for DivOp {
+    fn name(&self) -> &'static str {
+        "div"
+    }
+    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        self.backward_needed(inputs, out, g, &requires_mask(inputs))
+    }
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        out: &Tensor<T>,
+        g: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let g_over_b = g.div(&inputs[1]);
+        let grad_b = needs(needs_grad, 1).then(|| g_over_b.mul(out).neg());
+        vec![needs(needs_grad, 0).then_some(g_over_b), grad_b]
+    }
+}
+
+/// `-a`; rule: `-g`.
+struct NegOp;
+impl<T: Float> BackwardOp<T> for NegOp {
+    fn name(&self) -> &'static str {
+        "neg"
+    }
+    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.neg())]
+    }
+}
+
+/// `exp(a)`; rule: `g exp(a)` (the output).
+struct ExpOp;
+impl<T: Float> BackwardOp<T> for ExpOp {
+    fn name(&self) -> &'static str {
+        "exp"
+    }
+    fn backward(&self, _inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.mul(out))]
+    }
+}
+
+/// `ln(a)`; rule: `g / a`.
+struct LogOp;
+impl<T: Float> BackwardOp<T> for LogOp {
+    fn name(&self) -> &'static str {
+        "log"
+    }
+    fn backward(&self, inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.div(&inputs[0]))]
+    }
+}
+
+/// `sqrt(a)`; rule: `g / (2 sqrt(a))`.
+struct SqrtOp;
+impl<T: Float> BackwardOp<T> for SqrtOp {
+    fn name(&self) -> &'static str {
+        "sqrt"
+    }
+    fn backward(&self, _inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.div(out).mul_scalar(T::from_f64(0.5)))]
+    }
+}
+
+/// `a^p` for a constant `p`; rule: `g p a^(p-1)`.
+struct PowScalarOp<T> {
+    exponent: T,
+}
+impl<T: Float> BackwardOp<T> for PowScalarOp<T> {
+    fn name(&self) -> &'static str {
+        "pow"
+    }
+    fn backward(&self, inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        let p = self.exponent;
+        let grad = if p == T::zero() {
+            g.zeros_like()
+        } else if p == T::one() {
+            g.clone()
+        } else if p == T::from_f64(2.0) {
+            g.mul(&inputs[0]).mul_scalar(p)
+        } else {
+            g.mul(&inputs[0].pow(p - T::one())).mul_scalar(p)
+        };
+        vec![Some(grad)]
+    }
+}
+
+/// `tanh(a)`; rule: `g (1 - tanh(a)^2)`.
+struct TanhOp;
+impl<T: Float> BackwardOp<T> for TanhOp {
+    fn name(&self) -> &'static str {
+        "tanh"
+    }
+    fn backward(&self, _inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        let one_minus_sq = out.mul(out).neg().add_scalar(T::one());
+        vec![Some(g.mul(&one_minus_sq))]
+    }
+}
+
+fn unary<T: Float>(
+    x: &Tensor<T>,
+    f: impl Fn(T) -> T + Sync + Send,
+    op: impl BackwardOp<T> + 'static,
+) -> Tensor<T> {
+    let value = map_unary(&x.view(), f);
+    Tensor::from_op(value, op, vec![x.clone()])
+}
+
+fn binary<T: Float>(
+    a: &Tensor<T>,
+    b: &Tensor<T>,
+    f: impl Fn(T, T) -> T + Sync + Send,
+    op: impl BackwardOp<T> + 'static,
+) -> Tensor<T> {
+    let value = map_binary(op.name(), &a.view(), &b.view(), f);
+    Tensor::from_op(value, op, vec![a.clone(), b.clone()])
+}
+
+impl<T: Float> Tensor<T> {
+    /// `self + other` elementwise, with broadcasting (primitive).
+    pub fn add(&self, other: &Tensor<T>) -> Tensor<T> {
+        binary(self, other, |x, y| x + y, AddOp)
+    }
+
+    /// `self - other` elementwise, with broadcasting (primitive).
+    pub fn sub(&self, other: &Tensor<T>) -> Tensor<T> {
+        binary(self, other, |x, y| x - y, SubOp)
+    }
+
+    /// `self * other` elementwise, with broadcasting (primitive).
+    pub fn mul(&self, other: &Tensor<T>) -> Tensor<T> {
+        binary(self, other, |x, y| x * y, MulOp)
+    }
+
+    /// `self / other` elementwise, with broadcasting (primitive).
+    pub fn div(&self, other: &Tensor<T>) -> Tensor<T> {
+        binary(self, other, |x, y| x / y, DivOp)
+    }
+
+    /// `-self` (primitive).
+    pub fn neg(&self) -> Tensor<T> {
+        unary(self, |x| -x, NegOp)
+    }
+
+    /// `exp(self)` elementwise (primitive).
+    pub fn exp(&self) -> Tensor<T> {
+        unary(self, T::exp, ExpOp)
+    }
+
+    /// Natural logarithm elementwise (primitive).
+    pub fn log(&self) -> Tensor<T> {
+        unary(self, T::ln, LogOp)
+    }
+
+    /// Square root elementwise (primitive).
+    pub fn sqrt(&self) -> Tensor<T> {
+        unary(self, T::sqrt, SqrtOp)
+    }
+
+    /// `self^exponent` elementwise for a constant exponent (primitive).
+    pub fn pow(&self, exponent: T) -> Tensor<T> {
+        if exponent == T::from_f64(2.0) {
+            return unary(self, |x| x * x, PowScalarOp { exponent });
+        }
+        unary(self, move |x| x.powf(exponent), PowScalarOp { exponent })
+    }
+
+    /// Hyperbolic tangent elementwise (primitive).
+    pub fn tanh(&self) -> Tensor<T> {
+        unary(self, T::tanh, TanhOp)
+    }
+
+    /// `self * mask` for a constant `mask` (broadcast): the primitive `mul` with a constant operand.
+    /// Relu, leaky relu, abs and dropout are built on it, so their second derivatives are zero.
+    pub fn mul_constant(&self, mask: ndarray::ArrayD<T>) -> Tensor<T> {
+        self.mul(&Tensor::from_array(mask))
+    }
+
+    /// `self + c` (composed: add with a constant scalar).
+    pub fn add_scalar(&self, c: T) -> Tensor<T> {
+        self.add(&Tensor::scalar(c))
+    }
+
+    /// `self - c` (composed).
+    pub fn sub_scalar(&self, c: T) -> Tensor<T> {
+        self.add(&Tensor::scalar(-c))
+    }
+
+    /// `self * c` (composed: mul with a constant scalar).
+    pub fn mul_scalar(&self, c: T) -> Tensor<T> {
+        self.mul(&Tensor::scalar(c))
+    }
+
+    /// `self / c` (composed: mul with the constant `1 / c`).
+    pub fn div_scalar(&self, c: T) -> Tensor<T> {
+        self.mul(&Tensor::scalar(T::one() / c))
+    }
+
+    /// `c - self` (composed).
+    pub fn rsub_scalar(&self, c: T) -> Tensor<T> {
+        self.neg().add_scalar(c)
+    }
+
+    /// `self * self` (composed: `pow(2)`).
+    pub fn square(&self) -> Tensor<T> {
+        self.pow(T::from_f64(2.0))
+    }
+
+    /// `1 / self` (composed: `pow(-1)`).
+    pub fn reciprocal(&self) -> Tensor<T> {
+        self.pow(-T::one())
+    }
+
+    /// `|self|` (composed: `self * sign(self)` with a constant sign; the derivative at 0 is 0).
+    pub fn abs(&self) -> Tensor<T> {
+        let sign = self.value().mapv(|x| {
+            if x > T::zero() {
+                T::one()
+            } else if x < T::zero() {
+                -T::one()
+            } else {
+                T::zero()
+            }
+        });
+        self.mul_constant(sign)
+    }
+
+    /// `max(self, 0)` (composed: `self * [self > 0]` with a constant mask).
+    pub fn relu(&self) -> Tensor<T> {
+        let mask = self.value().mapv(|x| if x > T::zero() { T::one() } else { T::zero() });
+        self.mul_constant(mask)
+    }
+
+    /// Leaky relu: `x` for `x > 0`, `slope x` otherwise (composed with a constant mask).
+    pub fn leaky_relu(&self, slope: T) -> Tensor<T> {
+        let mask = self.value().mapv(|x| if x > T::zero() { T::one() } else { slope });
+        self.mul_constant(mask)
+    }
+
+    /// Logistic sigmoid `1 / (1 + exp(-x))`, composed stably as `(tanh(x / 2) + 1) / 2`.
+    pub fn sigmoid(&self) -> Tensor<T> {
+        let half = T::from_f64(0.5);
+        self.mul_scalar(half).tanh().add_scalar(T::one()).mul_scalar(half)
+    }
+}
+
+macro_rules! binary_operator {
+    ($trait:ident, $method:ident) => {
+        impl<T: Float> std::ops::$trait<&Tensor<T>> for &Tensor<T> {
+            type Output = Tensor<T>;
+            fn $method(self, rhs: &Tensor<T>) -> Tensor<T> {
+                Tensor::$method(self, rhs)
+            }
+        }
+        impl<T: Float> std::ops::$trait<Tensor<T>> for Tensor<T> {
+            type Output = Tensor<T>;
+            fn $method(self, rhs: Tensor<T>) -> Tensor<T> {
+                Tensor::$method(&self, &rhs)
+            }
+        }
+        impl<T: Float> std::ops::$trait<&Tensor<T>> for Tensor<T> {
+            type Output = Tensor<T>;
+            fn $method(self, rhs: &Tensor<T>) -> Tensor<T> {
+                Tensor::$method(&self, rhs)
+            }
+        }
+        impl<T: Float> std::ops::$trait<Tensor<T>> for &Tensor<T> {
+            type Output = Tensor<T>;
+            fn $method(self, rhs: Tensor<T>) -> Tensor<T> {
+                Tensor::$method(self, &rhs)
+            }
+        }
+    };
+}
+
+binary_operator!(Add, add);
+binary_operator!(Sub, sub);
+binary_operator!(Mul, mul);
+binary_operator!(Div, div);
+
+impl<T: Float> std::ops::Neg for &Tensor<T> {
+    type Output = Tensor<T>;
+    fn neg(self) -> Tensor<T> {
+        Tensor::neg(self)
+    }
+}
+
+impl<T: Float> std::ops::Neg for Tensor<T> {
+    type Output = Tensor<T>;
+    fn neg(self) -> Tensor<T> {
+        Tensor::neg(&self)
+    }
+}

@@ -1,0 +1,105 @@
+//! Batched matrix products with broadcasting of the batch axes, on `csgn_linalg::gemm` (faer).
+
+use ndarray::{ArrayD, ArrayView2, ArrayViewD, ArrayViewMut2, Axis, Ix2, IxDyn};
+use rayon::prelude::*;
+
+use crate::autograd::BackwardOp;
+use crate::ops::arrays::broadcast_shape;
+use crate::tensor::{Float, Tensor};
+
+/// Multiply-adds per batch below which batches run in parallel with one thread each.
+const SMALL_PRODUCT: usize = 1 << 16;
+
+/// `a @ b` over the last two axes; rule: `(g @ b^T, a^T @ g)`, un-broadcast by the engine.
+struct MatMulOp;
+impl<T: Float> BackwardOp<T> for MatMulOp {
+    fn name(&self) -> &'static str {
+        "matmul"
+    }
+    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+        let needs: Vec<bool> = inputs.iter().map(Tensor::requires_grad).collect();
+        self.backward_needed(inputs, out, g, &needs)
+    }
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (a, b) = (&inputs[0], &inputs[1]);
+        let grad_a = needs_grad[0].then(|| g.matmul(&b.transpose_last()));
+        let grad_b = needs_grad[1].then(|| a.transpose_last().matmul(g));
+        vec![grad_a, grad_b]
+    }
+}
+
+fn batch_matrix<'a, T>(view: &ArrayViewD<'a, T>, batch_index: &[usize]) -> ArrayView2<'a, T> {
+    let mut v = view.clone();
+    for &i in batch_index {
+        v.index_axis_inplace(Axis(0), i);
+    }
+    v.into_dimensionality::<Ix2>().expect("two matrix axes remain")
+}
+
+fn unravel(mut flat: usize, shape: &[usize], out: &mut [usize]) {
+    for (slot, &d) in out.iter_mut().zip(shape).rev() {
+        *slot = flat % d;
+        flat /= d;
+    }
+}
+
+/// The product of two arrays with at least two axes each, batch axes broadcast.
+pub(crate) fn batched_matmul<T: Float>(a: &ArrayViewD<'_, T>, b: &ArrayViewD<'_, T>) -> ArrayD<T> {
+    let (sa, sb) = (a.shape(), b.shape());
+    assert!(
+        sa.len() >= 2 && sb.len() >= 2 && sa[sa.len() - 1] == sb[sb.len() - 2],
+        "matmul: shapes {sa:?} and {sb:?} do not fit (need [.., m, k] and [.., k, n])"
+    );
+    let (m, k, n) = (sa[sa.len() - 2], sa[sa.len() - 1], sb[sb.len() - 1]);
+    let batch = broadcast_shape("matmul", &sa[..sa.len() - 2], &sb[..sb.len() - 2]);
+    let mut a_shape = batch.clone();
+    a_shape.extend([m, k]);
+    let mut b_shape = batch.clone();
+    b_shape.extend([k, n]);
+    let mut out_shape = batch.clone();
+    out_shape.extend([m, n]);
+    let a_b = a.broadcast(IxDyn(&a_shape)).expect("batch shape checked");
+    let b_b = b.broadcast(IxDyn(&b_shape)).expect("batch shape checked");
+    let mut out = ArrayD::<T>::zeros(IxDyn(&out_shape));
+    let n_batches: usize = batch.iter().product();
+    if n_batches == 0 || m * n == 0 {
+        return out;
+    }
+    let product = |chunk: &mut [T], bi: usize| {
+        let mut index = vec![0; batch.len()];
+        unravel(bi, &batch, &mut index);
+        let c = ArrayViewMut2::from_shape((m, n), chunk).expect("chunk of m * n values");
+        csgn_linalg::gemm(c, false, batch_matrix(&a_b, &index), batch_matrix(&b_b, &index), T::one());
+    };
+    let values = out.as_slice_mut().expect("fresh arrays are contiguous");
+    if n_batches > 1 && m * k * n < SMALL_PRODUCT {
+        values.par_chunks_mut(m * n).enumerate().for_each(|(bi, chunk)| product(chunk, bi));
+    } else {
+        values.chunks_mut(m * n).enumerate().for_each(|(bi, chunk)| product(chunk, bi));
+    }
+    out
+}
+
+impl<T: Float> Tensor<T> {
+    /// Matrix product over the last two axes, broadcasting the leading (batch) axes (primitive).
+    /// Both operands need at least two axes; `[m, k] @ [k, n]` is the plain matrix product.
+    ///
+    /// Panics naming both shapes when they do not fit.
+    pub fn matmul(&self, other: &Tensor<T>) -> Tensor<T> {
+        let value = batched_matmul(&self.view(), &other.view());
+        Tensor::from_op(value, MatMulOp, vec![self.clone(), other.clone()])
+    }
+
+    /// Swaps the last two axes (composed: `permute`).
+    pub fn transpose_last(&self) -> Tensor<T> {
+        let ndim = self.ndim();
+        assert!(ndim >= 2, "transpose_last: shape {:?} has fewer than two axes", self.shape());
+        self.transpose(ndim - 2, ndim - 1)
+    }
+}
