@@ -1,8 +1,13 @@
 //! Skeleton motion data for csgn-rs.
 //!
 //! - [`synth`]: the embedded synthetic NTU-25 action dataset, generated on the fly from a seed.
+//! - [`ntu`]: the NTU RGB+D `.skeleton` parser, sample names, splits, main-body selection.
+//! - [`stgcn`]: ST-GCN's preprocessed `.npy`/`.pkl` files (memory-mapped) and the directory import.
+//! - [`npy`]: `.npy` read/streamed write/memory map and `(names, labels)` pickles.
 //! - [`ntu25`]: the NTU RGB+D joint order, names and parents.
 //! - [`bvh`]: BVH motion capture: parse, forward kinematics, quaternions, write, skeleton graph.
+//! - [`preprocess`]: outlier removal, Savitzky-Golay and median filters (scipy-exact), normalisation
+//!   into `[-1, 1]` and back, cropping, padding, resampling.
 //! - [`geom`]: rotations, quaternions and Euler angles.
 //!
 //! ```
@@ -16,7 +21,11 @@
 pub mod bvh;
 pub mod error;
 pub mod geom;
+pub mod npy;
+pub mod ntu;
 pub mod ntu25;
+pub mod preprocess;
+pub mod stgcn;
 pub mod synth;
 
 pub use error::{DataError, Result};

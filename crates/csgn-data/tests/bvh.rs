@@ -79,7 +79,7 @@ fn write_then_read_reproduces_the_motion() {
         bvh.write(&path).unwrap();
         let from_file = Bvh::read(&path).unwrap();
         assert!(max_abs_diff(&bvh.positions(), &from_file.positions()) < 1e-4);
-        std::fs::remove_file(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
 
