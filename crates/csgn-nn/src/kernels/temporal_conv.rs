@@ -119,7 +119,7 @@ fn col2im<T: Element>(
                     for (g, &r) in
                         gx_n[dst..dst + n_vertices].iter_mut().zip(&row[t * n_vertices..(t + 1) * n_vertices])
                     {
-                        *g = *g + r;
+                        *g += r;
                     }
                 }
             }
@@ -284,7 +284,7 @@ pub mod reference {
                         for c in 0..c_in {
                             for k in 0..geom.kernel_size {
                                 if let Some(ti) = geom.input_index(t, k, t_in) {
-                                    acc = acc + w[[o, c, k]] * x[[n, c, ti, v]];
+                                    acc += w[[o, c, k]] * x[[n, c, ti, v]];
                                 }
                             }
                         }
@@ -315,7 +315,7 @@ pub mod reference {
                             for k in 0..geom.kernel_size {
                                 for t in 0..t_out {
                                     if geom.input_index(t, k, t_in) == Some(i) {
-                                        acc = acc + w[[o, c, k]] * gy[[n, o, t, v]];
+                                        acc += w[[o, c, k]] * gy[[n, o, t, v]];
                                     }
                                 }
                             }
@@ -345,7 +345,7 @@ pub mod reference {
                         for t in 0..t_out {
                             if let Some(ti) = geom.input_index(t, k, t_in) {
                                 for v in 0..n_vertices {
-                                    acc = acc + gy[[n, o, t, v]] * x[[n, c, ti, v]];
+                                    acc += gy[[n, o, t, v]] * x[[n, c, ti, v]];
                                 }
                             }
                         }
