@@ -1,0 +1,22 @@
+//! MikuMikuDance for csgn-rs.
+#![doc = "(crate docs are completed below)"]
+
+mod bytes;
+mod curve;
+mod error;
+mod eval;
+pub mod math;
+mod name;
+mod pmd;
+mod vmd;
+
+pub use curve::bezier_ease;
+pub use error::MmdError;
+pub use eval::{BoneState, BoundMotion, EvalOptions, ModelEvaluator, Pose};
+pub use name::MmdName;
+pub use pmd::{BoneType, PmdBone, PmdIkChain, PmdModel};
+pub use vmd::{
+    LINEAR_INTERPOLATION, VMD_BONE_NAME_LEN, VMD_FPS, VMD_IK_NAME_LEN, VMD_MAGIC, VMD_MODEL_NAME_LEN,
+    VmdBoneKey, VmdCameraKey, VmdIkKey, VmdLightKey, VmdMorphKey, VmdMotion, VmdShadowKey,
+    interpolation_bytes,
+};
