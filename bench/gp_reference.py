@@ -29,12 +29,15 @@ def kernel(sigma, t, t2):
     return np.exp(-(d * d) / (2.0 * sigma * sigma))
 
 
+FAILED_FACTORIZATIONS = [0]
+
+
 def cholesky_jitter(a):
     for jitter in JITTERS:
         try:
             return np.linalg.cholesky(a + jitter * np.eye(a.shape[0]))
         except np.linalg.LinAlgError:
-            continue
+            FAILED_FACTORIZATIONS[0] += 1
     raise RuntimeError("cholesky failed with every jitter")
 
 
@@ -84,6 +87,7 @@ def main():
     rng = np.random.default_rng(0)
     n = args.channels
     for n_steps in [4, 64, 563, 4096]:
+        FAILED_FACTORIZATIONS[0] = 0
         if n_steps == 4096:
             # Spread the subset over the spectrum, so short and long length scales are both timed.
             subset = list(np.linspace(0, n - 1, args.subset_4096).astype(int))
@@ -95,6 +99,7 @@ def main():
             repeats = 3 if n_steps < 563 else 1
             secs = timed(lambda: sample_prior(range(n), n, args.base_scale, n_steps, rng), repeats)
             print(f"prior T0={n_steps}: {secs:.4f} s for {n} channels")
+        print(f"  (failed factorizations retried with a larger jitter: {FAILED_FACTORIZATIONS[0]})")
     subset = list(np.linspace(0, n - 1, args.subset_conditional).astype(int))
     secs = timed(lambda: sample_conditional(subset, n, args.base_scale, 32, 2000, rng), 1)
     print(f"conditional 32 observed + 2000 unknown: {secs:.3f} s for {len(subset)} channels, "

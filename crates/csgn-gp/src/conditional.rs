@@ -74,6 +74,8 @@ impl Observations {
 /// The observed block of one distinct length scale: the Cholesky factor of `K_KK + delta I`.
 struct ObservedBlock {
     lags: Vec<f64>,
+    /// [`kernel_support`] of `lags`.
+    support: usize,
     lower: Array2<f64>,
     noise: f64,
     /// `delta` minus the jitter the prior samples already carry, drawn as explicit noise in
@@ -110,6 +112,31 @@ impl std::fmt::Debug for Conditional {
 /// `K_{K U}`: kernel between the observed steps (rows) and the unknown steps (columns).
 fn cross_kernel(lags: &[f64], observed: &[usize], unknown: &[usize]) -> Array2<f64> {
     Array2::from_shape_fn((observed.len(), unknown.len()), |(j, q)| lags[observed[j].abs_diff(unknown[q])])
+}
+
+/// Kernel values below this are left out of the sums `sum_j c_j kappa(t - s_j)`: at
+/// `|t - s_j| > 10.7 sigma` they are below `1e-25`, so even coefficients of `1e10` (the largest
+/// `(K_KK + delta I)^-1` allows) change the sum by less than `1e-15`.
+const KERNEL_CUTOFF: f64 = 1e-25;
+
+/// Number of leading lags whose kernel value is at least [`KERNEL_CUTOFF`].
+fn kernel_support(lags: &[f64]) -> usize {
+    lags.iter().position(|&k| k < KERNEL_CUTOFF).unwrap_or(lags.len())
+}
+
+/// `dst[t] += sum_j coeffs[j] * lags[|t - steps[j]|]` over the grid, within the kernel's support
+/// (`K_UK c` written onto the grid without forming `K_UK`).
+fn add_kernel_combination(dst: &mut [f64], lags: &[f64], support: usize, steps: &[usize], coeffs: &[f64]) {
+    for (&s, &c) in steps.iter().zip(coeffs) {
+        let hi = (s + support).min(dst.len());
+        for (d, &k) in dst[s..hi].iter_mut().zip(&lags[..hi - s]) {
+            *d += c * k;
+        }
+        let lo = (s + 1).saturating_sub(support);
+        for (d, &k) in dst[lo..s].iter_mut().rev().zip(&lags[1..]) {
+            *d += c * k;
+        }
+    }
 }
 
 fn expect_shapes<T>(result: Result<T, csgn_linalg::LinalgError>, op: &str) -> T {
@@ -159,9 +186,16 @@ impl GpSampler {
                     observed.values[(channels[g], j)]
                 });
                 let alpha = expect_shapes(csgn_linalg::cholesky_solve(lower.view(), z_k.view()), "condition");
-                let k_ku = cross_kernel(&lags, steps, &unknown);
-                let mean_rows = csgn_linalg::matmul(alpha.t(), k_ku.view());
-                let block = ObservedBlock { lags, lower, noise, extra_noise: noise - prior_jitter };
+                let support = kernel_support(&lags);
+                let mut mean_rows = Array2::<f64>::zeros((channels.len(), n_steps));
+                for (g, mut row) in mean_rows.axis_iter_mut(Axis(0)).enumerate() {
+                    let coeffs = alpha.column(g).to_vec();
+                    let dst = row
+                        .as_slice_mut()
+                        .unwrap_or_else(|| unreachable!("rows of a fresh array are contiguous"));
+                    add_kernel_combination(dst, &lags, support, steps, &coeffs);
+                }
+                let block = ObservedBlock { lags, support, lower, noise, extra_noise: noise - prior_jitter };
                 Ok((block, mean_rows))
             })
             .collect::<Result<Vec<_>, GpError>>()?;
@@ -169,11 +203,7 @@ impl GpSampler {
         let mut mean = Array2::<f64>::zeros((n_channels, n_steps));
         for (channel, mut row) in mean.axis_iter_mut(Axis(0)).enumerate() {
             let group = self.channel_group()[channel];
-            let mean_rows = &per_group[group].1;
-            let r = self.position_in_group()[channel];
-            for (q, &t) in unknown.iter().enumerate() {
-                row[t] = mean_rows[(r, q)];
-            }
+            row.assign(&per_group[group].1.row(self.position_in_group()[channel]));
             for (j, &s) in steps.iter().enumerate() {
                 row[s] = observed.values[(channel, j)];
             }
@@ -281,8 +311,8 @@ impl Conditional {
         let observed = &self.observed;
         let group_channels = self.sampler.group_channels();
         let prior = &out;
-        // Per length scale, the corrections K_UK A^-1 (z_K - f_K - eps) of all its rows, (rows, n_unknown).
-        let corrections: Vec<Array2<f64>> = self
+        // Per length scale, beta = A^-1 (z_K - f_K - eps) of all its rows, (rows, n_observed).
+        let betas: Vec<Array2<f64>> = self
             .blocks
             .par_iter()
             .enumerate()
@@ -305,8 +335,7 @@ impl Conditional {
                     csgn_linalg::cholesky_solve(block.lower.view(), residual.t()),
                     "Conditional::sample_batch",
                 );
-                let k_ku = cross_kernel(&block.lags, observed, &self.unknown);
-                csgn_linalg::matmul(beta.t(), k_ku.view())
+                beta.t().as_standard_layout().into_owned()
             })
             .collect();
         let channel_group = self.sampler.channel_group();
@@ -317,10 +346,12 @@ impl Conditional {
                 let channel = row % n_channels;
                 let group = channel_group[channel];
                 let r = sample_idx * group_channels[group].len() + position_in_group[channel];
-                let correction = corrections[group].row(r);
-                for (&t, &c) in self.unknown.iter().zip(correction) {
-                    dst[t] += c;
-                }
+                let beta = betas[group].row(r);
+                let coeffs =
+                    beta.as_slice().unwrap_or_else(|| unreachable!("standard layout rows are contiguous"));
+                let block = &self.blocks[group];
+                // z_U = f_U + K_UK beta; observed steps are overwritten below.
+                add_kernel_combination(dst, &block.lags, block.support, observed, coeffs);
                 for (j, &s) in observed.iter().enumerate() {
                     dst[s] = self.values[(channel, j)];
                 }

@@ -148,15 +148,10 @@ fn auto_rule_picks_the_documented_method() {
     assert!(matches!(long.methods(100).unwrap()[0], ChannelMethod::Cholesky { .. }));
     // Forced circulant takes the long embedding instead.
     let forced = GpSampler::with_method(long.prior().clone(), SamplerMethod::Circulant);
-    assert_eq!(
-        forced.methods(100).unwrap()[0],
-        match forced.methods(100).unwrap()[0] {
-            ChannelMethod::Circulant { embedding_len: 16384, min_eigen_ratio } => {
-                ChannelMethod::Circulant { embedding_len: 16384, min_eigen_ratio }
-            }
-            other => panic!("{other:?}"),
-        }
-    );
+    match forced.methods(100).unwrap()[0] {
+        ChannelMethod::Circulant { embedding_len, .. } => assert_eq!(embedding_len, 16384),
+        other => panic!("{other:?}"),
+    }
     // Singular rules are closed-form under every method.
     for method in [SamplerMethod::Auto, SamplerMethod::Cholesky, SamplerMethod::Circulant] {
         let s0 = GpSampler::with_method(GpPrior::new(2, LengthScaleRule::Independent).unwrap(), method);
