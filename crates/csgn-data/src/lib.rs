@@ -8,6 +8,8 @@
 //! - [`bvh`]: BVH motion capture: parse, forward kinematics, quaternions, write, skeleton graph.
 //! - [`preprocess`]: outlier removal, Savitzky-Golay and median filters (scipy-exact), normalisation
 //!   into `[-1, 1]` and back, cropping, padding, resampling.
+//! - [`loader`]: the dataset abstraction over all sources: seeded shuffling, batching, crops,
+//!   padding or skipping, rayon decoding, and the generator/classifier split rule.
 //! - [`geom`]: rotations, quaternions and Euler angles.
 //!
 //! ```
@@ -21,6 +23,7 @@
 pub mod bvh;
 pub mod error;
 pub mod geom;
+pub mod loader;
 pub mod npy;
 pub mod ntu;
 pub mod ntu25;
