@@ -9,7 +9,7 @@
 pub fn bezier_ease(w: f64, control: [u8; 4]) -> f64 {
     let w = w.clamp(0.0, 1.0);
     let [x1, y1, x2, y2] = control;
-    if x1 == y1 && x2 == y2 {
+    if (x1 == y1 && x2 == y2) || w == 0.0 || w == 1.0 {
         return w;
     }
     let (x1, y1, x2, y2) = (x1 as f64 / 127.0, y1 as f64 / 127.0, x2 as f64 / 127.0, y2 as f64 / 127.0);

@@ -6,6 +6,7 @@ mod curve;
 mod error;
 mod eval;
 pub mod math;
+mod mmd46;
 mod name;
 mod pmd;
 mod vmd;
@@ -13,6 +14,10 @@ mod vmd;
 pub use curve::bezier_ease;
 pub use error::MmdError;
 pub use eval::{BoneState, BoundMotion, EvalOptions, ModelEvaluator, Pose};
+pub use mmd46::{
+    MMD46_CENTRE, MMD46_JOINTS, MMD46_N_JOINTS, Mmd46Joint, Mmd46Motion, Mmd46Rig, QUAT_CHANNELS,
+    mmd46_pyramid, mmd46_skeleton,
+};
 pub use name::MmdName;
 pub use pmd::{BoneType, PmdBone, PmdIkChain, PmdModel};
 pub use vmd::{
