@@ -7,6 +7,7 @@ use ndarray::{Array2, Array3, ArrayView2, ArrayView3};
 use crate::error::MmdError;
 use crate::eval::{EvalOptions, ModelEvaluator};
 use crate::math::{Quat, Vec3, add, sub};
+use crate::name::MmdName;
 use crate::pmd::PmdModel;
 use crate::vmd::{VMD_FPS, VmdMotion};
 
@@ -110,6 +111,7 @@ pub fn mmd46_pyramid() -> GraphPyramid {
 /// The mmd46 joint set bound to a model: the model bone of every joint and the rest geometry.
 #[derive(Clone, Debug)]
 pub struct Mmd46Rig {
+    model_name: MmdName,
     skeleton: Skeleton,
     model_bones: Vec<usize>,
     rest_positions: Vec<Vec3>,
@@ -155,6 +157,7 @@ impl Mmd46Rig {
             })
             .collect();
         Ok(Mmd46Rig {
+            model_name: model.name.clone(),
             skeleton: mmd46_skeleton(),
             model_bones,
             rest_positions,
@@ -162,6 +165,11 @@ impl Mmd46Rig {
             end_offsets,
             evaluator,
         })
+    }
+
+    /// The model's name.
+    pub fn model_name(&self) -> &MmdName {
+        &self.model_name
     }
 
     /// The mmd46 skeleton.
