@@ -1,7 +1,60 @@
-//! MikuMikuDance for csgn-rs.
-#![doc = "(crate docs are completed below)"]
+//! MikuMikuDance (MMD) for csgn-rs: the paper's MikuDance data (section 5, Table 1: 46 joints, quaternions
+//! (4, 46, T)) built from MMD files users have, and generated dances given back to MMD and Blender.
+//!
+//! - Reading: [`PmdModel`] (header through the IK chains) and [`VmdMotion`] (every section; a file may end
+//!   after any complete section). Names are Shift-JIS [`MmdName`]s matched on their stored bytes, as MMD
+//!   does. Malformed or truncated files give an [`MmdError`] naming the file, section, record and field.
+//! - Evaluation: [`ModelEvaluator`] samples a motion on a model with MMD's semantics (MMD.md): keys grouped
+//!   by exact name and sorted, Bezier easing from the later key's interpolation bytes ([`bezier_ease`]),
+//!   slerp, holds before and after the keys, forward kinematics with the bone-type rules (5: copy, 9:
+//!   follow) and the model's IK chains by MMDAgent's cyclic coordinate descent with the knee rule.
+//! - The mmd46 joint set ([`MMD46_JOINTS`], [`mmd46_skeleton`], [`mmd46_pyramid`]: 46 -> 20 -> 4 -> 1,
+//!   the paper reports 46 -> 20 -> 5 -> 1 for its unpublished list) and [`Mmd46Rig::sample_motion`]:
+//!   local quaternions relative to the mmd46 parent (4, 46, T) with continuous signs, world positions
+//!   (3, 46, T) and the centre trajectory (3, T).
+//! - Export: [`mmd46_to_vmd`] (one linear key per bone per frame, the model's bone names, IK switched off)
+//!   and [`mmd46_to_bvh`] (the mmd46 hierarchy with the model's rest offsets).
+//! - Data sets: [`convert_motion_folder`] writes one `.npy` sequence per motion and a JSON
+//!   [`DatasetIndex`].
+//!
+//! Coordinates: all outputs use a right-handed frame, MMD's native left-handed frame (+Y up, the model
+//! facing -Z, its left side at +X) mirrored in z: positions (x, y, -z) and quaternions (-x, -y, z, w) of
+//! the native values. So +Y is up, the model faces +Z, its left side is at +X, and knees bend by positive
+//! angles about X. Quaternion channels are (x, y, z, w) ([`QUAT_CHANNELS`]); units are MMD units.
+//!
+//! ```
+//! use csgn_mmd::{
+//!     EvalOptions, LINEAR_INTERPOLATION, MmdName, Mmd46Rig, PmdModel, VmdBoneKey, VmdMotion, mmd46_to_vmd,
+//! };
+//!
+//! let model = PmdModel::read_file(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/mei.pmd"))?;
+//! assert_eq!((model.bones.len(), model.ik_chains.len()), (142, 4));
+//!
+//! // A one-second motion: the head turns by 0.5 rad about Y.
+//! let turn = |frame, angle: f32| VmdBoneKey {
+//!     name: MmdName::encode("頭", 15).unwrap(),
+//!     frame,
+//!     position: [0.0; 3],
+//!     rotation: [0.0, (angle / 2.0).sin(), 0.0, (angle / 2.0).cos()],
+//!     interpolation: LINEAR_INTERPOLATION,
+//! };
+//! let motion = VmdMotion { bone_keys: vec![turn(0, 0.0), turn(30, 0.5)], ..VmdMotion::default() };
+//!
+//! let rig = Mmd46Rig::new(&model)?;
+//! let sampled = rig.sample_motion("turn", &motion, &EvalOptions::default());
+//! assert_eq!(sampled.quaternions.shape(), &[4, 46, 31]);
+//!
+//! // Back to VMD for the same model, and read again: the same rotations.
+//! let exported = mmd46_to_vmd(&rig, sampled.quaternions.view(), Some(sampled.centre.view()))?;
+//! let again = VmdMotion::from_bytes(&exported.to_bytes(), "turn.vmd")?;
+//! let replayed = rig.sample_motion("turn", &again, &EvalOptions::default());
+//! let max_diff = (&replayed.quaternions - &sampled.quaternions).iter().fold(0f32, |m, v| m.max(v.abs()));
+//! assert!(max_diff < 1e-6);
+//! # Ok::<(), csgn_mmd::MmdError>(())
+//! ```
 
 mod bytes;
+mod convert;
 mod curve;
 mod error;
 mod eval;
@@ -12,6 +65,10 @@ mod name;
 mod pmd;
 mod vmd;
 
+pub use convert::{
+    DATASET_FORMAT, DatasetIndex, INDEX_FILE, SequenceEntry, convert_motion_folder, list_motions,
+    read_npy_f32, write_npy_f32,
+};
 pub use curve::bezier_ease;
 pub use error::MmdError;
 pub use eval::{BoneState, BoundMotion, EvalOptions, ModelEvaluator, Pose};

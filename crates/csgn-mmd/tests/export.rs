@@ -249,6 +249,9 @@ fn bvh_export_has_the_mmd46_hierarchy_and_replays_the_positions() {
 /// Imports the exported BVH with Blender's own importer (Debian package `blender`, run headless) and
 /// checks the armature's bone count and frame range. Blender is optional on developer machines: when it
 /// is absent the test says so on stderr and checks nothing else.
+///
+/// Debian's Blender 3.4 runs on Python 3.11, which removed the file mode "rU" that its BVH importer still
+/// passes to `open`; the script gives the importer module an `open` that drops the "U".
 #[test]
 fn blender_imports_the_exported_bvh() {
     let blender = std::env::var("BLENDER").unwrap_or_else(|_| "blender".to_string());
@@ -266,7 +269,9 @@ fn blender_imports_the_exported_bvh() {
     let bvh = dir.join("dance.bvh");
     std::fs::write(&bvh, text).unwrap();
     let script = format!(
-        "import bpy\nbpy.ops.wm.read_factory_settings(use_empty=True)\nbpy.ops.import_anim.bvh(filepath={:?}, update_scene_duration=True)\narm = [o for o in bpy.data.objects if o.type == 'ARMATURE'][0]\nprint('CSGN_RESULT', len(arm.data.bones), bpy.context.scene.frame_start, bpy.context.scene.frame_end)\n",
+        "import bpy\nimport builtins\nimport io_anim_bvh.import_bvh as importer\n\
+         importer.open = lambda f, mode='r', *a, **k: builtins.open(f, mode.replace('U', ''), *a, **k)\n\
+         bpy.ops.wm.read_factory_settings(use_empty=True)\nbpy.ops.import_anim.bvh(filepath={:?}, frame_start=1)\narm = [o for o in bpy.data.objects if o.type == 'ARMATURE'][0]\nr = arm.animation_data.action.frame_range\nprint('CSGN_RESULT', len(arm.data.bones), int(round(r[0])), int(round(r[1])))\n",
         bvh.display().to_string()
     );
     let output = std::process::Command::new(&blender)

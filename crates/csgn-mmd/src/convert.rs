@@ -1,0 +1,230 @@
+//! Conversion of a folder of VMD motions on one model into an mmd46 data set: one long sequence per
+//! motion as `.npy` arrays, and a JSON index.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use ndarray::{Array2, Array3, ArrayD, IxDyn};
+use npyz::WriterBuilder;
+use serde::{Deserialize, Serialize};
+
+use crate::error::MmdError;
+use crate::eval::EvalOptions;
+use crate::mmd46::{MMD46_JOINTS, Mmd46Motion, Mmd46Rig, QUAT_CHANNELS};
+use crate::pmd::PmdModel;
+use crate::vmd::{VMD_FPS, VmdMotion};
+
+/// The name of the index file in a converted folder.
+pub const INDEX_FILE: &str = "index.json";
+/// The `format` field of the index.
+pub const DATASET_FORMAT: &str = "csgn-mmd46";
+
+/// One converted motion in the index. File names are relative to the index's folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SequenceEntry {
+    /// The motion's name (its file stem).
+    pub name: String,
+    /// The VMD file it came from (file name only).
+    pub source: String,
+    /// The number of frames T (30 fps).
+    pub n_frames: usize,
+    /// The (4, 46, T) float32 local quaternions (x, y, z, w).
+    pub quaternions: String,
+    /// The (3, 46, T) float32 world positions.
+    pub positions: String,
+    /// The (3, T) float32 centre trajectory.
+    pub centre: String,
+}
+
+/// The JSON index of a converted folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetIndex {
+    /// Always [`DATASET_FORMAT`].
+    pub format: String,
+    /// The format version (1).
+    pub version: u32,
+    /// Frames per second (30).
+    pub fps: f64,
+    /// The order of the quaternion channels (x, y, z, w).
+    pub quaternion_channels: Vec<String>,
+    /// The coordinate frame, in words.
+    pub frame: String,
+    /// The model's name.
+    pub model: String,
+    /// The mmd46 joint names (English), in array order.
+    pub joints: Vec<String>,
+    /// The MMD bone name of every joint.
+    pub mmd_names: Vec<String>,
+    /// The parent joint of every joint (null for the root).
+    pub parents: Vec<Option<usize>>,
+    /// The rest offset of every joint from its parent (the root's: its rest position), model units.
+    pub rest_offsets: Vec<[f64; 3]>,
+    /// The converted motions, sorted by name.
+    pub sequences: Vec<SequenceEntry>,
+}
+
+impl DatasetIndex {
+    /// Reads `index.json` from a converted folder.
+    pub fn read(dir: impl AsRef<Path>) -> Result<DatasetIndex, MmdError> {
+        let path = dir.as_ref().join(INDEX_FILE);
+        let label = path.display().to_string();
+        let file = File::open(&path).map_err(|e| MmdError::io(label.clone(), "open", e))?;
+        let index: DatasetIndex = serde_json::from_reader(BufReader::new(file))
+            .map_err(|source| MmdError::Json { file: label.clone(), source })?;
+        if index.format != DATASET_FORMAT {
+            return Err(MmdError::Invalid {
+                file: label,
+                section: "index",
+                record: "header".to_string(),
+                field: "format",
+                message: format!("is `{}`, expected `{DATASET_FORMAT}`", index.format),
+            });
+        }
+        Ok(index)
+    }
+
+    /// Loads sequence `entry` of the folder `dir` back into memory.
+    pub fn load(&self, dir: impl AsRef<Path>, entry: &SequenceEntry) -> Result<Mmd46Motion, MmdError> {
+        let dir = dir.as_ref();
+        let n_joints = MMD46_JOINTS.len();
+        let quaternions = read_npy_f32(&dir.join(&entry.quaternions), &[4, n_joints, entry.n_frames])?;
+        let positions = read_npy_f32(&dir.join(&entry.positions), &[3, n_joints, entry.n_frames])?;
+        let centre = read_npy_f32(&dir.join(&entry.centre), &[3, entry.n_frames])?;
+        let into3 = |a: ArrayD<f32>| a.into_dimensionality::<ndarray::Ix3>().expect("shape checked on read");
+        Ok(Mmd46Motion {
+            name: entry.name.clone(),
+            fps: self.fps,
+            quaternions: into3(quaternions),
+            positions: into3(positions),
+            centre: centre.into_dimensionality::<ndarray::Ix2>().expect("shape checked on read"),
+        })
+    }
+}
+
+/// Writes a float32 `.npy` file (C order).
+pub fn write_npy_f32(
+    path: &Path,
+    shape: &[usize],
+    values: impl IntoIterator<Item = f32>,
+) -> Result<(), MmdError> {
+    let label = path.display().to_string();
+    let io = |e| MmdError::io(label.clone(), "write", e);
+    let file = File::create(path).map_err(|e| MmdError::io(label.clone(), "create", e))?;
+    let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
+    let mut writer = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(&shape)
+        .writer(BufWriter::new(file))
+        .begin_nd()
+        .map_err(io)?;
+    writer.extend(values).map_err(io)?;
+    writer.finish().map_err(io)
+}
+
+/// Reads a float32 `.npy` file, checking its shape.
+pub fn read_npy_f32(path: &Path, expected_shape: &[usize]) -> Result<ArrayD<f32>, MmdError> {
+    let label = path.display().to_string();
+    let file = File::open(path).map_err(|e| MmdError::io(label.clone(), "open", e))?;
+    let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| MmdError::io(label.clone(), "read", e))?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    if shape != expected_shape {
+        return Err(MmdError::Shape {
+            op: "read_npy_f32",
+            what: "array",
+            found: shape,
+            expected: format!("{expected_shape:?} in {label}"),
+        });
+    }
+    let values: Vec<f32> = npy.into_vec().map_err(|e| MmdError::io(label.clone(), "read", e))?;
+    ArrayD::from_shape_vec(IxDyn(&shape), values).map_err(|e| MmdError::Shape {
+        op: "read_npy_f32",
+        what: "array",
+        found: shape.clone(),
+        expected: format!("{} values in {label}: {e}", shape.iter().product::<usize>()),
+    })
+}
+
+/// The `.vmd` files (extension in any case) of `dir`, sorted by file name.
+pub fn list_motions(dir: &Path) -> Result<Vec<PathBuf>, MmdError> {
+    let label = dir.display().to_string();
+    let mut paths = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| MmdError::io(label.clone(), "list", e))? {
+        let path = entry.map_err(|e| MmdError::io(label.clone(), "list", e))?.path();
+        if path.is_file() && path.extension().is_some_and(|ext| ext.eq_ignore_ascii_case("vmd")) {
+            paths.push(path);
+        }
+    }
+    paths.sort();
+    Ok(paths)
+}
+
+/// Converts every `.vmd` file of `motions_dir` on the PMD model `model_path` into `out_dir` (created if
+/// needed): per motion `<name>.quat.npy` (4, 46, T), `<name>.pos.npy` (3, 46, T) and `<name>.centre.npy`
+/// (3, T), float32, right-handed; then `index.json` ([`DatasetIndex`]). `progress(done, total, name)` is
+/// called before each motion and once at the end (with `done == total`).
+///
+/// Fails on the first unreadable model or motion, naming the file.
+pub fn convert_motion_folder(
+    model_path: &Path,
+    motions_dir: &Path,
+    out_dir: &Path,
+    options: &EvalOptions,
+    progress: &mut dyn FnMut(usize, usize, &str),
+) -> Result<DatasetIndex, MmdError> {
+    let model = PmdModel::read_file(model_path)?;
+    let rig = Mmd46Rig::new(&model)?;
+    let motions = list_motions(motions_dir)?;
+    std::fs::create_dir_all(out_dir).map_err(|e| MmdError::io(out_dir.display().to_string(), "create", e))?;
+    let mut sequences = Vec::with_capacity(motions.len());
+    for (motion_idx, path) in motions.iter().enumerate() {
+        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        progress(motion_idx, motions.len(), &name);
+        let motion = VmdMotion::read_file(path)?;
+        let sampled = rig.sample_motion(&name, &motion, options);
+        sequences.push(write_sequence(out_dir, path, &sampled)?);
+    }
+    progress(motions.len(), motions.len(), "");
+    let offsets = rig.rest_offsets();
+    let index = DatasetIndex {
+        format: DATASET_FORMAT.to_string(),
+        version: 1,
+        fps: VMD_FPS,
+        quaternion_channels: QUAT_CHANNELS.iter().map(|c| c.to_string()).collect(),
+        frame: "right-handed: MMD's native frame mirrored in z (+Y up, the model faces +Z, its left at +X)"
+            .to_string(),
+        model: model.name.to_text(),
+        joints: MMD46_JOINTS.iter().map(|j| j.name.to_string()).collect(),
+        mmd_names: MMD46_JOINTS.iter().map(|j| j.mmd_name.to_string()).collect(),
+        parents: MMD46_JOINTS.iter().map(|j| j.parent).collect(),
+        rest_offsets: offsets.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect(),
+        sequences,
+    };
+    let index_path = out_dir.join(INDEX_FILE);
+    let label = index_path.display().to_string();
+    let file = File::create(&index_path).map_err(|e| MmdError::io(label.clone(), "create", e))?;
+    serde_json::to_writer_pretty(BufWriter::new(file), &index)
+        .map_err(|source| MmdError::Json { file: label, source })?;
+    Ok(index)
+}
+
+/// Writes the three arrays of one sampled motion.
+fn write_sequence(out_dir: &Path, source: &Path, sampled: &Mmd46Motion) -> Result<SequenceEntry, MmdError> {
+    let name = &sampled.name;
+    let entry = SequenceEntry {
+        name: name.clone(),
+        source: source.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        n_frames: sampled.quaternions.shape()[2],
+        quaternions: format!("{name}.quat.npy"),
+        positions: format!("{name}.pos.npy"),
+        centre: format!("{name}.centre.npy"),
+    };
+    let write3 =
+        |file: &str, a: &Array3<f32>| write_npy_f32(&out_dir.join(file), a.shape(), a.iter().copied());
+    let write2 =
+        |file: &str, a: &Array2<f32>| write_npy_f32(&out_dir.join(file), a.shape(), a.iter().copied());
+    write3(&entry.quaternions, &sampled.quaternions)?;
+    write3(&entry.positions, &sampled.positions)?;
+    write2(&entry.centre, &sampled.centre)?;
+    Ok(entry)
+}

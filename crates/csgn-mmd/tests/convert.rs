@@ -1,0 +1,74 @@
+//! Folder conversion into the mmd46 data set and loading it back.
+
+use csgn_mmd::{DatasetIndex, EvalOptions, Mmd46Rig, MmdError, PmdModel, VmdMotion, convert_motion_folder};
+
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
+
+fn temp_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("csgn-mmd-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn a_folder_of_motions_becomes_named_sequences_with_an_index() {
+    let out = temp_dir("convert");
+    let model = std::path::Path::new(DATA).join("mei.pmd");
+    let mut calls = Vec::new();
+    let index = convert_motion_folder(
+        &model,
+        DATA.as_ref(),
+        &out,
+        &EvalOptions::default(),
+        &mut |done, total, name| calls.push((done, total, name.to_string())),
+    )
+    .unwrap();
+    let names: Vec<&str> = index.sequences.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["mei_bye", "mei_greeting", "mei_idle_boredom"]);
+    assert_eq!(index.sequences.iter().map(|s| s.n_frames).collect::<Vec<_>>(), [71, 61, 121]);
+    assert_eq!(calls.len(), 4);
+    assert_eq!(calls[3], (3, 3, String::new()));
+    assert_eq!(index.joints.len(), 46);
+    assert_eq!(index.quaternion_channels, ["x", "y", "z", "w"]);
+
+    let read = DatasetIndex::read(&out).unwrap();
+    assert_eq!(
+        (&read.sequences, &read.joints, &read.parents),
+        (&index.sequences, &index.joints, &index.parents)
+    );
+    for (a, b) in read.rest_offsets.iter().zip(&index.rest_offsets) {
+        assert!((0..3).all(|c| (a[c] - b[c]).abs() < 1e-12));
+    }
+    let rig = Mmd46Rig::new(&PmdModel::read_file(&model).unwrap()).unwrap();
+    for entry in &read.sequences {
+        let loaded = read.load(&out, entry).unwrap();
+        let motion = VmdMotion::read_file(std::path::Path::new(DATA).join(&entry.source)).unwrap();
+        let expected = rig.sample_motion(&entry.name, &motion, &EvalOptions::default());
+        assert_eq!(loaded, expected);
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn a_broken_motion_is_named_in_the_error() {
+    let motions = temp_dir("broken-in");
+    std::fs::create_dir_all(&motions).unwrap();
+    let good = std::fs::read(format!("{DATA}/mei_greeting.vmd")).unwrap();
+    std::fs::write(motions.join("a.vmd"), &good).unwrap();
+    std::fs::write(motions.join("b.VMD"), &good[..1000]).unwrap();
+    std::fs::write(motions.join("notes.txt"), b"not a motion").unwrap();
+    let out = temp_dir("broken-out");
+    let err = convert_motion_folder(
+        &std::path::Path::new(DATA).join("mei.pmd"),
+        &motions,
+        &out,
+        &EvalOptions::default(),
+        &mut |_, _, _| {},
+    )
+    .unwrap_err();
+    assert!(matches!(&err, MmdError::Truncated { file, .. } if file.ends_with("b.VMD")), "{err}");
+    let err = DatasetIndex::read(&motions).unwrap_err();
+    assert!(err.to_string().contains("index.json"));
+    std::fs::remove_dir_all(&motions).unwrap();
+    let _ = std::fs::remove_dir_all(&out);
+}
