@@ -90,6 +90,10 @@ struct ObservedBlock {
 /// `A = K_KK + delta I`, the conditional of the unobserved steps `U` is
 /// `N(K_UK A^-1 z_K, K_UU - K_UK A^-1 K_KU)` (Rasmussen and Williams eq. 2.19). Observed steps are
 /// returned exactly as given, in the mean and in every sample.
+///
+/// It holds one `k x k` Cholesky factor per distinct length scale (`8 k^2` bytes each; the paper's
+/// spectrum has `C0` of them) and the `(C0, n_steps)` mean. Sums `K_UK c` are evaluated on the grid
+/// within the kernel's support (lags where `kappa >= 1e-25`, about `10.7 sigma`), never forming `K_UK`.
 pub struct Conditional {
     sampler: GpSampler,
     plan: Arc<Plan>,
@@ -404,5 +408,43 @@ impl Conditional {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::GpPrior;
+
+    #[test]
+    fn windowed_kernel_sum_equals_the_dense_sum() {
+        let n = 40;
+        let steps = [0, 7, 8, 39, 20];
+        let coeffs = [1.5, -2.0, 0.25, 3.0, -1.0];
+        for sigma in [0.0, 0.3, 2.0, 50.0, f64::INFINITY] {
+            let lags = lag_table(sigma, n);
+            let support = kernel_support(&lags);
+            let mut dst = vec![0.5; n];
+            add_kernel_combination(&mut dst, &lags, support, &steps, &coeffs);
+            for (t, &got) in dst.iter().enumerate() {
+                let dense: f64 = 0.5
+                    + steps
+                        .iter()
+                        .zip(&coeffs)
+                        .map(|(&s, &c)| c * GpPrior::kernel(sigma, t as f64, s as f64))
+                        .sum::<f64>();
+                assert!((got - dense).abs() < 1e-14, "sigma {sigma}, t {t}: {got} vs {dense}");
+            }
+        }
+    }
+
+    #[test]
+    fn kernel_support_stops_below_the_cutoff() {
+        assert_eq!(kernel_support(&lag_table(0.0, 10)), 1);
+        assert_eq!(kernel_support(&lag_table(f64::INFINITY, 10)), 10);
+        let lags = lag_table(1.0, 100);
+        let support = kernel_support(&lags);
+        assert!(lags[support - 1] >= KERNEL_CUTOFF && lags[support] < KERNEL_CUTOFF);
+        assert!(support <= 11);
     }
 }

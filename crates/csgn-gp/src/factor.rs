@@ -149,3 +149,61 @@ impl CirculantFactor {
         &scratch.signal[..n_steps]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minimal_embedding_is_the_next_power_of_two_of_2t_minus_2() {
+        assert_eq!(minimal_embedding_len(0), 2);
+        assert_eq!(minimal_embedding_len(1), 2);
+        assert_eq!(minimal_embedding_len(2), 2);
+        assert_eq!(minimal_embedding_len(3), 4);
+        assert_eq!(minimal_embedding_len(563), 2048);
+        assert_eq!(minimal_embedding_len(4096), 8192);
+    }
+
+    /// The covariance the circulant sampler realizes, `c_j = (1/m) sum_k lambda_k cos(2 pi j k / m)`
+    /// with `lambda_k = m scale_k^2`, equals the kernel at every lag of the sequence.
+    #[test]
+    fn circulant_embedding_reproduces_the_kernel_exactly() {
+        let planner = Mutex::new(RealFftPlanner::new());
+        for (sigma, n_steps, expected_m) in
+            [(3.0, 50, 128), (100.0, 65, 2048), (100.0, 4096, 8192), (1000.0, 48, 16384)]
+        {
+            let factor = circulant_factor(sigma, n_steps, 1 << 20, 1e-12, &planner).unwrap();
+            let m = factor.embedding_len;
+            assert_eq!(m, expected_m, "sigma {sigma}, T {n_steps}");
+            let lags = lag_table(sigma, n_steps);
+            for (j, &lag) in lags.iter().enumerate().step_by(7) {
+                let realized: f64 = (0..m)
+                    .map(|k| {
+                        let k_half = k.min(m - k);
+                        let lambda = m as f64 * factor.scales[k_half].powi(2);
+                        lambda * (2.0 * std::f64::consts::PI * (j * k % m) as f64 / m as f64).cos()
+                    })
+                    .sum::<f64>()
+                    / m as f64;
+                assert!((realized - lag).abs() < 1e-10, "sigma {sigma}, lag {j}: {realized} vs {lag}");
+            }
+        }
+        // Too short a cap: no embedding qualifies.
+        assert!(circulant_factor(100.0, 65, 1024, 1e-12, &planner).is_none());
+    }
+
+    #[test]
+    fn jittered_cholesky_reconstructs_the_shifted_matrix() {
+        let lags = lag_table(300.0, 100);
+        let k = toeplitz(&lags, 100);
+        let (l, jitter) = cholesky_with_jitter(k.view(), &CHOLESKY_JITTERS).unwrap();
+        assert!(jitter > 0.0);
+        let back = csgn_linalg::matmul(l.view(), l.t());
+        for i in 0..100 {
+            for j in 0..100 {
+                let target = k[(i, j)] + if i == j { jitter } else { 0.0 };
+                assert!((back[(i, j)] - target).abs() < 1e-12, "({i},{j})");
+            }
+        }
+    }
+}

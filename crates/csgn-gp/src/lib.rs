@@ -15,6 +15,33 @@
 //!
 //! The crate does no I/O. All linear algebra goes through `csgn-linalg`.
 //!
+//! # Which sampler, and why
+//!
+//! Both samplers are exact (up to a jitter of at most `1e-4`, usually none or `1e-12..1e-8`, for
+//! Cholesky, and clipped eigenvalues of at most `1e-12 lambda_max` for the embedding); the channel's
+//! method is reported by [`GpSampler::methods`]. [`SamplerMethod::Auto`] (the default) uses, per length
+//! scale:
+//!
+//! - closed forms for `sigma = 0` and `sigma = infinity`;
+//! - Cholesky for `T0 <= 64`: the factor is tiny and a cached mat-vec beats an FFT of length
+//!   `m >= 2 (T0 - 1)`;
+//! - circulant embedding for `T0 > 64` when an embedding of length at most 16 times the minimal power
+//!   of two is positive semi-definite to `1e-12`; for the RBF kernel that holds once `m` is about
+//!   `16 sigma`, so the paper's spectrum (sigma <= 100) uses it for every channel from `T0 = 65` on. A
+//!   Cholesky factor per channel would cost `T0^3 / 3` flops and `8 T0^2` bytes for each of the `C0`
+//!   distinct scales (2.6 GB of factors for 1024 channels at `T0 = 563`);
+//! - Cholesky otherwise (a length scale so long that the embedding would be much longer than the
+//!   sequence, e.g. sigma = 1000 at `T0 = 100`).
+//!
+//! [`SamplerMethod::Circulant`] tries embeddings up to `2^22` and falls back to Cholesky;
+//! [`SamplerMethod::Cholesky`] always factors.
+//!
+//! # Randomness
+//!
+//! Row `(sample i, channel c)` of a batch draws from its own ChaCha8 stream (`seed_from_u64(seed)`,
+//! stream `i * C0 + c`), so results depend on the seed only, not on the number of rayon threads, and a
+//! batch's first samples do not depend on its size.
+//!
 //! ```
 //! use csgn_gp::{GpPrior, GpSampler, Observations};
 //! use ndarray::Array2;
