@@ -181,7 +181,7 @@ pub fn convert_motion_folder(
         let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         progress(motion_idx, motions.len(), &name);
         let motion = VmdMotion::read_file(path)?;
-        let sampled = rig.sample_motion(&name, &motion, options);
+        let sampled = rig.sample_motion(&name, &motion, options)?;
         sequences.push(write_sequence(out_dir, path, &sampled)?);
     }
     progress(motions.len(), motions.len(), "");

@@ -102,6 +102,21 @@ pub enum MmdError {
         /// The index of the first non-finite value.
         index: Vec<usize>,
     },
+    /// A motion is longer than the frame limit of [`crate::EvalOptions::max_frames`] (a corrupt frame number
+    /// would otherwise ask for an enormous array).
+    #[error(
+        "motion `{motion}`: {n_frames} frames (last key at frame {last_frame}) exceed the limit of {max_frames}"
+    )]
+    TooManyFrames {
+        /// The motion's name.
+        motion: String,
+        /// The number of frames the motion would have.
+        n_frames: usize,
+        /// Its last bone key frame.
+        last_frame: u32,
+        /// The limit.
+        max_frames: usize,
+    },
     /// A JSON index could not be written or read.
     #[error("{file}: JSON: {source}")]
     Json {

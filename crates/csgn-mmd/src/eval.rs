@@ -33,11 +33,13 @@ pub struct EvalOptions {
     /// Radians per unit of a chain's raw limit: pi as in MMDAgent (0.314 rad per step for Mei); some
     /// other loaders use 4.
     pub ik_limit_scale: f64,
+    /// The most frames a sampled motion may have (default 324 000: three hours at 30 fps).
+    pub max_frames: usize,
 }
 
 impl Default for EvalOptions {
     fn default() -> Self {
-        EvalOptions { solve_ik: true, ik_limit_scale: PI }
+        EvalOptions { solve_ik: true, ik_limit_scale: PI, max_frames: 324_000 }
     }
 }
 
@@ -102,6 +104,11 @@ impl BoundMotion {
     /// The number of frames at 30 fps from frame 0 through the last bone key.
     pub fn n_frames(&self) -> usize {
         self.last_frame as usize + 1
+    }
+
+    /// The last bone key frame (0 without keys).
+    pub fn last_frame(&self) -> u32 {
+        self.last_frame
     }
 
     /// The number of bone keys that found a bone of the model.

@@ -41,13 +41,13 @@
 //! let motion = VmdMotion { bone_keys: vec![turn(0, 0.0), turn(30, 0.5)], ..VmdMotion::default() };
 //!
 //! let rig = Mmd46Rig::new(&model)?;
-//! let sampled = rig.sample_motion("turn", &motion, &EvalOptions::default());
+//! let sampled = rig.sample_motion("turn", &motion, &EvalOptions::default())?;
 //! assert_eq!(sampled.quaternions.shape(), &[4, 46, 31]);
 //!
 //! // Back to VMD for the same model, and read again: the same rotations.
 //! let exported = mmd46_to_vmd(&rig, sampled.quaternions.view(), Some(sampled.centre.view()))?;
 //! let again = VmdMotion::from_bytes(&exported.to_bytes(), "turn.vmd")?;
-//! let replayed = rig.sample_motion("turn", &again, &EvalOptions::default());
+//! let replayed = rig.sample_motion("turn", &again, &EvalOptions::default())?;
 //! let max_diff = (&replayed.quaternions - &sampled.quaternions).iter().fold(0f32, |m, v| m.max(v.abs()));
 //! assert!(max_diff < 1e-6);
 //! # Ok::<(), csgn_mmd::MmdError>(())

@@ -203,9 +203,24 @@ impl Mmd46Rig {
     }
 
     /// Samples `motion` at 30 fps, frames 0 through its last bone key, with MMD's semantics and IK.
-    pub fn sample_motion(&self, name: &str, motion: &VmdMotion, options: &EvalOptions) -> Mmd46Motion {
+    ///
+    /// Fails when the motion has more than `options.max_frames` frames.
+    pub fn sample_motion(
+        &self,
+        name: &str,
+        motion: &VmdMotion,
+        options: &EvalOptions,
+    ) -> Result<Mmd46Motion, MmdError> {
         let bound = self.evaluator.bind(motion);
         let n_frames = bound.n_frames();
+        if n_frames > options.max_frames {
+            return Err(MmdError::TooManyFrames {
+                motion: name.to_string(),
+                n_frames,
+                last_frame: bound.last_frame(),
+                max_frames: options.max_frames,
+            });
+        }
         let mut quaternions = Array3::<f32>::zeros((4, MMD46_N_JOINTS, n_frames));
         let mut positions = Array3::<f32>::zeros((3, MMD46_N_JOINTS, n_frames));
         let mut previous: Vec<Quat> = vec![Quat::IDENTITY; MMD46_N_JOINTS];
@@ -235,7 +250,7 @@ impl Mmd46Rig {
             }
         }
         let centre = positions.index_axis(ndarray::Axis(1), MMD46_CENTRE).to_owned();
-        Mmd46Motion { name: name.to_string(), fps: VMD_FPS, quaternions, positions, centre }
+        Ok(Mmd46Motion { name: name.to_string(), fps: VMD_FPS, quaternions, positions, centre })
     }
 
     /// Forward kinematics on the mmd46 tree: world rotation W_j = W_parent q_j and position

@@ -43,7 +43,7 @@ fn a_folder_of_motions_becomes_named_sequences_with_an_index() {
     for entry in &read.sequences {
         let loaded = read.load(&out, entry).unwrap();
         let motion = VmdMotion::read_file(std::path::Path::new(DATA).join(&entry.source)).unwrap();
-        let expected = rig.sample_motion(&entry.name, &motion, &EvalOptions::default());
+        let expected = rig.sample_motion(&entry.name, &motion, &EvalOptions::default()).unwrap();
         assert_eq!(loaded, expected);
     }
     std::fs::remove_dir_all(&out).unwrap();

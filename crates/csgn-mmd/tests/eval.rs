@@ -7,6 +7,7 @@ use csgn_mmd::{
     mmd46_pyramid,
 };
 use ndarray::Axis;
+use proptest::prelude::*;
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
 
@@ -59,7 +60,7 @@ fn rest_pose_forward_kinematics_reproduces_the_model_bone_positions() {
     }
     // The mmd46 sampling of an empty motion: one frame, identity quaternions, rest positions.
     let rig = Mmd46Rig::new(&model).unwrap();
-    let sampled = rig.sample_motion("rest", &VmdMotion::default(), &EvalOptions::default());
+    let sampled = rig.sample_motion("rest", &VmdMotion::default(), &EvalOptions::default()).unwrap();
     assert_eq!(sampled.quaternions.shape(), &[4, 46, 1]);
     let rest = rig.rest_positions();
     for j in 0..MMD46_N_JOINTS {
@@ -218,7 +219,7 @@ fn real_motions_give_continuous_quaternions_and_pure_x_knees() {
     let rig = Mmd46Rig::new(&model).unwrap();
     let knees = [7usize, 10];
     for file in ["mei_greeting.vmd", "mei_idle_boredom.vmd", "mei_bye.vmd"] {
-        let sampled = rig.sample_motion(file, &motion(file), &EvalOptions::default());
+        let sampled = rig.sample_motion(file, &motion(file), &EvalOptions::default()).unwrap();
         let n_frames = sampled.quaternions.shape()[2];
         assert_eq!(n_frames, motion(file).last_bone_frame() as usize + 1);
         for j in 0..MMD46_N_JOINTS {
@@ -280,14 +281,14 @@ fn mmd46_forward_kinematics_gives_the_world_positions_back() {
         }
     }
     let options = EvalOptions { solve_ik: false, ..EvalOptions::default() };
-    let sampled = rig.sample_motion("synthetic", &synthetic(keys), &options);
+    let sampled = rig.sample_motion("synthetic", &synthetic(keys), &options).unwrap();
     let rebuilt = rig.forward_kinematics(sampled.quaternions.view(), sampled.centre.view()).unwrap();
     let max_error = (&rebuilt - &sampled.positions).iter().fold(0f32, |m, v| m.max(v.abs()));
     assert!(max_error < 1e-4, "round trip error {max_error}");
     // Mei's motions keep the skipped bones (groove, shoulders, twists) at rest, so the round trip holds on
     // real motion with IK too.
     for file in ["mei_greeting.vmd", "mei_bye.vmd", "mei_idle_boredom.vmd"] {
-        let sampled = rig.sample_motion(file, &motion(file), &EvalOptions::default());
+        let sampled = rig.sample_motion(file, &motion(file), &EvalOptions::default()).unwrap();
         let rebuilt = rig.forward_kinematics(sampled.quaternions.view(), sampled.centre.view()).unwrap();
         let max_error = (&rebuilt - &sampled.positions).iter().fold(0f32, |m, v| m.max(v.abs()));
         assert!(max_error < 1e-4, "{file}: {max_error}");
@@ -295,7 +296,7 @@ fn mmd46_forward_kinematics_gives_the_world_positions_back() {
     // A rotated shoulder (skipped by mmd46) moves the arm in a way the 46-joint tree cannot express.
     let shoulder =
         synthetic(vec![key("左肩", 0, [0.0; 3], axis_angle([0.0, 0.0, 1.0], 0.5), LINEAR_INTERPOLATION)]);
-    let sampled = rig.sample_motion("shoulder", &shoulder, &options);
+    let sampled = rig.sample_motion("shoulder", &shoulder, &options).unwrap();
     let rebuilt = rig.forward_kinematics(sampled.quaternions.view(), sampled.centre.view()).unwrap();
     let max_error = (&rebuilt - &sampled.positions).iter().fold(0f32, |m, v| m.max(v.abs()));
     assert!(max_error > 0.1, "a rotated shoulder changes the arm by {max_error}");
@@ -323,4 +324,48 @@ fn mmd46_skeleton_and_pyramid() {
         LINEAR_INTERPOLATION,
     )]));
     assert_eq!((bound.n_matched_keys(), bound.n_unmatched_keys()), (0, 1));
+}
+
+#[test]
+fn a_corrupt_frame_number_is_an_error_not_a_huge_allocation() {
+    let rig = Mmd46Rig::new(&mei()).unwrap();
+    let motion = synthetic(vec![key("頭", u32::MAX, [0.0; 3], [0.0, 0.0, 0.0, 1.0], LINEAR_INTERPOLATION)]);
+    let err = rig.sample_motion("corrupt", &motion, &EvalOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("corrupt") && err.to_string().contains("4294967295"), "{err}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// Goals reachable by construction: the ankle position of a bent leg posed by forward kinematics. The
+    /// solver starts from the straight rest leg and must bring the ankle within 0.01 of the goal, bending
+    /// the knee only about X. MMDAgent's CCD from a straight leg converges slowly for mild bends (a 0.4 rad
+    /// bend ends 0.024 away after Mei's 40 iterations and within 0.01 after 80), so this property runs the
+    /// chain with 400 iterations; the fixed cases above use Mei's 40.
+    #[test]
+    fn leg_ik_reaches_goals_made_by_forward_kinematics(
+        knee_bend in 0.4f64..1.6,
+        thigh_pitch in -0.8f64..0.3,
+        thigh_roll in -0.3f64..0.3,
+    ) {
+        let mut model = mei();
+        model.ik_chains[0].iterations = 400;
+        let evaluator = ModelEvaluator::new(&model).unwrap();
+        let (leg, knee, ankle, ik) = ["左足", "左ひざ", "左足首", "左足ＩＫ"].map(|n| model.bone_index(n).unwrap()).into();
+        let mut posed = BoneState::rest(model.bones.len());
+        posed.rotations[leg] = Quat::from_axis_angle([1.0, 0.0, 0.0], thigh_pitch)
+            .compose(Quat::from_axis_angle([0.0, 0.0, 1.0], thigh_roll));
+        posed.rotations[knee] = Quat::from_axis_angle([1.0, 0.0, 0.0], knee_bend);
+        let goal = evaluator.forward_kinematics(&posed)[ankle].translation;
+        let rest_ik = evaluator.rest_positions()[ik];
+        let mut state = BoneState::rest(model.bones.len());
+        state.translations[ik] = sub(goal, rest_ik);
+        let pose = evaluator.pose_state(state, &[true, false, false, false], std::f64::consts::PI);
+        let distance = norm(sub(pose.world[ankle].translation, goal));
+        prop_assert!(distance < 0.01, "goal {:?}: effector {} away", goal, distance);
+        let q = pose.state.rotations[knee];
+        prop_assert!(q.y.abs() < 1e-9 && q.z.abs() < 1e-9);
+        let angle = 2.0 * q.x.atan2(q.w);
+        prop_assert!((0.002 - 1e-9..=std::f64::consts::PI).contains(&angle));
+    }
 }

@@ -67,7 +67,7 @@ fn vmd_export_reads_back_to_the_same_rotations() {
     motion.write_file(&path).unwrap();
     let read_back = VmdMotion::read_file(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
-    let sampled = rig.sample_motion("back", &read_back, &EvalOptions::default());
+    let sampled = rig.sample_motion("back", &read_back, &EvalOptions::default()).unwrap();
     assert_same_rotations(&sampled.quaternions, &quaternions, 1e-6);
     let centre_error = (&sampled.centre - &centre).iter().fold(0f32, |m, v| m.max(v.abs()));
     assert!(centre_error < 1e-5, "centre error {centre_error}");
@@ -77,13 +77,15 @@ fn vmd_export_reads_back_to_the_same_rotations() {
 fn real_motion_exported_as_vmd_replays_the_same_pose() {
     let rig = rig();
     let original = VmdMotion::read_file(format!("{DATA}/mei_bye.vmd")).unwrap();
-    let sampled = rig.sample_motion("bye", &original, &EvalOptions::default());
+    let sampled = rig.sample_motion("bye", &original, &EvalOptions::default()).unwrap();
     let exported = mmd46_to_vmd(&rig, sampled.quaternions.view(), Some(sampled.centre.view())).unwrap();
-    let again = rig.sample_motion(
-        "bye again",
-        &VmdMotion::from_bytes(&exported.to_bytes(), "x.vmd").unwrap(),
-        &EvalOptions::default(),
-    );
+    let again = rig
+        .sample_motion(
+            "bye again",
+            &VmdMotion::from_bytes(&exported.to_bytes(), "x.vmd").unwrap(),
+            &EvalOptions::default(),
+        )
+        .unwrap();
     assert_same_rotations(&again.quaternions, &sampled.quaternions, 1e-6);
     let position_error = (&again.positions - &sampled.positions).iter().fold(0f32, |m, v| m.max(v.abs()));
     assert!(position_error < 1e-4, "position error {position_error}");
