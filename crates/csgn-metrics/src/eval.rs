@@ -1,0 +1,311 @@
+//! Evaluation of generated sequences: snippets through a feature model in batches, the protocols of
+//! [`crate::protocol`], and a [`Report`] that renders like the paper's Table 2 and serialises to JSON.
+
+use ndarray::{Array2, Array3, Array4, ArrayView4, s};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{MetricsError, Result, first_non_finite};
+use crate::protocol::{Protocol, ProtocolScores, SnippetConfig, cut_snippets, score_protocol};
+use crate::stats::FeatureStats;
+use crate::stgcn::{Inference, StgcnClassifier};
+
+/// Anything that maps snippets `(N, C, L, V)` to features and class probabilities: the ST-GCN
+/// classifier, or a fixed random projection for tests.
+pub trait SnippetModel: Sync {
+    /// Input channels `C`.
+    fn in_channels(&self) -> usize;
+    /// Joints `V`.
+    fn n_joints(&self) -> usize;
+    /// Frames per snippet `L`.
+    fn snippet_len(&self) -> usize;
+    /// A fingerprint of the model for cache keys.
+    fn fingerprint(&self) -> String;
+    /// Features `(N, D)` and probabilities `(N, K)` of a batch.
+    fn infer(&self, snippets: ArrayView4<'_, f32>) -> Result<Inference>;
+}
+
+impl SnippetModel for StgcnClassifier {
+    fn in_channels(&self) -> usize {
+        self.config().in_channels
+    }
+    fn n_joints(&self) -> usize {
+        StgcnClassifier::n_joints(self)
+    }
+    fn snippet_len(&self) -> usize {
+        self.config().snippet_len
+    }
+    fn fingerprint(&self) -> String {
+        StgcnClassifier::fingerprint(self)
+    }
+    fn infer(&self, snippets: ArrayView4<'_, f32>) -> Result<Inference> {
+        StgcnClassifier::infer(self, snippets)
+    }
+}
+
+/// A fixed random feature model: `features = tanh(W vec(x) / sqrt(C L V))` and
+/// `probabilities = softmax(U features)`, with `W` and `U` standard normal from a seed. Sensitive to
+/// every input value, it stands in for a trained classifier in sanity tests of the metrics.
+#[derive(Debug, Clone)]
+pub struct RandomProjection {
+    in_channels: usize,
+    n_joints: usize,
+    snippet_len: usize,
+    seed: u64,
+    /// `(D, C L V)`.
+    projection: Array2<f32>,
+    /// `(K, D)`.
+    head: Array2<f32>,
+}
+
+impl RandomProjection {
+    /// A projection of `(C, L, V)` snippets to `feature_dim` features and `n_classes` classes.
+    pub fn new(
+        in_channels: usize,
+        snippet_len: usize,
+        n_joints: usize,
+        feature_dim: usize,
+        n_classes: usize,
+        seed: u64,
+    ) -> RandomProjection {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let input_dim = in_channels * snippet_len * n_joints;
+        let mut normal = |_: (usize, usize)| -> f32 {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            z as f32
+        };
+        let scale = 1.0 / (input_dim as f32).sqrt();
+        let projection = Array2::from_shape_fn((feature_dim, input_dim), &mut normal) * scale;
+        let head = Array2::from_shape_fn((n_classes, feature_dim), &mut normal);
+        RandomProjection { in_channels, n_joints, snippet_len, seed, projection, head }
+    }
+}
+
+impl SnippetModel for RandomProjection {
+    fn in_channels(&self) -> usize {
+        self.in_channels
+    }
+    fn n_joints(&self) -> usize {
+        self.n_joints
+    }
+    fn snippet_len(&self) -> usize {
+        self.snippet_len
+    }
+    fn fingerprint(&self) -> String {
+        format!("random-projection-{}x{}-{:016x}", self.projection.nrows(), self.head.nrows(), self.seed)
+    }
+    fn infer(&self, snippets: ArrayView4<'_, f32>) -> Result<Inference> {
+        check_snippets(self, "RandomProjection::infer", snippets)?;
+        let n = snippets.shape()[0];
+        let flat = snippets
+            .as_standard_layout()
+            .into_owned()
+            .into_shape_with_order((n, self.projection.ncols()))
+            .expect("standard");
+        let mut features = csgn_linalg::matmul(flat.view(), self.projection.t());
+        features.par_mapv_inplace(f32::tanh);
+        let logits = csgn_linalg::matmul(features.view(), self.head.t());
+        Ok(Inference { probabilities: crate::stgcn::softmax_rows(&logits), features })
+    }
+}
+
+/// Checks that snippets `(N, C, L, V)` fit a model and are finite.
+fn check_snippets<M: SnippetModel + ?Sized>(
+    model: &M,
+    op: &'static str,
+    snippets: ArrayView4<'_, f32>,
+) -> Result<()> {
+    let (_, c, l, v) = snippets.dim();
+    for (what, expected, got) in [
+        ("channels", model.in_channels(), c),
+        ("frames", model.snippet_len(), l),
+        ("joints", model.n_joints(), v),
+    ] {
+        if expected != got {
+            return Err(MetricsError::DimensionMismatch { op, what, expected, got });
+        }
+    }
+    if let Some(index) = first_non_finite(snippets.iter()) {
+        return Err(MetricsError::NonFinite { op, what: "snippets", index });
+    }
+    Ok(())
+}
+
+/// Runs `snippets` through `model` in batches of `batch_size`: features and probabilities in `f64`.
+pub fn infer_batched<M: SnippetModel + ?Sized>(
+    model: &M,
+    snippets: ArrayView4<'_, f32>,
+    batch_size: usize,
+) -> Result<(Array2<f64>, Array2<f64>)> {
+    let n = snippets.shape()[0];
+    let mut features: Option<Array2<f64>> = None;
+    let mut probabilities: Option<Array2<f64>> = None;
+    for start in (0..n).step_by(batch_size.max(1)) {
+        let end = (start + batch_size.max(1)).min(n);
+        let out = model.infer(snippets.slice(s![start..end, .., .., ..]))?;
+        let f = features.get_or_insert_with(|| Array2::zeros((n, out.features.ncols())));
+        f.slice_mut(s![start..end, ..]).assign(&out.features.mapv(f64::from));
+        let p = probabilities.get_or_insert_with(|| Array2::zeros((n, out.probabilities.ncols())));
+        p.slice_mut(s![start..end, ..]).assign(&out.probabilities.mapv(f64::from));
+    }
+    match (features, probabilities) {
+        (Some(f), Some(p)) => Ok((f, p)),
+        _ => Err(MetricsError::TooFewSamples { op: "infer_batched", needed: 1, got: 0 }),
+    }
+}
+
+/// The real-data statistics: features of real snippets `(N, C, L, V)` through `model`.
+pub fn real_stats<M: SnippetModel + ?Sized>(
+    model: &M,
+    snippets: ArrayView4<'_, f32>,
+    batch_size: usize,
+) -> Result<FeatureStats> {
+    let (features, _) = infer_batched(model, snippets, batch_size)?;
+    FeatureStats::from_features(features.view())
+}
+
+/// Settings of [`evaluate`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalConfig {
+    /// The protocols to compute.
+    pub protocols: Vec<Protocol>,
+    /// How sequences are cut into snippets.
+    pub snippets: SnippetConfig,
+    /// IS splits per group (1 = the whole group).
+    pub is_splits: usize,
+    /// Snippets per inference batch (256).
+    pub batch_size: usize,
+}
+
+impl Default for EvalConfig {
+    /// All three protocols, 32-frame snippets back to back, IS over whole groups, batches of 256.
+    fn default() -> Self {
+        EvalConfig {
+            protocols: Protocol::ALL.to_vec(),
+            snippets: SnippetConfig::default(),
+            is_splits: 1,
+            batch_size: 256,
+        }
+    }
+}
+
+/// The scores of one evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// The generated sequences `N`.
+    pub n_sequences: usize,
+    /// Snippets per sequence `M` (for ensemble and time).
+    pub n_snippets: usize,
+    /// The snippet cutting.
+    pub snippets: SnippetConfig,
+    /// The model fingerprint.
+    pub classifier: String,
+    /// The samples of the real-data statistics.
+    pub real_samples: usize,
+    /// The scores, in protocol order.
+    pub scores: Vec<ProtocolScores>,
+}
+
+impl Report {
+    /// The scores of `protocol`, if computed.
+    pub fn score(&self, protocol: Protocol) -> Option<&ProtocolScores> {
+        self.scores.iter().find(|s| s.protocol == protocol)
+    }
+
+    /// A Markdown table like the paper's Table 2: one row `method`, FID and IS under Short, Ensemble and
+    /// Time (`—` where not computed).
+    pub fn to_markdown(&self, method: &str) -> String {
+        let cell = |value: Option<f64>| value.map_or("—".to_string(), |v| format!("{v:.2}"));
+        let mut out = String::new();
+        out.push_str("| Method | FID Short | FID Ensemble | FID Time | IS Short | IS Ensemble | IS Time |\n");
+        out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
+        out.push_str(&format!("| {method} "));
+        for protocol in Protocol::ALL {
+            out.push_str(&format!("| {} ", cell(self.score(protocol).map(|s| s.fid))));
+        }
+        for protocol in Protocol::ALL {
+            out.push_str(&format!("| {} ", cell(self.score(protocol).map(|s| s.inception))));
+        }
+        out.push_str("|\n");
+        out
+    }
+
+    /// The report as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a report serialises")
+    }
+}
+
+/// Evaluates generated sequences `(N, C, T, V)` with `model` against the real statistics `real`:
+/// cuts every sequence into `M` snippets, runs them through the model in batches, and scores the
+/// chosen protocols (paper eqs. (6) to (8)). Short only needs the first snippets, so only those are
+/// computed when it is the sole protocol.
+///
+/// Errors: sequences whose channels or joints do not fit the model, a snippet length other than the
+/// model's, sequences shorter than a snippet, too few sequences or snippets for a covariance, or
+/// non-finite values.
+pub fn evaluate<M: SnippetModel + ?Sized>(
+    model: &M,
+    real: &FeatureStats,
+    samples: ArrayView4<'_, f32>,
+    config: &EvalConfig,
+) -> Result<Report> {
+    const OP: &str = "evaluate";
+    let (n_sequences, c, n_frames, v) = samples.dim();
+    for (what, expected, got) in [
+        ("channels", model.in_channels(), c),
+        ("joints", model.n_joints(), v),
+        ("snippet length", model.snippet_len(), config.snippets.snippet_len),
+    ] {
+        if expected != got {
+            return Err(MetricsError::DimensionMismatch { op: OP, what, expected, got });
+        }
+    }
+    if config.protocols.is_empty() {
+        return Err(MetricsError::invalid(OP, "protocols", "no protocol chosen"));
+    }
+    let n_snippets = config.snippets.count(n_frames)?;
+    let only_short = config.protocols.iter().all(|&p| p == Protocol::Short);
+    let used = if only_short { 1 } else { n_snippets };
+    // Sequences are processed in chunks so that memory stays bounded for N = M = 1000.
+    let mut features: Option<Array3<f64>> = None;
+    let mut probabilities: Option<Array3<f64>> = None;
+    let chunk = (config.batch_size.max(1) * 16 / used).max(1);
+    for start in (0..n_sequences).step_by(chunk) {
+        let end = (start + chunk).min(n_sequences);
+        let snippets: Array4<f32> =
+            cut_snippets(samples.slice(s![start..end, .., .., ..]), &config.snippets, Some(used))?;
+        let (f, p) = infer_batched(model, snippets.view(), config.batch_size)?;
+        let (d, k) = (f.ncols(), p.ncols());
+        let all_f = features.get_or_insert_with(|| Array3::zeros((n_sequences, used, d)));
+        all_f
+            .slice_mut(s![start..end, .., ..])
+            .assign(&f.into_shape_with_order((end - start, used, d)).expect("rows"));
+        let all_p = probabilities.get_or_insert_with(|| Array3::zeros((n_sequences, used, k)));
+        all_p
+            .slice_mut(s![start..end, .., ..])
+            .assign(&p.into_shape_with_order((end - start, used, k)).expect("rows"));
+    }
+    let (Some(features), Some(probabilities)) = (features, probabilities) else {
+        return Err(MetricsError::TooFewSamples { op: OP, needed: 2, got: 0 });
+    };
+    let mut protocols = config.protocols.clone();
+    protocols.sort();
+    protocols.dedup();
+    let scores = protocols
+        .iter()
+        .map(|&protocol| {
+            score_protocol(protocol, features.view(), probabilities.view(), real, config.is_splits)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Report {
+        n_sequences,
+        n_snippets,
+        snippets: config.snippets,
+        classifier: model.fingerprint(),
+        real_samples: real.n_samples,
+        scores,
+    })
+}

@@ -1,0 +1,60 @@
+//! csgn-metrics: the paper's evaluation (section 6.1): an ST-GCN action classifier and FID/IS in the
+//! short, mean-ensemble and mean-time variants (eqs. (6) to (8)).
+//!
+//! - [`stats`]: Fréchet distance (FID) in `f64` by the symmetric eigen form and the inception score
+//!   (IS) with splits (FACTS.md §5).
+//! - [`protocol`]: cutting `(N, C, T, V)` sequences into snippets and the three protocols.
+//! - [`stgcn`]: the ST-GCN classifier (FACTS.md §3) for any skeleton, with the full 10-block
+//!   configuration and small ones; batched no-grad inference.
+//! - [`train`]: training with the reference recipe (SGD momentum 0.9, lr 0.1 step decay, weight decay
+//!   1e-4, random 32-frame crops) and top-1/top-5 accuracy.
+//! - [`eval`]: [`evaluate`] generated sequences into a [`Report`] (Markdown like Table 2, JSON).
+//! - [`cache`]: real-data statistics cached in a file keyed by dataset and classifier;
+//!   [`checkpoint`]: classifier checkpoints and fingerprints.
+//!
+//! ```
+//! use csgn_metrics::stats::{FeatureStats, frechet_distance, inception_score};
+//! use ndarray::array;
+//!
+//! let real = array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0], [1.0, 1.0]];
+//! let fake = &real + 1.0;
+//! let (a, b) = (FeatureStats::from_features(real.view())?, FeatureStats::from_features(fake.view())?);
+//! // Same covariance, means 1 apart in each of 2 dimensions: FID = 2.
+//! assert!((frechet_distance(&a, &b)? - 2.0).abs() < 1e-9);
+//!
+//! // Confident, evenly spread predictions over 2 classes: IS = 2.
+//! let probabilities = array![[1.0, 0.0], [0.0, 1.0]];
+//! assert!((inception_score(probabilities.view(), 1)?.mean - 2.0).abs() < 1e-12);
+//!
+//! // A (tiny, untrained) ST-GCN on the NTU skeleton: 4 sequences of 64 frames, 2 snippets each.
+//! use csgn_metrics::{EvalConfig, StgcnClassifier, StgcnConfig, evaluate, real_stats};
+//! let classifier = StgcnClassifier::new(StgcnConfig::tiny(12), &csgn_graph::Skeleton::ntu25(), 7)?;
+//! let real_snippets = ndarray::Array4::from_shape_fn((40, 3, 32, 25), |(n, c, t, v)| {
+//!     ((n * 7 + c * 3 + t + v) as f32 * 0.37).sin()
+//! });
+//! let real = real_stats(&classifier, real_snippets.view(), 256)?;
+//! let samples = ndarray::Array4::from_shape_fn((4, 3, 64, 25), |(n, c, t, v)| {
+//!     ((n * 5 + c + t * 2 + v) as f32 * 0.21).cos()
+//! });
+//! let report = evaluate(&classifier, &real, samples.view(), &EvalConfig::default())?;
+//! assert_eq!(report.n_snippets, 2);
+//! assert!(report.to_markdown("demo").contains("| demo |"));
+//! # Ok::<(), csgn_metrics::MetricsError>(())
+//! ```
+
+pub mod cache;
+pub mod checkpoint;
+pub mod error;
+pub mod eval;
+mod kernels;
+pub mod protocol;
+pub mod stats;
+pub mod stgcn;
+pub mod train;
+
+pub use error::{MetricsError, Result};
+pub use eval::{EvalConfig, RandomProjection, Report, SnippetModel, evaluate, infer_batched, real_stats};
+pub use protocol::{Protocol, ProtocolScores, SnippetConfig, cut_snippets, score_protocol};
+pub use stats::{FeatureStats, InceptionScore, fid_from_features, frechet_distance, inception_score};
+pub use stgcn::{BlockSpec, Inference, StgcnClassifier, StgcnConfig};
+pub use train::{Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, accuracy, train_classifier};
