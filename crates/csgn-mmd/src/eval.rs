@@ -481,6 +481,9 @@ impl ModelEvaluator {
 
     /// Solves IK chain `chain_idx` by cyclic coordinate descent (MMD.md "Leg IK"), changing the link
     /// rotations of `state` and refreshing `world` (which must be the forward kinematics of `state`).
+    ///
+    /// # Panics
+    /// If `chain_idx` is not below [`ModelEvaluator::n_chains`] or `state` is not sized for the model.
     pub fn solve_chain(
         &self,
         chain_idx: usize,
@@ -577,6 +580,9 @@ impl ModelEvaluator {
     }
 
     /// The IK bone, effector and links of chain `chain_idx`.
+    ///
+    /// # Panics
+    /// If `chain_idx` is not below [`ModelEvaluator::n_chains`].
     pub fn chain_bones(&self, chain_idx: usize) -> (usize, usize, Vec<usize>) {
         let chain = &self.chains[chain_idx];
         (chain.ik_bone, chain.effector, chain.links.iter().map(|(link, _, _)| *link).collect())
