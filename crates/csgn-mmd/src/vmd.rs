@@ -30,7 +30,8 @@ pub const LINEAR_INTERPOLATION: [u8; 64] = interpolation_bytes([[20, 20, 107, 10
 
 /// The 64 interpolation bytes for the control points `[x1, y1, x2, y2]` (each 0..=127) of the curves
 /// X, Y, Z and rotation, in MMD's layout: four rows of 16 bytes, row `r` being the first row shifted by
-/// `r` bytes, so that curve `c`'s points sit at bytes `16c`, `16c + 4`, `16c + 8` and `16c + 12`.
+/// `r` bytes (then a 1 and zeros, as MMD writes them), so that curve `c`'s points sit at bytes `16c`,
+/// `16c + 4`, `16c + 8` and `16c + 12`.
 pub const fn interpolation_bytes(curves: [[u8; 4]; 4]) -> [u8; 64] {
     let mut first_row = [0u8; 16];
     let mut curve = 0;
@@ -49,6 +50,10 @@ pub const fn interpolation_bytes(curves: [[u8; 4]; 4]) -> [u8; 64] {
         while k + row < 16 {
             out[16 * row + k] = first_row[k + row];
             k += 1;
+        }
+        // MMD ends each shifted row with a 1, then zeros.
+        if row > 0 {
+            out[16 * row + 16 - row] = 1;
         }
         row += 1;
     }

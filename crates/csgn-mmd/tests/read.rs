@@ -259,6 +259,19 @@ fn vmd_errors_name_section_record_and_field() {
 }
 
 #[test]
+fn linear_interpolation_bytes_are_those_mmd_writes() {
+    use csgn_mmd::{LINEAR_INTERPOLATION, interpolation_bytes};
+    let motion = VmdMotion::read_file(format!("{DATA}/mei_greeting.vmd")).unwrap();
+    assert_eq!(motion.bone_keys[0].interpolation, LINEAR_INTERPOLATION);
+    let bytes = interpolation_bytes([[1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12], [13, 14, 15, 16]]);
+    let key = VmdBoneKey { interpolation: bytes, ..motion.bone_keys[0].clone() };
+    for curve in 0..4 {
+        let c = 4 * curve as u8;
+        assert_eq!(key.curve(curve), [c + 1, c + 2, c + 3, c + 4]);
+    }
+}
+
+#[test]
 fn real_motions_survive_a_write_read_round_trip() {
     for file in ["mei_greeting.vmd", "mei_idle_boredom.vmd", "mei_bye.vmd"] {
         let motion = VmdMotion::read_file(format!("{DATA}/{file}")).unwrap();
