@@ -369,3 +369,31 @@ proptest! {
         prop_assert!((0.002 - 1e-9..=std::f64::consts::PI).contains(&angle));
     }
 }
+
+/// Positions from an independent Python implementation of the sampling and forward kinematics (no IK)
+/// in MMD's native frame, mirrored afterwards (`tests/fixtures/make_reference.py`, scipy's Slerp).
+#[test]
+fn sampling_and_forward_kinematics_match_an_independent_reference() {
+    #[derive(serde::Deserialize)]
+    struct Reference {
+        motion: String,
+        frames: Vec<usize>,
+        positions: Vec<Vec<[f64; 3]>>,
+    }
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/bye_fk_reference.json"))
+            .unwrap();
+    let reference: Reference = serde_json::from_str(&text).unwrap();
+    let rig = Mmd46Rig::new(&mei()).unwrap();
+    let options = EvalOptions { solve_ik: false, ..EvalOptions::default() };
+    let sampled = rig.sample_motion("bye", &motion(&reference.motion), &options).unwrap();
+    let mut max_error: f64 = 0.0;
+    for (frame, positions) in reference.frames.iter().zip(&reference.positions) {
+        for (j, p) in positions.iter().enumerate() {
+            for c in 0..3 {
+                max_error = max_error.max((sampled.positions[[c, j, *frame]] as f64 - p[c]).abs());
+            }
+        }
+    }
+    assert!(max_error < 1e-4, "max difference from the reference: {max_error}");
+}
