@@ -240,12 +240,7 @@ impl<T: Float> Tensor<T> {
     ///
     /// Panics when `self` does not hold exactly one element.
     pub fn backward_wrt(&self, params: &[Tensor<T>]) -> Vec<Tensor<T>> {
-        assert_eq!(
-            self.len(),
-            1,
-            "backward_wrt: the loss must be a scalar, got shape {:?}",
-            self.shape()
-        );
+        assert_eq!(self.len(), 1, "backward_wrt: the loss must be a scalar, got shape {:?}", self.shape());
         grad(std::slice::from_ref(self), params, None, false)
             .into_iter()
             .zip(params)

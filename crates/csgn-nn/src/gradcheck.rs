@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::autograd::{grad, no_grad};
+use crate::autograd::grad;
 use crate::tensor::Tensor;
 
 /// Seed of the projections and directions; fixed, so checks are reproducible.
@@ -33,7 +33,14 @@ fn projection_for(out: &Tensor<f64>, rng: &mut ChaCha8Rng) -> Option<ArrayD<f64>
     (out.len() != 1).then(|| random_array(out.shape(), rng))
 }
 
-fn compare(what: &str, input: usize, analytic: &ArrayD<f64>, numeric: &[f64], rtol: f64, atol: f64) -> Result<(), String> {
+fn compare(
+    what: &str,
+    input: usize,
+    analytic: &ArrayD<f64>,
+    numeric: &[f64],
+    rtol: f64,
+    atol: f64,
+) -> Result<(), String> {
     let mut worst: Option<(usize, f64, f64, f64)> = None;
     for (j, (&a, &n)) in analytic.iter().zip(numeric).enumerate() {
         let excess = (a - n).abs() - (atol + rtol * n.abs());
@@ -61,7 +68,8 @@ fn perturbed(inputs: &[ArrayD<f64>], i: usize, j: usize, delta: f64) -> Vec<Arra
 /// `eps`: every analytic derivative `a` and numeric one `n` must satisfy `|a - n| <= atol + rtol |n|`.
 ///
 /// A tensor output is reduced to a scalar by a fixed random projection. An input the output does not
-/// depend on must have zero finite differences. The error names the input, the element, and both values.
+/// depend on must have zero finite differences. `f` always runs with grad mode on, so it may call
+/// [`grad`] itself (a gradient penalty). The error names the input, the element, and both values.
 pub fn check_gradients(
     f: impl Fn(&[Tensor<f64>]) -> Tensor<f64>,
     inputs: &[ArrayD<f64>],
@@ -75,17 +83,20 @@ pub fn check_gradients(
     let projection = projection_for(&out, &mut rng);
     let loss = project(&out, &projection);
     let analytic = grad(&[loss], &params, None, false);
+    // Grad mode stays on: `f` may differentiate internally (a gradient penalty); its inputs are
+    // constants here, so nothing is recorded for them.
     let eval = |xs: &[ArrayD<f64>]| -> f64 {
-        no_grad(|| {
-            let constants: Vec<Tensor<f64>> = xs.iter().map(|x| Tensor::from_array(x.clone())).collect();
-            project(&f(&constants), &projection).item()
-        })
+        let constants: Vec<Tensor<f64>> = xs.iter().map(|x| Tensor::from_array(x.clone())).collect();
+        project(&f(&constants), &projection).item()
     };
     for (i, input) in inputs.iter().enumerate() {
         let numeric: Vec<f64> = (0..input.len())
-            .map(|j| (eval(&perturbed(inputs, i, j, eps)) - eval(&perturbed(inputs, i, j, -eps))) / (2.0 * eps))
+            .map(|j| {
+                (eval(&perturbed(inputs, i, j, eps)) - eval(&perturbed(inputs, i, j, -eps))) / (2.0 * eps)
+            })
             .collect();
-        let analytic_i = analytic[i].as_ref().map_or_else(|| ArrayD::zeros(input.raw_dim()), Tensor::to_array);
+        let analytic_i =
+            analytic[i].as_ref().map_or_else(|| ArrayD::zeros(input.raw_dim()), Tensor::to_array);
         compare("first derivative", i, &analytic_i, &numeric, rtol, atol)?;
     }
     Ok(())
@@ -128,7 +139,7 @@ pub fn check_second_order(
     let mut rng = ChaCha8Rng::seed_from_u64(SEED);
     let params: Vec<Tensor<f64>> = inputs.iter().map(|x| Tensor::parameter(x.clone())).collect();
     let projection = {
-        let probe = no_grad(|| f(&params));
+        let probe = f(&params);
         projection_for(&probe, &mut rng)
     };
     let directions: Vec<ArrayD<f64>> = inputs.iter().map(|x| random_array(x.shape(), &mut rng)).collect();
@@ -143,9 +154,12 @@ pub fn check_second_order(
     };
     for (i, input) in inputs.iter().enumerate() {
         let numeric: Vec<f64> = (0..input.len())
-            .map(|j| (eval(&perturbed(inputs, i, j, eps)) - eval(&perturbed(inputs, i, j, -eps))) / (2.0 * eps))
+            .map(|j| {
+                (eval(&perturbed(inputs, i, j, eps)) - eval(&perturbed(inputs, i, j, -eps))) / (2.0 * eps)
+            })
             .collect();
-        let analytic_i = analytic[i].as_ref().map_or_else(|| ArrayD::zeros(input.raw_dim()), Tensor::to_array);
+        let analytic_i =
+            analytic[i].as_ref().map_or_else(|| ArrayD::zeros(input.raw_dim()), Tensor::to_array);
         compare("second derivative (Hessian-vector product)", i, &analytic_i, &numeric, rtol, atol)?;
     }
     Ok(())

@@ -27,8 +27,8 @@ pub mod gradcheck;
 pub mod io;
 pub mod kernels;
 pub mod nn;
-pub mod optim;
 pub mod ops;
+pub mod optim;
 pub mod tensor;
 
 pub use autograd::{BackwardOp, GradModeGuard, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard};

@@ -138,8 +138,11 @@ impl<T: Float> Tensor<T> {
     /// Fails with [`NnError::ShapeData`] when `values.len()` is not the product of `shape`.
     pub fn from_vec(values: Vec<T>, shape: &[usize]) -> Result<Self, NnError> {
         let len = values.len();
-        let array = ArrayD::from_shape_vec(IxDyn(shape), values)
-            .map_err(|_| NnError::ShapeData { op: "Tensor::from_vec", len, shape: shape.to_vec() })?;
+        let array = ArrayD::from_shape_vec(IxDyn(shape), values).map_err(|_| NnError::ShapeData {
+            op: "Tensor::from_vec",
+            len,
+            shape: shape.to_vec(),
+        })?;
         Ok(Self::from_array(array))
     }
 

@@ -4,7 +4,7 @@
 //! and partial results are combined in a fixed order, so every kernel gives bitwise the same result
 //! however many threads run it.
 
-use ndarray::{ArcArray, ArrayD, ArrayViewD, Axis, IxDyn, Slice, Zip};
+use ndarray::{ArcArray, ArrayD, ArrayViewD, Axis, IxDyn, RemoveAxis, Slice, Zip};
 use rayon::prelude::*;
 
 use crate::tensor::Float;
@@ -44,11 +44,7 @@ pub(crate) fn broadcasts_to(from: &[usize], to: &[usize]) -> bool {
 
 /// `f` applied to every element.
 pub(crate) fn map_unary<T: Float>(a: &ArrayViewD<'_, T>, f: impl Fn(T) -> T + Sync + Send) -> ArrayD<T> {
-    if a.len() >= PARALLEL_LEN {
-        Zip::from(a).par_map_collect(|&x| f(x))
-    } else {
-        a.mapv(f)
-    }
+    if a.len() >= PARALLEL_LEN { Zip::from(a).par_map_collect(|&x| f(x)) } else { a.mapv(f) }
 }
 
 /// `f` applied elementwise to `a` and `b` broadcast together.
@@ -106,6 +102,25 @@ fn sum_all<T: Float>(x: &ArrayViewD<'_, T>) -> T {
     }
 }
 
+/// Sum over one axis in an order fixed by the axis' stride alone (so slicing along other axes, as the
+/// parallel split does, cannot change it): contiguous lanes with [`sum_slice`], other axes by adding
+/// whole sub-arrays in index order. (ndarray's `sum_axis` picks its method by the smallest stride of
+/// all axes, which slicing can change.)
+fn sum_axis_fixed<T: Float>(x: &ArrayViewD<'_, T>, axis: usize) -> ArrayD<T> {
+    if x.len_of(Axis(axis)) <= 1 || x.stride_of(Axis(axis)) == 1 {
+        Zip::from(x.lanes(Axis(axis))).map_collect(|lane| match lane.as_slice() {
+            Some(values) => sum_slice(values),
+            None => lane.iter().fold(T::zero(), |acc, &v| acc + v),
+        })
+    } else {
+        let mut result = ArrayD::<T>::zeros(x.raw_dim().remove_axis(Axis(axis)));
+        for sub in x.axis_iter(Axis(axis)) {
+            Zip::from(&mut result).and(&sub).for_each(|r, &v| *r += v);
+        }
+        result
+    }
+}
+
 /// Sum over `axes` (sorted, distinct), keeping them as axes of length one; one thread.
 fn sum_axes_sequential<T: Float>(x: &ArrayViewD<'_, T>, axes: &[usize]) -> ArrayD<T> {
     if axes.len() == x.ndim() {
@@ -118,8 +133,8 @@ fn sum_axes_sequential<T: Float>(x: &ArrayViewD<'_, T>, axes: &[usize]) -> Array
     let mut result: Option<ArrayD<T>> = None;
     for &axis in axes.iter().rev() {
         let next = match &result {
-            None => x.sum_axis(Axis(axis)),
-            Some(r) => r.sum_axis(Axis(axis)),
+            None => sum_axis_fixed(x, axis),
+            Some(r) => sum_axis_fixed(&r.view(), axis),
         };
         result = Some(next.insert_axis(Axis(axis)));
     }
@@ -134,7 +149,8 @@ pub(crate) fn sum_axes_keepdim<T: Float>(x: &ArrayViewD<'_, T>, axes: &[usize]) 
     if x.len() < PARALLEL_LEN || axes.is_empty() {
         return sum_axes_sequential(x, axes);
     }
-    let kept = (0..x.ndim()).filter(|a| !axes.contains(a)).max_by_key(|&a| (x.len_of(Axis(a)), usize::MAX - a));
+    let kept =
+        (0..x.ndim()).filter(|a| !axes.contains(a)).max_by_key(|&a| (x.len_of(Axis(a)), usize::MAX - a));
     match kept {
         Some(axis) if x.len_of(Axis(axis)) >= 2 => {
             let len = x.len_of(Axis(axis));
@@ -174,7 +190,9 @@ mod tests {
 
     #[test]
     fn parallel_sum_matches_sequential_exactly() {
-        let x = ArrayD::from_shape_fn(IxDyn(&[7, 130, 41]), |i| ((i[0] * 31 + i[1] * 7 + i[2]) % 17) as f64 * 0.1);
+        let x = ArrayD::from_shape_fn(IxDyn(&[7, 130, 41]), |i| {
+            ((i[0] * 31 + i[1] * 7 + i[2]) % 17) as f64 * 0.1
+        });
         for axes in [vec![0], vec![1], vec![2], vec![0, 2], vec![0, 1, 2]] {
             let par = sum_axes_keepdim(&x.view(), &axes);
             let seq = sum_axes_sequential(&x.view(), &axes);
@@ -191,16 +209,5 @@ pub(crate) fn to_standard<T: Float>(x: &ArrayViewD<'_, T>) -> ArrayD<T> {
         out
     } else {
         x.as_standard_layout().into_owned()
-    }
-}
-#[cfg(test)]
-mod debug_tests {
-    use super::*;
-    #[test]
-    fn dbg_sum() {
-        let x = ArrayD::from_shape_fn(IxDyn(&[7, 130, 41]), |i| ((i[0] * 31 + i[1] * 7 + i[2]) % 17) as f64 * 0.1);
-        let par = sum_axes_keepdim(&x.view(), &[2]);
-        let seq = sum_axes_sequential(&x.view(), &[2]);
-        for (i, (a, b)) in par.indexed_iter().zip(seq.iter()) { if a.1 != b { println!("{:?} {} {}", a.0, a.1, b); } }
     }
 }

@@ -4,7 +4,7 @@ use ndarray::{ArrayD, ArrayView2, ArrayViewD, ArrayViewMut2, Axis, Ix2, IxDyn};
 use rayon::prelude::*;
 
 use crate::autograd::BackwardOp;
-use crate::ops::arrays::broadcast_shape;
+use crate::ops::arrays::{broadcast_shape, to_standard};
 use crate::tensor::{Float, Tensor};
 
 /// Multiply-adds per batch below which batches run in parallel with one thread each.
@@ -29,7 +29,15 @@ impl<T: Float> BackwardOp<T> for MatMulOp {
     ) -> Vec<Option<Tensor<T>>> {
         let (a, b) = (&inputs[0], &inputs[1]);
         let grad_a = needs_grad[0].then(|| g.matmul(&b.transpose_last()));
-        let grad_b = needs_grad[1].then(|| a.transpose_last().matmul(g));
+        let grad_b = needs_grad[1].then(|| {
+            if b.ndim() == 2 && a.ndim() > 2 {
+                // Summed over the batch in one product: [k, batch * m] @ [batch * m, n].
+                let rows = a.ndim() - 2;
+                a.flatten(0, rows).transpose_last().matmul(&g.flatten(0, rows))
+            } else {
+                a.transpose_last().matmul(g)
+            }
+        });
         vec![grad_a, grad_b]
     }
 }
@@ -70,6 +78,23 @@ pub(crate) fn batched_matmul<T: Float>(a: &ArrayViewD<'_, T>, b: &ArrayViewD<'_,
     let n_batches: usize = batch.iter().product();
     if n_batches == 0 || m * n == 0 {
         return out;
+    }
+    // When `b` has no batch axes of its own, the batch folds into the rows of one large product
+    // `[batch * m, k] @ [k, n]`, which runs far faster than many small ones.
+    if n_batches > 1 && sa.len() - 2 == batch.len() && sb[..sb.len() - 2].iter().all(|&d| d == 1) {
+        let copied;
+        let a_standard = if a.is_standard_layout() {
+            a.view()
+        } else {
+            copied = to_standard(a);
+            copied.view()
+        };
+        let a_rows = a_standard.into_shape_with_order((n_batches * m, k)).expect("standard layout");
+        let b_matrix = batch_matrix(&b_b, &vec![0; batch.len()]);
+        let mut out_rows =
+            out.into_shape_with_order((n_batches * m, n)).expect("fresh arrays are contiguous");
+        csgn_linalg::gemm(out_rows.view_mut(), false, a_rows.view(), b_matrix, T::one());
+        return out_rows.into_shape_with_order(IxDyn(&out_shape)).expect("contiguous");
     }
     let product = |chunk: &mut [T], bi: usize| {
         let mut index = vec![0; batch.len()];

@@ -49,7 +49,12 @@ impl<T: Float> Tensor<T> {
     /// `1 / (1 - p)` (composed: multiplication by a constant mask); the identity when `train` is false.
     ///
     /// Fails when `p` is not in `[0, 1)`.
-    pub fn dropout<R: rand::Rng + ?Sized>(&self, p: f64, train: bool, rng: &mut R) -> Result<Tensor<T>, NnError> {
+    pub fn dropout<R: rand::Rng + ?Sized>(
+        &self,
+        p: f64,
+        train: bool,
+        rng: &mut R,
+    ) -> Result<Tensor<T>, NnError> {
         if !(0.0..1.0).contains(&p) {
             return Err(NnError::BadProbability { op: "dropout", p });
         }

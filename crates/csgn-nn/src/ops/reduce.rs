@@ -59,11 +59,14 @@ impl<T: Float> Tensor<T> {
         let value = if keepdim {
             value
         } else {
-            let shape: Vec<usize> =
-                self.shape().iter().enumerate().filter(|(i, _)| !axes.contains(i)).map(|(_, &d)| d).collect();
-            value.into_shape_with_order(IxDyn(&shape)).expect("removing axes of length one")
+            // Dropping the reduced axes (length one) works in any memory layout, without a copy.
+            axes.iter().rev().fold(value, |v, &axis| v.index_axis_move(Axis(axis), 0))
         };
-        Tensor::from_op(value, SumOp { keepdim_shape, input_shape: self.shape().to_vec() }, vec![self.clone()])
+        Tensor::from_op(
+            value,
+            SumOp { keepdim_shape, input_shape: self.shape().to_vec() },
+            vec![self.clone()],
+        )
     }
 
     /// Sum of all elements as a 0-dimensional tensor (composed: `sum` over every axis).

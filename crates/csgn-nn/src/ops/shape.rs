@@ -61,7 +61,8 @@ impl<T: Float> BackwardOp<T> for EmbedOp {
         "embed"
     }
     fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
-        let end = if self.input_len == 0 { self.start } else { self.start + (self.input_len - 1) * self.step + 1 };
+        let end =
+            if self.input_len == 0 { self.start } else { self.start + (self.input_len - 1) * self.step + 1 };
         vec![Some(g.slice(self.axis, self.start, end, self.step))]
     }
 }
@@ -127,8 +128,8 @@ impl<T: Float> Tensor<T> {
     pub fn permute(&self, axes: &[usize]) -> Tensor<T> {
         let ndim = self.ndim();
         let mut seen = vec![false; ndim];
-        let valid = axes.len() == ndim
-            && axes.iter().all(|&a| a < ndim && !std::mem::replace(&mut seen[a], true));
+        let valid =
+            axes.len() == ndim && axes.iter().all(|&a| a < ndim && !std::mem::replace(&mut seen[a], true));
         assert!(valid, "permute: {:?} is not a permutation of the axes of shape {:?}", axes, self.shape());
         if axes.iter().enumerate().all(|(i, &a)| i == a) {
             return self.clone();
