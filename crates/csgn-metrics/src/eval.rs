@@ -269,24 +269,28 @@ pub fn evaluate<M: SnippetModel + ?Sized>(
     let n_snippets = config.snippets.count(n_frames)?;
     let only_short = config.protocols.iter().all(|&p| p == Protocol::Short);
     let used = if only_short { 1 } else { n_snippets };
-    // Sequences are processed in chunks so that memory stays bounded for N = M = 1000.
-    let mut features: Option<Array3<f64>> = None;
-    let mut probabilities: Option<Array3<f64>> = None;
+    // Snippets are cut and classified a few sequences at a time; only features and probabilities
+    // (`f32`, N M (D + K) values) are kept for all sequences.
+    let mut features: Option<Array3<f32>> = None;
+    let mut probabilities: Option<Array3<f32>> = None;
     let chunk = (config.batch_size.max(1) * 16 / used).max(1);
     for start in (0..n_sequences).step_by(chunk) {
         let end = (start + chunk).min(n_sequences);
         let snippets: Array4<f32> =
             cut_snippets(samples.slice(s![start..end, .., .., ..]), &config.snippets, Some(used))?;
-        let (f, p) = infer_batched(model, snippets.view(), config.batch_size)?;
-        let (d, k) = (f.ncols(), p.ncols());
-        let all_f = features.get_or_insert_with(|| Array3::zeros((n_sequences, used, d)));
-        all_f
-            .slice_mut(s![start..end, .., ..])
-            .assign(&f.into_shape_with_order((end - start, used, d)).expect("rows"));
-        let all_p = probabilities.get_or_insert_with(|| Array3::zeros((n_sequences, used, k)));
-        all_p
-            .slice_mut(s![start..end, .., ..])
-            .assign(&p.into_shape_with_order((end - start, used, k)).expect("rows"));
+        for batch_start in (0..snippets.shape()[0]).step_by(config.batch_size.max(1)) {
+            let batch_end = (batch_start + config.batch_size.max(1)).min(snippets.shape()[0]);
+            let out = model.infer(snippets.slice(s![batch_start..batch_end, .., .., ..]))?;
+            let (d, k) = (out.features.ncols(), out.probabilities.ncols());
+            let all_f = features.get_or_insert_with(|| Array3::zeros((n_sequences, used, d)));
+            let all_p = probabilities.get_or_insert_with(|| Array3::zeros((n_sequences, used, k)));
+            for row in 0..batch_end - batch_start {
+                let flat = start * used + batch_start + row;
+                let (n, m) = (flat / used, flat % used);
+                all_f.slice_mut(s![n, m, ..]).assign(&out.features.row(row));
+                all_p.slice_mut(s![n, m, ..]).assign(&out.probabilities.row(row));
+            }
+        }
     }
     let (Some(features), Some(probabilities)) = (features, probabilities) else {
         return Err(MetricsError::TooFewSamples { op: OP, needed: 2, got: 0 });

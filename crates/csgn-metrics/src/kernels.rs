@@ -5,6 +5,8 @@
 //! works on contiguous rows, and the graph and temporal convolutions are matrix products on (strided)
 //! views, all through [`csgn_linalg`].
 
+use csgn_linalg::Threading;
+use csgn_linalg::faer_engine::gemm_with;
 use ndarray::{Array1, Array2, Array3, ArrayView1, ArrayView2, ArrayView3, Axis, s};
 use rayon::prelude::*;
 
@@ -155,11 +157,9 @@ pub(crate) fn graph_aggregate_backward(
 /// The zero-padded input of length `T_p = T + 2p` (rounded up to a multiple of `s`) is split into `s`
 /// phases, phase `r` holding padded frames `r, r + s, r + 2s, ...` (`Q = T_p / s` frames per sample).
 /// Output frame `t` reads padded frame `s t + k = s (t + k div s) + (k mod s)`, i.e. frame
-/// `t + k div s` of phase `k mod s`; over the flattened `(N, Q, V)` columns that is a shift by
-/// `(k div s) V`, the same for every column. So `Y_full = sum_k W_k X_{k mod s}[:, shift_k ..]` over
-/// `N Q V` columns, of which the first `T_out` frames of every sample are the output (the others read
-/// into the next sample and are dropped). Each phase buffer carries `(K_t div s + 1) V` zero columns
-/// at its end so that every shifted view stays inside it.
+/// `t + k div s` of phase `k mod s`; over sample `n`'s flattened `(Q, V)` columns that is the
+/// contiguous window starting at `n Q V + (k div s) V`, so `Y_n = sum_k W_k X_{k mod s}[:, window_k]`
+/// with no im2col copy. Each phase buffer carries `(K_t div s + 1) V` zero columns at its end.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct TemporalPlan {
     pub kernel: usize,
@@ -194,12 +194,8 @@ impl TemporalPlan {
         }
     }
 
-    fn full_columns(&self) -> usize {
-        self.n_samples * self.q * self.n_joints
-    }
-
     fn phase_columns(&self) -> usize {
-        self.full_columns() + (self.kernel / self.stride + 1) * self.n_joints
+        (self.n_samples * self.q + self.kernel / self.stride + 1) * self.n_joints
     }
 
     fn shift(&self, k: usize) -> usize {
@@ -241,56 +237,35 @@ impl TemporalPlan {
     }
 
     /// `Y = conv_t(X)` from the phases of `X` and the weight `(K_t, C_out, C_in)`: `(C_out, N T_out V)`.
+    ///
+    /// One sequential product per sample and tap, samples in parallel: sample `n`'s output block reads
+    /// the columns `n Q V + shift_k .. + T_out V` of its phase, so no output is computed and dropped.
     pub fn forward(&self, phases: &[Array2<f32>], weight: ArrayView3<'_, f32>) -> Array2<f32> {
         let c_out = weight.shape()[1];
-        let full = self.full_columns();
-        let mut y_full = Array2::<f32>::zeros((c_out, full));
-        for k in 0..self.kernel {
-            let phase = &phases[k % self.stride];
-            let shift = self.shift(k);
-            csgn_linalg::gemm(
-                y_full.view_mut(),
-                k > 0,
-                weight.index_axis(Axis(0), k),
-                phase.slice(s![.., shift..shift + full]),
-                1.0,
-            );
-        }
-        self.crop(y_full.view())
-    }
-
-    /// Keeps the first `T_out` frames of every sample of `(C, N Q V)`.
-    fn crop(&self, y_full: ArrayView2<'_, f32>) -> Array2<f32> {
-        let v = self.n_joints;
-        let mut y = Array2::<f32>::zeros((y_full.nrows(), self.n_samples * self.t_out * v));
-        y.axis_iter_mut(Axis(0)).into_par_iter().zip(y_full.axis_iter(Axis(0))).for_each(|(mut dst, src)| {
-            let dst = dst.as_slice_mut().expect("contiguous");
-            let src = src.to_slice().expect("contiguous");
-            for n in 0..self.n_samples {
-                let len = self.t_out * v;
-                dst[n * len..(n + 1) * len].copy_from_slice(&src[n * self.q * v..n * self.q * v + len]);
+        let out_len = self.t_out * self.n_joints;
+        let q_len = self.q * self.n_joints;
+        let mut y = Array2::<f32>::zeros((c_out, self.n_samples * out_len));
+        y.axis_chunks_iter_mut(Axis(1), out_len).into_par_iter().enumerate().for_each(|(n, mut y_n)| {
+            for k in 0..self.kernel {
+                let start = n * q_len + self.shift(k);
+                gemm_with(
+                    y_n.view_mut(),
+                    k > 0,
+                    weight.index_axis(Axis(0), k),
+                    phases[k % self.stride].slice(s![.., start..start + out_len]),
+                    1.0,
+                    Threading::Sequential,
+                );
             }
         });
         y
     }
 
-    /// The adjoint of [`TemporalPlan::crop`]: `(C, N T_out V)` into zero-padded `(C, N Q V)`.
-    fn uncrop(&self, dy: ArrayView2<'_, f32>) -> Array2<f32> {
-        let v = self.n_joints;
-        let mut full = Array2::<f32>::zeros((dy.nrows(), self.full_columns()));
-        full.axis_iter_mut(Axis(0)).into_par_iter().zip(dy.axis_iter(Axis(0))).for_each(|(mut dst, src)| {
-            let dst = dst.as_slice_mut().expect("contiguous");
-            let src = src.to_slice().expect("contiguous");
-            let len = self.t_out * v;
-            for n in 0..self.n_samples {
-                dst[n * self.q * v..n * self.q * v + len].copy_from_slice(&src[n * len..(n + 1) * len]);
-            }
-        });
-        full
-    }
-
     /// Backward: the weight gradient `(K_t, C_out, C_in)` and, when `need_input`, the input gradient
     /// `(C_in, N T V)`.
+    ///
+    /// The weight gradient sums per-group partial products over fixed groups of samples in a fixed
+    /// order, so its bits do not depend on the thread count.
     pub fn backward(
         &self,
         dy: ArrayView2<'_, f32>,
@@ -298,36 +273,65 @@ impl TemporalPlan {
         weight: ArrayView3<'_, f32>,
         need_input: bool,
     ) -> (Array3<f32>, Option<Array2<f32>>) {
+        const GROUP: usize = 4;
         let (_, c_out, c_in) = weight.dim();
-        let full = self.full_columns();
-        let dy_full = self.uncrop(dy);
+        let out_len = self.t_out * self.n_joints;
+        let q_len = self.q * self.n_joints;
+        let groups: Vec<usize> = (0..self.n_samples.div_ceil(GROUP)).collect();
+        let partials: Vec<Array3<f32>> = groups
+            .into_par_iter()
+            .map(|group| {
+                let mut dw = Array3::<f32>::zeros((self.kernel, c_out, c_in));
+                for n in group * GROUP..((group + 1) * GROUP).min(self.n_samples) {
+                    let dy_n = dy.slice(s![.., n * out_len..(n + 1) * out_len]);
+                    for k in 0..self.kernel {
+                        let start = n * q_len + self.shift(k);
+                        gemm_with(
+                            dw.index_axis_mut(Axis(0), k),
+                            true,
+                            dy_n,
+                            phases[k % self.stride].slice(s![.., start..start + out_len]).t(),
+                            1.0,
+                            Threading::Sequential,
+                        );
+                    }
+                }
+                dw
+            })
+            .collect();
         let mut dw = Array3::<f32>::zeros((self.kernel, c_out, c_in));
-        for k in 0..self.kernel {
-            let shift = self.shift(k);
-            let phase = &phases[k % self.stride];
-            csgn_linalg::gemm(
-                dw.index_axis_mut(Axis(0), k),
-                false,
-                dy_full.view(),
-                phase.slice(s![.., shift..shift + full]).t(),
-                1.0,
-            );
+        for partial in &partials {
+            dw += partial;
         }
         if !need_input {
             return (dw, None);
         }
         let mut d_phases: Vec<Array2<f32>> =
             (0..self.stride).map(|_| Array2::<f32>::zeros((c_in, self.phase_columns()))).collect();
-        for k in 0..self.kernel {
-            let shift = self.shift(k);
-            let d_phase = &mut d_phases[k % self.stride];
-            csgn_linalg::gemm(
-                d_phase.slice_mut(s![.., shift..shift + full]),
-                true,
-                weight.index_axis(Axis(0), k).t(),
-                dy_full.view(),
-                1.0,
-            );
+        {
+            // Sample n only touches columns n Q V .. (n + 1) Q V of every phase: disjoint blocks.
+            let mut per_sample: Vec<Vec<ndarray::ArrayViewMut2<'_, f32>>> =
+                (0..self.n_samples).map(|_| Vec::with_capacity(self.stride)).collect();
+            for phase in d_phases.iter_mut() {
+                for (n, block) in phase.axis_chunks_iter_mut(Axis(1), q_len).take(self.n_samples).enumerate()
+                {
+                    per_sample[n].push(block);
+                }
+            }
+            per_sample.into_par_iter().enumerate().for_each(|(n, mut blocks)| {
+                let dy_n = dy.slice(s![.., n * out_len..(n + 1) * out_len]);
+                for k in 0..self.kernel {
+                    let shift = self.shift(k);
+                    gemm_with(
+                        blocks[k % self.stride].slice_mut(s![.., shift..shift + out_len]),
+                        true,
+                        weight.index_axis(Axis(0), k).t(),
+                        dy_n,
+                        1.0,
+                        Threading::Sequential,
+                    );
+                }
+            });
         }
         (dw, Some(self.merge_phases(&d_phases, c_in)))
     }

@@ -170,12 +170,15 @@ pub struct ProtocolScores {
 /// Scores one protocol from per-snippet features `(N, M, D)` and class probabilities `(N, M, K)`
 /// (`M >= 1`; short only reads `m = 0`) against the real-data statistics `real`.
 ///
+/// Values may be `f32` (what [`crate::evaluate`] stores, to halve the memory of `N = M = 1000`) or
+/// `f64`; every group is converted to `f64` before its statistics are taken.
+///
 /// IS uses `is_splits` splits per group (1 = the whole group, the paper's choice is not stated).
 /// Errors: groups of fewer than 2 snippets (a covariance needs 2), mismatched shapes, non-finite values.
-pub fn score_protocol(
+pub fn score_protocol<F: Copy + Into<f64> + Sync>(
     protocol: Protocol,
-    features: ArrayView3<'_, f64>,
-    probabilities: ArrayView3<'_, f64>,
+    features: ArrayView3<'_, F>,
+    probabilities: ArrayView3<'_, F>,
     real: &FeatureStats,
     is_splits: usize,
 ) -> Result<ProtocolScores> {
@@ -201,13 +204,12 @@ pub fn score_protocol(
     if n_snippets == 0 {
         return Err(MetricsError::TooFewSamples { op: OP, needed: 1, got: 0 });
     }
-    let group =
-        |features: ArrayView2<'_, f64>, probabilities: ArrayView2<'_, f64>| -> Result<(f64, f64, f64)> {
-            let stats = FeatureStats::from_features(features)?;
-            let fid = frechet_distance(&stats, real)?;
-            let score = inception_score(probabilities, is_splits)?;
-            Ok((fid, score.mean, score.std))
-        };
+    let group = |features: ArrayView2<'_, F>, probabilities: ArrayView2<'_, F>| -> Result<(f64, f64, f64)> {
+        let stats = FeatureStats::from_features(features.mapv(Into::into).view())?;
+        let fid = frechet_distance(&stats, real)?;
+        let score = inception_score(probabilities.mapv(Into::into).view(), is_splits)?;
+        Ok((fid, score.mean, score.std))
+    };
     let (groups, group_size): (Vec<(f64, f64, f64)>, usize) = match protocol {
         Protocol::Short => {
             (vec![group(features.index_axis(Axis(1), 0), probabilities.index_axis(Axis(1), 0))?], n_sequences)

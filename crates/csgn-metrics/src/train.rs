@@ -70,6 +70,20 @@ impl ClipDataset {
         Ok(ClipDataset { name: name.into(), clips, labels, n_classes })
     }
 
+    /// The classifier's split of long sequences `(C, T_i, V)` (paper section 6.1: the generator uses
+    /// the first half of every sequence, the classifier the second): frames `T_i / 2 ..` of each,
+    /// labelled `labels[i]`.
+    pub fn second_halves(
+        name: impl Into<String>,
+        sequences: &[ArrayView3<'_, f32>],
+        labels: Vec<usize>,
+        n_classes: usize,
+    ) -> Result<ClipDataset> {
+        let clips =
+            sequences.iter().map(|seq| seq.slice(s![.., seq.shape()[1] / 2.., ..]).to_owned()).collect();
+        ClipDataset::new(name, clips, labels, n_classes)
+    }
+
     /// The number of clips.
     pub fn len(&self) -> usize {
         self.clips.len()

@@ -225,3 +225,16 @@ fn evaluate_reports_markdown_and_json_and_rejects_mismatched_shapes() {
     with_nan[[3, 1, 2, 0]] = f32::NAN;
     assert!(matches!(evaluate(&model, &real, with_nan.view(), &config), Err(MetricsError::NonFinite { .. })));
 }
+
+#[test]
+fn second_halves_keep_the_classifier_split_of_long_sequences() {
+    let a = Array3::from_shape_fn((3, 70, 4), |(c, t, v)| (c * 1000 + t * 10 + v) as f32);
+    let b = Array3::from_shape_fn((3, 41, 4), |(c, t, v)| -((c * 1000 + t * 10 + v) as f32));
+    let data =
+        csgn_metrics::ClipDataset::second_halves("long", &[a.view(), b.view()], vec![1, 0], 2).unwrap();
+    assert_eq!(data.clips[0], a.slice(s![.., 35.., ..]));
+    assert_eq!(data.clips[1], b.slice(s![.., 20.., ..]));
+    assert_eq!(data.labels, vec![1, 0]);
+    let err = csgn_metrics::ClipDataset::second_halves("long", &[a.view()], vec![2], 2).unwrap_err();
+    assert!(err.to_string().contains("label 2"), "{err}");
+}
