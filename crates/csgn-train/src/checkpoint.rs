@@ -1,0 +1,117 @@
+//! Training checkpoints: G, D and H (parameters and batch-norm buffers), their three Adam states, the
+//! training random generator and the step, in one `.npz` file written atomically (csgn-nn's
+//! [`NpzBundle::save`]: temporary file, fsync, rename). NumPy's `np.load` reads it.
+//!
+//! Array names: `<net>.param.<name>`, `<net>.buffer.<name>` for `net` in `g`, `d`, `h`;
+//! `<net>.optim.<name>` for the Adam states; `step`; `rng.seed` (four 64-bit words), `rng.stream`,
+//! `rng.word_pos` (two 64-bit words, high first).
+
+use std::path::Path;
+
+use csgn_nn::io::{NpzArray, NpzBundle};
+use csgn_nn::nn::Module;
+use csgn_nn::optim::{Adam, Optimizer};
+use ndarray::{ArrayD, IxDyn};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::Result;
+
+/// One network with its optimizer, as stored in a checkpoint.
+pub struct NetState<'a> {
+    /// Short name (`g`, `d`, `h`).
+    pub prefix: &'static str,
+    /// The network.
+    pub module: &'a dyn Module<f32>,
+    /// Its optimizer.
+    pub optimizer: &'a Adam<f32>,
+}
+
+fn words(values: &[u64]) -> NpzArray {
+    NpzArray::I64(
+        ArrayD::from_shape_vec(IxDyn(&[values.len()]), values.iter().map(|&w| w as i64).collect())
+            .expect("1-D"),
+    )
+}
+
+/// Writes a checkpoint atomically.
+pub fn save(path: &Path, nets: &[NetState<'_>], rng: &ChaCha8Rng, step: u64) -> Result<()> {
+    let mut bundle = NpzBundle::new();
+    for net in nets {
+        for (name, p) in net.module.parameters() {
+            bundle.insert(format!("{}.param.{name}", net.prefix), p.tensor().to_array())?;
+        }
+        for (name, b) in net.module.buffers() {
+            bundle.insert(format!("{}.buffer.{name}", net.prefix), b.get())?;
+        }
+        for (name, array) in net.optimizer.state() {
+            bundle.insert(format!("{}.optim.{name}", net.prefix), array)?;
+        }
+    }
+    bundle.insert("step", words(&[step]))?;
+    let seed = rng.get_seed();
+    let seed_words: Vec<u64> =
+        seed.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes"))).collect();
+    bundle.insert("rng.seed", words(&seed_words))?;
+    bundle.insert("rng.stream", words(&[rng.get_stream()]))?;
+    let pos = rng.get_word_pos();
+    bundle.insert("rng.word_pos", words(&[(pos >> 64) as u64, pos as u64]))?;
+    bundle.save(path)?;
+    Ok(())
+}
+
+/// What [`load`] restores besides the networks.
+#[derive(Debug, Clone)]
+pub struct Restored {
+    /// The step the checkpoint was written at.
+    pub step: u64,
+    /// The training random generator, at the position it had.
+    pub rng: ChaCha8Rng,
+}
+
+/// Reads a checkpoint into the networks and optimizers. Every array is checked (present, shape,
+/// dtype, finite, nothing extra) before anything changes; errors name the file and the array.
+pub fn load(path: &Path, nets: &mut [(&'static str, &dyn Module<f32>, &mut Adam<f32>)]) -> Result<Restored> {
+    use rand::SeedableRng;
+    let mut bundle = NpzBundle::load(path)?;
+    let mut staged_params = Vec::new();
+    let mut staged_buffers = Vec::new();
+    for (prefix, module, _) in nets.iter() {
+        for (name, p) in module.parameters() {
+            let value = bundle.take_finite::<f32>(&format!("{prefix}.param.{name}"), &p.shape())?;
+            staged_params.push((p, value));
+        }
+        for (name, b) in module.buffers() {
+            let value = bundle.take_finite::<f32>(&format!("{prefix}.buffer.{name}"), &b.shape())?;
+            staged_buffers.push((b, value));
+        }
+    }
+    // Optimizer states are validated into clones first, so that a bad file changes nothing.
+    let mut staged_optims = Vec::new();
+    for (prefix, _, optimizer) in nets.iter() {
+        let mut clone = (**optimizer).clone();
+        clone.load_state(&mut bundle, &format!("{prefix}.optim."))?;
+        staged_optims.push(clone);
+    }
+    let step = bundle.take::<i64>("step", &[1])?[[0]].max(0) as u64;
+    let seed_words = bundle.take::<i64>("rng.seed", &[4])?;
+    let stream = bundle.take::<i64>("rng.stream", &[1])?[[0]] as u64;
+    let pos = bundle.take::<i64>("rng.word_pos", &[2])?;
+    bundle.finish()?;
+    let mut seed = [0u8; 32];
+    for (chunk, &w) in seed.chunks_exact_mut(8).zip(seed_words.iter()) {
+        chunk.copy_from_slice(&(w as u64).to_le_bytes());
+    }
+    let mut rng = ChaCha8Rng::from_seed(seed);
+    rng.set_stream(stream);
+    rng.set_word_pos((u128::from(pos[[0]] as u64) << 64) | u128::from(pos[[1]] as u64));
+    for (p, value) in staged_params {
+        p.set(value);
+    }
+    for (b, value) in staged_buffers {
+        b.set(value);
+    }
+    for ((_, _, optimizer), staged) in nets.iter_mut().zip(staged_optims) {
+        **optimizer = staged;
+    }
+    Ok(Restored { step, rng })
+}

@@ -1,0 +1,148 @@
+//! Sample diagnostics: how skeleton-like generated sequences are, measured against the data.
+//!
+//! - Bone-length consistency: a real skeleton keeps its bone lengths over time, so for each bone the
+//!   relative standard deviation of its length over the frames of a sequence (std / mean), averaged
+//!   over sequences, is near 0 on clean data and grows for implausible samples.
+//! - Joint speed: the mean and standard deviation of per-frame joint displacement, against the data's.
+//! - Range: the fraction of frames with a coordinate outside the data's per-channel range.
+
+use ndarray::{ArrayView4, Axis};
+use serde::{Deserialize, Serialize};
+
+/// The value range and speed statistics of the training data that samples are compared with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataReference {
+    /// Per-channel minimum over every clip, frame and joint.
+    pub channel_min: Vec<f32>,
+    /// Per-channel maximum.
+    pub channel_max: Vec<f32>,
+    /// Mean joint speed (displacement per frame).
+    pub speed_mean: f64,
+    /// Standard deviation of the joint speed.
+    pub speed_std: f64,
+    /// Mean over bones of the bone-length relative standard deviation of the data.
+    pub bone_rel_std: f64,
+}
+
+impl DataReference {
+    /// Statistics of clips `(N, C, T, V)` for the skeleton's bones.
+    pub fn of(clips: ArrayView4<'_, f32>, bones: &[(usize, usize)]) -> DataReference {
+        let n_channels = clips.shape()[1];
+        let mut channel_min = vec![f32::INFINITY; n_channels];
+        let mut channel_max = vec![f32::NEG_INFINITY; n_channels];
+        for (c, channel) in clips.axis_iter(Axis(1)).enumerate() {
+            for &v in channel.iter() {
+                channel_min[c] = channel_min[c].min(v);
+                channel_max[c] = channel_max[c].max(v);
+            }
+        }
+        let (speed_mean, speed_std) = speed_stats(clips);
+        let bone_rel_std = mean(&bone_length_rel_std(clips, bones));
+        DataReference { channel_min, channel_max, speed_mean, speed_std, bone_rel_std }
+    }
+}
+
+/// Diagnostics of a batch of samples against a [`DataReference`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleDiagnostics {
+    /// Per bone: relative standard deviation of its length over time, averaged over samples.
+    pub bone_rel_std: Vec<f64>,
+    /// Mean over bones of `bone_rel_std` (the "bone-length error").
+    pub bone_rel_std_mean: f64,
+    /// Mean joint speed of the samples.
+    pub speed_mean: f64,
+    /// Standard deviation of the joint speed of the samples.
+    pub speed_std: f64,
+    /// `speed_mean` divided by the data's.
+    pub speed_ratio: f64,
+    /// Fraction of frames with some coordinate outside the data's per-channel range.
+    pub frac_frames_out_of_range: f64,
+}
+
+impl SampleDiagnostics {
+    /// Computes the diagnostics of samples `(N, C, T, V)` (same units as the reference).
+    pub fn of(
+        samples: ArrayView4<'_, f32>,
+        bones: &[(usize, usize)],
+        reference: &DataReference,
+    ) -> SampleDiagnostics {
+        let bone_rel_std = bone_length_rel_std(samples, bones);
+        let (speed_mean, speed_std) = speed_stats(samples);
+        let (n, _, t, _) = samples.dim();
+        let mut outside = 0usize;
+        for sample in samples.outer_iter() {
+            for frame in sample.axis_iter(Axis(1)) {
+                let out = frame.outer_iter().enumerate().any(|(c, joints)| {
+                    joints.iter().any(|&v| v < reference.channel_min[c] || v > reference.channel_max[c])
+                });
+                outside += usize::from(out);
+            }
+        }
+        SampleDiagnostics {
+            bone_rel_std_mean: mean(&bone_rel_std),
+            bone_rel_std,
+            speed_mean,
+            speed_std,
+            speed_ratio: if reference.speed_mean > 0.0 {
+                speed_mean / reference.speed_mean
+            } else {
+                f64::NAN
+            },
+            frac_frames_out_of_range: outside as f64 / (n * t).max(1) as f64,
+        }
+    }
+}
+
+fn mean(values: &[f64]) -> f64 {
+    if values.is_empty() { 0.0 } else { values.iter().sum::<f64>() / values.len() as f64 }
+}
+
+/// Per bone `(a, b)`: the relative standard deviation (std / mean over frames) of `|x_a - x_b|`, averaged
+/// over the sequences of `x` `(N, C, T, V)`. Bones of zero mean length count as 0.
+pub fn bone_length_rel_std(x: ArrayView4<'_, f32>, bones: &[(usize, usize)]) -> Vec<f64> {
+    let (n, c, t, _) = x.dim();
+    bones
+        .iter()
+        .map(|&(a, b)| {
+            let mut total = 0.0;
+            for s in 0..n {
+                let lengths: Vec<f64> = (0..t)
+                    .map(|f| {
+                        (0..c)
+                            .map(|ch| f64::from(x[[s, ch, f, a]] - x[[s, ch, f, b]]).powi(2))
+                            .sum::<f64>()
+                            .sqrt()
+                    })
+                    .collect();
+                let m = mean(&lengths);
+                if m > 0.0 {
+                    let var = lengths.iter().map(|l| (l - m).powi(2)).sum::<f64>() / t as f64;
+                    total += var.sqrt() / m;
+                }
+            }
+            total / n.max(1) as f64
+        })
+        .collect()
+}
+
+/// Mean and standard deviation of the per-frame displacement of every joint of `x` `(N, C, T, V)`.
+pub fn speed_stats(x: ArrayView4<'_, f32>) -> (f64, f64) {
+    let (n, c, t, v) = x.dim();
+    let mut speeds = Vec::with_capacity(n * t.saturating_sub(1) * v);
+    for s in 0..n {
+        for f in 1..t {
+            for j in 0..v {
+                let d2: f64 =
+                    (0..c).map(|ch| f64::from(x[[s, ch, f, j]] - x[[s, ch, f - 1, j]]).powi(2)).sum();
+                speeds.push(d2.sqrt());
+            }
+        }
+    }
+    let m = mean(&speeds);
+    let var = if speeds.is_empty() {
+        0.0
+    } else {
+        speeds.iter().map(|s| (s - m).powi(2)).sum::<f64>() / speeds.len() as f64
+    };
+    (m, var.sqrt())
+}

@@ -1,0 +1,90 @@
+//! The one error type of csgn-train for data-dependent failures.
+
+use std::path::PathBuf;
+
+/// Failures of configuration, data, checkpoints, training and generation. Every variant names the
+/// file, field or operation involved and, where it helps, what to do about it.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A configuration value is out of range or inconsistent with another one.
+    #[error("config field `{field}`: {message}")]
+    InvalidConfig {
+        /// The dotted field name (`model.channels`, `training.n_critic`, ...).
+        field: String,
+        /// What is wrong and what would be accepted.
+        message: String,
+    },
+    /// A configuration file could not be parsed.
+    #[error("{path}: cannot parse the TOML configuration: {message}")]
+    ConfigParse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A file could not be read or written.
+    #[error("{path}: {op} failed: {message}")]
+    Io {
+        /// The file involved.
+        path: PathBuf,
+        /// What was being done.
+        op: &'static str,
+        /// The operating system's message.
+        message: String,
+    },
+    /// A checkpoint or `.npz` file is missing an array, has a wrong shape, or is not a checkpoint.
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] csgn_nn::io::NpzError),
+    /// A checkpoint belongs to a different model or run.
+    #[error("{path}: {message}")]
+    CheckpointMismatch {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What does not match.
+        message: String,
+    },
+    /// A loss became NaN or infinite; training stopped and the last good checkpoint was kept.
+    #[error(
+        "step {step}: the {loss} is {value}; training stopped. The last good checkpoint is {last_good} \
+         (try a lower learning rate or a smaller penalty target, then `csgn resume`)"
+    )]
+    NonFiniteLoss {
+        /// The step at which it happened.
+        step: u64,
+        /// Which loss.
+        loss: &'static str,
+        /// The value.
+        value: f64,
+        /// The last good checkpoint, or a note that none was written yet.
+        last_good: String,
+    },
+    /// The GP prior or its conditioning failed.
+    #[error("Gaussian-process latent: {0}")]
+    Gp(#[from] csgn_gp::GpError),
+    /// The skeleton graph could not be built.
+    #[error("skeleton: {0}")]
+    Graph(#[from] csgn_graph::GraphError),
+    /// User data (observed frames, a motion file) has the wrong shape or values.
+    #[error("{op}: {message}")]
+    BadData {
+        /// The operation that rejected the data.
+        op: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl TrainError {
+    /// An [`TrainError::InvalidConfig`] for `field`.
+    pub fn config(field: impl Into<String>, message: impl Into<String>) -> TrainError {
+        TrainError::InvalidConfig { field: field.into(), message: message.into() }
+    }
+
+    /// An [`TrainError::Io`] from an operating-system error.
+    pub fn io(path: impl Into<PathBuf>, op: &'static str, err: &std::io::Error) -> TrainError {
+        TrainError::Io { path: path.into(), op, message: err.to_string() }
+    }
+}
+
+/// `Result` with [`TrainError`].
+pub type Result<T, E = TrainError> = std::result::Result<T, E>;

@@ -1,0 +1,464 @@
+//! Generation and manipulation with a trained model (paper section 4): sequences of any length,
+//! probabilistic prediction, completion and latent interpolation, in data units.
+//!
+//! Long sequences are generated window by window along time: the latent sequence is drawn whole (it
+//! is small: `C0 x T/16`), and the generator, which is convolutional in time with batch normalisation
+//! in evaluation mode (a per-channel affine map), runs on overlapping latent windows whose overlap
+//! ([`Model::halo`] latent steps on each side) covers its receptive field, so each window's core is
+//! what one pass over the whole sequence would give. Memory is therefore bounded by the window, not
+//! the sequence length, and sequences are streamed into the `.npy` file one at a time.
+//!
+//! Prediction and completion follow eqs. (4) and (5): the observed frames are encoded by `H` into the
+//! latent steps they cover (`z_K = H(x_K)`), the remaining latent steps are drawn from the GP prior
+//! conditioned on them (`p(z_U | z_K)`, Matheron's rule in csgn-gp), and `G` maps the whole latent
+//! sequence back. Latent step `j` covers frames `[16 j, 16 j + 16)`.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use csgn_gp::{GpPrior, GpSampler, LengthScaleRule, Observations};
+use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::io::NpzBundle;
+use csgn_nn::nn::Module;
+use csgn_nn::{Tensor, no_grad};
+use ndarray::{Array2, Array3, Array4, ArrayView3, Axis, s};
+use npyz::WriterBuilder;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::TrainConfig;
+use crate::data::Normalizer;
+use crate::error::{Result, TrainError};
+use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
+use crate::trainer::{files, latest_checkpoint, read_normalizer};
+
+/// Latent steps per window core in windowed generation.
+pub const WINDOW_CORE: usize = 64;
+
+/// A trained generator and inverse mapping with everything needed to use them.
+pub struct Model {
+    /// The run's configuration.
+    pub config: TrainConfig,
+    /// The model configuration.
+    pub model: ModelConfig,
+    /// The skeleton.
+    pub skeleton: Skeleton,
+    generator: Generator,
+    inverse: Encoder,
+    sampler: GpSampler,
+    normalizer: Normalizer,
+}
+
+impl std::fmt::Debug for Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Model").field("model", &self.model).finish_non_exhaustive()
+    }
+}
+
+/// The result of a prediction or completion.
+#[derive(Debug, Clone)]
+pub struct Conditioned {
+    /// The samples `(K, C, T, V)` in data units.
+    pub samples: Array4<f32>,
+    /// The frames the samples were conditioned on.
+    pub observed_frames: Vec<usize>,
+    /// Mean absolute error between the samples and the given data over the observed frames, in data
+    /// units (metres on NTU).
+    pub observed_error: f64,
+    /// The same error in network units (divided by the normaliser's scale).
+    pub observed_error_normalized: f64,
+}
+
+fn stream_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Model {
+    /// Loads the generator and inverse mapping of the run in `run_dir` from `checkpoint` (the newest
+    /// one when `None`).
+    pub fn load(run_dir: &Path, checkpoint: Option<&Path>) -> Result<Model> {
+        let config = TrainConfig::load(&run_dir.join(files::CONFIG))?;
+        let normalizer = read_normalizer(run_dir)?;
+        let path: PathBuf = match checkpoint {
+            Some(p) => p.to_path_buf(),
+            None => latest_checkpoint(run_dir)?,
+        };
+        let model = config.model.resolve()?;
+        let skeleton = config.skeleton.build()?;
+        let pyramid = GraphPyramid::build(&skeleton);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut generator = Generator::new(&model, &pyramid, &mut rng)?;
+        let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut rng)?;
+        let mut bundle = NpzBundle::load(&path)?;
+        let mut staged = Vec::new();
+        for (name, p) in generator.parameters() {
+            staged.push((p.clone(), bundle.take_finite::<f32>(&format!("g.param.{name}"), &p.shape())?));
+        }
+        for (name, p) in inverse.parameters() {
+            staged.push((p.clone(), bundle.take_finite::<f32>(&format!("h.param.{name}"), &p.shape())?));
+        }
+        let mut buffers = Vec::new();
+        for (name, b) in generator.buffers() {
+            buffers.push((b.clone(), bundle.take_finite::<f32>(&format!("g.buffer.{name}"), &b.shape())?));
+        }
+        for (p, v) in staged {
+            p.set(v);
+        }
+        for (b, v) in buffers {
+            b.set(v);
+        }
+        generator.set_training(false);
+        let prior = GpPrior::new(
+            model.latent_channels,
+            LengthScaleRule::Spectrum { base_scale: config.training.latent_base_scale },
+        )?;
+        Ok(Model { config, model, skeleton, generator, inverse, sampler: GpSampler::new(prior), normalizer })
+    }
+
+    /// Builds a model from networks in memory (a trainer's), for tests and in-process use.
+    pub fn from_parts(
+        config: TrainConfig,
+        skeleton: Skeleton,
+        mut generator: Generator,
+        inverse: Encoder,
+        normalizer: Normalizer,
+    ) -> Result<Model> {
+        let model = config.model.resolve()?;
+        generator.set_training(false);
+        let prior = GpPrior::new(
+            model.latent_channels,
+            LengthScaleRule::Spectrum { base_scale: config.training.latent_base_scale },
+        )?;
+        Ok(Model { config, model, skeleton, generator, inverse, sampler: GpSampler::new(prior), normalizer })
+    }
+
+    /// Frames per latent step (16 for Table 1).
+    pub fn factor(&self) -> usize {
+        self.model.temporal_factor()
+    }
+
+    /// The normaliser.
+    pub fn normalizer(&self) -> Normalizer {
+        self.normalizer
+    }
+
+    /// The GP latent sampler.
+    pub fn sampler(&self) -> &GpSampler {
+        &self.sampler
+    }
+
+    /// Latent steps of overlap on each side of a window: more than the generator's temporal receptive
+    /// radius, `(K_t - 1) / 2` frames per convolution at resolutions `T0, 2 T0, ..., T`, i.e. below
+    /// `K_t - 1` latent steps, plus one for linear upsampling.
+    pub fn halo(&self) -> usize {
+        self.model.temporal_kernel + 1
+    }
+
+    /// `G(z)` for one latent `(C0, T0)`, `(C, T, V)` in network units, computed in overlapping windows.
+    pub fn decode(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
+        let (n, _, t0) = z.dim();
+        let factor = self.factor();
+        let halo = self.halo();
+        if t0 <= WINDOW_CORE + 2 * halo {
+            return self.decode_whole(z);
+        }
+        let channels = self.model.out_channels;
+        let n_joints = self.skeleton.n_joints();
+        let mut out = Array4::zeros((n, channels, t0 * factor, n_joints));
+        let mut start = 0;
+        while start < t0 {
+            let end = (start + WINDOW_CORE).min(t0);
+            let (lo, hi) = (start.saturating_sub(halo), (end + halo).min(t0));
+            let window = self.decode_whole(z.slice(s![.., .., lo..hi]));
+            let core = window.slice(s![.., .., (start - lo) * factor..(end - lo) * factor, ..]);
+            out.slice_mut(s![.., .., start * factor..end * factor, ..]).assign(&core);
+            start = end;
+        }
+        out
+    }
+
+    /// `G(z)` for latents `(N, C0, T0)` in one pass, `(N, C, T, V)` in network units.
+    pub fn decode_whole(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
+        let x = no_grad(|| self.generator.forward(&Tensor::from_array(z.to_owned().into_dyn())));
+        x.to_array().into_dimensionality().expect("the generator returns (N, C, T, V)")
+    }
+
+    /// `H(x)` for sequences `(N, C, T, V)` in network units (`T` a multiple of the factor): `(N, C0, T0)`.
+    pub fn encode(&self, x: &Array4<f32>) -> Array3<f32> {
+        let z = no_grad(|| self.inverse.forward(&Tensor::from_array(x.clone().into_dyn())));
+        z.to_array().into_dimensionality().expect("the inverse mapping returns (N, C0, T0)")
+    }
+
+    /// Sequence `index` of a sampling run with `seed`: `(C, n_frames, V)` in data units. Any length
+    /// works: the latent covers `ceil(n_frames / 16)` steps and the output is cut to `n_frames`.
+    pub fn sample_one(&self, seed: u64, index: u64, n_frames: usize) -> Result<Array3<f32>> {
+        let t0 = n_frames.div_ceil(self.factor()).max(1);
+        let z = self.sampler.sample_f32_batch(1, t0, stream_seed(seed, index))?;
+        let mut x = self.decode(z.view()).index_axis_move(Axis(0), 0);
+        self.normalizer.denormalize_in_place(&mut x);
+        Ok(x.slice_move(s![.., ..n_frames, ..]))
+    }
+
+    /// Writes `n` sequences of `n_frames` frames from `seed` to a `.npy` file of shape
+    /// `(n, C, n_frames, V)` (`float32`, data units), one sequence at a time.
+    pub fn sample_to_npy(
+        &self,
+        path: &Path,
+        n: usize,
+        n_frames: usize,
+        seed: u64,
+        mut on_done: impl FnMut(usize),
+    ) -> Result<()> {
+        let (c, v) = (self.model.out_channels, self.skeleton.n_joints());
+        let file = File::create(path).map_err(|e| TrainError::io(path, "create", &e))?;
+        let shape = [n as u64, c as u64, n_frames as u64, v as u64];
+        let mut writer = npyz::WriteOptions::<f32>::new()
+            .default_dtype()
+            .shape(&shape)
+            .writer(BufWriter::new(file))
+            .begin_nd()
+            .map_err(|e| TrainError::io(path, "write the .npy header", &e))?;
+        for i in 0..n {
+            let x = self.sample_one(seed, i as u64, n_frames)?;
+            writer.extend(x.iter().copied()).map_err(|e| TrainError::io(path, "write", &e))?;
+            on_done(i + 1);
+        }
+        writer.finish().map_err(|e| TrainError::io(path, "finish", &e))?;
+        Ok(())
+    }
+
+    fn check_sequence(&self, op: &'static str, x: ArrayView3<'_, f32>) -> Result<()> {
+        let (c, _, v) = x.dim();
+        if c != self.model.out_channels || v != self.skeleton.n_joints() {
+            return Err(TrainError::BadData {
+                op,
+                message: format!(
+                    "the sequence has shape {:?}; the model needs ({}, T, {})",
+                    x.shape(),
+                    self.model.out_channels,
+                    self.skeleton.n_joints()
+                ),
+            });
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(TrainError::BadData { op, message: "the sequence holds NaN or Inf".into() });
+        }
+        Ok(())
+    }
+
+    /// Conditional samples: `observed` latent steps `(step, z)` from `H`, `k` samples of `t0` steps.
+    fn conditioned(
+        &self,
+        given: ArrayView3<'_, f32>,
+        latent_ranges: &[Range<usize>],
+        t0: usize,
+        k: usize,
+        seed: u64,
+    ) -> Result<Conditioned> {
+        let factor = self.factor();
+        let normalized = self.normalizer.normalize(given);
+        let mut steps = Vec::new();
+        let mut columns: Vec<Vec<f64>> = Vec::new();
+        for range in latent_ranges {
+            let frames = normalized.slice(s![.., range.start * factor..range.end * factor, ..]).to_owned();
+            let z = self.encode(&frames.insert_axis(Axis(0)));
+            for (j, step) in range.clone().enumerate() {
+                steps.push(step);
+                columns.push(z.slice(s![0, .., j]).iter().map(|&v| f64::from(v)).collect());
+            }
+        }
+        let c0 = self.model.latent_channels;
+        let values = Array2::from_shape_fn((c0, steps.len()), |(c, j)| columns[j][c]);
+        let observed_frames: Vec<usize> = steps.iter().flat_map(|&j| j * factor..(j + 1) * factor).collect();
+        let observations = Observations::new(steps, values)?;
+        let conditional = self.sampler.condition(t0, &observations)?;
+        let latents = conditional.sample_batch(k, seed).mapv(|v| v as f32);
+        let mut samples = Array4::zeros((k, self.model.out_channels, t0 * factor, self.skeleton.n_joints()));
+        for (i, z) in latents.outer_iter().enumerate() {
+            let x = self.decode(z.insert_axis(Axis(0)));
+            samples.slice_mut(s![i, .., .., ..]).assign(&x.index_axis(Axis(0), 0));
+        }
+        let mut total = 0.0;
+        let mut count = 0usize;
+        for sample in samples.outer_iter() {
+            for &f in &observed_frames {
+                for (a, b) in sample.slice(s![.., f, ..]).iter().zip(normalized.slice(s![.., f, ..]).iter()) {
+                    total += f64::from((a - b).abs());
+                    count += 1;
+                }
+            }
+        }
+        let observed_error_normalized = total / count.max(1) as f64;
+        // Back to data units, relative to the given sequence's first-frame root.
+        let root = given.slice(s![.., 0, self.normalizer.root_joint]).to_owned();
+        self.normalizer.denormalize_in_place(&mut samples);
+        for mut sample in samples.outer_iter_mut() {
+            for (c, mut channel) in sample.outer_iter_mut().enumerate() {
+                channel.mapv_inplace(|v| v + root[c]);
+            }
+        }
+        Ok(Conditioned {
+            samples,
+            observed_frames,
+            observed_error: observed_error_normalized * f64::from(self.normalizer.scale),
+            observed_error_normalized,
+        })
+    }
+
+    /// Probabilistic prediction (section 4): `k` continuations of the first frames of `given`
+    /// (`(C, T_obs, V)` in data units; the first `16 floor(T_obs / 16)` frames are used), each
+    /// `n_frames` long (rounded up to a multiple of 16).
+    pub fn predict(
+        &self,
+        given: ArrayView3<'_, f32>,
+        n_frames: usize,
+        k: usize,
+        seed: u64,
+    ) -> Result<Conditioned> {
+        self.check_sequence("predict", given)?;
+        let factor = self.factor();
+        let observed_steps = given.shape()[1] / factor;
+        let t0 = n_frames.div_ceil(factor);
+        if observed_steps == 0 || observed_steps >= t0 {
+            return Err(TrainError::BadData {
+                op: "predict",
+                message: format!(
+                    "needs at least {factor} observed frames and a total length beyond them; got {} observed and {n_frames} total",
+                    given.shape()[1]
+                ),
+            });
+        }
+        let prefix = 0..observed_steps;
+        self.conditioned(given, std::slice::from_ref(&prefix), t0, k, seed)
+    }
+
+    /// Completion (section 4): `k` sequences as long as `given` (`(C, T, V)`, data units, `T` a multiple
+    /// of 16) that keep the frames of `observed` (disjoint frame ranges; each is shrunk to the latent
+    /// steps it covers completely) and fill the rest.
+    pub fn complete(
+        &self,
+        given: ArrayView3<'_, f32>,
+        observed: &[Range<usize>],
+        k: usize,
+        seed: u64,
+    ) -> Result<Conditioned> {
+        self.check_sequence("complete", given)?;
+        let factor = self.factor();
+        let t = given.shape()[1];
+        if t == 0 || !t.is_multiple_of(factor) {
+            return Err(TrainError::BadData {
+                op: "complete",
+                message: format!("the sequence length {t} is not a multiple of {factor}"),
+            });
+        }
+        let mut latent_ranges: Vec<Range<usize>> = Vec::new();
+        for r in observed {
+            if r.end > t || r.start >= r.end {
+                return Err(TrainError::BadData {
+                    op: "complete",
+                    message: format!("observed range {r:?} is empty or outside 0..{t}"),
+                });
+            }
+            let steps = r.start.div_ceil(factor)..r.end / factor;
+            if steps.is_empty() {
+                return Err(TrainError::BadData {
+                    op: "complete",
+                    message: format!(
+                        "observed range {r:?} covers no whole block of {factor} frames aligned to multiples of {factor}"
+                    ),
+                });
+            }
+            if observed
+                .iter()
+                .take_while(|q| !std::ptr::eq(*q, r))
+                .any(|q| q.start < r.end && r.start < q.end)
+            {
+                return Err(TrainError::BadData {
+                    op: "complete",
+                    message: format!("observed range {r:?} overlaps another"),
+                });
+            }
+            latent_ranges.push(steps);
+        }
+        self.conditioned(given, &latent_ranges, t / factor, k, seed)
+    }
+
+    /// Latent interpolation: `H` encodes `a` and `b` (`(C, T, V)`, data units, same length, a multiple of
+    /// 16), and `G` decodes `(1 - alpha) H(a) + alpha H(b)` for `n` values of `alpha` from 0 to 1:
+    /// `(n, C, T, V)` in data units.
+    pub fn interpolate(
+        &self,
+        a: ArrayView3<'_, f32>,
+        b: ArrayView3<'_, f32>,
+        n: usize,
+    ) -> Result<Array4<f32>> {
+        self.check_sequence("interpolate", a)?;
+        self.check_sequence("interpolate", b)?;
+        let factor = self.factor();
+        if a.dim() != b.dim() || !a.shape()[1].is_multiple_of(factor) || a.shape()[1] == 0 {
+            return Err(TrainError::BadData {
+                op: "interpolate",
+                message: format!(
+                    "needs two sequences of one length, a multiple of {factor}; got {:?} and {:?}",
+                    a.shape(),
+                    b.shape()
+                ),
+            });
+        }
+        let za = self.encode(&self.normalizer.normalize(a).insert_axis(Axis(0)));
+        let zb = self.encode(&self.normalizer.normalize(b).insert_axis(Axis(0)));
+        let (_, c, t, v) = (0, a.shape()[0], a.shape()[1], a.shape()[2]);
+        let mut out = Array4::zeros((n, c, t, v));
+        for i in 0..n {
+            let alpha = if n == 1 { 0.0 } else { i as f32 / (n - 1) as f32 };
+            let z = &za * (1.0 - alpha) + &zb * alpha;
+            let x = self.decode(z.view());
+            out.slice_mut(s![i, .., .., ..]).assign(&x.index_axis(Axis(0), 0));
+        }
+        self.normalizer.denormalize_in_place(&mut out);
+        Ok(out)
+    }
+}
+
+/// Writes an array as a `float32` `.npy` file.
+pub fn write_npy<D: ndarray::Dimension>(path: &Path, x: &ndarray::Array<f32, D>) -> Result<()> {
+    let file = File::create(path).map_err(|e| TrainError::io(path, "create", &e))?;
+    let shape: Vec<u64> = x.shape().iter().map(|&d| d as u64).collect();
+    let mut writer = npyz::WriteOptions::<f32>::new()
+        .default_dtype()
+        .shape(&shape)
+        .writer(BufWriter::new(file))
+        .begin_nd()
+        .map_err(|e| TrainError::io(path, "write the .npy header", &e))?;
+    writer.extend(x.iter().copied()).map_err(|e| TrainError::io(path, "write", &e))?;
+    writer.finish().map_err(|e| TrainError::io(path, "finish", &e))
+}
+
+/// Reads one sequence `(C, T, V)` from a `.npy` file of shape `(C, T, V)` or `(N, C, T, V)` (taking
+/// sequence `index`).
+pub fn read_sequence_npy(path: &Path, index: usize) -> Result<Array3<f32>> {
+    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read", &e))?;
+    let bad = |message: String| TrainError::BadData {
+        op: "read_sequence_npy",
+        message: format!("{}: {message}", path.display()),
+    };
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("not a .npy file: {e}")))?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let values: Vec<f32> = npy.into_vec().map_err(|e| bad(format!("expected float32 values: {e}")))?;
+    match shape.as_slice() {
+        [c, t, v] => Ok(Array3::from_shape_vec((*c, *t, *v), values).map_err(|e| bad(e.to_string()))?),
+        [n, c, t, v] => {
+            if index >= *n {
+                return Err(bad(format!("sequence {index} asked for, the file holds {n}")));
+            }
+            let all = Array4::from_shape_vec((*n, *c, *t, *v), values).map_err(|e| bad(e.to_string()))?;
+            Ok(all.index_axis_move(Axis(0), index))
+        }
+        other => Err(bad(format!("expected shape (C, T, V) or (N, C, T, V), found {other:?}"))),
+    }
+}

@@ -1,0 +1,291 @@
+//! The generator `G` of CSGN (paper section 3.2, eq. 1, Table 1).
+
+use csgn_graph::GraphPyramid;
+use csgn_nn::Tensor;
+use csgn_nn::nn::{
+    BatchNorm, Buffer, Module, Parameter, TemporalUpsample, UpsampleMode, VertexMap, prefixed,
+};
+use ndarray::Array2;
+use rand::Rng;
+
+use super::layers::StConv;
+use super::{GeneratorVariant, ModelConfig, TemporalUpsampling};
+use crate::error::{Result, TrainError};
+
+/// What one generator block does before its `Conv_st` (Table 1's operations column).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BlockPlan {
+    /// Graph upsampling into pyramid level `to` (from level `to + 1`), or the broadcast of the single
+    /// latent vertex to every joint (ST-GCN variants), or none.
+    pub graph_up: GraphUp,
+    /// Whether the block doubles `T` (Table 1's `Up_t` / `Up_st`).
+    pub temporal_up: bool,
+    /// The pyramid level the block's convolution works on (`None` for Temp-Conv).
+    pub level: Option<usize>,
+    /// Vertices after the block.
+    pub n_vertices: usize,
+}
+
+/// The graph part of a block's upsampling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraphUp {
+    /// No graph upsampling.
+    None,
+    /// Pyramid upsampling from level `to + 1` into level `to` (paper section 3.2).
+    Pyramid {
+        /// The finer level reached.
+        to: usize,
+    },
+    /// The single latent vertex copied to every joint at once (the no-pyramid baselines of Table 4).
+    Broadcast,
+}
+
+/// The block layout of a generator for a skeleton's pyramid.
+///
+/// Blocks `1..B` double `T`. On a pyramid of `L` levels, block 0 goes from the single-vertex level
+/// `L - 1` to level `L - 2` by an explicit graph upsampling followed by the block's graph convolution
+/// (Table 1 lists no upsampling in block 0, yet its output has 5 vertices on NTU; with a
+/// spatially-varying convolution each of the new vertices gets its own weights). The remaining `L - 2`
+/// graph upsamplings go to the blocks `B - 1 - floor(i (B - 1) / (L - 2))`, `i = 0..L-2`: blocks 4 and 2
+/// for Table 1 (`B = 5`, `L = 4`), which is exactly its `Up_st` rows.
+pub fn plan_blocks(config: &ModelConfig, pyramid: &GraphPyramid) -> Result<Vec<BlockPlan>> {
+    let n_blocks = config.n_blocks();
+    let n_levels = pyramid.n_levels();
+    let n_joints = pyramid.level(0).n_vertices();
+    let temporal_up = |b: usize| b >= 1;
+    match config.variant {
+        GeneratorVariant::TempConv => Ok((0..n_blocks)
+            .map(|b| BlockPlan {
+                graph_up: GraphUp::None,
+                temporal_up: temporal_up(b),
+                level: None,
+                n_vertices: 1,
+            })
+            .collect()),
+        GeneratorVariant::StGcn | GeneratorVariant::StSgcn => Ok((0..n_blocks)
+            .map(|b| BlockPlan {
+                graph_up: if b == 0 && n_joints > 1 { GraphUp::Broadcast } else { GraphUp::None },
+                temporal_up: temporal_up(b),
+                level: Some(0),
+                n_vertices: n_joints,
+            })
+            .collect()),
+        GeneratorVariant::CsgnGc | GeneratorVariant::Csgn => {
+            let extra_ups = n_levels.saturating_sub(2);
+            if extra_ups > n_blocks.saturating_sub(1) {
+                return Err(TrainError::config(
+                    "model.channels",
+                    format!(
+                        "the skeleton's pyramid has {n_levels} levels ({:?}), which needs at least {} generator \
+                         blocks; the configuration has {n_blocks}",
+                        pyramid.sizes(),
+                        extra_ups + 1
+                    ),
+                ));
+            }
+            let up_blocks: Vec<usize> =
+                (0..extra_ups).map(|i| n_blocks - 1 - i * (n_blocks - 1) / extra_ups).collect();
+            let mut level = n_levels - 1;
+            let mut plans = Vec::with_capacity(n_blocks);
+            for b in 0..n_blocks {
+                let graph_up = if (b == 0 && n_levels >= 2) || up_blocks.contains(&b) {
+                    level -= 1;
+                    GraphUp::Pyramid { to: level }
+                } else {
+                    GraphUp::None
+                };
+                plans.push(BlockPlan {
+                    graph_up,
+                    temporal_up: temporal_up(b),
+                    level: Some(level),
+                    n_vertices: pyramid.level(level).n_vertices(),
+                });
+            }
+            debug_assert_eq!(level, 0, "the plan ends at the full skeleton");
+            Ok(plans)
+        }
+    }
+}
+
+/// One generator block: `LR(BN(Conv_st(Up_st(F_k))))` (eq. 1).
+#[derive(Debug, Clone)]
+struct GeneratorBlock {
+    graph_up: Option<VertexMap<f32>>,
+    temporal_up: Option<TemporalUpsample>,
+    conv: StConv,
+    bn: BatchNorm<f32>,
+}
+
+/// The CSGN generator: a latent sequence `(N, C0, T0)` to skeleton sequences `(N, C_out, T, V)` with
+/// `T = T0 * 2^(B - 1)` (`T / 16` latent steps in Table 1), values in `(-1, 1)` (tanh).
+///
+/// ```
+/// use csgn_graph::{GraphPyramid, Skeleton};
+/// use csgn_nn::{Tensor, nn::Module};
+/// use csgn_train::model::{Generator, ModelConfig};
+/// use rand::SeedableRng;
+///
+/// let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+/// let config = ModelConfig::preset("tiny").unwrap();
+/// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+/// let generator = Generator::new(&config, &pyramid, &mut rng).unwrap();
+/// let z = Tensor::<f32>::randn(&[2, 16, 2], &mut rng);
+/// let x = generator.forward(&z);
+/// assert_eq!(x.shape(), &[2, 3, 32, 25]);
+/// assert!(generator.num_parameters() > 1000);
+/// ```
+#[derive(Debug, Clone)]
+pub struct Generator {
+    config: ModelConfig,
+    plans: Vec<BlockPlan>,
+    blocks: Vec<GeneratorBlock>,
+    out: StConv,
+    n_joints: usize,
+}
+
+impl Generator {
+    /// Builds the generator of `config` for the skeleton of `pyramid`, initialised from `rng`.
+    pub fn new<R: Rng + ?Sized>(
+        config: &ModelConfig,
+        pyramid: &GraphPyramid,
+        rng: &mut R,
+    ) -> Result<Generator> {
+        config.validate()?;
+        let plans = plan_blocks(config, pyramid)?;
+        let n_joints = pyramid.level(0).n_vertices();
+        let kind = config.variant.spatial_kind();
+        let mode = match config.upsampling {
+            TemporalUpsampling::Nearest => UpsampleMode::Nearest,
+            TemporalUpsampling::Linear => UpsampleMode::Linear,
+        };
+        let mut blocks = Vec::with_capacity(plans.len());
+        let mut c_in = config.latent_channels;
+        for (plan, &c_out) in plans.iter().zip(&config.channels) {
+            let graph_up = match plan.graph_up {
+                GraphUp::None => None,
+                GraphUp::Pyramid { to } => {
+                    Some(VertexMap::new(csgn_graph::to_f32(&pyramid.upsample_matrix(to))))
+                }
+                GraphUp::Broadcast => Some(VertexMap::new(Array2::<f32>::ones((n_joints, 1)))),
+            };
+            let level = plan.level.map(|l| pyramid.level(l));
+            let conv =
+                StConv::new(kind, c_in, c_out, level, config.temporal_kernel, 1, config.edge_importance, rng);
+            blocks.push(GeneratorBlock {
+                graph_up,
+                temporal_up: plan.temporal_up.then(|| TemporalUpsample::new(2, mode)),
+                conv,
+                bn: BatchNorm::new(c_out),
+            });
+            c_in = c_out;
+        }
+        let out = match config.variant {
+            GeneratorVariant::TempConv => StConv::new(
+                None,
+                c_in,
+                config.out_channels * n_joints,
+                None,
+                config.temporal_kernel,
+                1,
+                false,
+                rng,
+            ),
+            _ => StConv::new(
+                kind,
+                c_in,
+                config.out_channels,
+                Some(pyramid.level(0)),
+                config.temporal_kernel,
+                1,
+                config.edge_importance,
+                rng,
+            ),
+        };
+        Ok(Generator { config: config.clone(), plans, blocks, out, n_joints })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The block layout.
+    pub fn plans(&self) -> &[BlockPlan] {
+        &self.plans
+    }
+
+    /// Number of joints of the output.
+    pub fn n_joints(&self) -> usize {
+        self.n_joints
+    }
+
+    /// Maps `z` of shape `(N, C0, T0)` to `(N, C_out, T0 * 2^(B - 1), V)` (eq. 1 block by block, then
+    /// `tanh(Conv_st(.))`).
+    ///
+    /// Panics naming the shapes if `z` does not have `C0` channels.
+    pub fn forward(&self, z: &Tensor<f32>) -> Tensor<f32> {
+        let [n_batch, c0, t0]: [usize; 3] = z.shape().try_into().unwrap_or_else(|_| {
+            panic!("Generator::forward: expected a latent (N, C0, T0), got {:?}", z.shape())
+        });
+        assert_eq!(
+            c0,
+            self.config.latent_channels,
+            "Generator::forward: latent {:?} does not have C0 = {} channels",
+            z.shape(),
+            self.config.latent_channels
+        );
+        let slope = self.config.leaky_slope as f32;
+        let mut x = z.reshape(&[n_batch, c0, t0, 1]);
+        for block in &self.blocks {
+            if let Some(up) = &block.temporal_up {
+                x = up.forward(&x);
+            }
+            if let Some(map) = &block.graph_up {
+                x = map.forward(&x);
+            }
+            x = block.bn.forward(&block.conv.forward(&x)).leaky_relu(slope);
+        }
+        let y = self.out.forward(&x).tanh();
+        match self.config.variant {
+            GeneratorVariant::TempConv => {
+                let [_, _, t_len, _]: [usize; 4] = y.shape().try_into().expect("4-D");
+                let c = self.config.out_channels;
+                y.reshape(&[n_batch, c, self.n_joints, t_len]).permute(&[0, 1, 3, 2])
+            }
+            _ => y,
+        }
+    }
+
+    /// Trainable scalars that can be nonzero (the zero padding of spatially-varying weights excluded).
+    pub fn num_effective_parameters(&self) -> usize {
+        let blocks: usize =
+            self.blocks.iter().map(|b| b.conv.num_effective_parameters() + b.bn.num_parameters()).sum();
+        blocks + self.out.num_effective_parameters()
+    }
+}
+
+impl Module<f32> for Generator {
+    fn parameters(&self) -> Vec<(String, Parameter<f32>)> {
+        let mut out = Vec::new();
+        for (b, block) in self.blocks.iter().enumerate() {
+            out.extend(prefixed(&format!("blocks.{b}.conv"), block.conv.parameters()));
+            out.extend(prefixed(&format!("blocks.{b}.bn"), block.bn.parameters()));
+        }
+        out.extend(prefixed("out", self.out.parameters()));
+        out
+    }
+
+    fn buffers(&self) -> Vec<(String, Buffer<f32>)> {
+        let mut out = Vec::new();
+        for (b, block) in self.blocks.iter().enumerate() {
+            out.extend(prefixed(&format!("blocks.{b}.bn"), block.bn.buffers()));
+        }
+        out
+    }
+
+    fn set_training(&mut self, training: bool) {
+        for block in &mut self.blocks {
+            block.bn.set_training(training);
+        }
+    }
+}

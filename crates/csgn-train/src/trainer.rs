@@ -1,0 +1,664 @@
+//! WGAN-GP training of G and D with the inverse mapping H (paper sections 3.3, 4 and 6), with atomic
+//! checkpoints, exact resume, JSON-lines logs and sample diagnostics.
+//!
+//! One training step is `n_critic` critic updates, one generator update and (with
+//! `inverse = "joint"`) one update of H:
+//!
+//! - critic: `L_D = mean D(G(z)) - mean D(x) + lambda mean_i (|grad_x D(x_hat_i)| - gamma)^2` with
+//!   `x_hat = eps x + (1 - eps) G(z)`, `eps ~ U(0, 1)` per clip (Gulrajani et al. 2017), `lambda = 10`
+//!   and `gamma = 0.1` (section 6: "we let the gradient norm regress to 0.1");
+//! - generator: `L_G = -mean D(G(z))`;
+//! - inverse: `L_H = w_z mean |H(G(z)) - z| + w_x mean |G(H(x)) - x|` (the Cycle-GAN cycle losses of
+//!   section 4; only H is updated by it).
+//!
+//! The latents `z` are drawn from the GP prior of eq. (2) with the spectrum `sigma_c = (c / C0) 100`.
+//! The Wasserstein estimate logged is `mean D(x) - mean D(G(z))` averaged over the critic updates.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use csgn_gp::{GpPrior, GpSampler, LengthScaleRule};
+use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::nn::Module;
+use csgn_nn::optim::{Adam, AdamConfig, Optimizer};
+use csgn_nn::{Tensor, grad, no_grad};
+use ndarray::{Array3, Array4, ArrayD, IxDyn};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{self, NetState};
+use crate::config::{InverseSchedule, TrainConfig};
+use crate::data::{ClipPool, Normalizer};
+use crate::diagnostics::{DataReference, SampleDiagnostics};
+use crate::error::{Result, TrainError};
+use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
+
+/// File names inside a run folder.
+pub mod files {
+    /// The resolved configuration.
+    pub const CONFIG: &str = "config.toml";
+    /// Command, seed, versions and start time.
+    pub const RUN_INFO: &str = "run.json";
+    /// The data normaliser (scale between data units and `[-1, 1]`).
+    pub const NORMALIZER: &str = "normalizer.json";
+    /// Value range and speed statistics of the training data.
+    pub const DATA_REFERENCE: &str = "data_reference.json";
+    /// Per-step losses, one JSON object per line.
+    pub const LOG: &str = "log.jsonl";
+    /// Sample diagnostics, one JSON object per line.
+    pub const DIAGNOSTICS: &str = "diagnostics.jsonl";
+    /// Folder of checkpoints `step-XXXXXXXX.npz`.
+    pub const CHECKPOINTS: &str = "checkpoints";
+    /// Text file naming the newest good checkpoint.
+    pub const LATEST: &str = "checkpoints/latest";
+}
+
+/// What one training step measured (a line of `log.jsonl`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepLog {
+    /// The step (1-based: the number of generator updates done).
+    pub step: u64,
+    /// Critic loss `L_D`, mean over the critic updates.
+    pub critic_loss: f64,
+    /// Wasserstein estimate `mean D(x) - mean D(G(z))`, mean over the critic updates.
+    pub wasserstein: f64,
+    /// Gradient penalty (weighted), mean over the critic updates.
+    pub gradient_penalty: f64,
+    /// Mean input-gradient norm of the critic at the interpolates.
+    pub grad_norm: f64,
+    /// Generator loss `L_G`.
+    pub generator_loss: f64,
+    /// Inverse-mapping cycle loss `L_H` (`null` when H is not trained in this step).
+    pub cycle_loss: Option<f64>,
+    /// Wall-clock seconds of the step.
+    pub step_time_s: f64,
+}
+
+/// Diagnostics of the fixed latent batch at a step (a line of `diagnostics.jsonl`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticsLog {
+    /// The step.
+    pub step: u64,
+    /// The diagnostics, in normalised units.
+    pub diagnostics: SampleDiagnostics,
+}
+
+/// Command, seed and versions of a run (`run.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// The command line that started (or last resumed) the run.
+    pub command: Vec<String>,
+    /// The master seed.
+    pub seed: u64,
+    /// Version of csgn-train.
+    pub csgn_version: String,
+    /// Rust version the crate requires.
+    pub rust_version: String,
+    /// Seconds since the Unix epoch when the run started.
+    pub started_unix_s: u64,
+}
+
+/// A training run: the networks, their optimizers, the data and the random generator.
+pub struct Trainer {
+    config: TrainConfig,
+    model: ModelConfig,
+    run_dir: Option<PathBuf>,
+    skeleton: Skeleton,
+    pyramid: GraphPyramid,
+    pool: ClipPool,
+    reference: DataReference,
+    generator: Generator,
+    critic: Encoder,
+    inverse: Encoder,
+    opt_g: Adam<f32>,
+    opt_d: Adam<f32>,
+    opt_h: Adam<f32>,
+    sampler: GpSampler,
+    rng: ChaCha8Rng,
+    step: u64,
+    inverse_step: u64,
+    last_checkpoint: Option<PathBuf>,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("run_dir", &self.run_dir)
+            .field("step", &self.step)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The seed of one of the independent random streams derived from the master seed.
+fn stream_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    let mut file = fs::File::create(&tmp).map_err(|e| TrainError::io(&tmp, "create", &e))?;
+    file.write_all(text.as_bytes()).map_err(|e| TrainError::io(&tmp, "write", &e))?;
+    file.sync_all().map_err(|e| TrainError::io(&tmp, "sync", &e))?;
+    fs::rename(&tmp, path).map_err(|e| TrainError::io(path, "rename", &e))
+}
+
+fn append_line(path: &Path, line: &str) -> Result<()> {
+    let mut file = fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| TrainError::io(path, "open", &e))?;
+    writeln!(file, "{line}").map_err(|e| TrainError::io(path, "append", &e))
+}
+
+/// Keeps only the lines of a JSON-lines log whose `step` is at most `step` (after a resume).
+fn truncate_log(path: &Path, step: u64) -> Result<()> {
+    let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
+    let kept: Vec<&str> = text
+        .lines()
+        .filter(|line| {
+            serde_json::from_str::<serde_json::Value>(line)
+                .ok()
+                .and_then(|v| v.get("step").and_then(serde_json::Value::as_u64))
+                .is_some_and(|s| s <= step)
+        })
+        .collect();
+    let mut out = kept.join("\n");
+    if !out.is_empty() {
+        out.push('\n');
+    }
+    write_atomic(path, &out)
+}
+
+fn adam(module: &dyn Module<f32>, config: &TrainConfig) -> Adam<f32> {
+    let t = &config.training;
+    Adam::new(module.parameters(), AdamConfig { lr: t.lr, betas: t.betas, ..AdamConfig::default() })
+}
+
+fn finite(step: u64, loss: &'static str, value: f64, last: &Option<PathBuf>) -> Result<f64> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(TrainError::NonFiniteLoss {
+            step,
+            loss,
+            value,
+            last_good: last
+                .as_ref()
+                .map_or_else(|| "not written yet".to_string(), |p| p.display().to_string()),
+        })
+    }
+}
+
+fn scalar(t: &Tensor<f32>) -> f64 {
+    f64::from(t.item())
+}
+
+impl Trainer {
+    /// A fresh run of `config`, initialised from its seed. With `run_dir = Some(dir)` the run folder
+    /// is created (it must not hold a run already) and the configuration, command, normaliser and
+    /// data statistics are written into it; with `None` nothing is written (tests, benchmarks).
+    pub fn new(config: TrainConfig, run_dir: Option<PathBuf>, command: &[String]) -> Result<Trainer> {
+        config.validate()?;
+        let pool = ClipPool::load(&config.data.source, config.data.seq_len)?;
+        let trainer = Trainer::build(config, run_dir, pool)?;
+        if let Some(dir) = &trainer.run_dir {
+            if dir.join(files::CONFIG).exists() {
+                return Err(TrainError::config(
+                    "run.name",
+                    format!(
+                        "{} already holds a run; use `csgn resume {}` or choose another run.name",
+                        dir.display(),
+                        dir.display()
+                    ),
+                ));
+            }
+            fs::create_dir_all(dir.join(files::CHECKPOINTS))
+                .map_err(|e| TrainError::io(dir, "create the run folder", &e))?;
+            write_atomic(&dir.join(files::CONFIG), &trainer.config.to_toml_string())?;
+            let info = RunInfo {
+                command: command.to_vec(),
+                seed: trainer.config.run.seed,
+                csgn_version: env!("CARGO_PKG_VERSION").to_string(),
+                rust_version: env!("CARGO_PKG_RUST_VERSION").to_string(),
+                started_unix_s: std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs()),
+            };
+            write_atomic(
+                &dir.join(files::RUN_INFO),
+                &serde_json::to_string_pretty(&info).expect("serialises"),
+            )?;
+            write_atomic(
+                &dir.join(files::NORMALIZER),
+                &serde_json::to_string_pretty(&trainer.pool.normalizer()).expect("serialises"),
+            )?;
+            write_atomic(
+                &dir.join(files::DATA_REFERENCE),
+                &serde_json::to_string_pretty(&trainer.reference).expect("serialises"),
+            )?;
+        }
+        Ok(trainer)
+    }
+
+    /// Resumes the run in `run_dir` from its newest checkpoint, exactly where it stopped.
+    pub fn resume(run_dir: &Path) -> Result<Trainer> {
+        let config = TrainConfig::load(&run_dir.join(files::CONFIG))?;
+        let normalizer = read_normalizer(run_dir)?;
+        let raw = match &config.data.source {
+            crate::data::DataSource::Synthetic { n_clips, seed, noise } => {
+                crate::data::synthetic_clips(*n_clips, *seed, *noise, config.data.seq_len)
+            }
+            crate::data::DataSource::Npy { path } => crate::data::npy_clips(path, config.data.seq_len)?,
+        };
+        let pool = ClipPool::with_normalizer(raw, normalizer);
+        let mut trainer = Trainer::build(config, Some(run_dir.to_path_buf()), pool)?;
+        let latest = latest_checkpoint(run_dir)?;
+        trainer.load_checkpoint(&latest)?;
+        truncate_log(&run_dir.join(files::LOG), trainer.step)?;
+        truncate_log(&run_dir.join(files::DIAGNOSTICS), trainer.step)?;
+        Ok(trainer)
+    }
+
+    fn build(config: TrainConfig, run_dir: Option<PathBuf>, pool: ClipPool) -> Result<Trainer> {
+        let model = config.model.resolve()?;
+        let skeleton = config.skeleton.build()?;
+        let pyramid = GraphPyramid::build(&skeleton);
+        let clips = pool.clips();
+        if clips.shape()[1] != model.out_channels || clips.shape()[3] != skeleton.n_joints() {
+            return Err(TrainError::BadData {
+                op: "Trainer",
+                message: format!(
+                    "the data has {} channels and {} joints; the model wants {} channels and the skeleton has {} joints",
+                    clips.shape()[1],
+                    clips.shape()[3],
+                    model.out_channels,
+                    skeleton.n_joints()
+                ),
+            });
+        }
+        let reference = DataReference::of(clips, skeleton.edges());
+        let seed = config.run.seed;
+        let mut init_rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 0));
+        let generator = Generator::new(&model, &pyramid, &mut init_rng)?;
+        let critic = Encoder::new(
+            &model,
+            &pyramid,
+            EncoderHead::Critic { seq_len: config.data.seq_len },
+            &mut init_rng,
+        )?;
+        let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut init_rng)?;
+        let (opt_g, opt_d, opt_h) =
+            (adam(&generator, &config), adam(&critic, &config), adam(&inverse, &config));
+        let prior = GpPrior::new(
+            model.latent_channels,
+            LengthScaleRule::Spectrum { base_scale: config.training.latent_base_scale },
+        )?;
+        let rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 1));
+        Ok(Trainer {
+            config,
+            model,
+            run_dir,
+            skeleton,
+            pyramid,
+            pool,
+            reference,
+            generator,
+            critic,
+            inverse,
+            opt_g,
+            opt_d,
+            opt_h,
+            sampler: GpSampler::new(prior),
+            rng,
+            step: 0,
+            inverse_step: 0,
+            last_checkpoint: None,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// Generator steps done.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// The generator.
+    pub fn generator(&self) -> &Generator {
+        &self.generator
+    }
+
+    /// The critic.
+    pub fn critic(&self) -> &Encoder {
+        &self.critic
+    }
+
+    /// The inverse mapping.
+    pub fn inverse(&self) -> &Encoder {
+        &self.inverse
+    }
+
+    /// The skeleton.
+    pub fn skeleton(&self) -> &Skeleton {
+        &self.skeleton
+    }
+
+    /// The graph pyramid.
+    pub fn pyramid(&self) -> &GraphPyramid {
+        &self.pyramid
+    }
+
+    /// The training clips.
+    pub fn pool(&self) -> &ClipPool {
+        &self.pool
+    }
+
+    /// The GP latent sampler.
+    pub fn sampler(&self) -> &GpSampler {
+        &self.sampler
+    }
+
+    /// Statistics of the training data.
+    pub fn reference(&self) -> &DataReference {
+        &self.reference
+    }
+
+    /// The run folder, if the run writes one.
+    pub fn run_dir(&self) -> Option<&Path> {
+        self.run_dir.as_deref()
+    }
+
+    fn latent_len(&self) -> usize {
+        self.config.data.seq_len / self.model.temporal_factor()
+    }
+
+    /// A batch of GP latents `(B, C0, T0)`, seeded from the training generator.
+    fn latent_batch(&mut self, batch: usize) -> Result<Tensor<f32>> {
+        let seed = self.rng.random::<u64>();
+        let z = self.sampler.sample_f32_batch(batch, self.latent_len(), seed)?;
+        Ok(Tensor::from_array(z.into_dyn()))
+    }
+
+    fn real_batch(&mut self, batch: usize) -> Tensor<f32> {
+        Tensor::from_array(self.pool.sample_batch(batch, &mut self.rng).into_dyn())
+    }
+
+    /// One critic update; returns `(L_D, W estimate, penalty, mean gradient norm)`.
+    fn critic_step(&mut self) -> Result<(f64, f64, f64, f64)> {
+        let t = &self.config.training;
+        let (batch, gp_weight, gp_target) = (t.batch_size, t.gp_weight as f32, t.gp_target as f32);
+        let real = self.real_batch(batch);
+        let z = self.latent_batch(batch)?;
+        let fake = no_grad(|| self.generator.forward(&z));
+        let eps: Vec<f32> = (0..batch).map(|_| self.rng.random::<f32>()).collect();
+        let eps = ArrayD::from_shape_vec(IxDyn(&[batch, 1, 1, 1]), eps).expect("eps fills its shape");
+        let one_minus = eps.mapv(|e| 1.0 - e);
+        let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
+        let x_hat = Tensor::parameter(mixed.to_array());
+        let d_real = self.critic.forward(&real).mean_all();
+        let d_fake = self.critic.forward(&fake).mean_all();
+        let d_hat = self.critic.forward(&x_hat);
+        let gradient = grad(&[d_hat.sum_all()], std::slice::from_ref(&x_hat), None, true)[0]
+            .clone()
+            .expect("the critic depends on its input");
+        let norms = gradient.reshape(&[batch, x_hat.len() / batch]).norm2(&[1], false);
+        let penalty = norms.sub_scalar(gp_target).square().mean_all().mul_scalar(gp_weight);
+        let loss = d_fake.sub(&d_real).add(&penalty);
+        let step = self.step + 1;
+        let loss_value = finite(step, "critic loss", scalar(&loss), &self.last_checkpoint)?;
+        let grads = loss.backward_wrt(&self.critic.parameter_tensors());
+        self.opt_d.step(&grads);
+        let w = scalar(&d_real) - scalar(&d_fake);
+        let mean_norm = norms.to_vec().iter().map(|&n| f64::from(n)).sum::<f64>() / batch as f64;
+        Ok((loss_value, w, scalar(&penalty), mean_norm))
+    }
+
+    /// One update of H from the cycle losses on `(z, G(z))` and a real batch; returns `L_H`.
+    fn inverse_update(&mut self, z: &Tensor<f32>, fake: &Tensor<f32>) -> Result<f64> {
+        let t = &self.config.training;
+        let (w_z, w_x) = (t.cycle_weight as f32, t.data_cycle_weight as f32);
+        let mut loss = self.inverse.forward(fake).sub(z).abs().mean_all().mul_scalar(w_z);
+        if w_x > 0.0 {
+            let real = self.real_batch(self.config.training.batch_size);
+            let rebuilt = self.generator.forward(&self.inverse.forward(&real));
+            loss = loss.add(&rebuilt.sub(&real).abs().mean_all().mul_scalar(w_x));
+        }
+        let value = finite(self.step.max(1), "cycle loss", scalar(&loss), &self.last_checkpoint)?;
+        let grads = loss.backward_wrt(&self.inverse.parameter_tensors());
+        self.opt_h.step(&grads);
+        Ok(value)
+    }
+
+    /// One training step: `n_critic` critic updates, one generator update, and one H update when H is
+    /// trained jointly.
+    pub fn train_step(&mut self) -> Result<StepLog> {
+        let start = Instant::now();
+        let n_critic = self.config.training.n_critic;
+        let (mut loss_d, mut w, mut gp, mut norm) = (0.0, 0.0, 0.0, 0.0);
+        for _ in 0..n_critic {
+            let (l, wi, g, n) = self.critic_step()?;
+            loss_d += l / n_critic as f64;
+            w += wi / n_critic as f64;
+            gp += g / n_critic as f64;
+            norm += n / n_critic as f64;
+        }
+        let batch = self.config.training.batch_size;
+        let z = self.latent_batch(batch)?;
+        let fake = self.generator.forward(&z);
+        let loss_g = self.critic.forward(&fake).mean_all().neg();
+        let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
+        let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
+        self.opt_g.step(&grads);
+        let cycle = if self.config.training.inverse == InverseSchedule::Joint {
+            Some(self.inverse_update(&z, &fake.detach())?)
+        } else {
+            None
+        };
+        self.step += 1;
+        Ok(StepLog {
+            step: self.step,
+            critic_loss: loss_d,
+            wasserstein: w,
+            gradient_penalty: gp,
+            grad_norm: norm,
+            generator_loss: loss_g_value,
+            cycle_loss: cycle,
+            step_time_s: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// One update of H alone (the `inverse = "after"` phase); returns `L_H`.
+    pub fn inverse_step(&mut self) -> Result<f64> {
+        let batch = self.config.training.batch_size;
+        let z = self.latent_batch(batch)?;
+        let fake = no_grad(|| self.generator.forward(&z));
+        self.inverse_step += 1;
+        self.inverse_update(&z, &fake)
+    }
+
+    /// Generates `batch` sequences from the fixed diagnostics latents (seeded from the run seed, not
+    /// from the training stream), with batch normalisation in evaluation mode, `(N, C, T, V)` in
+    /// network units.
+    pub fn diagnostic_samples(&mut self) -> Result<Array4<f32>> {
+        let n = self.config.training.diagnostics_batch;
+        let z = self.sampler.sample_f32_batch(n, self.latent_len(), stream_seed(self.config.run.seed, 2))?;
+        Ok(self.generate_eval(z))
+    }
+
+    /// `G(z)` with batch normalisation in evaluation mode (running statistics), no gradient.
+    pub fn generate_eval(&mut self, z: Array3<f32>) -> Array4<f32> {
+        self.generator.set_training(false);
+        let out = no_grad(|| self.generator.forward(&Tensor::from_array(z.into_dyn())));
+        self.generator.set_training(true);
+        out.to_array().into_dimensionality().expect("the generator returns (N, C, T, V)")
+    }
+
+    /// Diagnostics of the fixed latent batch.
+    pub fn diagnostics(&mut self) -> Result<SampleDiagnostics> {
+        let samples = self.diagnostic_samples()?;
+        Ok(SampleDiagnostics::of(samples.view(), self.skeleton.edges(), &self.reference))
+    }
+
+    /// Mean critic value on a fixed real batch minus that on the fixed diagnostics samples (generated in
+    /// evaluation mode): a Wasserstein estimate that does not depend on the training stream.
+    pub fn eval_wasserstein(&mut self, n_real: usize) -> Result<f64> {
+        let samples = self.diagnostic_samples()?;
+        Ok(self.eval_wasserstein_of(samples, n_real))
+    }
+
+    /// Mean critic value on a fixed real batch of `n_real` clips minus that on `samples` `(N, C, T, V)`
+    /// (network units): this critic's Wasserstein estimate for any set of samples.
+    pub fn eval_wasserstein_of(&self, samples: Array4<f32>, n_real: usize) -> f64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.config.run.seed, 3));
+        let real = self.pool.sample_batch(n_real, &mut rng);
+        let d = |x: Array4<f32>| {
+            no_grad(|| scalar(&self.critic.forward(&Tensor::from_array(x.into_dyn())).mean_all()))
+        };
+        d(real) - d(samples)
+    }
+
+    /// Writes a checkpoint of the current state into the run folder (atomically) and prunes old ones;
+    /// returns its path. Fails without a run folder.
+    pub fn save_checkpoint(&mut self) -> Result<PathBuf> {
+        let dir = self.run_dir.clone().ok_or_else(|| {
+            TrainError::config("run", "this trainer has no run folder to write checkpoints to")
+        })?;
+        let path = dir.join(files::CHECKPOINTS).join(format!("step-{:08}.npz", self.step));
+        self.save_checkpoint_to(&path)?;
+        write_atomic(
+            &dir.join(files::LATEST),
+            &format!("{}\n", path.file_name().expect("named").to_string_lossy()),
+        )?;
+        self.last_checkpoint = Some(path.clone());
+        prune_checkpoints(&dir.join(files::CHECKPOINTS), self.config.training.keep_checkpoints)?;
+        Ok(path)
+    }
+
+    /// Writes a checkpoint of the current state to `path` (atomically).
+    pub fn save_checkpoint_to(&self, path: &Path) -> Result<()> {
+        let nets = [
+            NetState { prefix: "g", module: &self.generator, optimizer: &self.opt_g },
+            NetState { prefix: "d", module: &self.critic, optimizer: &self.opt_d },
+            NetState { prefix: "h", module: &self.inverse, optimizer: &self.opt_h },
+        ];
+        checkpoint::save(path, &nets, &self.rng, self.step)
+    }
+
+    /// Restores networks, optimizers, random generator and step from a checkpoint.
+    pub fn load_checkpoint(&mut self, path: &Path) -> Result<()> {
+        let restored = checkpoint::load(
+            path,
+            &mut [
+                ("g", &self.generator, &mut self.opt_g),
+                ("d", &self.critic, &mut self.opt_d),
+                ("h", &self.inverse, &mut self.opt_h),
+            ],
+        )?;
+        self.step = restored.step;
+        self.rng = restored.rng;
+        self.last_checkpoint = Some(path.to_path_buf());
+        Ok(())
+    }
+
+    /// Trains until `training.steps` generator steps are done (then the H phase if
+    /// `inverse = "after"`), logging every step, checkpointing every `checkpoint_every` steps and at the
+    /// end, and printing a progress bar with ETA when `progress` is true. A NaN or infinite loss stops
+    /// training with [`TrainError::NonFiniteLoss`], leaving the last good checkpoint in place.
+    pub fn run(&mut self, progress: bool) -> Result<Vec<StepLog>> {
+        let total = self.config.training.steps;
+        let bar =
+            if progress { indicatif::ProgressBar::new(total) } else { indicatif::ProgressBar::hidden() };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps  ETA {eta}  {msg}")
+                .expect("a valid template"),
+        );
+        bar.set_position(self.step);
+        let mut logs = Vec::new();
+        while self.step < total {
+            let log = self.train_step()?;
+            if let Some(dir) = &self.run_dir {
+                append_line(&dir.join(files::LOG), &serde_json::to_string(&log).expect("serialises"))?;
+            }
+            bar.set_message(format!(
+                "W {:.4}  GP {:.4}  G {:.4}",
+                log.wasserstein, log.gradient_penalty, log.generator_loss
+            ));
+            bar.inc(1);
+            let every = self.config.training.diagnostics_every;
+            if every > 0 && self.step.is_multiple_of(every) && self.run_dir.is_some() {
+                let diagnostics = self.diagnostics()?;
+                let line = DiagnosticsLog { step: self.step, diagnostics };
+                let dir = self.run_dir.as_ref().expect("checked");
+                append_line(
+                    &dir.join(files::DIAGNOSTICS),
+                    &serde_json::to_string(&line).expect("serialises"),
+                )?;
+            }
+            if self.run_dir.is_some()
+                && (self.step.is_multiple_of(self.config.training.checkpoint_every) || self.step == total)
+            {
+                self.save_checkpoint()?;
+            }
+            logs.push(log);
+        }
+        if self.config.training.inverse == InverseSchedule::After {
+            for _ in self.inverse_step..self.config.training.inverse_steps {
+                self.inverse_step()?;
+            }
+            if self.run_dir.is_some() {
+                self.save_checkpoint()?;
+            }
+        }
+        bar.finish();
+        Ok(logs)
+    }
+}
+
+/// The normaliser saved in a run folder.
+pub fn read_normalizer(run_dir: &Path) -> Result<Normalizer> {
+    let path = run_dir.join(files::NORMALIZER);
+    let text = fs::read_to_string(&path).map_err(|e| TrainError::io(&path, "read", &e))?;
+    serde_json::from_str(&text)
+        .map_err(|e| TrainError::BadData { op: "normalizer.json", message: e.to_string() })
+}
+
+/// The newest good checkpoint of a run folder.
+pub fn latest_checkpoint(run_dir: &Path) -> Result<PathBuf> {
+    let latest = run_dir.join(files::LATEST);
+    let name = fs::read_to_string(&latest).map_err(|e| {
+        TrainError::io(
+            &latest,
+            "read (the run has no checkpoint yet; train it with `csgn train --config`)",
+            &e,
+        )
+    })?;
+    Ok(run_dir.join(files::CHECKPOINTS).join(name.trim()))
+}
+
+fn prune_checkpoints(dir: &Path, keep: usize) -> Result<()> {
+    let mut found: Vec<PathBuf> = fs::read_dir(dir)
+        .map_err(|e| TrainError::io(dir, "list", &e))?
+        .filter_map(|entry| entry.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|e| e == "npz")
+                && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("step-"))
+        })
+        .collect();
+    found.sort();
+    if found.len() > keep {
+        for old in &found[..found.len() - keep] {
+            fs::remove_file(old).map_err(|e| TrainError::io(old, "remove an old checkpoint", &e))?;
+        }
+    }
+    Ok(())
+}
