@@ -1,0 +1,755 @@
+//! `csgn data convert-ntu`, `csgn data inspect` and `csgn data synth`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use csgn_data::bvh::Bvh;
+use csgn_data::npy::{self, MmapNpy, NpyWriter};
+use csgn_data::ntu::{Benchmark, BodyOrder, NtuName, NtuSkeleton};
+use csgn_data::stgcn::{self, ImportConfig, LabelFile};
+use csgn_data::synth::{SYNTH_FPS, SynthAction, SynthConfig, SynthGenerator};
+use indicatif::{ProgressBar, ProgressStyle};
+use ndarray::{Array3, s};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The long help of `csgn data convert-ntu`.
+const CONVERT_NTU_HELP: &str = "Convert a folder of raw NTU RGB+D .skeleton files (named like S001C002P003R002A013.skeleton) \
+into the layout ST-GCN's preprocessed files use, so that training and the metrics can read them \
+memory-mapped:\n\n  OUTPUT/xsub/train_data.npy   float32 (N, 3, T, 25, M), frames zero-padded to T\n  \
+OUTPUT/xsub/train_label.pkl  ST-GCN's pickle of (names, labels), labels 0-based\n  \
+OUTPUT/xsub/train_label.json the same plus frame and body counts (format csgn-ntu/1)\n\n\
+and likewise val_* and xview/. Cross-subject training performers are 1 2 4 5 8 9 13 14 15 16 17 18 19 \
+25 27 28 31 34 35 38; cross-view training cameras are 2 and 3. The 302 samples with missing skeletons \
+are skipped, as is the convention. Files are parsed in parallel and streamed to disk, so the full \
+56,880-sample dataset converts with little memory (the xsub training file is about 7 GB for T = 300).\n\n\
+Examples:\n\n  csgn data convert-ntu --input nturgb+d_skeletons --output data/ntu\n  \
+csgn data convert-ntu --input skeletons --output data/ntu --benchmark xsub --body-order file";
+
+/// The long help of `csgn data inspect`.
+const INSPECT_HELP: &str = "Print what a data file holds: for an NTU .skeleton file the frames, bodies per frame, joints, \
+coordinate ranges and tracking quality (how many joints were tracked, inferred or lost); for a .npy the \
+shape, value ranges and, for (N, 3, T, V, M) files, the valid frames and bodies per sample and the \
+labels from the label file beside it; for a .bvh the hierarchy, frame rate and position ranges; for a \
+.pkl or csgn label .json the samples and classes.\n\nExamples:\n\n  \
+csgn data inspect S001C001P001R001A001.skeleton\n  csgn data inspect data/ntu/xsub/train_data.npy\n  \
+csgn data inspect walk.bvh";
+
+/// The long help of `csgn data synth`.
+const SYNTH_HELP: &str = "Write the synthetic NTU-25 action dataset: a procedural adult skeleton (NTU's 25 joints, \
+realistic bone lengths) driven by joint angles through forward kinematics, performing 12 action classes \
+(wave, walk_in_place, squat, jump, punch, kick, clap, arm_circles, bow, turn, jumping_jacks, side_bend) \
+with random speed, amplitude, phase, body size, viewpoint and sensor noise. Positions are metres in \
+NTU's camera convention (x right, y up, z depth), 30 frames per second. The same --seed always gives \
+the same numbers.\n\nWrites into OUTPUT:\n\n  PREFIX_data.npy   float32, (N, 3, T, 25, 1) or (N, 3, T, 25) with --layout nctv\n  \
+PREFIX_label.pkl  ST-GCN's pickle of (names, labels)\n  PREFIX_label.json the same plus class names and, for \
+--long, per-frame labels (format csgn-synth/1)\n\nShort clips (default) have one action each; --long \
+writes sequences in which actions flow into each other with 0.5 s blends.\n\nExamples:\n\n  \
+csgn data synth --output data/synth\n  csgn data synth --output data/synth --clips 600 --frames 32 --role classifier --prefix val\n  \
+csgn data synth --output data/long --long --clips 10 --frames 9000 --clean";
+
+/// The `csgn data` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum DataCommand {
+    /// Convert a folder of raw NTU RGB+D .skeleton files into ST-GCN-style .npy/.pkl files.
+    #[command(long_about = CONVERT_NTU_HELP)]
+    ConvertNtu(ConvertNtuArgs),
+    /// Describe a data file: .skeleton, .npy, .bvh, .pkl or a csgn label .json.
+    #[command(long_about = INSPECT_HELP)]
+    Inspect(InspectArgs),
+    /// Write the synthetic NTU-25 action dataset (no download needed).
+    #[command(long_about = SYNTH_HELP)]
+    Synth(SynthArgs),
+}
+
+/// Runs one `csgn data` subcommand.
+pub fn run(command: &DataCommand) -> Result<()> {
+    match command {
+        DataCommand::ConvertNtu(args) => run_convert_ntu(args),
+        DataCommand::Inspect(args) => run_inspect(args),
+        DataCommand::Synth(args) => run_synth(args),
+    }
+}
+
+/// Which NTU benchmark folders to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchmarkArg {
+    /// Cross-subject (xsub/).
+    Xsub,
+    /// Cross-view (xview/).
+    Xview,
+    /// Both.
+    Both,
+}
+
+/// How bodies fill the M slots.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BodyOrderArg {
+    /// The main actor (most motion, followed by body id) in slot 0.
+    Motion,
+    /// The order bodies are listed in each frame, exactly like ST-GCN's ntu_gendata.py.
+    File,
+}
+
+/// Arguments of `csgn data convert-ntu`.
+#[derive(Debug, Args)]
+pub struct ConvertNtuArgs {
+    /// The folder holding the .skeleton files.
+    #[arg(long, value_name = "DIR")]
+    pub input: PathBuf,
+    /// The folder to write xsub/ and xview/ into (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub output: PathBuf,
+    /// Which benchmark folders to write.
+    #[arg(long, value_enum, default_value_t = BenchmarkArg::Both)]
+    pub benchmark: BenchmarkArg,
+    /// T: frames per sample (longer samples are truncated, shorter ones zero-padded). ST-GCN uses 300.
+    #[arg(long, default_value_t = 300)]
+    pub max_frames: usize,
+    /// M: body slots per sample. ST-GCN uses 2.
+    #[arg(long, default_value_t = 2)]
+    pub max_bodies: usize,
+    /// How bodies fill the slots: `file` reproduces ST-GCN's files exactly.
+    #[arg(long, value_enum, default_value_t = BodyOrderArg::Motion)]
+    pub body_order: BodyOrderArg,
+    /// Also convert the samples listed as having missing skeletons.
+    #[arg(long)]
+    pub keep_missing: bool,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn progress_bar(total: u64, hidden: bool, what: &str) -> ProgressBar {
+    if hidden {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    let style = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta} left)")
+        .expect("the template is valid")
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(what.to_string());
+    bar
+}
+
+fn run_convert_ntu(args: &ConvertNtuArgs) -> Result<()> {
+    let benchmarks = match args.benchmark {
+        BenchmarkArg::Xsub => vec![Benchmark::CrossSubject],
+        BenchmarkArg::Xview => vec![Benchmark::CrossView],
+        BenchmarkArg::Both => vec![Benchmark::CrossSubject, Benchmark::CrossView],
+    };
+    let config = ImportConfig {
+        benchmarks,
+        max_frames: args.max_frames,
+        max_bodies: args.max_bodies,
+        body_order: match args.body_order {
+            BodyOrderArg::Motion => BodyOrder::Motion,
+            BodyOrderArg::File => BodyOrder::FileOrder,
+        },
+        skip_missing: !args.keep_missing,
+        ..ImportConfig::default()
+    };
+    let bar = progress_bar(0, args.no_progress, "converting");
+    let summary = stgcn::import_ntu(&args.input, &args.output, &config, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })
+    .with_context(|| {
+        format!("converting the NTU files of {} into {}", args.input.display(), args.output.display())
+    })?;
+    bar.finish_and_clear();
+    println!(
+        "converted {} samples ({} longer than {} frames were truncated)",
+        summary.n_samples, summary.truncated, args.max_frames
+    );
+    for path in &summary.written {
+        println!("  wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Arguments of `csgn data inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The file to describe.
+    #[arg(value_name = "FILE")]
+    pub file: PathBuf,
+    /// Samples of a large .npy to scan for statistics (0 = all).
+    #[arg(long, default_value_t = 2000)]
+    pub max_samples: usize,
+}
+
+fn run_inspect(args: &InspectArgs) -> Result<()> {
+    let path = &args.file;
+    let extension = path.extension().and_then(|e| e.to_str()).unwrap_or_default().to_ascii_lowercase();
+    let report = match extension.as_str() {
+        "skeleton" => inspect_skeleton(path),
+        "npy" => inspect_npy(path, args.max_samples),
+        "bvh" => inspect_bvh(path),
+        "pkl" => inspect_pkl(path),
+        "json" => inspect_label_json(path),
+        other => bail!(
+            "{}: unknown kind `.{other}`: expected .skeleton, .npy, .bvh, .pkl or .json",
+            path.display()
+        ),
+    }
+    .with_context(|| format!("inspecting {}", path.display()))?;
+    print!("{report}");
+    Ok(())
+}
+
+/// Running minimum and maximum of three coordinates.
+#[derive(Debug, Clone, Copy)]
+struct Ranges {
+    low: [f32; 3],
+    high: [f32; 3],
+    count: usize,
+}
+
+impl Ranges {
+    fn new() -> Ranges {
+        Ranges { low: [f32::INFINITY; 3], high: [f32::NEG_INFINITY; 3], count: 0 }
+    }
+
+    fn add(&mut self, p: [f32; 3]) {
+        for c in 0..3 {
+            self.low[c] = self.low[c].min(p[c]);
+            self.high[c] = self.high[c].max(p[c]);
+        }
+        self.count += 1;
+    }
+
+    fn describe(&self, unit: &str) -> String {
+        if self.count == 0 {
+            return "  (no values)\n".into();
+        }
+        ["x", "y", "z"]
+            .iter()
+            .enumerate()
+            .map(|(c, axis)| format!("  {axis}: {:9.3} .. {:9.3} {unit}\n", self.low[c], self.high[c]))
+            .collect()
+    }
+}
+
+fn percent(part: usize, total: usize) -> f64 {
+    if total == 0 { 0.0 } else { 100.0 * part as f64 / total as f64 }
+}
+
+fn inspect_skeleton(path: &Path) -> Result<String> {
+    let skeleton = NtuSkeleton::read(path)?;
+    let mut out = format!("{}: NTU RGB+D skeleton file\n", path.display());
+    match NtuName::parse(&path.to_string_lossy()) {
+        Ok(name) => {
+            out += &format!(
+                "name: setup {} camera {} performer {} replication {} action {} (label {}); xsub {:?}, xview {:?}\n",
+                name.setup,
+                name.camera,
+                name.performer,
+                name.replication,
+                name.action,
+                name.label(),
+                name.part(Benchmark::CrossSubject),
+                name.part(Benchmark::CrossView)
+            );
+            if csgn_data::ntu::missing_skeletons().contains(name.to_string().as_str()) {
+                out += "note: listed among the samples with missing skeletons (skipped by convert-ntu)\n";
+            }
+        }
+        Err(_) => out += "name: not of the form SsssCcccPpppRrrrAaaa\n",
+    }
+    let n_frames = skeleton.n_frames();
+    out += &format!("frames: {n_frames} ({:.1} s at 30 fps)\n", n_frames as f64 / 30.0);
+    let mut per_count: BTreeMap<usize, usize> = BTreeMap::new();
+    for frame in &skeleton.frames {
+        *per_count.entry(frame.bodies.len()).or_default() += 1;
+    }
+    let histogram: Vec<String> = per_count.iter().map(|(b, n)| format!("{n} frames with {b}")).collect();
+    out += &format!("bodies per frame: {}\n", histogram.join(", "));
+    out += "joints per body: 25\n";
+    let tracks = skeleton.tracks_by_motion();
+    out += &format!("distinct bodies: {}\n", tracks.len());
+    for (rank, track) in tracks.iter().enumerate() {
+        let present = track.present.iter().filter(|&&p| p).count();
+        out += &format!(
+            "  body {}: in {present} frames, motion score {:.4}{}\n",
+            track.body_id,
+            track.motion_score(),
+            if rank == 0 { " (main body)" } else { "" }
+        );
+    }
+    let mut ranges = Ranges::new();
+    let mut states = [0usize; 3];
+    for joint in skeleton.frames.iter().flat_map(|f| &f.bodies).flat_map(|b| &b.joints) {
+        states[joint.tracking_state as usize] += 1;
+        if joint.tracking_state > 0 {
+            ranges.add(joint.position);
+        }
+    }
+    out += "camera-space ranges of tracked and inferred joints:\n";
+    out += &ranges.describe("m");
+    let total: usize = states.iter().sum();
+    out += &format!(
+        "tracking quality: {:.1}% tracked, {:.1}% inferred, {:.1}% not tracked ({total} joint samples)\n",
+        percent(states[2], total),
+        percent(states[1], total),
+        percent(states[0], total)
+    );
+    Ok(out)
+}
+
+fn inspect_npy(path: &Path, max_samples: usize) -> Result<String> {
+    let mapped = MmapNpy::open(path)?;
+    let shape = mapped.shape().to_vec();
+    let mut out = format!("{}: .npy array of shape {shape:?}\n", path.display());
+    let n_rows = mapped.n_rows();
+    let scan = if max_samples == 0 { n_rows } else { n_rows.min(max_samples) };
+    let five_d = shape.len() == 5 && shape[1] == 3;
+    let four_d = shape.len() == 4 && shape[1] == 3;
+    if five_d {
+        out += &format!(
+            "layout: (N, C, T, V, M) = {} samples, 3 coordinates, {} frames, {} joints, {} body slots\n",
+            shape[0], shape[2], shape[3], shape[4]
+        );
+    } else if four_d {
+        out += &format!(
+            "layout: (N, C, T, V) = {} samples, 3 coordinates, {} frames, {} joints\n",
+            shape[0], shape[2], shape[3]
+        );
+    }
+    // Per-sample statistics in parallel: ranges, valid frames and non-empty body slots.
+    let stats: Vec<Result<(Ranges, usize, usize, bool)>> = (0..scan)
+        .into_par_iter()
+        .map(|row| {
+            let values = mapped.read_row(row)?;
+            let mut ranges = Ranges::new();
+            let finite = values.iter().all(|v| v.is_finite());
+            if !(five_d || four_d) {
+                let low = values.iter().copied().fold(f32::INFINITY, f32::min);
+                let high = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                ranges.add([low; 3]);
+                ranges.add([high; 3]);
+                return Ok((ranges, 0, 0, finite));
+            }
+            let (t_len, v_len) = (shape[2], shape[3]);
+            let m_len = if five_d { shape[4] } else { 1 };
+            let at =
+                |c: usize, t: usize, v: usize, m: usize| values[((c * t_len + t) * v_len + v) * m_len + m];
+            let mut valid = 0;
+            let mut bodies = 0;
+            for m in 0..m_len {
+                let mut body_used = false;
+                for t in 0..t_len {
+                    for v in 0..v_len {
+                        let p = [at(0, t, v, m), at(1, t, v, m), at(2, t, v, m)];
+                        if p != [0.0; 3] {
+                            ranges.add(p);
+                            valid = valid.max(t + 1);
+                            body_used = true;
+                        }
+                    }
+                }
+                bodies += usize::from(body_used);
+            }
+            Ok((ranges, valid, bodies, finite))
+        })
+        .collect();
+    let mut ranges = Ranges::new();
+    let mut valid_frames = Vec::with_capacity(scan);
+    let mut body_counts: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut non_finite = 0;
+    for item in stats {
+        let (r, valid, bodies, finite) = item?;
+        if r.count > 0 {
+            ranges.add(r.low);
+            ranges.add(r.high);
+        }
+        valid_frames.push(valid);
+        *body_counts.entry(bodies).or_default() += 1;
+        non_finite += usize::from(!finite);
+    }
+    let scanned = if scan < n_rows {
+        format!("first {scan} of {n_rows} samples")
+    } else {
+        format!("all {n_rows} samples")
+    };
+    if five_d || four_d {
+        out += &format!("value ranges of non-zero joints ({scanned}):\n");
+        out += &ranges.describe("");
+        if let (Some(min), Some(max)) = (valid_frames.iter().min(), valid_frames.iter().max()) {
+            let mean = valid_frames.iter().sum::<usize>() as f64 / valid_frames.len().max(1) as f64;
+            out += &format!("frames before zero padding: min {min}, mean {mean:.1}, max {max}\n");
+        }
+        let bodies: Vec<String> = body_counts.iter().map(|(b, n)| format!("{n} with {b}")).collect();
+        out += &format!("samples by non-empty body slots: {}\n", bodies.join(", "));
+    } else if ranges.count > 0 {
+        out += &format!("values ({scanned}): {:.4} .. {:.4}\n", ranges.low[0], ranges.high[0]);
+    }
+    if non_finite > 0 {
+        out += &format!("warning: {non_finite} samples hold NaN or Inf\n");
+    }
+    // Labels next to ST-GCN-style data files.
+    let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    if let Some(prefix) = file_name.strip_suffix("_data.npy") {
+        let pkl = path.with_file_name(format!("{prefix}_label.pkl"));
+        if pkl.exists() {
+            let (names, labels) = npy::read_stgcn_labels(&pkl)?;
+            out +=
+                &format!("labels ({}): {} samples, {}\n", pkl.display(), names.len(), label_summary(&labels));
+            if names.len() != n_rows {
+                out += &format!("warning: {} labels for {n_rows} samples\n", names.len());
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn label_summary(labels: &[i64]) -> String {
+    let mut counts: BTreeMap<i64, usize> = BTreeMap::new();
+    for &l in labels {
+        *counts.entry(l).or_default() += 1;
+    }
+    let (min, max) = counts.values().fold((usize::MAX, 0), |(lo, hi), &n| (lo.min(n), hi.max(n)));
+    match (counts.keys().next(), counts.keys().last()) {
+        (Some(first), Some(last)) => {
+            format!("{} classes ({first} .. {last}), {min} to {max} samples per class", counts.len())
+        }
+        _ => "no labels".into(),
+    }
+}
+
+fn inspect_bvh(path: &Path) -> Result<String> {
+    let bvh = Bvh::read(path)?;
+    let mut out = format!("{}: BVH motion capture\n", path.display());
+    let fps = 1.0 / bvh.frame_time;
+    out += &format!(
+        "frames: {} at {fps:.2} fps ({:.2} s)\njoints: {} ({} channels per frame, {} end sites)\n",
+        bvh.n_frames(),
+        bvh.n_frames() as f64 * bvh.frame_time,
+        bvh.n_joints(),
+        bvh.n_channels(),
+        bvh.joints.iter().map(|j| j.end_sites.len()).sum::<usize>()
+    );
+    let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
+    out += &format!("hierarchy (depth-first): {}\n", names.join(", "));
+    let positions = bvh.positions();
+    let mut ranges = Ranges::new();
+    let mut root = Ranges::new();
+    for t in 0..bvh.n_frames() {
+        for j in 0..bvh.n_joints() {
+            let p = [positions[[t, j, 0]] as f32, positions[[t, j, 1]] as f32, positions[[t, j, 2]] as f32];
+            ranges.add(p);
+            if j == 0 {
+                root.add(p);
+            }
+        }
+    }
+    out += "joint position ranges (file units):\n";
+    out += &ranges.describe("");
+    out += &format!("root `{}` trajectory:\n", names.first().unwrap_or(&"?"));
+    out += &root.describe("");
+    Ok(out)
+}
+
+fn inspect_pkl(path: &Path) -> Result<String> {
+    let (names, labels) = npy::read_stgcn_labels(path)?;
+    let mut out = format!("{}: ST-GCN label pickle (names, labels)\n", path.display());
+    out += &format!("samples: {}, {}\n", names.len(), label_summary(&labels));
+    let first: Vec<&str> = names.iter().take(5).map(String::as_str).collect();
+    out += &format!("first names: {}\n", first.join(", "));
+    Ok(out)
+}
+
+fn inspect_label_json(path: &Path) -> Result<String> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {} as JSON", path.display()))?;
+    let format = value.get("format").and_then(|f| f.as_str()).unwrap_or_default().to_string();
+    let mut out = format!("{}: label file, format `{format}`\n", path.display());
+    let labels: Vec<i64> = value
+        .get("labels")
+        .and_then(|l| l.as_array())
+        .map(|a| a.iter().filter_map(|v| v.as_i64()).collect())
+        .unwrap_or_default();
+    out += &format!("samples: {}, {}\n", labels.len(), label_summary(&labels));
+    if format == "csgn-ntu/1" {
+        let file = LabelFile::read(path)?;
+        out += &format!(
+            "benchmark {} part {}, T = {}, M = {}, body order {}\n",
+            file.benchmark, file.part, file.max_frames, file.max_bodies, file.body_order
+        );
+        if let (Some(min), Some(max)) = (file.frames.iter().min(), file.frames.iter().max()) {
+            let longer = file.frames.iter().filter(|&&f| f > file.max_frames).count();
+            out += &format!("source frames: {min} .. {max} ({longer} truncated)\n");
+        }
+    }
+    Ok(out)
+}
+
+/// Layout of the written data file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LayoutArg {
+    /// (N, 3, T, 25, 1): the layout of ST-GCN's files, readable like converted NTU data.
+    Stgcn,
+    /// (N, 3, T, 25): one body, no body axis.
+    Nctv,
+}
+
+/// Which disjoint set of synthetic clips to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RoleArg {
+    /// Clips for training the generator.
+    Generator,
+    /// Clips for training the metric classifier (disjoint from the generator's).
+    Classifier,
+}
+
+/// Arguments of `csgn data synth`.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// The folder to write into (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub output: PathBuf,
+    /// Number of clips (or sequences with --long).
+    #[arg(long, default_value_t = 1200)]
+    pub clips: usize,
+    /// Frames per clip (or per sequence with --long).
+    #[arg(long, default_value_t = 64)]
+    pub frames: usize,
+    /// Seed of the dataset.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Long sequences with transitions between actions instead of one-action clips.
+    #[arg(long)]
+    pub long: bool,
+    /// No sensor noise and no joint dropouts (exact forward kinematics).
+    #[arg(long)]
+    pub clean: bool,
+    /// Which disjoint set of clips: the generator's or the metric classifier's.
+    #[arg(long, value_enum, default_value_t = RoleArg::Generator)]
+    pub role: RoleArg,
+    /// Layout of the data file.
+    #[arg(long, value_enum, default_value_t = LayoutArg::Stgcn)]
+    pub layout: LayoutArg,
+    /// File name prefix: PREFIX_data.npy, PREFIX_label.pkl, PREFIX_label.json.
+    #[arg(long, default_value = "train")]
+    pub prefix: String,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+/// The JSON label file of `csgn data synth` (format `csgn-synth/1`).
+#[derive(Debug, Serialize)]
+struct SynthLabels {
+    format: &'static str,
+    seed: u64,
+    clean: bool,
+    long: bool,
+    fps: f64,
+    classes: Vec<&'static str>,
+    names: Vec<String>,
+    labels: Vec<usize>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    frame_labels: Vec<Vec<usize>>,
+}
+
+fn run_synth(args: &SynthArgs) -> Result<()> {
+    if args.clips == 0 || args.frames == 0 {
+        bail!("--clips and --frames must be positive");
+    }
+    let config = if args.clean { SynthConfig::clean() } else { SynthConfig::default() };
+    let generator = SynthGenerator::new(config, args.seed);
+    std::fs::create_dir_all(&args.output).with_context(|| format!("creating {}", args.output.display()))?;
+    let data_path = args.output.join(format!("{}_data.npy", args.prefix));
+    let shape: Vec<usize> = match args.layout {
+        LayoutArg::Stgcn => vec![args.clips, 3, args.frames, 25, 1],
+        LayoutArg::Nctv => vec![args.clips, 3, args.frames, 25],
+    };
+    let mut writer = NpyWriter::create(&data_path, &shape)?;
+    let offset: u64 = if args.role == RoleArg::Classifier { 1 << 40 } else { 0 };
+    let bar = progress_bar(args.clips as u64, args.no_progress, "generating");
+    let mut labels = SynthLabels {
+        format: "csgn-synth/1",
+        seed: args.seed,
+        clean: args.clean,
+        long: args.long,
+        fps: SYNTH_FPS,
+        classes: SynthAction::ALL.iter().map(|a| a.name()).collect(),
+        names: Vec::with_capacity(args.clips),
+        labels: Vec::with_capacity(args.clips),
+        frame_labels: Vec::new(),
+    };
+    let chunk = if args.long { 4 } else { 256 };
+    let indices: Vec<u64> = (0..args.clips as u64).map(|i| i + offset).collect();
+    for batch in indices.chunks(chunk) {
+        let made: Vec<(String, Array3<f32>, usize, Vec<usize>)> = batch
+            .par_iter()
+            .map(|&index| {
+                if args.long {
+                    let seq = generator.sequence(index, args.frames);
+                    let label = seq.labels[0];
+                    (format!("synth-sequence-{index}"), seq.data, label, seq.labels)
+                } else {
+                    let clip = generator.clip_with_len(index, args.frames);
+                    (format!("synth-clip-{index}"), clip.data, clip.label, Vec::new())
+                }
+            })
+            .collect();
+        for (name, data, label, frame_labels) in made {
+            // (3, T, 25) is the (3, T, 25, 1) row in C order: the body axis has length 1.
+            let data = data.as_standard_layout();
+            writer.write(data.slice(s![.., .., ..]).as_slice().expect("standard layout"))?;
+            labels.names.push(name);
+            labels.labels.push(label);
+            if args.long {
+                labels.frame_labels.push(frame_labels);
+            }
+            bar.inc(1);
+        }
+    }
+    writer.finish().with_context(|| format!("writing {}", data_path.display()))?;
+    bar.finish_and_clear();
+    let pkl = args.output.join(format!("{}_label.pkl", args.prefix));
+    let label_values: Vec<i64> = labels.labels.iter().map(|&l| l as i64).collect();
+    npy::write_stgcn_labels(&pkl, &labels.names, &label_values)?;
+    let json = args.output.join(format!("{}_label.json", args.prefix));
+    std::fs::write(&json, serde_json::to_string(&labels)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    println!(
+        "wrote {} {} of {} frames",
+        args.clips,
+        if args.long { "sequences" } else { "clips" },
+        args.frames
+    );
+    for path in [&data_path, &pkl, &json] {
+        println!("  {}", path.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, run};
+    use clap::{CommandFactory, Parser};
+
+    fn temp_dir(tag: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("csgn-cli-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn csgn(args: &[&str]) -> Result<()> {
+        let mut argv = vec!["csgn"];
+        argv.extend_from_slice(args);
+        run(&Cli::try_parse_from(argv)?)
+    }
+
+    fn ntu_test_data() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../csgn-data/tests/data")
+    }
+
+    #[test]
+    fn the_command_line_is_well_formed_and_documented() {
+        Cli::command().debug_assert();
+        let help = Cli::command()
+            .find_subcommand_mut("data")
+            .unwrap()
+            .find_subcommand_mut("synth")
+            .unwrap()
+            .render_long_help();
+        assert!(help.to_string().contains("Examples"));
+    }
+
+    #[test]
+    fn synth_writes_readable_data_and_labels() {
+        let dir = temp_dir("synth");
+        let out = dir.to_str().unwrap();
+        csgn(&["data", "synth", "--output", out, "--clips", "24", "--frames", "32", "--no-progress"])
+            .unwrap();
+        let dataset = stgcn::StgcnDataset::open_part(&dir, csgn_data::ntu::Part::Train).unwrap();
+        assert_eq!(dataset.len(), 24);
+        assert_eq!((dataset.n_frames(), dataset.n_joints(), dataset.n_bodies()), (32, 25, 1));
+        assert_eq!(dataset.labels()[13], 1);
+        let clip = SynthGenerator::new(SynthConfig::default(), 7).clip_with_len(5, 32);
+        assert_eq!(dataset.sample(5).unwrap().slice(s![.., .., .., 0]), clip.data);
+        csgn(&["data", "inspect", dir.join("train_data.npy").to_str().unwrap()]).unwrap();
+        csgn(&["data", "inspect", dir.join("train_label.pkl").to_str().unwrap()]).unwrap();
+        csgn(&["data", "inspect", dir.join("train_label.json").to_str().unwrap()]).unwrap();
+        csgn(&[
+            "data",
+            "synth",
+            "--output",
+            out,
+            "--clips",
+            "2",
+            "--frames",
+            "400",
+            "--long",
+            "--clean",
+            "--layout",
+            "nctv",
+            "--prefix",
+            "long",
+            "--no-progress",
+        ])
+        .unwrap();
+        let (shape, _) = npy::read_npy(dir.join("long_data.npy")).unwrap();
+        assert_eq!(shape, [2, 3, 400, 25]);
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("long_label.json")).unwrap()).unwrap();
+        assert_eq!(json["frame_labels"][1].as_array().unwrap().len(), 400);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn convert_ntu_and_inspect_every_kind_of_file() {
+        let dir = temp_dir("convert");
+        let input = ntu_test_data().join("ntu");
+        csgn(&[
+            "data",
+            "convert-ntu",
+            "--input",
+            input.to_str().unwrap(),
+            "--output",
+            dir.to_str().unwrap(),
+            "--max-frames",
+            "48",
+            "--no-progress",
+        ])
+        .unwrap();
+        for part in ["xsub/train", "xsub/val", "xview/train", "xview/val"] {
+            assert!(dir.join(format!("{part}_data.npy")).exists(), "{part}");
+            assert!(dir.join(format!("{part}_label.pkl")).exists(), "{part}");
+        }
+        csgn(&["data", "inspect", dir.join("xsub/train_data.npy").to_str().unwrap()]).unwrap();
+        csgn(&["data", "inspect", dir.join("xsub/train_label.json").to_str().unwrap()]).unwrap();
+        let skeleton = input.join("S001C002P002R001A023.skeleton");
+        let report = inspect_skeleton(&skeleton).unwrap();
+        assert!(report.contains("frames: 30"), "{report}");
+        assert!(report.contains("5 frames with 0, 25 frames with 2"), "{report}");
+        assert!(
+            report.contains("72057594037931202: in 25 frames") && report.contains("(main body)"),
+            "{report}"
+        );
+        assert!(report.contains("tracking quality"), "{report}");
+        let bvh = ntu_test_data().join("cmu_jumping_jacks.bvh");
+        let report = inspect_bvh(&bvh).unwrap();
+        assert!(report.contains("frames: 125") && report.contains("joints: 31"), "{report}");
+        // Errors name the file.
+        let bad = ntu_test_data().join("ntu-bad/non_numeric.skeleton");
+        let error = format!("{:#}", csgn(&["data", "inspect", bad.to_str().unwrap()]).unwrap_err());
+        assert!(error.contains("non_numeric.skeleton:8"), "{error}");
+        let error = format!(
+            "{:#}",
+            csgn(&["data", "convert-ntu", "--input", "/no/such/dir", "--output", "x"]).unwrap_err()
+        );
+        assert!(error.contains("/no/such/dir"), "{error}");
+        assert!(csgn(&["data", "inspect", "notes.txt"]).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

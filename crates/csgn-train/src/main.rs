@@ -1,0 +1,21 @@
+//! `csgn`: the command line of csgn-rs (Convolutional Sequence Generation Network, ICCV 2019).
+//!
+//! Run `csgn --help` for the commands and `csgn <command> --help` for each one's options and examples.
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let args = cli::Cli::parse();
+    match cli::run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            // `{:#}` prints the whole context chain: "converting X: reading Y: line 12: ...".
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
