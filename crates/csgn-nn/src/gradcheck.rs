@@ -44,7 +44,8 @@ fn compare(
     let mut worst: Option<(usize, f64, f64, f64)> = None;
     for (j, (&a, &n)) in analytic.iter().zip(numeric).enumerate() {
         let excess = (a - n).abs() - (atol + rtol * n.abs());
-        if !(excess <= 0.0) && worst.is_none_or(|(_, _, _, e)| excess > e || excess.is_nan()) {
+        if (excess > 0.0 || excess.is_nan()) && worst.is_none_or(|(_, _, _, e)| excess > e || excess.is_nan())
+        {
             worst = Some((j, a, n, excess));
         }
     }

@@ -47,7 +47,7 @@ fn unused_input_gives_none_and_backward_wrt_gives_zeros() {
     let x = param(&[1.0, 2.0], &[2]);
     let unused = param(&[5.0, 6.0, 7.0], &[3]);
     let f = x.sum_all();
-    assert!(grad(&[f.clone()], &[unused.clone()], None, false)[0].is_none());
+    assert!(grad(std::slice::from_ref(&f), std::slice::from_ref(&unused), None, false)[0].is_none());
     let g = f.backward_wrt(&[x, unused]);
     assert_eq!(g[1].to_vec(), vec![0.0, 0.0, 0.0]);
 }

@@ -112,7 +112,7 @@ fn big_computation() -> (Vec<f32>, Vec<Vec<f32>>) {
     let h = x.matmul(&w).tanh().permute(&[0, 2, 3, 1]).matmul(&v).leaky_relu(0.2);
     let out = h.softmax(3).mul(&h).sum(&[0, 1], false).sum_squares(&[0], false).sum_all();
     let params = [x, w, v];
-    let grads = grad(&[out.clone()], &params, None, true);
+    let grads = grad(std::slice::from_ref(&out), &params, None, true);
     let penalty = grads[0].as_ref().unwrap().square().mean_all();
     let second = penalty.backward_wrt(&params[1..]);
     let mut all: Vec<Vec<f32>> = grads.iter().map(|g| g.as_ref().unwrap().to_vec()).collect();

@@ -170,6 +170,17 @@ pub(crate) fn sum_axes_keepdim<T: Float>(x: &ArrayViewD<'_, T>, axes: &[usize]) 
     }
 }
 
+/// A copy of `x` in standard (row-major) layout, in parallel for large arrays.
+pub(crate) fn to_standard<T: Float>(x: &ArrayViewD<'_, T>) -> ArrayD<T> {
+    if x.len() >= PARALLEL_LEN {
+        let mut out = ArrayD::zeros(x.raw_dim());
+        Zip::from(&mut out).and(x).par_for_each(|o, &v| *o = v);
+        out
+    } else {
+        x.as_standard_layout().into_owned()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,16 +209,5 @@ mod tests {
             let seq = sum_axes_sequential(&x.view(), &axes);
             assert_eq!(par, seq, "axes {axes:?}");
         }
-    }
-}
-
-/// A copy of `x` in standard (row-major) layout, in parallel for large arrays.
-pub(crate) fn to_standard<T: Float>(x: &ArrayViewD<'_, T>) -> ArrayD<T> {
-    if x.len() >= PARALLEL_LEN {
-        let mut out = ArrayD::zeros(x.raw_dim());
-        Zip::from(&mut out).and(x).par_for_each(|o, &v| *o = v);
-        out
-    } else {
-        x.as_standard_layout().into_owned()
     }
 }
