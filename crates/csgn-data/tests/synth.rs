@@ -194,6 +194,7 @@ fn a_nearest_centroid_classifier_separates_the_classes_on_held_out_clips() {
         }
     }
     let accuracy = correct as f64 / total as f64;
+    eprintln!("nearest-centroid accuracy on held-out clips: {accuracy:.3}");
     assert!(accuracy >= 0.85, "nearest-centroid accuracy {accuracy}, confusion {confusion:?}");
 }
 
