@@ -130,7 +130,7 @@ proptest! {
             prop_assert!((value - expected).abs() < 1e-12);
         }
         let f = |xs: &[Tensor<f64>]| map.forward(&xs[0]).tanh();
-        check_gradients(f, &[x.clone()], 1e-6, 1e-6, 1e-8).map_err(TestCaseError::fail)?;
+        check_gradients(f, std::slice::from_ref(&x), 1e-6, 1e-6, 1e-8).map_err(TestCaseError::fail)?;
         check_second_order(f, &[x], 1e-5, 1e-5, 1e-7).map_err(TestCaseError::fail)?;
     }
 }
