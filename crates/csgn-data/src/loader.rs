@@ -82,6 +82,23 @@ fn out_of_range(source: &str, idx: usize, len: usize) -> DataError {
     DataError::invalid("MotionSource::get", format!("{source}: sample {idx} of {len}"))
 }
 
+/// Reads BVH files in parallel into samples: joint positions by forward kinematics, multiplied by
+/// `scale` (e.g. 0.01 for centimetres to metres), named by file, without labels.
+pub fn samples_from_bvh_files(paths: &[std::path::PathBuf], scale: f64) -> Result<Vec<Sample>> {
+    paths
+        .par_iter()
+        .map(|path| {
+            let bvh = crate::bvh::Bvh::read(path)?;
+            Ok(Sample {
+                data: bvh.to_sequence(scale),
+                label: None,
+                frame_labels: None,
+                name: path.display().to_string(),
+            })
+        })
+        .collect()
+}
+
 /// Which model a sample is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Role {

@@ -196,3 +196,21 @@ fn stgcn_files_load_by_cross_subject_rule_and_crop_per_frame_labels() {
     .unwrap();
     assert_eq!(collect(&centre, 0)[0].labels[0], Some(50));
 }
+
+#[test]
+fn bvh_files_feed_the_loader() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let paths = vec![dir.join("cmu_jumping_jacks.bvh"), dir.join("fair1_dab.bvh")];
+    let samples = csgn_data::loader::samples_from_bvh_files(&paths[..1], 0.01).unwrap();
+    assert_eq!(samples[0].data.shape(), &[3, 125, 31]);
+    let loader =
+        Loader::new(samples, LoaderConfig { batch_size: 1, n_frames: 64, ..LoaderConfig::default() })
+            .unwrap();
+    assert_eq!(collect(&loader, 0)[0].data.shape(), &[1, 3, 64, 31]);
+    // Different skeletons cannot share a batch: the loader says so instead of panicking.
+    let mixed = csgn_data::loader::samples_from_bvh_files(&paths, 0.01).unwrap();
+    let loader =
+        Loader::new(mixed, LoaderConfig { batch_size: 2, n_frames: 64, ..LoaderConfig::default() }).unwrap();
+    assert!(loader.epoch(0).next().unwrap().is_err());
+    assert!(csgn_data::loader::samples_from_bvh_files(&[dir.join("missing.bvh")], 1.0).is_err());
+}

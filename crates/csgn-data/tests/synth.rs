@@ -250,3 +250,13 @@ fn sequences_keep_bone_lengths_and_are_deterministic_per_index() {
     }
     assert_ne!(seq.data, generator.sequence(4, 1200).data);
 }
+
+#[test]
+fn ntu_tables_agree_with_the_skeleton_of_csgn_graph() {
+    let skeleton = csgn_graph::Skeleton::ntu25();
+    assert_eq!(skeleton.n_joints(), ntu25::N_JOINTS);
+    assert_eq!(skeleton.parents().unwrap(), &ntu25::PARENTS[..]);
+    assert_eq!(skeleton.centre(), ntu25::CENTRE);
+    let names: Vec<&str> = skeleton.joint_names().iter().map(String::as_str).collect();
+    assert_eq!(names.len(), ntu25::JOINT_NAMES.len());
+}
