@@ -587,6 +587,42 @@ impl StgcnClassifier {
         self.params.named().iter().map(|(_, _, v)| v.len()).sum()
     }
 
+    /// Checks that `skeleton` is the one the classifier was built for: same joint count and the same
+    /// spatial partition (so a skeleton with the same joint count but other bones is rejected too).
+    pub fn check_skeleton(&self, skeleton: &Skeleton) -> Result<()> {
+        const OP: &str = "StgcnClassifier::check_skeleton";
+        if skeleton.n_joints() != self.n_joints() {
+            return Err(MetricsError::invalid(
+                OP,
+                "skeleton",
+                format!(
+                    "the classifier was built for {:?} with {} joints, got {:?} with {}",
+                    self.skeleton_name,
+                    self.n_joints(),
+                    skeleton.name(),
+                    skeleton.n_joints()
+                ),
+            ));
+        }
+        let partition =
+            csgn_graph::to_f32(&skeleton.partition(PartitionStrategy::Spatial, self.config.hop_compat));
+        let same = partition.shape() == self.partition.shape()
+            && partition.iter().zip(self.partition.iter()).all(|(a, b)| (a - b).abs() <= 1e-6);
+        if !same || skeleton.centre() != self.centre_joint {
+            return Err(MetricsError::invalid(
+                OP,
+                "skeleton",
+                format!(
+                    "{:?} has {} joints like the classifier's {:?}, but other bones or centre",
+                    skeleton.name(),
+                    skeleton.n_joints(),
+                    self.skeleton_name
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks that a batch `(N, C, T, V)` fits the classifier.
     pub fn check_input(&self, op: &'static str, shape: &[usize]) -> Result<()> {
         let expected = [self.config.in_channels, self.config.snippet_len, self.n_joints()];

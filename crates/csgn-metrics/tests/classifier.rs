@@ -112,6 +112,13 @@ fn inputs_that_do_not_fit_the_classifier_are_clear_errors() {
             .to_string()
             .contains("frames: expected 32, got 16")
     );
+    classifier.check_skeleton(&Skeleton::ntu25()).unwrap();
+    let err = classifier.check_skeleton(&Skeleton::ntu25_stgcn_hands()).unwrap_err();
+    assert!(err.to_string().contains("other bones"), "{err}");
+    let names = (0..4).map(|i| format!("j{i}")).collect();
+    let chain = Skeleton::from_parents("chain4", names, vec![None, Some(0), Some(1), Some(2)], 1).unwrap();
+    let err = classifier.check_skeleton(&chain).unwrap_err();
+    assert!(err.to_string().contains("25 joints, got \"chain4\" with 4"), "{err}");
     let generator = SynthGenerator::new(SynthConfig::default(), 5);
     let short =
         ClipDataset::new("short", vec![generator.clip_with_len(0, 20).data], vec![0], SynthAction::COUNT)

@@ -4,6 +4,7 @@
 use csgn_metrics::MetricsError;
 use csgn_metrics::stats::{FeatureStats, frechet_distance, inception_score, trace_sqrt_product};
 use ndarray::{Array2, array};
+use proptest::prelude::*;
 use serde_json::Value;
 
 fn load(name: &str) -> Value {
@@ -137,4 +138,43 @@ fn errors_name_the_problem() {
     assert!(inception_score(not_normalised.view(), 1).unwrap_err().to_string().contains("row 0 sums to"));
     let negative = array![[1.5, -0.5], [0.9, 0.1]];
     assert!(inception_score(negative.view(), 1).unwrap_err().to_string().contains("negative"));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// FID is symmetric, non-negative, zero from a set to itself, and translating one set by `delta`
+    /// adds exactly `||delta||^2` (the covariance terms do not move).
+    #[test]
+    fn fid_properties(
+        values in proptest::collection::vec(-3.0f64..3.0, 5 * 12),
+        others in proptest::collection::vec(-3.0f64..3.0, 5 * 9),
+        delta in proptest::collection::vec(-2.0f64..2.0, 5),
+    ) {
+        let a = Array2::from_shape_vec((12, 5), values).unwrap();
+        let b = Array2::from_shape_vec((9, 5), others).unwrap();
+        let (sa, sb) = (FeatureStats::from_features(a.view()).unwrap(), FeatureStats::from_features(b.view()).unwrap());
+        let ab = frechet_distance(&sa, &sb).unwrap();
+        let ba = frechet_distance(&sb, &sa).unwrap();
+        prop_assert!(ab >= 0.0);
+        prop_assert!((ab - ba).abs() <= 1e-8 * ab.max(1.0));
+        prop_assert!(frechet_distance(&sa, &sa).unwrap() <= 1e-9 * sa.sigma.diag().sum().max(1.0));
+        let shifted = &a + &ndarray::Array1::from(delta.clone());
+        let moved = frechet_distance(&sa, &FeatureStats::from_features(shifted.view()).unwrap()).unwrap();
+        let norm2: f64 = delta.iter().map(|d| d * d).sum();
+        prop_assert!((moved - norm2).abs() <= 1e-8 * norm2.max(1.0) + 1e-9, "{} vs {}", moved, norm2);
+    }
+
+    /// IS lies between 1 and the number of classes.
+    #[test]
+    fn inception_score_is_between_one_and_k(raw in proptest::collection::vec(0.0f64..1.0, 20 * 6)) {
+        let mut p = Array2::from_shape_vec((20, 6), raw).unwrap();
+        for mut row in p.rows_mut() {
+            row.mapv_inplace(|x| x + 1e-3);
+            let total = row.sum();
+            row.mapv_inplace(|x| x / total);
+        }
+        let score = inception_score(p.view(), 2).unwrap();
+        prop_assert!(score.mean >= 1.0 - 1e-12 && score.mean <= 6.0 + 1e-12);
+    }
 }
