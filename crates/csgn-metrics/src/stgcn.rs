@@ -721,8 +721,10 @@ impl StgcnClassifier {
         Array2::from_shape_fn((c, self.n_joints()), |(ci, j)| values[j * c + ci])
     }
 
-    /// The forward pass. In training mode (`rng` given) batch statistics are used and updated, dropout
-    /// is applied, and the values the backward pass needs are returned.
+    /// The forward pass: features and logits. In training mode (`rng` given) batch statistics are used
+    /// (and returned in the cache for [`StgcnClassifier::forward_train`] to fold into the running
+    /// statistics), dropout is applied, and the values the backward pass needs are kept. Eval mode
+    /// reads the model only.
     fn forward_impl(
         &self,
         x: ArrayView4<'_, f32>,
