@@ -22,6 +22,8 @@ pub struct DataReference {
     pub speed_std: f64,
     /// Mean over bones of the bone-length relative standard deviation of the data.
     pub bone_rel_std: f64,
+    /// Mean length of every bone over the data.
+    pub bone_mean_length: Vec<f64>,
 }
 
 impl DataReference {
@@ -38,7 +40,8 @@ impl DataReference {
         }
         let (speed_mean, speed_std) = speed_stats(clips);
         let bone_rel_std = mean(&bone_length_rel_std(clips, bones));
-        DataReference { channel_min, channel_max, speed_mean, speed_std, bone_rel_std }
+        let bone_mean_length = bone_mean_lengths(clips, bones);
+        DataReference { channel_min, channel_max, speed_mean, speed_std, bone_rel_std, bone_mean_length }
     }
 }
 
@@ -47,8 +50,12 @@ impl DataReference {
 pub struct SampleDiagnostics {
     /// Per bone: relative standard deviation of its length over time, averaged over samples.
     pub bone_rel_std: Vec<f64>,
-    /// Mean over bones of `bone_rel_std` (the "bone-length error").
+    /// Mean over bones of `bone_rel_std`.
     pub bone_rel_std_mean: f64,
+    /// The bone-length error: mean over bones, frames and samples of `|l - L| / L`, with `l` a bone's
+    /// length in a frame and `L` that bone's mean length in the data. Zero for skeletons with the data's
+    /// bone lengths in every frame; it catches both inconsistent and wrongly sized bones.
+    pub bone_length_error: f64,
     /// Mean joint speed of the samples.
     pub speed_mean: f64,
     /// Standard deviation of the joint speed of the samples.
@@ -79,6 +86,7 @@ impl SampleDiagnostics {
             }
         }
         SampleDiagnostics {
+            bone_length_error: bone_length_error(samples, bones, &reference.bone_mean_length),
             bone_rel_std_mean: mean(&bone_rel_std),
             bone_rel_std,
             speed_mean,
@@ -123,6 +131,45 @@ pub fn bone_length_rel_std(x: ArrayView4<'_, f32>, bones: &[(usize, usize)]) -> 
             total / n.max(1) as f64
         })
         .collect()
+}
+
+fn bone_length(x: &ArrayView4<'_, f32>, s: usize, f: usize, (a, b): (usize, usize)) -> f64 {
+    (0..x.shape()[1]).map(|ch| f64::from(x[[s, ch, f, a]] - x[[s, ch, f, b]]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Mean length of every bone over all sequences and frames of `x` `(N, C, T, V)`.
+pub fn bone_mean_lengths(x: ArrayView4<'_, f32>, bones: &[(usize, usize)]) -> Vec<f64> {
+    let (n, _, t, _) = x.dim();
+    bones
+        .iter()
+        .map(|&bone| {
+            let total: f64 = (0..n)
+                .flat_map(|s| (0..t).map(move |f| (s, f)))
+                .map(|(s, f)| bone_length(&x, s, f, bone))
+                .sum();
+            total / (n * t).max(1) as f64
+        })
+        .collect()
+}
+
+/// Mean over bones, frames and sequences of `|l - L| / L` (see [`SampleDiagnostics::bone_length_error`]);
+/// bones with `L = 0` are skipped.
+pub fn bone_length_error(x: ArrayView4<'_, f32>, bones: &[(usize, usize)], reference_lengths: &[f64]) -> f64 {
+    let (n, _, t, _) = x.dim();
+    let mut total = 0.0;
+    let mut count = 0usize;
+    for (&bone, &reference) in bones.iter().zip(reference_lengths) {
+        if reference <= 0.0 {
+            continue;
+        }
+        for s in 0..n {
+            for f in 0..t {
+                total += (bone_length(&x, s, f, bone) - reference).abs() / reference;
+                count += 1;
+            }
+        }
+    }
+    if count == 0 { 0.0 } else { total / count as f64 }
 }
 
 /// Mean and standard deviation of the per-frame displacement of every joint of `x` `(N, C, T, V)`.

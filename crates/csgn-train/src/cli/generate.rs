@@ -1,0 +1,262 @@
+//! `csgn sample`, `csgn predict`, `csgn complete` and `csgn interpolate`: using a trained run.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use csgn_data::synth::{SynthConfig, SynthGenerator};
+use csgn_train::generate::{Model, read_sequence_npy, write_npy};
+use ndarray::Array3;
+
+/// Where a given sequence comes from.
+#[derive(Debug, Args)]
+pub struct SequenceInput {
+    /// A .npy file of float32, shape (C, T, V) or (N, C, T, V), in data units (metres for NTU).
+    #[arg(long, value_name = "FILE", conflicts_with = "synthetic_clip")]
+    pub input: Option<PathBuf>,
+    /// Which sequence of an (N, C, T, V) file to use.
+    #[arg(long, default_value_t = 0)]
+    pub index: usize,
+    /// Use clip INDEX of the synthetic NTU-25 dataset (seed 7, clean) instead of a file.
+    #[arg(long, value_name = "INDEX")]
+    pub synthetic_clip: Option<u64>,
+    /// Frames of the synthetic clip.
+    #[arg(long, default_value_t = 64)]
+    pub synthetic_frames: usize,
+}
+
+impl SequenceInput {
+    fn load(&self) -> Result<Array3<f32>> {
+        match (&self.input, self.synthetic_clip) {
+            (Some(path), _) => Ok(read_sequence_npy(path, self.index)?),
+            (None, Some(clip)) => Ok(SynthGenerator::new(SynthConfig::clean(), 7)
+                .clip_with_len(clip, self.synthetic_frames)
+                .data),
+            (None, None) => {
+                bail!("give the observed sequence with --input FILE.npy or --synthetic-clip INDEX")
+            }
+        }
+    }
+}
+
+/// Generate skeleton sequences of any length from a trained run.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Generate N sequences of any length from the GP latent prior through the trained generator, \
+in data units (metres for NTU, relative to the first frame's spine base), written as a float32 .npy of \
+shape (N, C, T, V). Long sequences are generated in overlapping windows, so memory stays bounded (five \
+minutes at 30 fps is --frames 9000). The same --seed gives the same sequences.\n\nExample:\n\n  \
+csgn sample runs/tiny-synthetic --n 8 --frames 9000 --seed 3 --out samples.npy"
+)]
+pub struct SampleArgs {
+    /// The run folder.
+    #[arg(value_name = "RUN_DIR")]
+    pub run_dir: PathBuf,
+    /// A checkpoint file (default: the newest of the run).
+    #[arg(long, value_name = "FILE")]
+    pub checkpoint: Option<PathBuf>,
+    /// Number of sequences.
+    #[arg(long, default_value_t = 4)]
+    pub n: usize,
+    /// Frames per sequence.
+    #[arg(long, default_value_t = 128)]
+    pub frames: usize,
+    /// Seed of the latent draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output .npy file.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// Continue the first frames of a sequence in K different ways.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Probabilistic prediction (paper section 4): the inverse mapping H encodes the observed first \
+frames into latent vectors, the GP prior conditioned on them draws the rest of the latent sequence, and \
+G decodes it. Observed frames are used in whole blocks of 16. Writes (K, C, T, V) to --out and prints the \
+mean absolute error on the observed frames.\n\nExample:\n\n  \
+csgn predict runs/tiny-synthetic --synthetic-clip 3 --synthetic-frames 32 --frames 128 --k 5 --out pred.npy"
+)]
+pub struct PredictArgs {
+    /// The run folder.
+    #[arg(value_name = "RUN_DIR")]
+    pub run_dir: PathBuf,
+    /// The observed sequence.
+    #[command(flatten)]
+    pub given: SequenceInput,
+    /// Use only the first OBSERVED frames of the given sequence (default: all of it).
+    #[arg(long)]
+    pub observed: Option<usize>,
+    /// Total frames of each continuation.
+    #[arg(long, default_value_t = 128)]
+    pub frames: usize,
+    /// Number of continuations.
+    #[arg(long, default_value_t = 4)]
+    pub k: usize,
+    /// Seed of the conditional latent draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output .npy file.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// Fill in a sequence around several observed frame ranges.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Action completion (paper section 4): keep the frames in the --keep ranges of the given \
+sequence and fill everything else, K ways. Ranges are START:END in frames (END exclusive), e.g. \
+--keep 0:16 --keep 48:64; each is used in whole aligned blocks of 16 frames. Writes (K, C, T, V) and prints \
+the error on the kept frames.\n\nExample:\n\n  \
+csgn complete runs/tiny-synthetic --synthetic-clip 5 --keep 0:16 --keep 48:64 --k 3 --out filled.npy"
+)]
+pub struct CompleteArgs {
+    /// The run folder.
+    #[arg(value_name = "RUN_DIR")]
+    pub run_dir: PathBuf,
+    /// The sequence (its length must be a multiple of 16).
+    #[command(flatten)]
+    pub given: SequenceInput,
+    /// A kept frame range START:END (repeat for several).
+    #[arg(long = "keep", value_name = "START:END", required = true)]
+    pub keep: Vec<String>,
+    /// Number of completions.
+    #[arg(long, default_value_t = 4)]
+    pub k: usize,
+    /// Seed of the conditional latent draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output .npy file.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// Interpolate between two sequences in latent space.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Latent interpolation: H encodes sequences A and B (same length, a multiple of 16) and G decodes \
+(1 - a) H(A) + a H(B) for STEPS values of a from 0 to 1. Writes (STEPS, C, T, V).\n\nExample:\n\n  \
+csgn interpolate runs/tiny-synthetic --a-synthetic 0 --b-synthetic 1 --steps 5 --out interp.npy"
+)]
+pub struct InterpolateArgs {
+    /// The run folder.
+    #[arg(value_name = "RUN_DIR")]
+    pub run_dir: PathBuf,
+    /// Sequence A as a .npy file.
+    #[arg(long, value_name = "FILE")]
+    pub a: Option<PathBuf>,
+    /// Sequence B as a .npy file.
+    #[arg(long, value_name = "FILE")]
+    pub b: Option<PathBuf>,
+    /// Sequence A as a synthetic clip index.
+    #[arg(long, value_name = "INDEX", conflicts_with = "a")]
+    pub a_synthetic: Option<u64>,
+    /// Sequence B as a synthetic clip index.
+    #[arg(long, value_name = "INDEX", conflicts_with = "b")]
+    pub b_synthetic: Option<u64>,
+    /// Frames of synthetic clips.
+    #[arg(long, default_value_t = 64)]
+    pub synthetic_frames: usize,
+    /// Number of interpolation steps (both ends included).
+    #[arg(long, default_value_t = 5)]
+    pub steps: usize,
+    /// Output .npy file.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+fn load_model(run_dir: &Path, checkpoint: Option<&Path>) -> Result<Model> {
+    Model::load(run_dir, checkpoint).with_context(|| {
+        format!(
+            "cannot load the trained model of {} (train it first with `csgn train --config FILE`)",
+            run_dir.display()
+        )
+    })
+}
+
+/// Runs `csgn sample`.
+pub fn run_sample(args: &SampleArgs) -> Result<()> {
+    let model = load_model(&args.run_dir, args.checkpoint.as_deref())?;
+    if args.frames == 0 || args.n == 0 {
+        bail!("--n and --frames must be at least 1");
+    }
+    let bar = indicatif::ProgressBar::new(args.n as u64);
+    model.sample_to_npy(&args.out, args.n, args.frames, args.seed, |done| bar.set_position(done as u64))?;
+    bar.finish();
+    eprintln!("csgn sample: wrote {} sequences of {} frames to {}", args.n, args.frames, args.out.display());
+    Ok(())
+}
+
+/// Runs `csgn predict`.
+pub fn run_predict(args: &PredictArgs) -> Result<()> {
+    let model = load_model(&args.run_dir, None)?;
+    let mut given = args.given.load()?;
+    if let Some(observed) = args.observed {
+        if observed == 0 || observed > given.shape()[1] {
+            bail!("--observed {observed} must be between 1 and the sequence length {}", given.shape()[1]);
+        }
+        given = given.slice_move(ndarray::s![.., ..observed, ..]);
+    }
+    let result = model.predict(given.view(), args.frames, args.k, args.seed)?;
+    write_npy(&args.out, &result.samples)?;
+    eprintln!(
+        "csgn predict: {} continuations of {} frames written to {}; observed {} frames, mean abs error on them {:.4} data units",
+        args.k,
+        result.samples.shape()[2],
+        args.out.display(),
+        result.observed_frames.len(),
+        result.observed_error
+    );
+    Ok(())
+}
+
+/// Parses `START:END`.
+pub fn parse_range(text: &str) -> Result<Range<usize>> {
+    let (a, b) = text.split_once(':').with_context(|| format!("range `{text}` is not START:END"))?;
+    let start: usize =
+        a.trim().parse().with_context(|| format!("range `{text}`: START is not a frame number"))?;
+    let end: usize =
+        b.trim().parse().with_context(|| format!("range `{text}`: END is not a frame number"))?;
+    if end <= start {
+        bail!("range `{text}`: END must be larger than START");
+    }
+    Ok(start..end)
+}
+
+/// Runs `csgn complete`.
+pub fn run_complete(args: &CompleteArgs) -> Result<()> {
+    let model = load_model(&args.run_dir, None)?;
+    let given = args.given.load()?;
+    let ranges = args.keep.iter().map(|r| parse_range(r)).collect::<Result<Vec<_>>>()?;
+    let result = model.complete(given.view(), &ranges, args.k, args.seed)?;
+    write_npy(&args.out, &result.samples)?;
+    eprintln!(
+        "csgn complete: {} completions written to {}; kept {} frames, mean abs error on them {:.4} data units",
+        args.k,
+        args.out.display(),
+        result.observed_frames.len(),
+        result.observed_error
+    );
+    Ok(())
+}
+
+/// Runs `csgn interpolate`.
+pub fn run_interpolate(args: &InterpolateArgs) -> Result<()> {
+    let model = load_model(&args.run_dir, None)?;
+    let synth = SynthGenerator::new(SynthConfig::clean(), 7);
+    let pick = |file: &Option<PathBuf>, clip: Option<u64>, name: &str| -> Result<Array3<f32>> {
+        match (file, clip) {
+            (Some(path), _) => Ok(read_sequence_npy(path, 0)?),
+            (None, Some(i)) => Ok(synth.clip_with_len(i, args.synthetic_frames).data),
+            (None, None) => bail!("give sequence {name} with --{name} FILE.npy or --{name}-synthetic INDEX"),
+        }
+    };
+    let a = pick(&args.a, args.a_synthetic, "a")?;
+    let b = pick(&args.b, args.b_synthetic, "b")?;
+    let out = model.interpolate(a.view(), b.view(), args.steps)?;
+    write_npy(&args.out, &out)?;
+    eprintln!("csgn interpolate: {} sequences written to {}", args.steps, args.out.display());
+    Ok(())
+}

@@ -1,0 +1,120 @@
+//! `csgn train`, `csgn resume` and `csgn params`: training runs and the model sizes of Table 4.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::nn::Module;
+use csgn_train::config::{EXAMPLE_CONFIG, TrainConfig};
+use csgn_train::model::{Generator, table4_variants};
+use csgn_train::trainer::Trainer;
+use rand::SeedableRng;
+
+/// Train a CSGN model (generator, critic and inverse mapping) with WGAN-GP.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Train a CSGN model (generator G, critic D, inverse mapping H) with WGAN-GP as in the paper's \
+section 6: Adam (lr 2e-4, betas 0.5/0.999), gradient penalty 10 towards norm 0.1, 5 critic steps per \
+generator step, GP latent prior with base scale 100.\n\n\
+Everything is set in a TOML file. Start from the example:\n\n  \
+csgn train --print-example-config > tiny.toml\n  \
+csgn train --config tiny.toml\n\n\
+The run folder <out_dir>/<name> receives config.toml, run.json (command, seed, versions), log.jsonl \
+(one line per step: critic loss, Wasserstein estimate, gradient penalty, generator loss, cycle loss, step \
+time), diagnostics.jsonl, and checkpoints/ (every checkpoint_every steps, written atomically). If a loss \
+becomes NaN or infinite, training stops and the last good checkpoint is kept; continue with \
+`csgn resume RUN_DIR`."
+)]
+pub struct TrainArgs {
+    /// The TOML configuration file.
+    #[arg(long, value_name = "FILE", required_unless_present = "print_example_config")]
+    pub config: Option<PathBuf>,
+    /// Print a commented example configuration (tiny preset, synthetic data) and exit.
+    #[arg(long)]
+    pub print_example_config: bool,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+/// Continue a stopped or interrupted run from its newest checkpoint.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Continue a run exactly where its newest checkpoint left it: parameters, optimizer moments, \
+the random generator and the step are restored, so the result is bitwise the same as an uninterrupted run. \
+To train longer, raise training.steps in RUN_DIR/config.toml first.\n\nExample:\n\n  csgn resume runs/tiny-synthetic"
+)]
+pub struct ResumeArgs {
+    /// The run folder (the one holding config.toml and checkpoints/).
+    #[arg(value_name = "RUN_DIR")]
+    pub run_dir: PathBuf,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+/// Print the parameter counts of the six generator variants of Table 4.
+#[derive(Debug, Args)]
+#[command(
+    long_about = "Build the six generator variants of the paper's Table 4 (Temp-Conv, ST-GCN, ST-SGCN, CSGN-GC, \
+CSGN, CSGN-Narrow) with the paper-ntu channels of Table 1 on the NTU-25 skeleton and print their \
+parameter counts next to the paper's."
+)]
+pub struct ParamsArgs {}
+
+/// Runs `csgn train`.
+pub fn run_train(args: &TrainArgs) -> Result<()> {
+    if args.print_example_config {
+        print!("{EXAMPLE_CONFIG}");
+        return Ok(());
+    }
+    let path = args.config.as_ref().context("--config FILE is required (see --print-example-config)")?;
+    let config = TrainConfig::load(path)?;
+    let run_dir = config.run_dir();
+    let command: Vec<String> = std::env::args().collect();
+    let mut trainer = Trainer::new(config, Some(run_dir.clone()), &command)
+        .with_context(|| format!("cannot start the run in {}", run_dir.display()))?;
+    eprintln!(
+        "csgn train: run folder {}; G {} / D {} / H {} parameters",
+        run_dir.display(),
+        trainer.generator().num_parameters(),
+        trainer.critic().num_parameters(),
+        trainer.inverse().num_parameters()
+    );
+    trainer.run(!args.no_progress)?;
+    eprintln!(
+        "csgn train: done at step {}; checkpoints in {}/checkpoints",
+        trainer.step(),
+        run_dir.display()
+    );
+    Ok(())
+}
+
+/// Runs `csgn resume`.
+pub fn run_resume(args: &ResumeArgs) -> Result<()> {
+    let mut trainer = Trainer::resume(&args.run_dir)
+        .with_context(|| format!("cannot resume the run in {}", args.run_dir.display()))?;
+    eprintln!("csgn resume: continuing {} from step {}", args.run_dir.display(), trainer.step());
+    trainer.run(!args.no_progress)?;
+    eprintln!("csgn resume: done at step {}", trainer.step());
+    Ok(())
+}
+
+/// Runs `csgn params`.
+pub fn run_params(_args: &ParamsArgs) -> Result<()> {
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    println!("{:<12} {:>12} {:>12} {:>12}", "variant", "ours", "effective", "paper");
+    for row in table4_variants() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let generator = Generator::new(&row.config, &pyramid, &mut rng)?;
+        println!(
+            "{:<12} {:>11.2}M {:>11.2}M {:>11.1}M",
+            row.name,
+            generator.num_parameters() as f64 / 1e6,
+            generator.num_effective_parameters() as f64 / 1e6,
+            row.paper_params / 1e6
+        );
+    }
+    Ok(())
+}
