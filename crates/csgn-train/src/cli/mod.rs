@@ -2,6 +2,7 @@
 //! and a module of their own beside `data`.
 
 pub mod data;
+pub mod tour;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -32,11 +33,14 @@ pub enum Command {
     /// Convert, inspect and generate skeleton data (NTU RGB+D, ST-GCN files, BVH, synthetic).
     #[command(subcommand)]
     Data(data::DataCommand),
+    /// Run the most complete pipeline that exists today end to end on the synthetic data (start here).
+    Tour(tour::TourArgs),
 }
 
 /// Runs the parsed command line.
 pub fn run(cli: &Cli) -> Result<()> {
     match &cli.command {
         Command::Data(command) => data::run(command),
+        Command::Tour(args) => tour::run_tour(args),
     }
 }
