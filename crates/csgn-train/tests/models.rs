@@ -88,6 +88,7 @@ fn presets_have_the_documented_sizes() {
     let tiny = Generator::new(&ModelConfig::preset("tiny").unwrap(), &pyramid, &mut rng).unwrap();
     assert!((2_000..50_000).contains(&tiny.num_parameters()), "tiny G has {}", tiny.num_parameters());
     let small = Generator::new(&ModelConfig::preset("small").unwrap(), &pyramid, &mut rng).unwrap();
+    println!("tiny G {} parameters, small G {} parameters", tiny.num_parameters(), small.num_parameters());
     assert!((50_000..2_000_000).contains(&small.num_parameters()), "small G has {}", small.num_parameters());
     assert!(ModelConfig::preset("nope").unwrap_err().to_string().contains("paper-ntu"));
 }

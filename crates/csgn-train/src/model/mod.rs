@@ -9,14 +9,29 @@
 //!
 //! # Parameter counts against Table 4
 //!
-//! [`table4_variants`] lists our counts for the `paper-ntu` preset next to the paper's (FACTS.md §5); a
-//! test pins our numbers and `csgn params` prints them (see the report of the training helper for the
-//! table). Our counts differ from the paper's because the paper does not publish the inner layout of
-//! its `Conv_st`: we use one spatial graph convolution `C_in -> C_out` followed by one temporal
-//! convolution `C_out -> C_out` (kernel 9 for the paper presets, as ST-GCN) with biases, ST-GCN's
-//! learnable edge importance for the shared-weight convolution, and for Temp-Conv the same channel
-//! schedule as CSGN (the paper's Temp-Conv is evidently wider: 27.2M). The ordering of the variants by
-//! size is the paper's except where the Temp-Conv width differs.
+//! [`table4_variants`] builds the six variants on the `paper-ntu` preset; `tests/models.rs` pins our
+//! counts and `csgn params` prints them. "Effective" leaves out the zero padding that
+//! [`csgn_nn::nn::SpatiallyVaryingGraphConv`] stores to make every neighbourhood as long as the
+//! longest one; it is the count to compare:
+//!
+//! | variant | ours, stored | ours, effective | paper (NTU) |
+//! |---|---|---|---|
+//! | Temp-Conv | 6.31M | 6.31M | 27.2M |
+//! | ST-GCN | 5.26M | 5.26M | 20.1M |
+//! | ST-SGCN | 90.48M | 54.16M | 26.2M |
+//! | CSGN-GC | 5.25M | 5.25M | 9.4M |
+//! | CSGN | 22.06M | 14.41M | 14.8M |
+//! | CSGN-Narrow | 8.80M | 5.57M | 5.7M |
+//!
+//! Our `Conv_st` is one spatial graph convolution `C_in -> C_out` followed by one temporal convolution
+//! `C_out -> C_out` (kernel 9, as ST-GCN) with biases, plus ST-GCN's learnable edge importance in the
+//! shared-weight convolution. With that layout CSGN and CSGN-Narrow (block channels halved, latent
+//! `C0 = 1024` kept) land within 3 % of the paper, which suggests the same layout. The paper does not
+//! describe the baselines' layers, and ours differ: our Temp-Conv uses CSGN's channel schedule (the
+//! paper's is evidently about four times wider), our ST-GCN and CSGN-GC share weights whatever the
+//! vertex count, so they have the same size (the paper's ST-GCN has 10.7M more, perhaps a learned
+//! 1-to-25 vertex expansion), and our ST-SGCN gives every one of the 25 joints its own weights from
+//! block 0 on (54M; the paper's 26.2M implies a lighter first block).
 
 mod encoder;
 mod generator;
@@ -148,8 +163,8 @@ impl ModelConfig {
     ///   temporal kernel 9;
     /// - `paper-miku`: the same with 4 output channels (quaternions);
     /// - `narrow`: `paper-ntu` with half the channels (CSGN-Narrow);
-    /// - `small`: 64 latent, 64, 48, 32, 24, 16, temporal kernel 5 (about 0.3M parameters in G);
-    /// - `tiny`: 16 latent, 16, 16, 12, 8, 8, temporal kernel 3 (a few thousand parameters; tests, CI).
+    /// - `small`: 64 latent, 64, 48, 32, 24, 16, temporal kernel 5 (403 451 parameters in G on NTU-25);
+    /// - `tiny`: 16 latent, 16, 16, 12, 8, 8, temporal kernel 3 (42 857 parameters in G on NTU-25; tests, CI).
     pub fn preset(name: &str) -> Result<ModelConfig> {
         let paper = |out_channels| ModelConfig {
             variant: GeneratorVariant::Csgn,
