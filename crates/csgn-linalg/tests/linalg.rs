@@ -1,7 +1,9 @@
 //! Value, property and determinism tests of the linear-algebra module; under the `lapack` feature also
 //! the cross-test of the LAPACK engine against faer.
 
-use csgn_linalg::{LinalgError, cholesky, cholesky_solve, eigh, eigvalsh, gemm, matmul, solve_lower, solve_lower_transpose};
+use csgn_linalg::{
+    LinalgError, cholesky, cholesky_solve, eigh, eigvalsh, gemm, matmul, solve_lower, solve_lower_transpose,
+};
 use ndarray::{Array2, ArrayView2, array};
 use proptest::prelude::*;
 
@@ -111,7 +113,10 @@ fn cholesky_errors_are_clear() {
     assert!(matches!(cholesky(nan.view()), Err(LinalgError::NonFinite { op: "cholesky" })));
     let l = array![[1.0, 0.0], [0.5, 1.0]];
     let b = Array2::<f64>::zeros((3, 1));
-    assert!(matches!(solve_lower(l.view(), b.view()), Err(LinalgError::ShapeMismatch { n: 2, rhs_rows: 3, .. })));
+    assert!(matches!(
+        solve_lower(l.view(), b.view()),
+        Err(LinalgError::ShapeMismatch { n: 2, rhs_rows: 3, .. })
+    ));
 }
 
 #[test]

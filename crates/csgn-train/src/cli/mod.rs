@@ -2,7 +2,9 @@
 //! and a module of their own beside `data`.
 
 pub mod data;
+pub mod generate;
 pub mod tour;
+pub mod train;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -35,6 +37,20 @@ pub enum Command {
     Data(data::DataCommand),
     /// Run the most complete pipeline that exists today end to end on the synthetic data (start here).
     Tour(tour::TourArgs),
+    /// Train CSGN (G, D, H) with WGAN-GP from a TOML configuration.
+    Train(train::TrainArgs),
+    /// Continue a run from its newest checkpoint (bitwise-exact resume).
+    Resume(train::ResumeArgs),
+    /// Print the parameter counts of the Table 4 generator variants.
+    Params(train::ParamsArgs),
+    /// Generate sequences of any length from a trained run (.npy).
+    Sample(generate::SampleArgs),
+    /// Continue the first frames of a sequence K ways (H + GP conditioning + G).
+    Predict(generate::PredictArgs),
+    /// Fill a sequence around observed frame ranges.
+    Complete(generate::CompleteArgs),
+    /// Interpolate between two sequences in latent space.
+    Interpolate(generate::InterpolateArgs),
 }
 
 /// Runs the parsed command line.
@@ -42,5 +58,12 @@ pub fn run(cli: &Cli) -> Result<()> {
     match &cli.command {
         Command::Data(command) => data::run(command),
         Command::Tour(args) => tour::run_tour(args),
+        Command::Train(a) => train::run_train(a),
+        Command::Resume(a) => train::run_resume(a),
+        Command::Params(a) => train::run_params(a),
+        Command::Sample(a) => generate::run_sample(a),
+        Command::Predict(a) => generate::run_predict(a),
+        Command::Complete(a) => generate::run_complete(a),
+        Command::Interpolate(a) => generate::run_interpolate(a),
     }
 }
