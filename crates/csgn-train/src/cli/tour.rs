@@ -195,7 +195,7 @@ the generator never sees: held-out top-1 {:.1}%, top-5 {:.1}% on {} clips.\n",
     let train_start = Instant::now();
     let logs = trainer.run(!args.no_progress)?;
     let train_seconds = train_start.elapsed().as_secs_f64();
-    let tail = logs.len().min(25).max(1);
+    let tail = logs.len().clamp(1, 25);
     let late_w = logs.iter().rev().take(tail).map(|l| l.wasserstein).sum::<f64>() / tail as f64;
     let early_w = logs.iter().take(tail).map(|l| l.wasserstein).sum::<f64>() / tail as f64;
     let _ = writeln!(
