@@ -5,34 +5,8 @@
 /// The number of joints of the NTU skeleton.
 pub const N_JOINTS: usize = 25;
 
-/// Joint names in NTU order.
-pub const JOINT_NAMES: [&str; N_JOINTS] = [
-    "SpineBase",
-    "SpineMid",
-    "Neck",
-    "Head",
-    "LShoulder",
-    "LElbow",
-    "LWrist",
-    "LHand",
-    "RShoulder",
-    "RElbow",
-    "RWrist",
-    "RHand",
-    "LHip",
-    "LKnee",
-    "LAnkle",
-    "LFoot",
-    "RHip",
-    "RKnee",
-    "RAnkle",
-    "RFoot",
-    "SpineShoulder",
-    "LHandTip",
-    "LThumb",
-    "RHandTip",
-    "RThumb",
-];
+/// Joint names in NTU order: the one table of csgn-graph.
+pub use csgn_graph::NTU25_JOINT_NAMES as JOINT_NAMES;
 
 /// The parent of each joint (the dataset authors' wiring, hand tip and thumb on the hand); the root
 /// SpineBase has none.
