@@ -230,6 +230,23 @@ snippets of 32 frames each; real statistics from {} held-out clips.\n",
     let _ = writeln!(report, "|---|---|---|---|---|---|---|");
     table_row(&mut report, "CSGN (tiny, trained)", &trained_report);
     table_row(&mut report, "CSGN (tiny, untrained)", &untrained_report);
+    let mean_fid = |r: &Report| r.scores.iter().map(|s| s.fid).sum::<f64>() / r.scores.len().max(1) as f64;
+    let (trained_fid, untrained_fid) = (mean_fid(&trained_report), mean_fid(&untrained_report));
+    if trained_fid < untrained_fid {
+        let _ = writeln!(
+            report,
+            "\nTraining lowered the mean FID over the three protocols from {untrained_fid:.2} to {trained_fid:.2}."
+        );
+    } else {
+        let _ = writeln!(
+            report,
+            "\nAt {} steps the trained generator does NOT yet beat the untrained one on FID (mean over the \
+three protocols {trained_fid:.2} against {untrained_fid:.2}): early WGAN-GP samples \
+jitter, with joint speeds well above the data's (see diagnostics.jsonl in the run folder). Train \
+longer with --steps.",
+            args.steps
+        );
+    }
     let _ = writeln!(report, "\nTotal time: {:.0} s.", started.elapsed().as_secs_f64());
     let json = serde_json::json!({
         "seed": args.seed,
