@@ -5,7 +5,7 @@
 //! [faer](https://docs.rs/faer) by default (pure Rust, parallel on rayon, no system library); the
 //! `lapack` cargo feature switches the factorizations to `ndarray-linalg` on the system OpenBLAS with
 //! the same API. Matrix products always run on faer, which measured faster than OpenBLAS on this
-//! project's machines.
+//! project's machines (numbers and the bench command in BENCHMARKS.md, section csgn-linalg).
 //!
 //! All functions take and return `ndarray` arrays and views; views with any strides (transposes
 //! included) are accepted without copying for products.
