@@ -1,0 +1,217 @@
+//! A self-contained HTML player: one file, no network access, the sequences embedded as JSON, plain
+//! JavaScript drawing on a 2D canvas (play/pause, scrub slider, speed, drag to orbit, auto-orbit).
+
+use std::fmt::Write as _;
+use std::ops::Range;
+use std::path::Path;
+
+use crate::camera::{Camera, Projection, ViewFit};
+use crate::gif::check_size;
+use crate::io::{fmt_num, xml_escape};
+use crate::panel::{check_panels, frame_range};
+use crate::raster::panel_colour;
+use crate::{Panel, VizError, io};
+
+/// The player's script (embedded verbatim into every page).
+const PLAYER_JS: &str = include_str!("player.js");
+
+/// Options of [`write_player`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlayerOptions {
+    /// The starting camera (the viewer orbits it by dragging). Its projection and up axis are kept.
+    pub camera: Camera,
+    /// Width in pixels of each panel's drawing area.
+    pub panel_width: u32,
+    /// Height in pixels of each panel's drawing area.
+    pub panel_height: u32,
+    /// Panels per row (default: the smallest n with n * n >= the panel count).
+    pub columns: Option<usize>,
+    /// Frame rate of the data in frames per second.
+    pub fps: f64,
+    /// The frames to embed, `start..end` (default: all; clamped to the longest panel).
+    pub frames: Option<Range<usize>>,
+    /// At most this many frames per panel are embedded; a longer selection is subsampled.
+    pub max_frames: usize,
+    /// Decimals of the embedded coordinates.
+    pub decimals: usize,
+    /// The page title.
+    pub title: String,
+}
+
+impl Default for PlayerOptions {
+    fn default() -> PlayerOptions {
+        PlayerOptions {
+            camera: Camera::default(),
+            panel_width: 320,
+            panel_height: 320,
+            columns: None,
+            fps: 30.0,
+            frames: None,
+            max_frames: 3000,
+            decimals: 4,
+            title: "csgn sequences".to_string(),
+        }
+    }
+}
+
+impl PlayerOptions {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), VizError> {
+        self.camera.validate()?;
+        check_size(self.panel_width, self.panel_height, "PlayerOptions::panel_width/panel_height")?;
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {
+            return Err(VizError::option("PlayerOptions::fps", format!("{} is not in (0, 1000]", self.fps)));
+        }
+        if self.max_frames == 0 {
+            return Err(VizError::option("PlayerOptions::max_frames", "must be at least 1"));
+        }
+        if self.decimals > 8 {
+            return Err(VizError::option("PlayerOptions::decimals", "at most 8"));
+        }
+        if self.columns == Some(0) {
+            return Err(VizError::option("PlayerOptions::columns", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// What [`write_player`] wrote.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlayerReport {
+    /// Frames embedded per (longest) panel.
+    pub n_frames: usize,
+    /// Data frames between two embedded frames.
+    pub stride: usize,
+    /// Whether [`PlayerOptions::max_frames`] made the stride greater than 1.
+    pub subsampled: bool,
+    /// Size of the page in bytes.
+    pub n_bytes: usize,
+}
+
+/// Writes one self-contained HTML page that plays `panels` (see the module docs). Coordinates are
+/// embedded in the camera's y-up frame; missing joints (non-finite coordinates) are `null` and not
+/// drawn. The same input gives the same bytes.
+pub fn write_player(
+    path: &Path,
+    panels: &[Panel<'_>],
+    options: &PlayerOptions,
+) -> Result<PlayerReport, VizError> {
+    check_panels(panels)?;
+    options.validate()?;
+    let range = frame_range(panels, options.frames.clone(), "PlayerOptions::frames")?;
+    let fit = ViewFit::fit(options.camera, panels, range.clone(), 1.0, 1.0, 0.0)?;
+    let stride = range.len().div_ceil(options.max_frames).max(1);
+    let columns = options
+        .columns
+        .unwrap_or_else(|| (1..).find(|c| c * c >= panels.len()).unwrap_or(1))
+        .clamp(1, panels.len());
+    let json = player_json(panels, options, &fit, range, stride, columns);
+    let n_frames =
+        panels.iter().map(|p| json_frames(p.n_frames(), &options.frames, stride)).max().unwrap_or(0);
+    let page = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{title}</title>\n<style>\n\
+body {{ font-family: sans-serif; margin: 12px; color: #141414; }}\n\
+#controls {{ display: flex; gap: 10px; align-items: center; margin: 8px 0; flex-wrap: wrap; }}\n\
+#scrub {{ width: 320px; }}\n\
+canvas {{ border: 1px solid #ccc; cursor: grab; touch-action: none; }}\n\
+</style>\n</head>\n<body>\n<h3>{title}</h3>\n<div id=\"controls\">\n\
+<button id=\"play\" type=\"button\">Pause</button>\n\
+<input id=\"scrub\" type=\"range\" min=\"0\" max=\"0\" value=\"0\" step=\"1\" aria-label=\"frame\">\n\
+<span id=\"frame-label\"></span>\n\
+<label>speed <select id=\"speed\"><option value=\"0.25\">0.25x</option><option value=\"0.5\">0.5x</option>\
+<option value=\"1\" selected>1x</option><option value=\"2\">2x</option><option value=\"4\">4x</option></select></label>\n\
+<label><input id=\"orbit\" type=\"checkbox\"> auto-orbit</label>\n\
+<span>drag the picture to orbit; space plays/pauses</span>\n\
+</div>\n<canvas id=\"view\" width=\"{w}\" height=\"{h}\"></canvas>\n\
+<div id=\"status\" data-errors=\"0\" data-ready=\"no\" hidden></div>\n\
+<script type=\"application/json\" id=\"csgn-data\">{json}</script>\n<script>\n{js}</script>\n</body>\n</html>\n",
+        title = xml_escape(&options.title),
+        w = columns as u32 * options.panel_width,
+        h = panels.len().div_ceil(columns) as u32 * (options.panel_height + 18),
+        json = json.replace("</", "<\\/"),
+        js = PLAYER_JS,
+    );
+    io::write_atomic(path, page.as_bytes())?;
+    Ok(PlayerReport { n_frames, stride, subsampled: stride > 1, n_bytes: page.len() })
+}
+
+/// Frames embedded for a panel of `n_frames` frames.
+fn json_frames(n_frames: usize, frames: &Option<Range<usize>>, stride: usize) -> usize {
+    let range = frames.clone().unwrap_or(0..n_frames);
+    let (start, end) = (range.start.min(n_frames), range.end.min(n_frames));
+    if start >= end { 1 } else { (end - start).div_ceil(stride) }
+}
+
+/// The embedded data: camera, fit, and per panel its label, colour, bones and frames (flat x, y, z per
+/// joint in the y-up frame).
+fn player_json(
+    panels: &[Panel<'_>],
+    options: &PlayerOptions,
+    fit: &ViewFit,
+    range: Range<usize>,
+    stride: usize,
+    columns: usize,
+) -> String {
+    let num = |v: f64| fmt_num(v, options.decimals);
+    let perspective = match options.camera.projection {
+        Projection::Orthographic => 0.0,
+        Projection::Perspective { distance } => distance,
+    };
+    let centre = fit.centre();
+    let mut out = String::new();
+    let _ = write!(
+        out,
+        "{{\"fps\":{},\"stride\":{stride},\"first_frame\":{},\"azimuth\":{},\"elevation\":{},\"perspective\":{},\
+\"centre\":[{},{},{}],\"radius\":{},\"panel_width\":{},\"panel_height\":{},\"columns\":{columns},\"panels\":[",
+        num(options.fps),
+        range.start,
+        num(options.camera.azimuth_deg),
+        num(options.camera.elevation_deg),
+        num(perspective),
+        num(centre[0]),
+        num(centre[1]),
+        num(centre[2]),
+        fmt_num(fit.radius(), options.decimals.max(6)),
+        options.panel_width,
+        options.panel_height,
+    );
+    for (panel_idx, panel) in panels.iter().enumerate() {
+        if panel_idx > 0 {
+            out.push(',');
+        }
+        let [r, g, b] = panel_colour(panel_idx);
+        let label = serde_json::Value::String(panel.label().to_string()).to_string();
+        let _ = write!(
+            out,
+            "{{\"label\":{label},\"colour\":\"#{r:02x}{g:02x}{b:02x}\",\"n_joints\":{},\"edges\":[",
+            panel.skeleton().n_joints()
+        );
+        for (edge_idx, (a, b)) in panel.skeleton().edges().iter().enumerate() {
+            let _ = write!(out, "{}[{a},{b}]", if edge_idx > 0 { "," } else { "" });
+        }
+        out.push_str("],\"frames\":[");
+        let end = range.end.min(panel.n_frames());
+        let start = range.start.min(end.saturating_sub(1));
+        let frames: Vec<usize> =
+            if start < end { (start..end).step_by(stride).collect() } else { vec![end - 1] };
+        for (k, &frame) in frames.iter().enumerate() {
+            out.push_str(if k > 0 { ",[" } else { "[" });
+            for joint_idx in 0..panel.skeleton().n_joints() {
+                if joint_idx > 0 {
+                    out.push(',');
+                }
+                match panel.joint(frame, joint_idx) {
+                    Some(p) => {
+                        let q = options.camera.up.to_y_up(p);
+                        let _ = write!(out, "{},{},{}", num(q[0]), num(q[1]), num(q[2]));
+                    }
+                    None => out.push_str("null,null,null"),
+                }
+            }
+            out.push(']');
+        }
+        out.push_str("]}");
+    }
+    out.push_str("]}");
+    out
+}
