@@ -20,7 +20,7 @@ pub struct Series {
 /// Reads a JSON-lines log: every non-empty line must be a JSON object. Each numeric field becomes a
 /// series (nested objects give dotted names, arrays and non-numeric values are skipped, `null` leaves a
 /// gap); x is the field `x_field` when the line has it as a number, else the 1-based line number.
-/// Series come in the order their names first appear.
+/// Series come in the order their names first appear (the fields of one line in alphabetical order).
 pub fn read_jsonl_series(path: &Path, x_field: &str) -> Result<Vec<Series>, VizError> {
     let text = std::fs::read_to_string(path).map_err(|e| VizError::io(path, "read", e))?;
     parse_jsonl_series(&text, path, x_field)

@@ -98,12 +98,15 @@
 
   // Non-white pixels in the drawing areas (below the label bars): what the headless test checks.
   function skeletonPixels() {
+    var px = ctx.getImageData(0, 0, canvas.width, canvas.height).data;
     var count = 0;
     for (var idx = 0; idx < nPanels; idx++) {
       var ox = (idx % cols) * W, oy = Math.floor(idx / cols) * (H + LABEL) + LABEL;
-      var px = ctx.getImageData(ox, oy, W, H).data;
-      for (var i = 0; i < px.length; i += 4) {
-        if (px[i] < 240 || px[i + 1] < 240 || px[i + 2] < 240) { count += 1; }
+      for (var y = oy; y < oy + H; y++) {
+        for (var x = ox; x < ox + W; x++) {
+          var i = 4 * (y * canvas.width + x);
+          if (px[i] < 240 || px[i + 1] < 240 || px[i + 2] < 240) { count += 1; }
+        }
       }
     }
     return count;

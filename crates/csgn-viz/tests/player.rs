@@ -1,0 +1,215 @@
+//! The HTML player: self-contained page, embedded JSON, and (in headless Chromium) no console errors and
+//! a canvas that shows the skeleton.
+//!
+//! Without `/usr/bin/chromium` the browser test prints a SKIPPED line and returns, unless
+//! `CSGN_REQUIRE_BROWSER=1` is set (CI), in which case it fails.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use csgn_graph::Skeleton;
+use csgn_viz::html::{PlayerOptions, write_player};
+use csgn_viz::{Camera, Panel, Projection, UpAxis};
+use ndarray::Array3;
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("csgn-viz-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A moving NTU-25 rest pose (x sways), with joint 3 missing in odd frames.
+fn sequence(n_frames: usize, phase: f32) -> Array3<f32> {
+    let rest = csgn_viz::layout::ntu25_rest_pose_2d();
+    Array3::from_shape_fn((3, n_frames, 25), |(c, t, v)| {
+        if v == 3 && t % 2 == 1 {
+            return f32::NAN;
+        }
+        match c {
+            0 => rest[[v, 0]] + 0.1 * (0.2 * t as f32 + phase).sin(),
+            1 => rest[[v, 1]],
+            _ => 3.0 + 0.05 * rest[[v, 0]],
+        }
+    })
+}
+
+/// Writes a two-panel player page and returns its text.
+fn write_page(path: &Path, labels: [&str; 2]) -> String {
+    let skeleton = Skeleton::ntu25();
+    let (a, b) = (sequence(60, 0.0), sequence(45, 1.0));
+    let panels = [
+        Panel::new(labels[0], a.view(), &skeleton).unwrap(),
+        Panel::new(labels[1], b.view(), &skeleton).unwrap(),
+    ];
+    let options = PlayerOptions {
+        camera: Camera {
+            azimuth_deg: 180.0,
+            elevation_deg: 10.0,
+            projection: Projection::Perspective { distance: 4.0 },
+            up: UpAxis::Y,
+        },
+        panel_width: 200,
+        panel_height: 200,
+        title: "player test".into(),
+        ..PlayerOptions::default()
+    };
+    let report = write_player(path, &panels, &options).unwrap();
+    assert_eq!(report.n_frames, 60);
+    assert!(!report.subsampled);
+    std::fs::read_to_string(path).unwrap()
+}
+
+/// The JSON between the data script tags.
+fn embedded_json(page: &str) -> serde_json::Value {
+    let start = page.find("id=\"csgn-data\">").unwrap() + "id=\"csgn-data\">".len();
+    let end = start + page[start..].find("</script>").unwrap();
+    serde_json::from_str(&page[start..end].replace("<\\/", "</")).unwrap()
+}
+
+#[test]
+fn page_is_self_contained_with_the_data_embedded() {
+    let dir = TempDir::new("player-page");
+    let path = dir.0.join("p.html");
+    let page = write_page(&path, ["real", "generated </script> #1"]);
+    assert!(!page.contains("http://") && !page.contains("https://"), "no network references");
+    assert!(!page.contains("<script src"), "no external scripts");
+    for id in ["play", "scrub", "speed", "orbit", "view"] {
+        assert!(page.contains(&format!("id=\"{id}\"")), "control {id}");
+    }
+    let data = embedded_json(&page);
+    let panels = data["panels"].as_array().unwrap();
+    assert_eq!(panels.len(), 2);
+    assert_eq!(panels[1]["label"], "generated </script> #1", "labels survive the script escaping");
+    assert_eq!(panels[0]["frames"].as_array().unwrap().len(), 60);
+    assert_eq!(panels[1]["frames"].as_array().unwrap().len(), 45);
+    assert_eq!(panels[0]["edges"].as_array().unwrap().len(), 24);
+    let frame1 = panels[0]["frames"][1].as_array().unwrap();
+    assert_eq!(frame1.len(), 75);
+    assert!(frame1[9].is_null() && frame1[10].is_null() && frame1[11].is_null(), "missing joint 3 is null");
+    assert!(panels[0]["frames"][0][9].is_number());
+    // Deterministic bytes.
+    let again = dir.0.join("q.html");
+    write_page(&again, ["real", "generated </script> #1"]);
+    assert_eq!(page, std::fs::read_to_string(&again).unwrap());
+}
+
+#[test]
+fn long_sequences_are_subsampled_in_the_page() {
+    let skeleton = Skeleton::ntu25();
+    let a = sequence(9000, 0.0);
+    let panels = [Panel::new("long", a.view(), &skeleton).unwrap()];
+    let dir = TempDir::new("player-long");
+    let path = dir.0.join("long.html");
+    let options = PlayerOptions { max_frames: 500, ..PlayerOptions::default() };
+    let report = write_player(&path, &panels, &options).unwrap();
+    assert!(report.subsampled);
+    assert_eq!(report.stride, 18);
+    assert_eq!(report.n_frames, 500);
+    let data = embedded_json(&std::fs::read_to_string(&path).unwrap());
+    assert_eq!(data["panels"][0]["frames"].as_array().unwrap().len(), 500);
+    assert_eq!(data["stride"], 18);
+}
+
+/// Runs headless Chromium on `page` and returns (dumped DOM, stderr), or None when it is not installed.
+fn dump_dom(page: &Path, work: &Path) -> Option<(String, String)> {
+    if !Path::new(CHROMIUM).exists() {
+        if std::env::var("CSGN_REQUIRE_BROWSER").as_deref() == Ok("1") {
+            panic!("CSGN_REQUIRE_BROWSER=1 but {CHROMIUM} is not installed (apt-get install chromium)");
+        }
+        println!("SKIPPED html player browser test: chromium not installed (apt-get install chromium)");
+        return None;
+    }
+    let profile = work.join("profile");
+    std::fs::create_dir_all(&profile).unwrap();
+    let (out_path, err_path) = (work.join("dom.html"), work.join("stderr.txt"));
+    let mut child = Command::new(CHROMIUM)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-dev-shm-usage",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--virtual-time-budget=3000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg("--dump-dom")
+        .arg(format!("file://{}", page.display()))
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out_path).unwrap())
+        .stderr(std::fs::File::create(&err_path).unwrap())
+        .spawn()
+        .expect("start chromium");
+    let deadline = Instant::now() + Duration::from_secs(90);
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let dom = std::fs::read_to_string(&out_path).unwrap();
+            let stderr = std::fs::read_to_string(&err_path).unwrap_or_default();
+            assert!(
+                status.success() || dom.contains("id=\"status\""),
+                "chromium failed ({status}): {stderr}"
+            );
+            return Some((dom, stderr));
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("chromium did not finish within 90 s");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The value of attribute `name` on the status element of a dumped DOM.
+fn status_attribute(dom: &str, name: &str) -> Option<String> {
+    let start = dom.find("id=\"status\"")?;
+    let tag_start = dom[..start].rfind('<')?;
+    let tag = &dom[tag_start..tag_start + dom[tag_start..].find('>')?];
+    let key = format!("{name}=\"");
+    let at = tag.find(&key)? + key.len();
+    Some(tag[at..at + tag[at..].find('"')?].to_string())
+}
+
+#[test]
+fn headless_chromium_plays_the_page_without_errors_and_draws_the_skeleton() {
+    let dir = TempDir::new("player-browser");
+    let page = dir.0.join("player.html");
+    write_page(&page, ["real", "generated #1"]);
+    let Some((dom, stderr)) = dump_dom(&page, &dir.0) else { return };
+    // The player logs nothing, so any console line (an error, a warning, a log) fails the test.
+    let console: Vec<&str> = stderr.lines().filter(|l| l.contains(":CONSOLE")).collect();
+    assert!(console.is_empty(), "console messages: {console:?}");
+    assert_eq!(status_attribute(&dom, "data-ready").as_deref(), Some("yes"), "the page drew a frame: {dom}");
+    assert_eq!(status_attribute(&dom, "data-errors").as_deref(), Some("0"), "{dom}");
+    let pixels: usize = status_attribute(&dom, "data-skeleton-pixels").unwrap().parse().unwrap();
+    // Two 200 x 200 panels with 24 bones each: well over a thousand drawn pixels, far below the area.
+    assert!((1000..40_000).contains(&pixels), "skeleton pixels in the canvas: {pixels}");
+
+    // The same check catches a broken page: a script error shows up.
+    let broken = dir.0.join("broken.html");
+    let text =
+        std::fs::read_to_string(&page).unwrap().replace("var data = JSON.parse(", "var data = JSON.parze(");
+    std::fs::write(&broken, text).unwrap();
+    let (dom, stderr) = dump_dom(&broken, &dir.0).unwrap();
+    assert_ne!(status_attribute(&dom, "data-ready").as_deref(), Some("yes"));
+    assert!(stderr.lines().any(|l| l.contains(":CONSOLE") && l.contains("Uncaught")), "{stderr}");
+}
