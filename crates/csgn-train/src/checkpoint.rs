@@ -2,7 +2,8 @@
 //! training random generator and the step, in one `.npz` file written atomically (csgn-nn's
 //! [`NpzBundle::save`]: temporary file, fsync, rename). NumPy's `np.load` reads it.
 //!
-//! Array names: `<net>.param.<name>`, `<net>.buffer.<name>` for `net` in `g`, `d`, `h`;
+//! Array names: `<net>.param.<name>`, `<net>.buffer.<name>` for `net` in `g`, `d`, `h` (and `g_ema`,
+//! the moving average of G's weights, when the run keeps one; it has no optimizer);
 //! `<net>.optim.<name>` for the Adam states; `step`; `rng.seed` (four 64-bit words), `rng.stream`,
 //! `rng.word_pos` (two 64-bit words, high first).
 
@@ -33,16 +34,38 @@ fn words(values: &[u64]) -> NpzArray {
     )
 }
 
+/// A network stored without an optimizer (the moving average of G), as `(prefix, module)`.
+pub type PlainNet<'a> = (&'static str, &'a dyn Module<f32>);
+
+fn insert_module(bundle: &mut NpzBundle, prefix: &str, module: &dyn Module<f32>) -> Result<()> {
+    for (name, p) in module.parameters() {
+        bundle.insert(format!("{prefix}.param.{name}"), p.tensor().to_array())?;
+    }
+    for (name, b) in module.buffers() {
+        bundle.insert(format!("{prefix}.buffer.{name}"), b.get())?;
+    }
+    Ok(())
+}
+
 /// Writes a checkpoint atomically.
 pub fn save(path: &Path, nets: &[NetState<'_>], rng: &ChaCha8Rng, step: u64) -> Result<()> {
+    save_with(path, nets, &[], rng, step)
+}
+
+/// Writes a checkpoint atomically, with networks that have no optimizer (`plain`) besides `nets`.
+pub fn save_with(
+    path: &Path,
+    nets: &[NetState<'_>],
+    plain: &[PlainNet<'_>],
+    rng: &ChaCha8Rng,
+    step: u64,
+) -> Result<()> {
     let mut bundle = NpzBundle::new();
+    for &(prefix, module) in plain {
+        insert_module(&mut bundle, prefix, module)?;
+    }
     for net in nets {
-        for (name, p) in net.module.parameters() {
-            bundle.insert(format!("{}.param.{name}", net.prefix), p.tensor().to_array())?;
-        }
-        for (name, b) in net.module.buffers() {
-            bundle.insert(format!("{}.buffer.{name}", net.prefix), b.get())?;
-        }
+        insert_module(&mut bundle, net.prefix, net.module)?;
         for (name, array) in net.optimizer.state() {
             bundle.insert(format!("{}.optim.{name}", net.prefix), array)?;
         }
@@ -71,11 +94,21 @@ pub struct Restored {
 /// Reads a checkpoint into the networks and optimizers. Every array is checked (present, shape,
 /// dtype, finite, nothing extra) before anything changes; errors name the file and the array.
 pub fn load(path: &Path, nets: &mut [(&'static str, &dyn Module<f32>, &mut Adam<f32>)]) -> Result<Restored> {
+    load_with(path, nets, &[])
+}
+
+/// [`load`] with networks that have no optimizer (`plain`), all checked before anything changes.
+pub fn load_with(
+    path: &Path,
+    nets: &mut [(&'static str, &dyn Module<f32>, &mut Adam<f32>)],
+    plain: &[PlainNet<'_>],
+) -> Result<Restored> {
     use rand::SeedableRng;
     let mut bundle = NpzBundle::load(path)?;
     let mut staged_params = Vec::new();
     let mut staged_buffers = Vec::new();
-    for (prefix, module, _) in nets.iter() {
+    let modules = plain.iter().copied().chain(nets.iter().map(|(prefix, module, _)| (*prefix, *module)));
+    for (prefix, module) in modules.collect::<Vec<_>>() {
         for (name, p) in module.parameters() {
             let value = bundle.take_finite::<f32>(&format!("{prefix}.param.{name}"), &p.shape())?;
             staged_params.push((p, value));

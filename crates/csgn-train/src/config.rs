@@ -45,6 +45,11 @@ betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
 latent_base_scale = 100.0      # GP prior: sigma_c = (c / C0) * base scale
+latent_rule = "spectrum"       # Table 3: "spectrum" (uses latent_base_scale), "single", "independent"
+                               # (sigma = 0), "constant" (sigma = infinity)
+latent_single_scale = 1.0      # the one length scale of latent_rule = "single", in latent steps
+generator_ema = 0.0            # 0: sample from G itself (the paper); e.g. 0.99: sample from an
+                               # exponential moving average of G's weights (steadier samples)
 inverse = "joint"              # train H with G ("joint") or after G ("after", for inverse_steps steps)
 inverse_steps = 0
 cycle_weight = 1.0             # L1 latent cycle |H(G(z)) - z|
@@ -177,6 +182,25 @@ pub struct DataSection {
     pub seq_len: usize,
 }
 
+/// Which length scales the GP latent prior uses (section 3.1 and Table 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LatentRule {
+    /// `sigma_c = (c / C0) * latent_base_scale` (the paper's choice).
+    #[default]
+    Spectrum,
+    /// One length scale `latent_single_scale` for every channel (Table 3, *Single*).
+    Single,
+    /// `sigma = 0`: independent noise at every latent step (Table 3, first *Singular* row).
+    Independent,
+    /// `sigma = infinity`: one value per channel, constant over time (Table 3, second *Singular* row).
+    Constant,
+}
+
+fn default_single_scale() -> f64 {
+    1.0
+}
+
 /// When the inverse mapping `H` is trained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -207,6 +231,16 @@ pub struct TrainingSection {
     pub gp_target: f64,
     /// GP prior base scale `bar sigma` (100).
     pub latent_base_scale: f64,
+    /// Which length-scale rule the GP prior uses (the spectrum by default).
+    #[serde(default)]
+    pub latent_rule: LatentRule,
+    /// The one length scale of [`LatentRule::Single`], in latent steps.
+    #[serde(default = "default_single_scale")]
+    pub latent_single_scale: f64,
+    /// Decay of the exponential moving average of G's weights that sampling uses (0: none, sample
+    /// from G itself as the paper does).
+    #[serde(default)]
+    pub generator_ema: f64,
     /// When `H` is trained.
     pub inverse: InverseSchedule,
     /// `H` steps after the GAN steps when `inverse = "after"`.
@@ -223,6 +257,19 @@ pub struct TrainingSection {
     pub diagnostics_every: u64,
     /// Samples in the fixed diagnostics batch.
     pub diagnostics_batch: usize,
+}
+
+impl TrainingSection {
+    /// The GP prior's length-scale rule of this configuration (eq. 2, Table 3).
+    pub fn length_scale_rule(&self) -> csgn_gp::LengthScaleRule {
+        use csgn_gp::LengthScaleRule;
+        match self.latent_rule {
+            LatentRule::Spectrum => LengthScaleRule::Spectrum { base_scale: self.latent_base_scale },
+            LatentRule::Single => LengthScaleRule::Single(self.latent_single_scale),
+            LatentRule::Independent => LengthScaleRule::Independent,
+            LatentRule::Constant => LengthScaleRule::Constant,
+        }
+    }
 }
 
 /// The whole configuration file.
@@ -330,6 +377,16 @@ impl TrainConfig {
             "latent_base_scale",
             t.latent_base_scale.is_finite() && t.latent_base_scale > 0.0,
             "must be finite and positive (the paper uses 100)",
+        )?;
+        positive(
+            "latent_single_scale",
+            t.latent_single_scale.is_finite() && t.latent_single_scale > 0.0,
+            "must be finite and positive (Table 3 uses 1, 10 and 100)",
+        )?;
+        positive(
+            "generator_ema",
+            (0.0..1.0).contains(&t.generator_ema),
+            "must be in [0, 1): 0 turns the moving average off, 0.99 averages over about 100 steps",
         )?;
         positive(
             "cycle_weight",

@@ -19,7 +19,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use csgn_gp::{GpPrior, GpSampler, LengthScaleRule};
+use csgn_gp::{GpPrior, GpSampler};
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Adam, AdamConfig, Optimizer};
@@ -111,6 +111,8 @@ pub struct Trainer {
     pool: ClipPool,
     reference: DataReference,
     generator: Generator,
+    /// The exponential moving average of G's weights (`training.generator_ema > 0`).
+    generator_ema: Option<Generator>,
     critic: Encoder,
     inverse: Encoder,
     opt_g: Adam<f32>,
@@ -129,6 +131,33 @@ impl std::fmt::Debug for Trainer {
             .field("run_dir", &self.run_dir)
             .field("step", &self.step)
             .finish_non_exhaustive()
+    }
+}
+
+/// The checkpoint prefix of the moving average of G's weights.
+pub const EMA_PREFIX: &str = "g_ema";
+
+/// Copies every parameter and buffer of `from` into `to` (same architecture).
+fn copy_weights(to: &Generator, from: &Generator) {
+    for ((_, target), (_, source)) in to.parameters().iter().zip(from.parameters()) {
+        target.set(source.tensor().to_array());
+    }
+    for ((_, target), (_, source)) in to.buffers().iter().zip(from.buffers()) {
+        target.set(source.get());
+    }
+}
+
+/// One step of the moving average `theta_ema <- d theta_ema + (1 - d) theta` over G's parameters; the
+/// batch-norm running statistics are copied, since they already are moving averages.
+fn update_moving_average(ema: &Generator, generator: &Generator, decay: f32) {
+    for ((_, average), (_, live)) in ema.parameters().iter().zip(generator.parameters()) {
+        let mut value = average.tensor().to_array();
+        let live = live.tensor().to_array();
+        value.zip_mut_with(&live, |a, &x| *a = decay * *a + (1.0 - decay) * x);
+        average.set(value);
+    }
+    for ((_, target), (_, source)) in ema.buffers().iter().zip(generator.buffers()) {
+        target.set(source.get());
     }
 }
 
@@ -251,13 +280,8 @@ impl Trainer {
     pub fn resume(run_dir: &Path) -> Result<Trainer> {
         let config = TrainConfig::load(&run_dir.join(files::CONFIG))?;
         let normalizer = read_normalizer(run_dir)?;
-        let raw = match &config.data.source {
-            crate::data::DataSource::Synthetic { n_clips, seed, noise } => {
-                crate::data::synthetic_clips(*n_clips, *seed, *noise, config.data.seq_len)
-            }
-            crate::data::DataSource::Npy { path } => crate::data::npy_clips(path, config.data.seq_len)?,
-        };
-        let pool = ClipPool::with_normalizer(raw, normalizer);
+        let raw = crate::data::raw_clips(&config.data.source, config.data.seq_len)?;
+        let pool = ClipPool::with_normalizer(raw, normalizer)?;
         let mut trainer = Trainer::build(config, Some(run_dir.to_path_buf()), pool)?;
         let latest = latest_checkpoint(run_dir)?;
         trainer.load_checkpoint(&latest)?;
@@ -296,10 +320,14 @@ impl Trainer {
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut init_rng)?;
         let (opt_g, opt_d, opt_h) =
             (adam(&generator, &config), adam(&critic, &config), adam(&inverse, &config));
-        let prior = GpPrior::new(
-            model.latent_channels,
-            LengthScaleRule::Spectrum { base_scale: config.training.latent_base_scale },
-        )?;
+        let prior = GpPrior::new(model.latent_channels, config.training.length_scale_rule())?;
+        let generator_ema = if config.training.generator_ema > 0.0 {
+            let ema = Generator::new(&model, &pyramid, &mut ChaCha8Rng::seed_from_u64(stream_seed(seed, 4)))?;
+            copy_weights(&ema, &generator);
+            Some(ema)
+        } else {
+            None
+        };
         let rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 1));
         Ok(Trainer {
             config,
@@ -310,6 +338,7 @@ impl Trainer {
             pool,
             reference,
             generator,
+            generator_ema,
             critic,
             inverse,
             opt_g,
@@ -336,6 +365,12 @@ impl Trainer {
     /// The generator.
     pub fn generator(&self) -> &Generator {
         &self.generator
+    }
+
+    /// The generator that sampling uses: the moving average of G's weights when the run keeps one
+    /// (`training.generator_ema > 0`), G itself otherwise.
+    pub fn sampling_generator(&self) -> &Generator {
+        self.generator_ema.as_ref().unwrap_or(&self.generator)
     }
 
     /// The critic.
@@ -459,6 +494,9 @@ impl Trainer {
         let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
         self.opt_g.step(&grads);
+        if let Some(ema) = &self.generator_ema {
+            update_moving_average(ema, &self.generator, self.config.training.generator_ema as f32);
+        }
         let cycle = if self.config.training.inverse == InverseSchedule::Joint {
             Some(self.inverse_update(&z, &fake.detach())?)
         } else {
@@ -496,10 +534,12 @@ impl Trainer {
     }
 
     /// `G(z)` with batch normalisation in evaluation mode (running statistics), no gradient.
+    /// The moving average of G's weights is used when the run keeps one.
     pub fn generate_eval(&mut self, z: Array3<f32>) -> Array4<f32> {
-        self.generator.set_training(false);
-        let out = no_grad(|| self.generator.forward(&Tensor::from_array(z.into_dyn())));
-        self.generator.set_training(true);
+        let generator = self.generator_ema.as_mut().unwrap_or(&mut self.generator);
+        generator.set_training(false);
+        let out = no_grad(|| generator.forward(&Tensor::from_array(z.into_dyn())));
+        generator.set_training(true);
         out.to_array().into_dimensionality().expect("the generator returns (N, C, T, V)")
     }
 
@@ -551,18 +591,23 @@ impl Trainer {
             NetState { prefix: "d", module: &self.critic, optimizer: &self.opt_d },
             NetState { prefix: "h", module: &self.inverse, optimizer: &self.opt_h },
         ];
-        checkpoint::save(path, &nets, &self.rng, self.step)
+        let plain: Vec<checkpoint::PlainNet<'_>> =
+            self.generator_ema.iter().map(|g| (EMA_PREFIX, g as &dyn Module<f32>)).collect();
+        checkpoint::save_with(path, &nets, &plain, &self.rng, self.step)
     }
 
     /// Restores networks, optimizers, random generator and step from a checkpoint.
     pub fn load_checkpoint(&mut self, path: &Path) -> Result<()> {
-        let restored = checkpoint::load(
+        let plain: Vec<checkpoint::PlainNet<'_>> =
+            self.generator_ema.iter().map(|g| (EMA_PREFIX, g as &dyn Module<f32>)).collect();
+        let restored = checkpoint::load_with(
             path,
             &mut [
                 ("g", &self.generator, &mut self.opt_g),
                 ("d", &self.critic, &mut self.opt_d),
                 ("h", &self.inverse, &mut self.opt_h),
             ],
+            &plain,
         )?;
         self.step = restored.step;
         self.rng = restored.rng;
