@@ -26,27 +26,28 @@ pub trait BackwardOp<T: Float>: Send + Sync {
     /// The op's name, used in panic messages and [`Tensor::op_name`].
     fn name(&self) -> &'static str;
 
-    /// Gradients with respect to `inputs`, given the op's `output` and the gradient `grad_output` of
-    /// the differentiated quantity with respect to `output`.
-    fn backward(
-        &self,
-        inputs: &[Tensor<T>],
-        output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-    ) -> Vec<Option<Tensor<T>>>;
-
-    /// Like [`BackwardOp::backward`], told which inputs need a gradient in this pass, so that a rule
-    /// can skip work (the engine ignores entries whose `needs_grad` is false). The default calls
-    /// `backward`; ops with expensive per-input work override it.
+    /// Gradients with respect to `inputs`, given the op's `output`, the gradient `grad_output` of the
+    /// differentiated quantity with respect to `output`, and which inputs need a gradient in this pass
+    /// (`needs_grad[i]`). A rule may skip the work for inputs that do not need one (the engine ignores
+    /// entries whose `needs_grad` is false), so each op has this one backward rule.
     fn backward_needed(
         &self,
         inputs: &[Tensor<T>],
         output: &Tensor<T>,
         grad_output: &Tensor<T>,
         needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>>;
+
+    /// [`BackwardOp::backward_needed`] for every input that requires a gradient (a convenience for
+    /// calling a rule by hand; the engine calls `backward_needed`).
+    fn backward(
+        &self,
+        inputs: &[Tensor<T>],
+        output: &Tensor<T>,
+        grad_output: &Tensor<T>,
     ) -> Vec<Option<Tensor<T>>> {
-        let _ = needs_grad;
-        self.backward(inputs, output, grad_output)
+        let needs_grad: Vec<bool> = inputs.iter().map(Tensor::requires_grad).collect();
+        self.backward_needed(inputs, output, grad_output, &needs_grad)
     }
 }
 

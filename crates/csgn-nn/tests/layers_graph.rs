@@ -168,3 +168,103 @@ fn graph_conv_names_and_counts_parameters() {
     assert_eq!(names, ["weight", "bias", "edge_importance"]);
     assert_eq!(layer.num_parameters(), 12 * 3 + 12 + 75);
 }
+
+/// The fused graph-aggregation primitives: fast kernels against the nested loops (several row blocks),
+/// and first- and second-order gradient checks of each of the three.
+mod graph_aggregation {
+    use super::filled;
+    use csgn_nn::Tensor;
+    use csgn_nn::gradcheck::{check_gradients, check_second_order};
+    use csgn_nn::kernels::graph_agg::{self as kernels, reference};
+    use csgn_nn::nn::{graph_aggregate, graph_aggregate_transpose, graph_aggregate_weight_grad};
+    use ndarray::{Ix3, Ix4, Ix5};
+    use proptest::prelude::*;
+
+    fn close(a: &ndarray::ArrayD<f64>, b: &ndarray::ArrayD<f64>) -> bool {
+        a.shape() == b.shape() && a.iter().zip(b.iter()).all(|(x, y)| (x - y).abs() <= 1e-9 * (1.0 + y.abs()))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(16))]
+
+        #[test]
+        fn kernels_match_nested_loops(
+            n in 1usize..3, k in 1usize..4, c in 1usize..4, t in 1usize..700, v in 1usize..5, w in 1usize..5,
+            seed in 0u64..100
+        ) {
+            let h = filled(&[n, k, c, t, v], seed).into_dimensionality::<Ix5>().unwrap();
+            let a = filled(&[k, v, w], seed + 1).into_dimensionality::<Ix3>().unwrap();
+            let g = filled(&[n, c, t, w], seed + 2).into_dimensionality::<Ix4>().unwrap();
+            let y = kernels::graph_aggregate(h.view(), a.view()).into_dyn();
+            prop_assert!(close(&y, &reference::graph_aggregate(h.view(), a.view()).into_dyn()));
+            let gh = kernels::graph_aggregate_transpose(g.view(), a.view()).into_dyn();
+            prop_assert!(close(&gh, &reference::graph_aggregate_transpose(g.view(), a.view()).into_dyn()));
+            let ga = kernels::graph_aggregate_weight_grad(h.view(), g.view()).into_dyn();
+            prop_assert!(close(&ga, &reference::graph_aggregate_weight_grad(h.view(), g.view()).into_dyn()));
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(8))]
+
+        #[test]
+        fn aggregate_first_and_second_order(k in 1usize..3, v in 1usize..4, w in 1usize..4, seed in 0u64..100) {
+            let inputs = [filled(&[2, k, 2, 3, v], seed), filled(&[k, v, w], seed + 3)];
+            let f = |xs: &[Tensor<f64>]| graph_aggregate(&xs[0], &xs[1]).tanh();
+            check_gradients(f, &inputs, 1e-6, 1e-6, 1e-8).map_err(TestCaseError::fail)?;
+            check_second_order(f, &inputs, 1e-5, 1e-5, 1e-7).map_err(TestCaseError::fail)?;
+        }
+
+        #[test]
+        fn transpose_first_and_second_order(k in 1usize..3, v in 1usize..4, w in 1usize..4, seed in 0u64..100) {
+            let inputs = [filled(&[2, 2, 3, w], seed), filled(&[k, v, w], seed + 3)];
+            let f = |xs: &[Tensor<f64>]| graph_aggregate_transpose(&xs[0], &xs[1]).tanh();
+            check_gradients(f, &inputs, 1e-6, 1e-6, 1e-8).map_err(TestCaseError::fail)?;
+            check_second_order(f, &inputs, 1e-5, 1e-5, 1e-7).map_err(TestCaseError::fail)?;
+        }
+
+        #[test]
+        fn weight_grad_first_and_second_order(k in 1usize..3, v in 1usize..4, w in 1usize..4, seed in 0u64..100) {
+            let inputs = [filled(&[2, k, 2, 3, v], seed), filled(&[2, 2, 3, w], seed + 3)];
+            let f = |xs: &[Tensor<f64>]| graph_aggregate_weight_grad(&xs[0], &xs[1]).tanh();
+            check_gradients(f, &inputs, 1e-6, 1e-6, 1e-8).map_err(TestCaseError::fail)?;
+            check_second_order(f, &inputs, 1e-5, 1e-5, 1e-7).map_err(TestCaseError::fail)?;
+        }
+    }
+
+    /// A graph convolution with a gradient penalty (second order), in f32, large enough for several
+    /// row blocks and the parallel paths: values and gradients as bits.
+    fn penalised_graph_conv() -> Vec<Vec<u32>> {
+        use csgn_nn::nn::{GraphConv, Module};
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let a = super::partition(3, 5, 5, 2).mapv(|x| x as f32);
+        let layer = GraphConv::<f32>::new(6, 8, a, true, true, &mut rng);
+        let x = Tensor::<f32>::randn(&[4, 6, 300, 5], &mut rng).requires_grad_();
+        let y = layer.forward(&x).tanh();
+        let gx = csgn_nn::grad(&[y.sum_all()], std::slice::from_ref(&x), None, true)[0].clone().unwrap();
+        let penalty = gx.square().sum_all();
+        let mut out = vec![y.to_vec()];
+        out.extend(penalty.backward_wrt(&layer.parameter_tensors()).iter().map(Tensor::to_vec));
+        out.into_iter().map(|v| v.iter().map(|x| x.to_bits()).collect()).collect()
+    }
+
+    #[test]
+    fn graph_conv_bits_do_not_depend_on_the_thread_count() {
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(penalised_graph_conv)
+        };
+        assert_eq!(run(1), run(2));
+        assert_eq!(run(2), run(3));
+    }
+
+    #[test]
+    #[should_panic(expected = "graph_aggregate: groups [1, 2, 1, 1, 3] (N, K, C, T, V), partition [2, 4, 2]")]
+    fn shape_misuse_names_the_op_and_the_shapes() {
+        let _ = graph_aggregate(&Tensor::<f64>::zeros(&[1, 2, 1, 1, 3]), &Tensor::zeros(&[2, 4, 2]));
+    }
+}

@@ -16,87 +16,13 @@ use npyz::WriterBuilder;
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, ZipArchive, ZipWriter};
 
-/// Failures of reading or writing `.npz` files and of matching their contents against what a caller
-/// expects. Every variant names the file, and the array where one is involved.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum NpzError {
-    /// The operating system refused an operation on the file.
-    #[error("{path}: {op} failed: {message}")]
-    Io {
-        /// The file involved.
-        path: PathBuf,
-        /// What was being done (open, create, write, sync, rename, ...).
-        op: &'static str,
-        /// The operating system's message.
-        message: String,
-    },
-    /// The file is not a valid `.npz` archive or one of its arrays is not a valid `.npy` entry.
-    #[error("{path}: array '{array}': {message}")]
-    Format {
-        /// The file involved.
-        path: PathBuf,
-        /// The array entry, or an empty string for the archive itself.
-        array: String,
-        /// What was wrong.
-        message: String,
-    },
-    /// An array the caller needs is not in the file.
-    #[error("{path}: array '{array}' is missing")]
-    Missing {
-        /// The file involved.
-        path: PathBuf,
-        /// The missing array.
-        array: String,
-    },
-    /// The file holds arrays nobody asked for (a checkpoint of a different model, say).
-    #[error("{path}: unexpected arrays {arrays:?}")]
-    Extra {
-        /// The file involved.
-        path: PathBuf,
-        /// Names of the arrays that were left over.
-        arrays: Vec<String>,
-    },
-    /// An array has a different shape than the caller expects.
-    #[error("{path}: array '{array}' has shape {found:?}, expected {expected:?}")]
-    WrongShape {
-        /// The file involved.
-        path: PathBuf,
-        /// The offending array.
-        array: String,
-        /// The shape the caller asked for.
-        expected: Vec<usize>,
-        /// The shape in the file.
-        found: Vec<usize>,
-    },
-    /// An array has a different element type than the caller expects.
-    #[error("{path}: array '{array}' has dtype {found}, expected {expected}")]
-    WrongDType {
-        /// The file involved.
-        path: PathBuf,
-        /// The offending array.
-        array: String,
-        /// The dtype the caller asked for (`float32`, `float64`, `int64`).
-        expected: &'static str,
-        /// The dtype in the file.
-        found: String,
-    },
-    /// Two arrays were given the same name.
-    #[error("array '{array}' is given twice")]
-    Duplicate {
-        /// The repeated name.
-        array: String,
-    },
-    /// A value that must be finite (a loaded parameter, say) is NaN or infinite.
-    #[error("{path}: array '{array}' holds a non-finite value at flat index {index}")]
-    NonFinite {
-        /// The file involved.
-        path: PathBuf,
-        /// The offending array.
-        array: String,
-        /// Flat (row-major) index of the first non-finite value.
-        index: usize,
-    },
-}
+use crate::error::NnError;
+
+/// The error of reading or writing `.npz` files: csgn-nn's one error type, [`NnError`], whose `.npz`
+/// variants (`Io`, `Format`, `Missing`, `Extra`, `WrongShape`, `WrongDType`, `Duplicate`,
+/// `NonFinite`) name the file, and the array where one is involved. The alias keeps the historical
+/// name working (`NpzError::Missing { .. }` and `Result<_, NpzError>`).
+pub type NpzError = NnError;
 
 /// One array of an `.npz` file, in one of the element types csgn-nn stores.
 #[derive(Debug, Clone, PartialEq)]

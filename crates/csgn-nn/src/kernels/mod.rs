@@ -4,6 +4,8 @@
 //! autodiff graph. Each fast kernel has a slow nested-loop twin in a `reference` module that the tests
 //! compare against.
 
+pub mod copy;
+pub mod graph_agg;
 pub mod temporal_conv;
 
 pub use temporal_conv::ConvGeometry;

@@ -18,6 +18,8 @@ use csgn_linalg::{Element, Threading};
 use ndarray::{Array2, Array3, Array4, ArrayView2, ArrayView3, ArrayView4, ArrayViewMut2, Axis, Zip};
 use rayon::prelude::*;
 
+use crate::kernels::copy::standard_cow;
+
 /// Samples per partial sum of the weight gradient. Fixed, so that the summation order (and hence the
 /// bits of the result) does not depend on how many threads run.
 const WEIGHT_GRAD_CHUNK: usize = 2;
@@ -148,8 +150,8 @@ pub fn temporal_conv_forward<T: Element>(
     let (n_batch, c_in, t_in, n_vertices) = x.dim();
     let c_out = w.shape()[0];
     let t_out = geom.output_len_or_panic("temporal_conv_forward", t_in);
-    let x = x.as_standard_layout();
-    let w = w.as_standard_layout();
+    let x = standard_cow(x);
+    let w = standard_cow(w);
     let w2 = w.view().into_shape_with_order((c_out, c_in * geom.kernel_size)).expect("weight is contiguous");
     let mut y = Array4::<T>::zeros((n_batch, c_out, t_out, n_vertices));
     Zip::from(y.axis_iter_mut(Axis(0))).and(x.axis_iter(Axis(0))).par_for_each(|y_n, x_n| {
@@ -186,8 +188,8 @@ pub fn temporal_conv_input_grad<T: Element>(
         gy.shape(),
         w.shape()
     );
-    let gy = gy.as_standard_layout();
-    let w = w.as_standard_layout();
+    let gy = standard_cow(gy);
+    let w = standard_cow(w);
     let w2 = w.view().into_shape_with_order((c_out, c_in * k_t)).expect("weight is contiguous");
     let w2t = w2.t();
     let mut gx = Array4::<T>::zeros((n_batch, c_in, t_in, n_vertices));
@@ -231,8 +233,8 @@ pub fn temporal_conv_weight_grad<T: Element>(
         gy.shape()
     );
     let k_t = geom.kernel_size;
-    let x = x.as_standard_layout();
-    let gy = gy.as_standard_layout();
+    let x = standard_cow(x);
+    let gy = standard_cow(gy);
     let n_chunks = n_batch.div_ceil(WEIGHT_GRAD_CHUNK);
     let partials: Vec<Array2<T>> = (0..n_chunks)
         .into_par_iter()

@@ -12,11 +12,22 @@
 //!
 //! so derivatives of every order stay inside this closed set, and each is a fast kernel from
 //! [`crate::kernels::temporal_conv`].
+//!
+//! The graph aggregation of ST-GCN's graph convolution, [`graph_aggregate`], is a second closed set of
+//! the same kind, with [`graph_aggregate_transpose`] and [`graph_aggregate_weight_grad`] (kernels in
+//! [`crate::kernels::graph_agg`]):
+//!
+//! | primitive | value | rule for its first input | rule for its second input |
+//! |---|---|---|---|
+//! | `agg(h, a)` | `y` | `agg_transpose(g, a)` | `agg_weight_grad(h, g)` |
+//! | `agg_transpose(gy, a)` | `gh` | `agg(g, a)` | `agg_weight_grad(g, gy)` |
+//! | `agg_weight_grad(h, gy)` | `ga` | `agg_transpose(gy, g)` | `agg(h, g)` |
 
-use ndarray::{Ix3, Ix4};
+use ndarray::{Ix3, Ix4, Ix5};
 
 use crate::autograd::BackwardOp;
 use crate::kernels::ConvGeometry;
+use crate::kernels::graph_agg;
 use crate::kernels::temporal_conv as kernels;
 use crate::tensor::{Float, Tensor};
 
@@ -39,15 +50,6 @@ struct TemporalConvOp {
 impl<T: Float> BackwardOp<T> for TemporalConvOp {
     fn name(&self) -> &'static str {
         "temporal_conv"
-    }
-
-    fn backward(
-        &self,
-        inputs: &[Tensor<T>],
-        output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-    ) -> Vec<Option<Tensor<T>>> {
-        self.backward_needed(inputs, output, grad_output, &[true, true])
     }
 
     fn backward_needed(
@@ -73,15 +75,6 @@ impl<T: Float> BackwardOp<T> for TemporalConvTransposeOp {
         "temporal_conv_transpose"
     }
 
-    fn backward(
-        &self,
-        inputs: &[Tensor<T>],
-        output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-    ) -> Vec<Option<Tensor<T>>> {
-        self.backward_needed(inputs, output, grad_output, &[true, true])
-    }
-
     fn backward_needed(
         &self,
         inputs: &[Tensor<T>],
@@ -103,15 +96,6 @@ struct TemporalConvWeightGradOp {
 impl<T: Float> BackwardOp<T> for TemporalConvWeightGradOp {
     fn name(&self) -> &'static str {
         "temporal_conv_weight_grad"
-    }
-
-    fn backward(
-        &self,
-        inputs: &[Tensor<T>],
-        output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-    ) -> Vec<Option<Tensor<T>>> {
-        self.backward_needed(inputs, output, grad_output, &[true, true])
     }
 
     fn backward_needed(
@@ -194,4 +178,108 @@ pub fn temporal_conv_composed<T: Float>(x: &Tensor<T>, w: &Tensor<T>, geom: Conv
         (0..k_t).flat_map(|k| (0..t_out).map(move |t| t * geom.stride + k * geom.dilation)).collect();
     let cols = padded.index_select(2, &indices).reshape(&[n_batch, c_in * k_t, t_out * n_vertices]);
     w.reshape(&[c_out, c_in * k_t]).matmul(&cols).reshape(&[n_batch, c_out, t_out, n_vertices])
+}
+
+fn as5<'a, T: Float>(op: &str, t: &'a Tensor<T>) -> ndarray::ArrayView5<'a, T> {
+    t.view()
+        .into_dimensionality::<Ix5>()
+        .unwrap_or_else(|_| panic!("{op}: expected an (N, K, C, T, V) tensor, got {:?}", t.shape()))
+}
+
+struct GraphAggregateOp;
+
+impl<T: Float> BackwardOp<T> for GraphAggregateOp {
+    fn name(&self) -> &'static str {
+        "graph_aggregate"
+    }
+
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (h, a) = (&inputs[0], &inputs[1]);
+        let g_h = needs_grad[0].then(|| graph_aggregate_transpose(grad_output, a));
+        let g_a = needs_grad[1].then(|| graph_aggregate_weight_grad(h, grad_output));
+        vec![g_h, g_a]
+    }
+}
+
+struct GraphAggregateTransposeOp;
+
+impl<T: Float> BackwardOp<T> for GraphAggregateTransposeOp {
+    fn name(&self) -> &'static str {
+        "graph_aggregate_transpose"
+    }
+
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (gy, a) = (&inputs[0], &inputs[1]);
+        let g_gy = needs_grad[0].then(|| graph_aggregate(grad_output, a));
+        let g_a = needs_grad[1].then(|| graph_aggregate_weight_grad(grad_output, gy));
+        vec![g_gy, g_a]
+    }
+}
+
+struct GraphAggregateWeightGradOp;
+
+impl<T: Float> BackwardOp<T> for GraphAggregateWeightGradOp {
+    fn name(&self) -> &'static str {
+        "graph_aggregate_weight_grad"
+    }
+
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (h, gy) = (&inputs[0], &inputs[1]);
+        let g_h = needs_grad[0].then(|| graph_aggregate_transpose(gy, grad_output));
+        let g_gy = needs_grad[1].then(|| graph_aggregate(h, grad_output));
+        vec![g_h, g_gy]
+    }
+}
+
+/// Graph aggregation (fused primitive; the vertex contraction of ST-GCN's graph convolution, paper
+/// Section 3.2): `h` is `(N, K, C, T, V)` (the `K` channel groups of the 1x1 convolution), `a` is the
+/// effective partition `(K, V, W)` (indexed `[k, v_in, w_out]`), the result `(N, C, T, W)` with
+/// `y[n, c, t, w] = sum_k sum_v h[n, k, c, t, v] a[k, v, w]`.
+///
+/// Panics naming the shapes if they do not fit.
+pub fn graph_aggregate<T: Float>(h: &Tensor<T>, a: &Tensor<T>) -> Tensor<T> {
+    let value = graph_agg::graph_aggregate(as5("graph_aggregate", h), as3("graph_aggregate", a));
+    Tensor::from_op(value.into_dyn(), GraphAggregateOp, vec![h.clone(), a.clone()])
+}
+
+/// The adjoint of [`graph_aggregate`] in `h` (fused primitive): `gh[n, k, c, t, v] =
+/// sum_w gy[n, c, t, w] a[k, v, w]` for `gy` of shape `(N, C, T, W)`, giving `(N, K, C, T, V)`.
+///
+/// Panics naming the shapes if they do not fit.
+pub fn graph_aggregate_transpose<T: Float>(gy: &Tensor<T>, a: &Tensor<T>) -> Tensor<T> {
+    let value = graph_agg::graph_aggregate_transpose(
+        as4("graph_aggregate_transpose", gy),
+        as3("graph_aggregate_transpose", a),
+    );
+    Tensor::from_op(value.into_dyn(), GraphAggregateTransposeOp, vec![gy.clone(), a.clone()])
+}
+
+/// The adjoint of [`graph_aggregate`] in `a` (fused primitive): `ga[k, v, w] =
+/// sum_{n, c, t} h[n, k, c, t, v] gy[n, c, t, w]`, shape `(K, V, W)`.
+///
+/// Panics naming the shapes if they do not fit.
+pub fn graph_aggregate_weight_grad<T: Float>(h: &Tensor<T>, gy: &Tensor<T>) -> Tensor<T> {
+    let value = graph_agg::graph_aggregate_weight_grad(
+        as5("graph_aggregate_weight_grad", h),
+        as4("graph_aggregate_weight_grad", gy),
+    );
+    Tensor::from_op(value.into_dyn(), GraphAggregateWeightGradOp, vec![h.clone(), gy.clone()])
 }

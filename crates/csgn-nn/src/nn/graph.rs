@@ -8,6 +8,7 @@ use ndarray::{Array2, Array3, ArrayD, Axis};
 use rand::Rng;
 
 use crate::error::NnError;
+use crate::nn::functional::graph_aggregate;
 use crate::nn::module::{Module, Parameter, default_uniform};
 use crate::tensor::{Float, Tensor};
 
@@ -20,7 +21,10 @@ fn dims4<T: Float>(op: &str, x: &Tensor<T>) -> [usize; 4] {
 /// ST-GCN graph convolution: a 1x1 convolution to `K C_out` channels, then
 /// `y[n, c, t, w] = sum_k sum_v X_k[n, c, t, v] (A_k ∘ M_k)[v, w]` with the fixed partition tensor `A`
 /// (`(K, V, W)`, indexed `[k, v_in, w_out]`) and the learnable edge importance `M` (initialised to ones).
-/// As in the reference code, the bias of the 1x1 convolution is added before the vertex contraction.
+/// As in the reference code, the bias of the 1x1 convolution is added before the vertex contraction
+/// (computed as the equal term `sum_k b[k, o] sum_v (A_k ∘ M_k)[v, w]` after it). The contraction is
+/// the fused primitive [`graph_aggregate`] on the `(N, K, C_out, T, V)` groups, so no permuted copy of
+/// the activations is made.
 #[derive(Debug, Clone)]
 pub struct GraphConv<T: Float = f32> {
     /// 1x1 convolution weight `(K C_out, C_in)`; row `k C_out + o` feeds subset `k`, output channel `o`.
@@ -70,19 +74,22 @@ impl<T: Float> GraphConv<T> {
             self.partition.shape()
         );
         let c_out = self.c_out;
-        let mut h = weight.matmul(&x.reshape(&[n_batch, c_in, t_len * n_in]));
-        if let Some(b) = &self.bias {
-            h = h.add(&b.tensor().reshape(&[1, k * c_out, 1]));
-        }
-        let h = h
-            .reshape(&[n_batch, k, c_out, t_len, n_in])
-            .permute(&[0, 2, 3, 1, 4])
-            .reshape(&[n_batch * c_out * t_len, k * n_in]);
+        let h = weight
+            .matmul(&x.reshape(&[n_batch, c_in, t_len * n_in]))
+            .reshape(&[n_batch, k, c_out, t_len, n_in]);
         let a = match &self.edge_importance {
             Some(m) => self.partition.mul(&m.tensor()),
             None => self.partition.clone(),
         };
-        h.matmul(&a.reshape(&[k * v, w])).reshape(&[n_batch, c_out, t_len, w])
+        let y = graph_aggregate(&h, &a);
+        match &self.bias {
+            // The bias enters before the vertex contraction: sum_k b[k, o] sum_v a[k, v, w].
+            Some(b) => {
+                let bias_term = b.tensor().reshape(&[k, c_out]).transpose(0, 1).matmul(&a.sum(&[1], false));
+                y.add(&bias_term.reshape(&[1, c_out, 1, w]))
+            }
+            None => y,
+        }
     }
 }
 

@@ -2,7 +2,8 @@
 //!
 //! - [`module`]: [`Parameter`] (a shared, replaceable leaf tensor), [`Buffer`], the [`Module`] trait
 //!   with dotted parameter names, and initialisers ([`Init`]).
-//! - [`functional`]: the fused temporal-convolution primitives and their composed twin.
+//! - [`functional`]: the fused temporal-convolution and graph-aggregation primitives, and the
+//!   composed temporal convolution.
 //! - [`temporal`]: temporal convolution, upsampling, average pooling / strided downsampling.
 //! - [`graph`]: ST-GCN graph convolution, spatially-varying graph convolution, fixed vertex maps.
 //! - [`dense`]: linear, batch norm, layer norm, LSTM and GRU cells.
@@ -15,7 +16,8 @@ pub mod temporal;
 
 pub use dense::{BatchNorm, GruCell, LayerNorm, Linear, LstmCell};
 pub use functional::{
-    temporal_conv, temporal_conv_composed, temporal_conv_transpose, temporal_conv_weight_grad,
+    graph_aggregate, graph_aggregate_transpose, graph_aggregate_weight_grad, temporal_conv,
+    temporal_conv_composed, temporal_conv_transpose, temporal_conv_weight_grad,
 };
 pub use graph::{GraphConv, SpatiallyVaryingGraphConv, VertexMap};
 pub use module::{Buffer, Init, Module, Parameter, fans, prefixed};

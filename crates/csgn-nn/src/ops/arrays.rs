@@ -170,15 +170,10 @@ pub(crate) fn sum_axes_keepdim<T: Float>(x: &ArrayViewD<'_, T>, axes: &[usize]) 
     }
 }
 
-/// A copy of `x` in standard (row-major) layout, in parallel for large arrays.
+/// A copy of `x` in standard (row-major) layout: the fast permuted copy of
+/// [`crate::kernels::copy::to_standard_layout`] (parallel for large arrays).
 pub(crate) fn to_standard<T: Float>(x: &ArrayViewD<'_, T>) -> ArrayD<T> {
-    if x.len() >= PARALLEL_LEN {
-        let mut out = ArrayD::zeros(x.raw_dim());
-        Zip::from(&mut out).and(x).par_for_each(|o, &v| *o = v);
-        out
-    } else {
-        x.as_standard_layout().into_owned()
-    }
+    crate::kernels::copy::to_standard_layout(x)
 }
 
 #[cfg(test)]

@@ -8,17 +8,19 @@ fn needs(needs_grad: &[bool], i: usize) -> bool {
     needs_grad.get(i).copied().unwrap_or(true)
 }
 
-fn requires_mask<T: Float>(inputs: &[Tensor<T>]) -> Vec<bool> {
-    inputs.iter().map(Tensor::requires_grad).collect()
-}
-
 /// `a + b`; rule: `(g, g)`.
 struct AddOp;
 impl<T: Float> BackwardOp<T> for AddOp {
     fn name(&self) -> &'static str {
         "add"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.clone()), Some(g.clone())]
     }
 }
@@ -28,9 +30,6 @@ struct SubOp;
 impl<T: Float> BackwardOp<T> for SubOp {
     fn name(&self) -> &'static str {
         "sub"
-    }
-    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
-        self.backward_needed(inputs, out, g, &requires_mask(inputs))
     }
     fn backward_needed(
         &self,
@@ -49,9 +48,6 @@ impl<T: Float> BackwardOp<T> for MulOp {
     fn name(&self) -> &'static str {
         "mul"
     }
-    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
-        self.backward_needed(inputs, out, g, &requires_mask(inputs))
-    }
     fn backward_needed(
         &self,
         inputs: &[Tensor<T>],
@@ -68,9 +64,6 @@ struct DivOp;
 impl<T: Float> BackwardOp<T> for DivOp {
     fn name(&self) -> &'static str {
         "div"
-    }
-    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
-        self.backward_needed(inputs, out, g, &requires_mask(inputs))
     }
     fn backward_needed(
         &self,
@@ -91,7 +84,13 @@ impl<T: Float> BackwardOp<T> for NegOp {
     fn name(&self) -> &'static str {
         "neg"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.neg())]
     }
 }
@@ -102,7 +101,13 @@ impl<T: Float> BackwardOp<T> for ExpOp {
     fn name(&self) -> &'static str {
         "exp"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.mul(out))]
     }
 }
@@ -113,7 +118,13 @@ impl<T: Float> BackwardOp<T> for LogOp {
     fn name(&self) -> &'static str {
         "log"
     }
-    fn backward(&self, inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.div(&inputs[0]))]
     }
 }
@@ -124,7 +135,13 @@ impl<T: Float> BackwardOp<T> for SqrtOp {
     fn name(&self) -> &'static str {
         "sqrt"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.div(out).mul_scalar(T::from_f64(0.5)))]
     }
 }
@@ -137,7 +154,13 @@ impl<T: Float> BackwardOp<T> for PowScalarOp<T> {
     fn name(&self) -> &'static str {
         "pow"
     }
-    fn backward(&self, inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         let p = self.exponent;
         let grad = if p == T::zero() {
             g.zeros_like()
@@ -158,7 +181,13 @@ impl<T: Float> BackwardOp<T> for TanhOp {
     fn name(&self) -> &'static str {
         "tanh"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         let one_minus_sq = out.mul(out).neg().add_scalar(T::one());
         vec![Some(g.mul(&one_minus_sq))]
     }

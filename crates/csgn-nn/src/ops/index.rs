@@ -17,7 +17,13 @@ impl<T: Float> BackwardOp<T> for IndexSelectOp {
     fn name(&self) -> &'static str {
         "index_select"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.scatter_add_shared(self.axis, Arc::clone(&self.indices), self.input_len))]
     }
 }
@@ -31,7 +37,13 @@ impl<T: Float> BackwardOp<T> for ScatterAddOp {
     fn name(&self) -> &'static str {
         "scatter_add"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.index_select_shared(self.axis, Arc::clone(&self.indices)))]
     }
 }

@@ -16,10 +16,6 @@ impl<T: Float> BackwardOp<T> for MatMulOp {
     fn name(&self) -> &'static str {
         "matmul"
     }
-    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
-        let needs: Vec<bool> = inputs.iter().map(Tensor::requires_grad).collect();
-        self.backward_needed(inputs, out, g, &needs)
-    }
     fn backward_needed(
         &self,
         inputs: &[Tensor<T>],

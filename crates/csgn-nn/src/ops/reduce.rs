@@ -16,7 +16,13 @@ impl<T: Float> BackwardOp<T> for SumOp {
     fn name(&self) -> &'static str {
         "sum"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.reshape(&self.keepdim_shape).broadcast_to(&self.input_shape))]
     }
 }
@@ -29,7 +35,13 @@ impl<T: Float> BackwardOp<T> for BroadcastToOp {
     fn name(&self) -> &'static str {
         "broadcast_to"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.sum_to(&self.input_shape))]
     }
 }

@@ -15,7 +15,13 @@ impl<T: Float> BackwardOp<T> for ReshapeOp {
     fn name(&self) -> &'static str {
         "reshape"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.reshape(&self.input_shape))]
     }
 }
@@ -28,7 +34,13 @@ impl<T: Float> BackwardOp<T> for PermuteOp {
     fn name(&self) -> &'static str {
         "permute"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.permute(&self.inverse))]
     }
 }
@@ -44,7 +56,13 @@ impl<T: Float> BackwardOp<T> for SliceOp {
     fn name(&self) -> &'static str {
         "slice"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         vec![Some(g.embed(self.axis, self.input_len, self.start, self.step))]
     }
 }
@@ -60,7 +78,13 @@ impl<T: Float> BackwardOp<T> for EmbedOp {
     fn name(&self) -> &'static str {
         "embed"
     }
-    fn backward(&self, _inputs: &[Tensor<T>], _out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
+    fn backward_needed(
+        &self,
+        _inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
         let end =
             if self.input_len == 0 { self.start } else { self.start + (self.input_len - 1) * self.step + 1 };
         vec![Some(g.slice(self.axis, self.start, end, self.step))]
@@ -75,10 +99,6 @@ struct ConcatOp {
 impl<T: Float> BackwardOp<T> for ConcatOp {
     fn name(&self) -> &'static str {
         "concat"
-    }
-    fn backward(&self, inputs: &[Tensor<T>], out: &Tensor<T>, g: &Tensor<T>) -> Vec<Option<Tensor<T>>> {
-        let needs: Vec<bool> = inputs.iter().map(Tensor::requires_grad).collect();
-        self.backward_needed(inputs, out, g, &needs)
     }
     fn backward_needed(
         &self,
