@@ -346,12 +346,15 @@ pub enum Centring {
     EveryFrame,
     /// Subtract the mean spine base over all frames.
     Mean,
+    /// Subtract nothing: for channels that are not positions, such as the (4, V, T) quaternions of
+    /// MMD data, which have no origin; only the scale applies, and any channel count is accepted.
+    None,
 }
 
 /// The per-frame origin a sequence was centred on, kept to invert [`Normalizer::normalize`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Centre {
-    /// Offsets, shape `(3, T)`.
+    /// Offsets, shape `(C, T)` (`C = 3`, or zeros of any `C` for [`Centring::None`]).
     pub offsets: Array2<f32>,
 }
 
@@ -412,10 +415,12 @@ impl Normalizer {
         Ok(Normalizer { scale: max_abs / margin, centring, centre_joint })
     }
 
-    /// Centres and scales a `(3, T, V)` sequence; returns it with the origin used.
+    /// Centres and scales a `(3, T, V)` sequence (with [`Centring::None`], a `(C, T, V)` sequence of
+    /// any `C`); returns it with the origin used.
     pub fn normalize(&self, data: ArrayView3<'_, f32>) -> Result<(Array3<f32>, Centre)> {
         let (n_coords, n_frames, n_joints) = data.dim();
-        if n_coords != 3 || self.centre_joint >= n_joints || n_frames == 0 {
+        let coords_ok = n_coords == 3 || (self.centring == Centring::None && n_coords > 0);
+        if !coords_ok || self.centre_joint >= n_joints || n_frames == 0 {
             return Err(DataError::invalid(
                 "Normalizer::normalize",
                 format!("sequence of shape {:?} with centre joint {}", data.shape(), self.centre_joint),
@@ -423,6 +428,7 @@ impl Normalizer {
         }
         let root = data.slice(s![.., .., self.centre_joint]);
         let offsets = match self.centring {
+            Centring::None => Array2::zeros((n_coords, n_frames)),
             Centring::EveryFrame => root.to_owned(),
             Centring::FirstFrame => Array2::from_shape_fn((3, n_frames), |(c, _)| root[[c, 0]]),
             Centring::Mean => {
@@ -438,7 +444,8 @@ impl Normalizer {
     /// The inverse of [`Normalizer::normalize`]: back to metres around `centre`.
     pub fn denormalize(&self, data: ArrayView3<'_, f32>, centre: &Centre) -> Result<Array3<f32>> {
         let (n_coords, n_frames, _) = data.dim();
-        if n_coords != 3 || centre.offsets.dim() != (3, n_frames) {
+        let coords_ok = n_coords == 3 || self.centring == Centring::None;
+        if !coords_ok || centre.offsets.dim() != (n_coords, n_frames) {
             return Err(DataError::invalid(
                 "Normalizer::denormalize",
                 format!(
@@ -451,6 +458,40 @@ impl Normalizer {
         Ok(Array3::from_shape_fn(data.dim(), |(c, t, v)| {
             data[[c, t, v]] * self.scale + centre.offsets[[c, t]]
         }))
+    }
+
+    /// Scales normalised values of any shape back to data units in place, without adding an origin:
+    /// generated samples come out relative to the origin (for [`Centring::FirstFrame`], the first
+    /// frame's centre joint at zero; for [`Centring::None`], exactly the data's units).
+    pub fn denormalize_in_place<D: ndarray::Dimension>(&self, x: &mut ndarray::Array<f32, D>) {
+        x.mapv_inplace(|v| v * self.scale);
+    }
+}
+
+#[cfg(test)]
+mod centring_none_tests {
+    use super::*;
+
+    #[test]
+    fn centring_none_only_scales_and_accepts_any_channel_count() {
+        let quaternions =
+            Array3::from_shape_fn((4, 5, 2), |(c, t, v)| (c as f32 - 1.5) * 0.3 + 0.01 * (t + v) as f32);
+        let normalizer = Normalizer::fit([quaternions.view()], Centring::None, 0, 0.95).unwrap();
+        let largest = quaternions.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!((normalizer.scale - largest / 0.95).abs() < 1e-6);
+        let (normed, centre) = normalizer.normalize(quaternions.view()).unwrap();
+        assert_eq!(centre.offsets.dim(), (4, 5));
+        for (a, b) in normed.iter().zip(quaternions.iter()) {
+            assert!((a * normalizer.scale - b).abs() < 1e-6);
+        }
+        let back = normalizer.denormalize(normed.view(), &centre).unwrap();
+        assert!(back.iter().zip(quaternions.iter()).all(|(a, b)| (a - b).abs() < 1e-6));
+        let mut scaled = normed.clone();
+        normalizer.denormalize_in_place(&mut scaled);
+        assert_eq!(scaled, back);
+        // Positional centrings still insist on three coordinates.
+        let positional = Normalizer::new(1.0, Centring::FirstFrame, 0);
+        assert!(positional.normalize(quaternions.view()).is_err());
     }
 }
 

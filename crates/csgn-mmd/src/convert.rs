@@ -9,6 +9,8 @@ use ndarray::{Array2, Array3, ArrayD, IxDyn};
 use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 
+use csgn_graph::Skeleton;
+
 use crate::error::MmdError;
 use crate::eval::EvalOptions;
 use crate::mmd46::{MMD46_JOINTS, Mmd46Motion, Mmd46Rig, QUAT_CHANNELS};
@@ -19,6 +21,9 @@ use crate::vmd::{VMD_FPS, VmdMotion};
 pub const INDEX_FILE: &str = "index.json";
 /// The `format` field of the index.
 pub const DATASET_FORMAT: &str = "csgn-mmd46";
+/// The skeleton spec written next to the index (csgn-graph JSON: names, parents, centre), which a
+/// training configuration can name as its skeleton.
+pub const SKELETON_FILE: &str = "skeleton.json";
 
 /// One converted motion in the index. File names are relative to the index's folder.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,6 +87,13 @@ impl DatasetIndex {
             });
         }
         Ok(index)
+    }
+
+    /// The skeleton of the data set: the index's joint names and parents, centred on the root (the
+    /// centre joint), named `mmd46`. Fails when the index's lists do not form a tree.
+    pub fn skeleton(&self) -> Result<Skeleton, MmdError> {
+        let root = self.parents.iter().position(Option::is_none).unwrap_or(0);
+        Ok(Skeleton::from_parents("mmd46", self.joints.clone(), self.parents.clone(), root)?)
     }
 
     /// Loads sequence `entry` of the folder `dir` back into memory.
@@ -161,7 +173,8 @@ pub fn list_motions(dir: &Path) -> Result<Vec<PathBuf>, MmdError> {
 
 /// Converts every `.vmd` file of `motions_dir` on the PMD model `model_path` into `out_dir` (created if
 /// needed): per motion `<name>.quat.npy` (4, 46, T), `<name>.pos.npy` (3, 46, T) and `<name>.centre.npy`
-/// (3, T), float32, right-handed; then `index.json` ([`DatasetIndex`]). `progress(done, total, name)` is
+/// (3, T), float32, right-handed; then `index.json` ([`DatasetIndex`]) and the skeleton spec
+/// [`SKELETON_FILE`] (the index's skeleton as csgn-graph JSON). `progress(done, total, name)` is
 /// called before each motion and once at the end (with `done == total`).
 ///
 /// Fails on the first unreadable model or motion, naming the file.
@@ -205,6 +218,9 @@ pub fn convert_motion_folder(
     let file = File::create(&index_path).map_err(|e| MmdError::io(label.clone(), "create", e))?;
     serde_json::to_writer_pretty(BufWriter::new(file), &index)
         .map_err(|source| MmdError::Json { file: label, source })?;
+    let skeleton_path = out_dir.join(SKELETON_FILE);
+    std::fs::write(&skeleton_path, index.skeleton()?.to_json_string()?)
+        .map_err(|e| MmdError::io(skeleton_path.display().to_string(), "write", e))?;
     Ok(index)
 }
 

@@ -66,8 +66,8 @@ mod pmd;
 mod vmd;
 
 pub use convert::{
-    DATASET_FORMAT, DatasetIndex, INDEX_FILE, SequenceEntry, convert_motion_folder, list_motions,
-    read_npy_f32, write_npy_f32,
+    DATASET_FORMAT, DatasetIndex, INDEX_FILE, SKELETON_FILE, SequenceEntry, convert_motion_folder,
+    list_motions, read_npy_f32, write_npy_f32,
 };
 pub use curve::bezier_ease;
 pub use error::MmdError;

@@ -30,6 +30,12 @@ fn a_folder_of_motions_becomes_named_sequences_with_an_index() {
     assert_eq!(calls[3], (3, 3, String::new()));
     assert_eq!(index.joints.len(), 46);
     assert_eq!(index.quaternion_channels, ["x", "y", "z", "w"]);
+    // The skeleton spec beside the index is the mmd46 skeleton.
+    let spec = std::fs::read_to_string(out.join(csgn_mmd::SKELETON_FILE)).unwrap();
+    let skeleton = csgn_graph::Skeleton::from_json_str(&spec).unwrap();
+    assert_eq!(skeleton, index.skeleton().unwrap());
+    assert_eq!(skeleton.edges(), csgn_mmd::mmd46_skeleton().edges());
+    assert_eq!(skeleton.n_joints(), 46);
 
     let read = DatasetIndex::read(&out).unwrap();
     assert_eq!(

@@ -250,7 +250,8 @@ fn bvh_export_has_the_mmd46_hierarchy_and_replays_the_positions() {
 
 /// Imports the exported BVH with Blender's own importer (Debian package `blender`, run headless) and
 /// checks the armature's bone count and frame range. Blender is optional on developer machines: when it
-/// is absent the test says so on stderr and checks nothing else.
+/// is absent the test says so on stderr (a SKIPPED line) and checks nothing else, unless
+/// `CSGN_REQUIRE_BLENDER=1` is set (CI sets it), in which case a missing Blender fails the test.
 ///
 /// Debian's Blender 3.4 runs on Python 3.11, which removed the file mode "rU" that its BVH importer still
 /// passes to `open`; the script gives the importer module an `open` that drops the "U".
@@ -258,6 +259,10 @@ fn bvh_export_has_the_mmd46_hierarchy_and_replays_the_positions() {
 fn blender_imports_the_exported_bvh() {
     let blender = std::env::var("BLENDER").unwrap_or_else(|_| "blender".to_string());
     if std::process::Command::new(&blender).arg("--version").output().is_err() {
+        assert!(
+            std::env::var("CSGN_REQUIRE_BLENDER").as_deref() != Ok("1"),
+            "CSGN_REQUIRE_BLENDER=1 but `{blender}` is not installed (apt-get install blender)"
+        );
         eprintln!(
             "SKIPPED blender_imports_the_exported_bvh: `{blender}` is not installed (apt-get install blender)"
         );

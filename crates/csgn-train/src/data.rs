@@ -1,15 +1,26 @@
-//! Training data: fixed-length clips in `[-1, 1]`, from the synthetic NTU-25 dataset of csgn-data or
-//! from a `.npy` file of shape `(N, C, T, V)`.
+//! Training data: fixed-length clips in `[-1, 1]`, from the synthetic NTU-25 dataset of csgn-data,
+//! from a `.npy` file of shape `(N, C, T, V)`, or from a MikuMikuDance folder converted by
+//! `csgn data convert-mmd` (csgn-mmd's `index.json` with one `(4, 46, T)` quaternion sequence per
+//! motion).
 //!
-//! Normalisation (see [`Normalizer`]): every clip is translated so that its root joint (joint 0,
-//! SpineBase on NTU) sits at the origin in its first frame (root motion over the clip is kept), then
-//! divided by one global scale, fitted as 1.05 times the largest absolute coordinate over the training
-//! clips, so that every training value lies in `[-1, 1]`, the range of the generator's tanh.
-//! Denormalised samples are therefore in data units (metres on NTU) relative to the first frame's root.
+//! Normalisation uses the workspace's one normaliser, csgn-data's [`Normalizer`], with a scale fitted
+//! so that every training value lies in `[-FIT_MARGIN, FIT_MARGIN]` inside the generator's tanh range:
+//!
+//! - positions (3 channels: the synthetic data and 3-channel `.npy` files) are centred with
+//!   [`Centring::FirstFrame`] on joint 0 (SpineBase on NTU): the root sits at the origin in the first
+//!   frame and its motion over the clip is kept. Denormalised samples are in data units (metres on
+//!   NTU) relative to the first frame's root.
+//! - rotations (the MMD quaternions, and `.npy` files with a channel count other than 3) use
+//!   [`Centring::None`]: a rotation has no origin, so nothing is subtracted and only the scale
+//!   applies (about 1.05 for unit quaternions). Denormalised samples are quaternion components
+//!   `(x, y, z, w)`; the exporters normalise each quaternion to unit length.
 
 use std::path::{Path, PathBuf};
 
+pub use csgn_data::preprocess::{Centring, Normalizer};
 use csgn_data::synth::{SynthConfig, SynthGenerator};
+use csgn_graph::Skeleton;
+use csgn_mmd::DatasetIndex;
 use ndarray::{Array3, Array4, ArrayView3, ArrayView4, Axis, s};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
@@ -17,8 +28,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
 
-/// The margin of the fitted scale over the largest absolute coordinate.
-pub const SCALE_MARGIN: f32 = 1.05;
+/// The largest absolute normalised training value: the fitted scale maps the data into
+/// `[-FIT_MARGIN, FIT_MARGIN]`, away from tanh saturation.
+pub const FIT_MARGIN: f32 = 0.95;
 
 /// Where the training clips come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,57 +51,58 @@ pub enum DataSource {
         /// The file.
         path: PathBuf,
     },
+    /// A folder written by `csgn data convert-mmd` (csgn-mmd's `index.json`): the `(4, 46, T)`
+    /// quaternions of every motion as `(4, T, 46)` training channels, each sequence cut into
+    /// consecutive windows of `seq_len` frames. Its skeleton is the folder's `skeleton.json`.
+    Mmd {
+        /// The converted folder (the one holding `index.json`).
+        path: PathBuf,
+    },
 }
 
-/// The global translation and scale between data units and the network's `[-1, 1]` (see the module
-/// documentation).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Normalizer {
-    /// The root joint whose first-frame position is moved to the origin.
-    pub root_joint: usize,
-    /// Data units per network unit.
-    pub scale: f32,
-}
-
-impl Normalizer {
-    /// Fits the scale on clips `(N, C, T, V)` in data units.
-    pub fn fit(clips: ArrayView4<'_, f32>, root_joint: usize) -> Result<Normalizer> {
-        let mut largest = 0.0f32;
-        for clip in clips.outer_iter() {
-            let root = clip.slice(s![.., 0, root_joint]).to_owned();
-            for ((c, _, _), &v) in clip.indexed_iter() {
-                if !v.is_finite() {
-                    return Err(TrainError::BadData {
-                        op: "Normalizer::fit",
-                        message: "a clip holds NaN or Inf".into(),
-                    });
+impl DataSource {
+    /// The centring of this source's normaliser for clips with `n_channels` channels: positions
+    /// (3 channels) keep the first frame's root at the origin; MMD quaternions and other channel
+    /// counts are not translated (see the module documentation).
+    pub fn centring(&self, n_channels: usize) -> Centring {
+        match self {
+            DataSource::Mmd { .. } => Centring::None,
+            DataSource::Synthetic { .. } | DataSource::Npy { .. } => {
+                if n_channels == 3 {
+                    Centring::FirstFrame
+                } else {
+                    Centring::None
                 }
-                largest = largest.max((v - root[c]).abs());
             }
         }
-        if largest == 0.0 {
-            return Err(TrainError::BadData {
-                op: "Normalizer::fit",
-                message: "every clip is all zeros".into(),
-            });
-        }
-        Ok(Normalizer { root_joint, scale: largest * SCALE_MARGIN })
     }
 
-    /// One clip `(C, T, V)` from data units into network units.
-    pub fn normalize(&self, clip: ArrayView3<'_, f32>) -> Array3<f32> {
-        let root = clip.slice(s![.., 0, self.root_joint]).to_owned();
-        let mut out = clip.to_owned();
-        for (c, mut channel) in out.outer_iter_mut().enumerate() {
-            channel.mapv_inplace(|v| (v - root[c]) / self.scale);
+    /// A short key naming the data (for caches and reports), e.g. `synthetic-512-7-clean` or
+    /// `mmd:data/mei`.
+    pub fn key(&self) -> String {
+        match self {
+            DataSource::Synthetic { n_clips, seed, noise } => {
+                format!("synthetic-{n_clips}-{seed}-{}", if *noise { "noisy" } else { "clean" })
+            }
+            DataSource::Npy { path } => format!("npy:{}", path.display()),
+            DataSource::Mmd { path } => format!("mmd:{}", path.display()),
         }
-        out
     }
+}
 
-    /// Any `(…)` array from network units into data units (relative to the first frame's root).
-    pub fn denormalize_in_place<D: ndarray::Dimension>(&self, x: &mut ndarray::Array<f32, D>) {
-        x.mapv_inplace(|v| v * self.scale);
+/// The clips of `source` in data units, `(N, C, seq_len, V)`, before normalisation.
+pub fn raw_clips(source: &DataSource, seq_len: usize) -> Result<Array4<f32>> {
+    match source {
+        DataSource::Synthetic { n_clips, seed, noise } => {
+            Ok(synthetic_clips(*n_clips, *seed, *noise, seq_len))
+        }
+        DataSource::Npy { path } => npy_clips(path, seq_len),
+        DataSource::Mmd { path } => mmd_clips(path, seq_len),
     }
+}
+
+fn data_error(op: &'static str, error: impl std::fmt::Display) -> TrainError {
+    TrainError::BadData { op, message: error.to_string() }
 }
 
 /// Normalised training clips `(N, C, T, V)` with their normaliser and value range.
@@ -100,34 +113,41 @@ pub struct ClipPool {
 }
 
 impl ClipPool {
-    /// Loads or generates the clips of `source`, `seq_len` frames each, and normalises them.
+    /// Loads or generates the clips of `source`, `seq_len` frames each, and normalises them with a
+    /// normaliser fitted on them (centring from [`DataSource::centring`]).
     pub fn load(source: &DataSource, seq_len: usize) -> Result<ClipPool> {
-        let raw = match source {
-            DataSource::Synthetic { n_clips, seed, noise } => {
-                synthetic_clips(*n_clips, *seed, *noise, seq_len)
-            }
-            DataSource::Npy { path } => npy_clips(path, seq_len)?,
-        };
-        ClipPool::from_raw(raw)
+        let raw = raw_clips(source, seq_len)?;
+        let centring = source.centring(raw.shape()[1]);
+        ClipPool::from_raw_with(raw, centring)
     }
 
-    /// Normalises clips `(N, C, T, V)` in data units, fitting a new [`Normalizer`] (root joint 0).
+    /// Normalises clips `(N, C, T, V)` in data units, fitting a new [`Normalizer`] on joint 0:
+    /// first-frame centring for 3 channels, none otherwise.
     pub fn from_raw(raw: Array4<f32>) -> Result<ClipPool> {
+        let centring = if raw.shape()[1] == 3 { Centring::FirstFrame } else { Centring::None };
+        ClipPool::from_raw_with(raw, centring)
+    }
+
+    /// Normalises clips `(N, C, T, V)` in data units, fitting a new [`Normalizer`] with `centring`
+    /// on joint 0 and the margin [`FIT_MARGIN`].
+    pub fn from_raw_with(raw: Array4<f32>, centring: Centring) -> Result<ClipPool> {
         if raw.shape()[0] == 0 {
             return Err(TrainError::BadData { op: "ClipPool", message: "no training clips".into() });
         }
-        let normalizer = Normalizer::fit(raw.view(), 0)?;
-        Ok(ClipPool::with_normalizer(raw, normalizer))
+        let normalizer = Normalizer::fit(raw.outer_iter(), centring, 0, FIT_MARGIN)
+            .map_err(|e| data_error("Normalizer::fit", e))?;
+        ClipPool::with_normalizer(raw, normalizer)
     }
 
     /// Normalises clips with a given normaliser (a resumed run keeps its scale).
-    pub fn with_normalizer(raw: Array4<f32>, normalizer: Normalizer) -> ClipPool {
+    pub fn with_normalizer(raw: Array4<f32>, normalizer: Normalizer) -> Result<ClipPool> {
         let mut clips = raw;
         for mut clip in clips.outer_iter_mut() {
-            let normalized = normalizer.normalize(clip.view());
+            let (normalized, _) =
+                normalizer.normalize(clip.view()).map_err(|e| data_error("Normalizer::normalize", e))?;
             clip.assign(&normalized);
         }
-        ClipPool { clips, normalizer }
+        Ok(ClipPool { clips, normalizer })
     }
 
     /// The clips `(N, C, T, V)` in network units.
@@ -167,6 +187,47 @@ pub fn synthetic_clips(n_clips: usize, seed: u64, noise: bool, seq_len: usize) -
     ndarray::stack(Axis(0), &views).expect("synthetic clips share one shape")
 }
 
+/// Cuts sequences `(C, T_i, V)` into consecutive windows of `seq_len` frames (a remainder shorter than
+/// a window is dropped), stacked as `(N, C, seq_len, V)`. `what` names the data in errors.
+fn windows(sequences: &[ArrayView3<'_, f32>], seq_len: usize, what: &str) -> Result<Array4<f32>> {
+    let bad =
+        |message: String| TrainError::BadData { op: "data.path", message: format!("{what}: {message}") };
+    let Some(first) = sequences.first() else {
+        return Err(bad("holds no sequences".into()));
+    };
+    if seq_len == 0 {
+        return Err(bad("data.seq_len must be positive".into()));
+    }
+    let (n_channels, _, n_joints) = first.dim();
+    let longest = sequences.iter().map(|s| s.shape()[1]).max().unwrap_or(0);
+    if longest < seq_len {
+        return Err(bad(format!(
+            "the longest sequence has {longest} frames, fewer than data.seq_len = {seq_len}"
+        )));
+    }
+    let n_windows: usize = sequences.iter().map(|s| s.shape()[1] / seq_len).sum();
+    let mut out = Array4::zeros((n_windows, n_channels, seq_len, n_joints));
+    let mut slot = 0;
+    for (seq_idx, sequence) in sequences.iter().enumerate() {
+        if sequence.shape()[0] != n_channels || sequence.shape()[2] != n_joints {
+            return Err(bad(format!(
+                "sequence {seq_idx} has shape {:?}, sequence 0 has {:?}",
+                sequence.shape(),
+                first.shape()
+            )));
+        }
+        for w in 0..sequence.shape()[1] / seq_len {
+            out.slice_mut(s![slot, .., .., ..]).assign(&sequence.slice(s![
+                ..,
+                w * seq_len..(w + 1) * seq_len,
+                ..
+            ]));
+            slot += 1;
+        }
+    }
+    Ok(out)
+}
+
 /// Reads `(N, C, T, V)` `float32` clips from a `.npy` file, cut into windows of `seq_len` frames.
 pub fn npy_clips(path: &Path, seq_len: usize) -> Result<Array4<f32>> {
     let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read", &e))?;
@@ -185,17 +246,37 @@ pub fn npy_clips(path: &Path, seq_len: usize) -> Result<Array4<f32>> {
     if shape[2] < seq_len {
         return Err(bad(format!("clips have {} frames, fewer than data.seq_len = {seq_len}", shape[2])));
     }
-    let windows = shape[2] / seq_len;
-    let mut out = Array4::zeros((shape[0] * windows, shape[1], seq_len, shape[3]));
-    for n in 0..shape[0] {
-        for w in 0..windows {
-            out.slice_mut(s![n * windows + w, .., .., ..]).assign(&all.slice(s![
-                n,
-                ..,
-                w * seq_len..(w + 1) * seq_len,
-                ..
-            ]));
-        }
-    }
-    Ok(out)
+    let views: Vec<ArrayView3<'_, f32>> = all.outer_iter().collect();
+    windows(&views, seq_len, &path.display().to_string())
+}
+
+/// The sequences of a folder converted by `csgn data convert-mmd`: its index and every motion's
+/// quaternions as `(4, T_i, 46)` (csgn-mmd stores `(4, 46, T_i)`; training uses `(C, T, V)`), in the
+/// index's order.
+pub fn mmd_sequences(dir: &Path) -> Result<(DatasetIndex, Vec<Array3<f32>>)> {
+    let index = DatasetIndex::read(dir).map_err(|e| data_error("data.path", e))?;
+    let sequences = index
+        .sequences
+        .par_iter()
+        .map(|entry| {
+            let motion = index.load(dir, entry).map_err(|e| data_error("data.path", e))?;
+            Ok(motion.quaternions.permuted_axes([0, 2, 1]).as_standard_layout().into_owned())
+        })
+        .collect::<Result<Vec<Array3<f32>>>>()?;
+    Ok((index, sequences))
+}
+
+/// The training clips of a converted MMD folder: every motion's `(4, T, 46)` quaternions cut into
+/// consecutive windows of `seq_len` frames.
+pub fn mmd_clips(dir: &Path, seq_len: usize) -> Result<Array4<f32>> {
+    let (_, sequences) = mmd_sequences(dir)?;
+    let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|s| s.view()).collect();
+    windows(&views, seq_len, &dir.display().to_string())
+}
+
+/// The skeleton of a converted MMD folder, from its index (joint names and parents, centre joint
+/// `center`): the mmd46 skeleton that the folder's `skeleton.json` also holds.
+pub fn mmd_skeleton(dir: &Path) -> Result<Skeleton> {
+    let index = DatasetIndex::read(dir).map_err(|e| data_error("data.path", e))?;
+    index.skeleton().map_err(|e| data_error("data.path", e))
 }

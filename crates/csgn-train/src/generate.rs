@@ -261,7 +261,10 @@ impl Model {
         seed: u64,
     ) -> Result<Conditioned> {
         let factor = self.factor();
-        let normalized = self.normalizer.normalize(given);
+        let (normalized, centre) = self
+            .normalizer
+            .normalize(given)
+            .map_err(|e| TrainError::BadData { op: "Normalizer::normalize", message: e.to_string() })?;
         let mut steps = Vec::new();
         let mut columns: Vec<Vec<f64>> = Vec::new();
         for range in latent_ranges {
@@ -294,8 +297,8 @@ impl Model {
             }
         }
         let observed_error_normalized = total / count.max(1) as f64;
-        // Back to data units, relative to the given sequence's first-frame root.
-        let root = given.slice(s![.., 0, self.normalizer.root_joint]).to_owned();
+        // Back to data units, relative to the given sequence's first-frame origin (zero for rotations).
+        let root = centre.offsets.column(0).to_owned();
         self.normalizer.denormalize_in_place(&mut samples);
         for mut sample in samples.outer_iter_mut() {
             for (c, mut channel) in sample.outer_iter_mut().enumerate() {
@@ -410,8 +413,14 @@ impl Model {
                 ),
             });
         }
-        let za = self.encode(&self.normalizer.normalize(a).insert_axis(Axis(0)));
-        let zb = self.encode(&self.normalizer.normalize(b).insert_axis(Axis(0)));
+        let normalize = |x: ArrayView3<'_, f32>| {
+            self.normalizer
+                .normalize(x)
+                .map(|(normalized, _)| normalized)
+                .map_err(|e| TrainError::BadData { op: "Normalizer::normalize", message: e.to_string() })
+        };
+        let za = self.encode(&normalize(a)?.insert_axis(Axis(0)));
+        let zb = self.encode(&normalize(b)?.insert_axis(Axis(0)));
         let (_, c, t, v) = (0, a.shape()[0], a.shape()[1], a.shape()[2]);
         let mut out = Array4::zeros((n, c, t, v));
         for i in 0..n {

@@ -92,7 +92,7 @@ fn interpolation_ends_at_the_decoded_encodings() -> Result<()> {
     let path = model.interpolate(a.view(), b.view(), 4)?;
     assert_eq!(path.shape(), &[4, 3, 32, 25]);
     let decoded_a = {
-        let z = model.encode(&model.normalizer().normalize(a.view()).insert_axis(Axis(0)));
+        let z = model.encode(&model.normalizer().normalize(a.view())?.0.insert_axis(Axis(0)));
         let mut x = model.decode(z.view());
         model.normalizer().denormalize_in_place(&mut x);
         x

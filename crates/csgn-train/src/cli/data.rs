@@ -1,4 +1,4 @@
-//! `csgn data convert-ntu`, `csgn data inspect` and `csgn data synth`.
+//! `csgn data convert-ntu`, `csgn data inspect`, `csgn data synth` and `csgn data convert-mmd`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -50,6 +50,23 @@ writes sequences in which actions flow into each other with 0.5 s blends.\n\nExa
 csgn data synth --output data/synth\n  csgn data synth --output data/synth --clips 600 --frames 32 --role classifier --prefix val\n  \
 csgn data synth --output data/long --long --clips 10 --frames 9000 --clean";
 
+/// The long help of `csgn data convert-mmd`.
+const CONVERT_MMD_HELP: &str = "Turn a folder of MikuMikuDance motions (.vmd) into a MikuDance-style dataset \
+for training (the paper's second dataset: 46 joints, quaternions (4, 46, T)). Every motion is sampled at \
+30 fps on the given model (.pmd) with MMD's semantics: Bezier easing, slerp, forward kinematics and the \
+model's leg IK. The 46 joints are the mmd46 set (trunk, legs, arms, fingers); rotations are local to \
+the mmd46 parent, in a right-handed frame (+Y up, the model faces +Z).\n\n\
+Writes into OUT, one long sequence per motion:\n\n  \
+NAME.quat.npy    float32 (4, 46, T): local quaternions (x, y, z, w), signs continuous over time\n  \
+NAME.pos.npy     float32 (3, 46, T): world joint positions (MMD units, about 8 cm each)\n  \
+NAME.centre.npy  float32 (3, T): the centre (root) trajectory\n  \
+index.json       names, frame counts, joint names, parents, rest offsets (format csgn-mmd46)\n  \
+skeleton.json    the mmd46 skeleton for the training configuration\n\n\
+Train on it with `[data] source = \"mmd\"`, `path = \"OUT\"` and `[skeleton] name = \"OUT/skeleton.json\"` \
+(preset paper-miku: 4 output channels).\n\n\
+Examples:\n\n  csgn data convert-mmd --model mei.pmd --motions vmd/ --out data/mei\n  \
+csgn data convert-mmd --model mei.pmd --motions vmd/ --out data/mei-fk --no-ik";
+
 /// The `csgn data` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum DataCommand {
@@ -62,6 +79,9 @@ pub enum DataCommand {
     /// Write the synthetic NTU-25 action dataset (no download needed).
     #[command(long_about = SYNTH_HELP)]
     Synth(SynthArgs),
+    /// Convert a folder of MikuMikuDance .vmd motions on a .pmd model into an mmd46 quaternion dataset.
+    #[command(long_about = CONVERT_MMD_HELP)]
+    ConvertMmd(ConvertMmdArgs),
 }
 
 /// Runs one `csgn data` subcommand.
@@ -70,6 +90,7 @@ pub fn run(command: &DataCommand) -> Result<()> {
         DataCommand::ConvertNtu(args) => run_convert_ntu(args),
         DataCommand::Inspect(args) => run_inspect(args),
         DataCommand::Synth(args) => run_synth(args),
+        DataCommand::ConvertMmd(args) => run_convert_mmd(args),
     }
 }
 
@@ -168,6 +189,71 @@ fn run_convert_ntu(args: &ConvertNtuArgs) -> Result<()> {
     for path in &summary.written {
         println!("  wrote {}", path.display());
     }
+    Ok(())
+}
+
+/// Arguments of `csgn data convert-mmd`.
+#[derive(Debug, Args)]
+pub struct ConvertMmdArgs {
+    /// The MMD model (.pmd) the motions play on.
+    #[arg(long, value_name = "M.pmd")]
+    pub model: PathBuf,
+    /// The folder holding the .vmd motions (any case of the extension; other files are ignored).
+    #[arg(long, value_name = "DIR")]
+    pub motions: PathBuf,
+    /// The folder to write the dataset into (created if needed).
+    #[arg(long, value_name = "OUT")]
+    pub out: PathBuf,
+    /// Do not solve the model's leg IK chains (forward kinematics of the keyed rotations only).
+    #[arg(long)]
+    pub no_ik: bool,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn run_convert_mmd(args: &ConvertMmdArgs) -> Result<()> {
+    let options = csgn_mmd::EvalOptions { solve_ik: !args.no_ik, ..csgn_mmd::EvalOptions::default() };
+    let bar = progress_bar(0, args.no_progress, "converting");
+    let index = csgn_mmd::convert_motion_folder(
+        &args.model,
+        &args.motions,
+        &args.out,
+        &options,
+        &mut |done, total, name| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(if name.is_empty() { "converting".to_string() } else { name.to_string() });
+        },
+    )
+    .with_context(|| {
+        format!(
+            "converting the motions of {} on {} into {}",
+            args.motions.display(),
+            args.model.display(),
+            args.out.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    if index.sequences.is_empty() {
+        bail!("{} holds no .vmd motions", args.motions.display());
+    }
+    let frames: usize = index.sequences.iter().map(|s| s.n_frames).sum();
+    println!(
+        "converted {} motions ({frames} frames, {:.1} minutes at 30 fps) on model `{}` into {}",
+        index.sequences.len(),
+        frames as f64 / 1800.0,
+        index.model,
+        args.out.display()
+    );
+    for entry in &index.sequences {
+        println!("  {:<32} {:>6} frames", entry.name, entry.n_frames);
+    }
+    println!(
+        "train with [data] source = \"mmd\", path = \"{}\" and [skeleton] name = \"{}\"",
+        args.out.display(),
+        args.out.join(csgn_mmd::SKELETON_FILE).display()
+    );
     Ok(())
 }
 

@@ -2,6 +2,8 @@
 //! and a module of their own beside `data`.
 
 pub mod data;
+pub mod eval;
+pub mod export;
 pub mod generate;
 pub mod tour;
 pub mod train;
@@ -51,6 +53,14 @@ pub enum Command {
     Complete(generate::CompleteArgs),
     /// Interpolate between two sequences in latent space.
     Interpolate(generate::InterpolateArgs),
+    /// Train the ST-GCN evaluation classifier of the metrics.
+    #[command(subcommand)]
+    Classifier(eval::ClassifierCommand),
+    /// Score generated sequences with FID and IS (short, mean-ensemble, mean-time; paper Table 2).
+    #[command(long_about = eval::EVAL_HELP)]
+    Eval(eval::EvalArgs),
+    /// Write mmd46 quaternion sequences as MikuMikuDance VMD motions or BVH.
+    Export(export::ExportArgs),
 }
 
 /// Runs the parsed command line.
@@ -65,5 +75,8 @@ pub fn run(cli: &Cli) -> Result<()> {
         Command::Predict(a) => generate::run_predict(a),
         Command::Complete(a) => generate::run_complete(a),
         Command::Interpolate(a) => generate::run_interpolate(a),
+        Command::Classifier(c) => eval::run_classifier(c),
+        Command::Eval(a) => eval::run_eval(a),
+        Command::Export(a) => export::run_export(a),
     }
 }

@@ -1,0 +1,583 @@
+//! `csgn classifier train` and `csgn eval`: the ST-GCN evaluation classifier and the paper's FID / IS
+//! in the short, mean-ensemble and mean-time protocols (section 6.1, equations 6 to 8).
+
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use csgn_data::npy;
+use csgn_data::ntu::Part;
+use csgn_data::stgcn::StgcnDataset;
+use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
+use csgn_graph::Skeleton;
+use csgn_metrics::cache::cached_real_stats;
+use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
+use csgn_metrics::{
+    Accuracy, ClipDataset, EvalConfig, Protocol, SnippetConfig, StgcnClassifier, StgcnConfig, evaluate,
+    real_stats, train_classifier,
+};
+use csgn_train::config::SkeletonSection;
+use indicatif::{ProgressBar, ProgressStyle};
+use ndarray::{Array3, Array4, ArrayView3, Axis, s};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+/// The long help of `csgn classifier train`.
+const CLASSIFIER_TRAIN_HELP: &str = "Train the ST-GCN action classifier that the metrics use (paper section \
+6.1): the spatial partition, edge importance, dropout and 32-frame input of ST-GCN, trained with its \
+recipe (SGD with momentum 0.9, weight decay 1e-4, random 32-frame crops, the learning rate divided by \
+10 at the --lr-steps epochs).\n\n\
+It trains on the data the generator does not use, and reports top-1 and top-5 accuracy on held-out \
+clips:\n\n  \
+synthetic  the embedded synthetic NTU-25 actions: the classifier's own clips (disjoint from the \
+generator's), and another disjoint set held out\n  \
+ntu:DIR    an ST-GCN-style folder (e.g. data/ntu/xsub from `csgn data convert-ntu`): its val part, as \
+the paper does for NTU; a seeded fifth of it is held out\n  \
+npy:FILE   PREFIX_data.npy with PREFIX_label.pkl beside it (as `csgn data synth` writes): the second \
+half of every sequence (the generator uses the first); a seeded fifth of the sequences is held out\n\n\
+Writes the checkpoint CK (the classifier's own binary format, written atomically) and CK.json (the \
+data, seed and held-out accuracy), which `csgn eval` reads to find the real data.\n\n\
+Examples:\n\n  csgn classifier train --data synthetic --preset tiny --out runs/classifier.ck\n  \
+csgn classifier train --data ntu:data/ntu/xsub --preset full --epochs 80 --lr-steps 10,50 --batch-size 64 --out ntu.ck";
+
+/// The long help of `csgn eval`.
+pub const EVAL_HELP: &str = "Score generated sequences with the paper's FID and IS (section 6.1): every \
+sequence of SAMPLES (float32 (N, C, T, V), as `csgn sample` writes) is cut into M snippets of the \
+classifier's 32 frames; the short protocol scores the first snippet of each sequence, mean-ensemble \
+(eq. 7) averages over snippet positions the scores across sequences, and mean-time (eq. 8) averages \
+over sequences the scores across one sequence's snippets. FID is computed in f64 against the real \
+statistics, which come from the held-out real clips the classifier's accuracy was measured on, cut \
+into back-to-back snippets; they are computed once and cached next to the classifier (keyed by the \
+data and the classifier's fingerprint).\n\n\
+Prints a Markdown table like the paper's Table 2 and, with --json, writes the full report (FID and IS \
+with their standard deviations over groups).\n\n\
+Examples:\n\n  csgn eval --classifier runs/classifier.ck --samples samples.npy\n  \
+csgn eval --classifier ntu.ck --samples long.npy --protocol ensemble,time --snippet-stride 16 --json report.json";
+
+/// The `csgn classifier` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ClassifierCommand {
+    /// Train the ST-GCN evaluation classifier on the data the generator does not use.
+    #[command(long_about = CLASSIFIER_TRAIN_HELP)]
+    Train(ClassifierTrainArgs),
+}
+
+/// Runs one `csgn classifier` subcommand.
+pub fn run_classifier(command: &ClassifierCommand) -> Result<()> {
+    match command {
+        ClassifierCommand::Train(args) => run_classifier_train(args),
+    }
+}
+
+/// Labelled data for the classifier: `synthetic`, `ntu:DIR` or `npy:FILE`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DataSpec {
+    /// The embedded synthetic NTU-25 actions.
+    Synthetic,
+    /// An ST-GCN-style folder (`val_data.npy`, `val_label.pkl`).
+    Ntu(PathBuf),
+    /// `PREFIX_data.npy` with `PREFIX_label.pkl` beside it.
+    Npy(PathBuf),
+}
+
+impl FromStr for DataSpec {
+    type Err = String;
+
+    fn from_str(text: &str) -> std::result::Result<DataSpec, String> {
+        if text == "synthetic" {
+            return Ok(DataSpec::Synthetic);
+        }
+        match text.split_once(':') {
+            Some(("ntu", path)) if !path.is_empty() => Ok(DataSpec::Ntu(PathBuf::from(path))),
+            Some(("npy", path)) if !path.is_empty() => Ok(DataSpec::Npy(PathBuf::from(path))),
+            _ => Err(format!("`{text}` is not one of synthetic, ntu:DIR, npy:FILE")),
+        }
+    }
+}
+
+impl std::fmt::Display for DataSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DataSpec::Synthetic => write!(f, "synthetic"),
+            DataSpec::Ntu(path) => write!(f, "ntu:{}", path.display()),
+            DataSpec::Npy(path) => write!(f, "npy:{}", path.display()),
+        }
+    }
+}
+
+/// How a [`DataSpec`] is split: its seed and, for the synthetic data, its size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SplitSettings {
+    /// The seed of the synthetic data and of the held-out choice.
+    pub seed: u64,
+    /// Synthetic training clips (a quarter as many, at least 24, are held out).
+    pub clips: usize,
+    /// Frames per synthetic clip.
+    pub frames: usize,
+}
+
+/// The classifier's training clips and held-out clips of a [`DataSpec`].
+#[derive(Debug, Clone)]
+pub struct ClassifierSplit {
+    /// What the classifier trains on.
+    pub train: ClipDataset,
+    /// What its accuracy is measured on, and what the real FID statistics come from.
+    pub held_out: ClipDataset,
+}
+
+/// Synthetic clip indices of the classifier (as `csgn data synth --role classifier`) and its held-out set.
+const CLASSIFIER_OFFSET: u64 = 1 << 40;
+const HELD_OUT_OFFSET: u64 = (1 << 40) + (1 << 39);
+
+fn synthetic_set(name: &str, settings: &SplitSettings, offset: u64, n_clips: usize) -> Result<ClipDataset> {
+    let generator = SynthGenerator::new(SynthConfig::default(), settings.seed);
+    let clips: Vec<_> =
+        (0..n_clips as u64).map(|i| generator.clip_with_len(offset + i, settings.frames)).collect();
+    Ok(ClipDataset::new(
+        name,
+        clips.iter().map(|c| c.data.clone()).collect(),
+        clips.iter().map(|c| c.label).collect(),
+        SynthAction::COUNT,
+    )?)
+}
+
+/// Splits labelled clips into training and held-out sets: a seeded fifth (at least one) is held out.
+fn hold_out_fifth(
+    name: &str,
+    clips: Vec<Array3<f32>>,
+    labels: Vec<usize>,
+    seed: u64,
+) -> Result<ClassifierSplit> {
+    if clips.len() < 3 {
+        bail!("{name}: {} usable sequences; the classifier needs at least 3", clips.len());
+    }
+    let n_classes = labels.iter().max().map_or(0, |&l| l + 1);
+    let mut order: Vec<usize> = (0..clips.len()).collect();
+    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6e1d_0f57));
+    let n_held = (clips.len() / 5).max(1);
+    let mut held = order[..n_held].to_vec();
+    let mut train = order[n_held..].to_vec();
+    held.sort_unstable();
+    train.sort_unstable();
+    let pick = |indices: &[usize]| -> (Vec<Array3<f32>>, Vec<usize>) {
+        indices.iter().map(|&i| (clips[i].clone(), labels[i])).unzip()
+    };
+    let (train_clips, train_labels) = pick(&train);
+    let (held_clips, held_labels) = pick(&held);
+    Ok(ClassifierSplit {
+        train: ClipDataset::new(format!("{name}/train"), train_clips, train_labels, n_classes)?,
+        held_out: ClipDataset::new(format!("{name}/held-out"), held_clips, held_labels, n_classes)?,
+    })
+}
+
+/// The label file beside `PREFIX_data.npy`: `PREFIX_label.pkl`.
+fn label_path_of(data: &Path) -> Result<PathBuf> {
+    let name = data.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let Some(prefix) = name.strip_suffix("_data.npy") else {
+        bail!("{}: expected a file named PREFIX_data.npy with PREFIX_label.pkl beside it", data.display());
+    };
+    Ok(data.with_file_name(format!("{prefix}_label.pkl")))
+}
+
+/// Reads `PREFIX_data.npy` ((N, C, T, V) or (N, C, T, V, M), body 0) into sequences without their zero
+/// padding, with the labels of `PREFIX_label.pkl`.
+fn read_labelled_npy(path: &Path) -> Result<(Vec<Array3<f32>>, Vec<usize>)> {
+    let labels_path = label_path_of(path)?;
+    let (shape, values) = npy::read_npy(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let (n, c, t, v, m) = match shape[..] {
+        [n, c, t, v] => (n, c, t, v, 1),
+        [n, c, t, v, m] => (n, c, t, v, m),
+        _ => bail!("{}: shape {shape:?} is not (N, C, T, V) or (N, C, T, V, M)", path.display()),
+    };
+    let all = ndarray::Array5::from_shape_vec((n, c, t, v, m), values)
+        .with_context(|| format!("{}: shape {shape:?}", path.display()))?;
+    let (_, labels) = npy::read_stgcn_labels(&labels_path)
+        .with_context(|| format!("cannot read the labels {}", labels_path.display()))?;
+    if labels.len() != n {
+        bail!(
+            "{}: {} labels for the {n} sequences of {}",
+            labels_path.display(),
+            labels.len(),
+            path.display()
+        );
+    }
+    let labels = labels
+        .into_iter()
+        .map(|l| usize::try_from(l).with_context(|| format!("{}: negative label {l}", labels_path.display())))
+        .collect::<Result<Vec<_>>>()?;
+    let sequences = (0..n)
+        .map(|i| {
+            let body = all.slice(s![i, .., .., .., 0]);
+            let valid = csgn_data::preprocess::valid_frames(body);
+            body.slice(s![.., ..valid, ..]).to_owned()
+        })
+        .collect();
+    Ok((sequences, labels))
+}
+
+/// The classifier's training and held-out clips of `spec` (see `csgn classifier train --help`).
+pub fn classifier_split(
+    spec: &DataSpec,
+    settings: &SplitSettings,
+    snippet_len: usize,
+) -> Result<ClassifierSplit> {
+    match spec {
+        DataSpec::Synthetic => {
+            if settings.frames < snippet_len {
+                bail!(
+                    "--frames {} is shorter than the classifier's {snippet_len}-frame input",
+                    settings.frames
+                );
+            }
+            let held = (settings.clips / 4).max(24);
+            Ok(ClassifierSplit {
+                train: synthetic_set("synthetic/classifier", settings, CLASSIFIER_OFFSET, settings.clips)?,
+                held_out: synthetic_set("synthetic/held-out", settings, HELD_OUT_OFFSET, held)?,
+            })
+        }
+        DataSpec::Ntu(dir) => {
+            let dataset = StgcnDataset::open_part(dir, Part::Val)
+                .with_context(|| format!("cannot open the val part of {}", dir.display()))?;
+            let mut clips = Vec::with_capacity(dataset.len());
+            let mut labels = Vec::with_capacity(dataset.len());
+            for idx in 0..dataset.len() {
+                let body = dataset.body(idx, 0)?;
+                if body.shape()[1] >= snippet_len {
+                    clips.push(body);
+                    labels.push(dataset.labels()[idx]);
+                }
+            }
+            hold_out_fifth(&spec.to_string(), clips, labels, settings.seed)
+        }
+        DataSpec::Npy(path) => {
+            let (sequences, labels) = read_labelled_npy(path)?;
+            let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|s| s.view()).collect();
+            let n_classes = labels.iter().max().map_or(0, |&l| l + 1);
+            let halves = ClipDataset::second_halves(spec.to_string(), &views, labels, n_classes)?;
+            let (clips, labels): (Vec<_>, Vec<_>) = halves
+                .clips
+                .into_iter()
+                .zip(halves.labels)
+                .filter(|(clip, _)| clip.shape()[1] >= snippet_len)
+                .unzip();
+            hold_out_fifth(&spec.to_string(), clips, labels, settings.seed)
+        }
+    }
+}
+
+/// Builds a skeleton by name: `ntu25`, `ntu25-stgcn-hands`, `mmd46`, or a JSON/TOML spec file.
+pub fn skeleton_by_name(name: &str) -> Result<Skeleton> {
+    if name == "mmd46" {
+        return Ok(csgn_mmd::mmd46_skeleton());
+    }
+    Ok(SkeletonSection { name: name.to_string() }.build()?)
+}
+
+/// What `csgn classifier train` writes next to the checkpoint (`CK.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassifierInfo {
+    /// Always `csgn-classifier/1`.
+    pub format: String,
+    /// The data spec (`synthetic`, `ntu:DIR`, `npy:FILE`).
+    pub data: String,
+    /// How it was split.
+    pub split: SplitSettings,
+    /// The skeleton name given.
+    pub skeleton: String,
+    /// The configuration preset.
+    pub preset: String,
+    /// Classes.
+    pub n_classes: usize,
+    /// Training clips.
+    pub train_clips: usize,
+    /// Accuracy on the held-out clips (centre crops).
+    pub held_out: Accuracy,
+    /// The classifier's fingerprint.
+    pub fingerprint: String,
+}
+
+/// The sidecar file of a checkpoint: `CK.json`.
+pub fn info_path(checkpoint: &Path) -> PathBuf {
+    let mut name = checkpoint.as_os_str().to_owned();
+    name.push(".json");
+    PathBuf::from(name)
+}
+
+/// Arguments of `csgn classifier train`.
+#[derive(Debug, Args)]
+pub struct ClassifierTrainArgs {
+    /// Labelled data: synthetic, ntu:DIR (ST-GCN-style folder, val part) or npy:FILE (PREFIX_data.npy).
+    #[arg(long, value_name = "SPEC", default_value = "synthetic")]
+    pub data: DataSpec,
+    /// The classifier configuration: tiny, small or full (ST-GCN's 10 blocks).
+    #[arg(long, default_value = "tiny")]
+    pub preset: String,
+    /// The skeleton: ntu25, ntu25-stgcn-hands, mmd46 or a JSON/TOML skeleton spec file.
+    #[arg(long, default_value = "ntu25")]
+    pub skeleton: String,
+    /// Where to write the checkpoint (and CK.json beside it).
+    #[arg(long, value_name = "CK")]
+    pub out: PathBuf,
+    /// Epochs (passes over the training clips, one random crop per clip and epoch).
+    #[arg(long, default_value_t = 8)]
+    pub epochs: usize,
+    /// Clips per SGD step.
+    #[arg(long, default_value_t = 16)]
+    pub batch_size: usize,
+    /// The initial learning rate.
+    #[arg(long, default_value_t = 0.1)]
+    pub lr: f32,
+    /// Epochs after which the learning rate is divided by 10 (default: three quarters of --epochs).
+    #[arg(long, value_delimiter = ',')]
+    pub lr_steps: Option<Vec<usize>>,
+    /// The seed of initialisation, crops, the synthetic data and the held-out choice.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Synthetic training clips (synthetic data only).
+    #[arg(long, default_value_t = 600)]
+    pub clips: usize,
+    /// Frames per synthetic clip (synthetic data only).
+    #[arg(long, default_value_t = 44)]
+    pub frames: usize,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+fn epoch_bar(total: u64, hidden: bool) -> ProgressBar {
+    if hidden {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("training [{bar:30}] epoch {pos}/{len} {msg} ({eta} left)")
+            .expect("the template is valid")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
+    let skeleton = skeleton_by_name(&args.skeleton)?;
+    let settings = SplitSettings { seed: args.seed, clips: args.clips, frames: args.frames };
+    // The configuration's input length decides which clips are long enough.
+    let probe = StgcnConfig::by_name(&args.preset, 1)?;
+    let split = classifier_split(&args.data, &settings, probe.snippet_len)?;
+    let mut model = StgcnConfig::by_name(&args.preset, split.train.n_classes)?;
+    model.in_channels = split.train.clips.first().map_or(model.in_channels, |c| c.shape()[0]);
+    let lr_steps = args.lr_steps.clone().unwrap_or_else(|| vec![args.epochs * 3 / 4]);
+    let config = ClassifierConfig {
+        epochs: args.epochs,
+        batch_size: args.batch_size,
+        learning_rate: args.lr,
+        lr_steps,
+        ..ClassifierConfig::reference(model, args.seed)
+    };
+    eprintln!(
+        "csgn classifier train: {} ({} configuration, {} classes) on {} clips of {}, {} held out",
+        skeleton.name(),
+        args.preset,
+        split.train.n_classes,
+        split.train.len(),
+        args.data,
+        split.held_out.len()
+    );
+    let bar = epoch_bar(args.epochs as u64, args.no_progress);
+    let outcome = train_classifier(&config, &skeleton, &split.train, None, |epoch| {
+        bar.set_message(format!("loss {:.3}, train top-1 {:.3}", epoch.loss, epoch.train_top1));
+        bar.inc(1);
+        true
+    })
+    .with_context(|| format!("training the classifier on {}", args.data))?;
+    bar.finish_and_clear();
+    let classifier = outcome.classifier;
+    let held = accuracy(&classifier, &split.held_out, 256)?;
+    println!(
+        "held-out top-1 {:.1}%, top-5 {:.1}% on {} clips",
+        held.top1 * 100.0,
+        held.top5 * 100.0,
+        held.n_clips
+    );
+    classifier.save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let info = ClassifierInfo {
+        format: "csgn-classifier/1".to_string(),
+        data: args.data.to_string(),
+        split: settings,
+        skeleton: args.skeleton.clone(),
+        preset: args.preset.clone(),
+        n_classes: split.train.n_classes,
+        train_clips: split.train.len(),
+        held_out: held,
+        fingerprint: classifier.fingerprint(),
+    };
+    let info_file = info_path(&args.out);
+    std::fs::write(&info_file, serde_json::to_string_pretty(&info)?)
+        .with_context(|| format!("cannot write {}", info_file.display()))?;
+    println!("wrote {} and {}", args.out.display(), info_file.display());
+    Ok(())
+}
+
+/// Arguments of `csgn eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The classifier checkpoint (from `csgn classifier train`).
+    #[arg(long, value_name = "CK")]
+    pub classifier: PathBuf,
+    /// The generated sequences: float32 (N, C, T, V) in data units.
+    #[arg(long, value_name = "FILE.npy")]
+    pub samples: PathBuf,
+    /// The protocols, comma-separated: short, ensemble, time.
+    #[arg(long, default_value = "short,ensemble,time")]
+    pub protocol: String,
+    /// The real data (synthetic, ntu:DIR, npy:FILE); default: the data in CK.json.
+    #[arg(long, value_name = "REAL")]
+    pub real: Option<DataSpec>,
+    /// Frames between snippet starts (default: the snippet length, back to back).
+    #[arg(long, value_name = "S")]
+    pub snippet_stride: Option<usize>,
+    /// Also check that the samples' skeleton (ntu25, mmd46 or a spec file) is the classifier's.
+    #[arg(long)]
+    pub skeleton: Option<String>,
+    /// Write the report as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// The method name in the table's row.
+    #[arg(long, default_value = "samples")]
+    pub name: String,
+    /// Where the real statistics are cached (default: the classifier's folder).
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
+}
+
+/// Reads generated samples `(N, C, T, V)` from a `.npy` file.
+pub fn read_samples(path: &Path) -> Result<Array4<f32>> {
+    if !path.is_file() {
+        bail!("samples file {} does not exist", path.display());
+    }
+    let (shape, values) =
+        npy::read_npy(path).with_context(|| format!("cannot read the samples {}", path.display()))?;
+    let [n, c, t, v] = shape[..] else {
+        bail!("{}: samples have shape {shape:?}, expected 4 axes (N, C, T, V)", path.display());
+    };
+    Ok(Array4::from_shape_vec((n, c, t, v), values)?)
+}
+
+/// Cuts clips `(C, T_i, V)` into back-to-back snippets of `snippet_len` frames `(S, C, L, V)`.
+fn clip_snippets(clips: &[Array3<f32>], snippet_len: usize) -> Result<Array4<f32>> {
+    let mut views = Vec::new();
+    for clip in clips {
+        let n_frames = clip.shape()[1];
+        for start in (0..n_frames.saturating_sub(snippet_len - 1)).step_by(snippet_len) {
+            views.push(clip.slice(s![.., start..start + snippet_len, ..]));
+        }
+    }
+    if views.is_empty() {
+        bail!("no real clip holds a whole {snippet_len}-frame snippet");
+    }
+    Ok(ndarray::stack(Axis(0), &views)?)
+}
+
+/// Runs `csgn eval`.
+pub fn run_eval(args: &EvalArgs) -> Result<()> {
+    let classifier = StgcnClassifier::load(&args.classifier)
+        .with_context(|| format!("cannot load the classifier {}", args.classifier.display()))?;
+    let config = classifier.config().clone();
+    let samples = read_samples(&args.samples)?;
+    let shape = samples.shape().to_vec();
+    let wants = format!(
+        "(N, {}, T >= {}, {}) for skeleton {}",
+        config.in_channels,
+        config.snippet_len,
+        classifier.n_joints(),
+        classifier.skeleton_name()
+    );
+    if shape[1] != config.in_channels || shape[3] != classifier.n_joints() {
+        bail!(
+            "{}: samples have shape (N, C, T, V) = {shape:?}, but the classifier {} wants {wants}",
+            args.samples.display(),
+            args.classifier.display()
+        );
+    }
+    if shape[2] < config.snippet_len {
+        bail!(
+            "{}: samples have {} frames (shape {shape:?}), shorter than one {}-frame snippet of the classifier {} ({wants})",
+            args.samples.display(),
+            shape[2],
+            config.snippet_len,
+            args.classifier.display()
+        );
+    }
+    if let Some(name) = &args.skeleton {
+        let skeleton = skeleton_by_name(name)?;
+        classifier.check_skeleton(&skeleton).with_context(|| {
+            format!(
+                "{}: skeleton {name} does not match the classifier {}",
+                args.samples.display(),
+                args.classifier.display()
+            )
+        })?;
+    }
+    let info_file = info_path(&args.classifier);
+    let info: Option<ClassifierInfo> = if info_file.is_file() {
+        let text = std::fs::read_to_string(&info_file)
+            .with_context(|| format!("cannot read {}", info_file.display()))?;
+        Some(
+            serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a classifier info file", info_file.display()))?,
+        )
+    } else {
+        None
+    };
+    let real_spec = match (&args.real, &info) {
+        (Some(spec), _) => spec.clone(),
+        (None, Some(info)) => info.data.parse().map_err(anyhow::Error::msg)?,
+        (None, None) => bail!(
+            "no real data: give --real SPEC ({} has no {} beside it)",
+            args.classifier.display(),
+            info_file.display()
+        ),
+    };
+    let settings = info.as_ref().map_or(SplitSettings { seed: 1, clips: 600, frames: 44 }, |i| i.split);
+    let protocols = Protocol::parse_list(&args.protocol)?;
+    let snippets = SnippetConfig {
+        snippet_len: config.snippet_len,
+        stride: args.snippet_stride.unwrap_or(config.snippet_len),
+    };
+    let cache_dir = args.cache_dir.clone().unwrap_or_else(|| {
+        args.classifier.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf()
+    });
+    let dataset_key = format!(
+        "{real_spec}/held-out/seed-{}/clips-{}/frames-{}/snippets-{}",
+        settings.seed, settings.clips, settings.frames, config.snippet_len
+    );
+    let (real, cached) = cached_real_stats(&cache_dir, &dataset_key, &classifier.fingerprint(), || {
+        let split = classifier_split(&real_spec, &settings, config.snippet_len)
+            .map_err(|e| csgn_metrics::MetricsError::invalid("csgn eval", "real data", format!("{e:#}")))?;
+        let snippets = clip_snippets(&split.held_out.clips, config.snippet_len)
+            .map_err(|e| csgn_metrics::MetricsError::invalid("csgn eval", "real data", format!("{e:#}")))?;
+        real_stats(&classifier, snippets.view(), 256)
+    })
+    .with_context(|| format!("real statistics of {real_spec}"))?;
+    eprintln!(
+        "csgn eval: {} sequences of {} frames; real statistics of {real_spec} ({} snippets{})",
+        shape[0],
+        shape[2],
+        real.n_samples,
+        if cached { ", cached" } else { "" }
+    );
+    let eval_config = EvalConfig { protocols, snippets, ..EvalConfig::default() };
+    let report = evaluate(&classifier, &real, samples.view(), &eval_config)
+        .with_context(|| format!("evaluating {}", args.samples.display()))?;
+    println!("{}", report.to_markdown(&args.name));
+    println!(
+        "N = {} sequences, M = {} snippets of {} frames (stride {}); FID lower is better, IS higher.",
+        report.n_sequences, report.n_snippets, snippets.snippet_len, snippets.stride
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, report.to_json()).with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("csgn eval: wrote {}", path.display());
+    }
+    Ok(())
+}

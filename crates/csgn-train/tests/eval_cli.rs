@@ -1,0 +1,239 @@
+//! `csgn classifier train` and `csgn eval`, run as the binary on tiny synthetic data: the success path
+//! (table, JSON, cached real statistics) and every error path with its message.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use common::TempDir;
+use csgn_data::synth::{SynthConfig, SynthGenerator};
+use ndarray::{Array4, Axis, stack};
+
+const CSGN: &str = env!("CARGO_BIN_EXE_csgn");
+
+fn csgn(args: &[&str]) -> Output {
+    Command::new(CSGN).args(args).output().expect("the csgn binary runs")
+}
+
+fn text(output: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&output.stdout).into_owned(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+/// One tiny classifier for all tests, trained once through the command line.
+fn classifier() -> &'static Path {
+    static CLASSIFIER: OnceLock<(TempDir, PathBuf)> = OnceLock::new();
+    let (_, path) = CLASSIFIER.get_or_init(|| {
+        let dir = TempDir::new("eval-cli-classifier");
+        let ck = dir.0.join("classifier.ck");
+        let output = csgn(&[
+            "classifier",
+            "train",
+            "--data",
+            "synthetic",
+            "--preset",
+            "tiny",
+            "--clips",
+            "48",
+            "--frames",
+            "40",
+            "--epochs",
+            "2",
+            "--batch-size",
+            "8",
+            "--seed",
+            "3",
+            "--out",
+            ck.to_str().unwrap(),
+            "--no-progress",
+        ]);
+        let (stdout, stderr) = text(&output);
+        assert!(output.status.success(), "classifier train failed:\n{stdout}\n{stderr}");
+        assert!(stdout.contains("held-out top-1"), "{stdout}");
+        assert!(stdout.contains("top-5"), "{stdout}");
+        (dir, ck)
+    });
+    path
+}
+
+/// Synthetic sequences `(N, 3, T, 25)` in metres.
+fn synthetic_samples(n: usize, n_frames: usize, seed: u64) -> Array4<f32> {
+    let generator = SynthGenerator::new(SynthConfig::default(), seed);
+    let clips: Vec<_> = (0..n as u64).map(|i| generator.clip_with_len(i, n_frames).data).collect();
+    let views: Vec<_> = clips.iter().map(|c| c.view()).collect();
+    stack(Axis(0), &views).unwrap()
+}
+
+fn write_samples(dir: &Path, name: &str, samples: &Array4<f32>) -> PathBuf {
+    let path = dir.join(name);
+    let values: Vec<f32> = samples.iter().copied().collect();
+    csgn_data::npy::write_npy(&path, samples.shape(), &values).unwrap();
+    path
+}
+
+#[test]
+fn classifier_train_writes_a_checkpoint_and_its_info() {
+    let ck = classifier();
+    let loaded = csgn_metrics::StgcnClassifier::load(ck).unwrap();
+    assert_eq!((loaded.n_joints(), loaded.config().in_channels), (25, 3));
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{}.json", ck.display())).unwrap()).unwrap();
+    assert_eq!(info["data"], "synthetic");
+    assert_eq!(info["n_classes"], 12);
+    assert_eq!(info["train_clips"], 48);
+    assert_eq!(info["held_out"]["n_clips"], 24);
+    assert_eq!(info["fingerprint"], loaded.fingerprint());
+    let top1 = info["held_out"]["top1"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&top1));
+}
+
+#[test]
+fn eval_prints_the_table_and_writes_json() {
+    let ck = classifier();
+    let dir = TempDir::new("eval-cli-ok");
+    let samples = write_samples(&dir.0, "samples.npy", &synthetic_samples(6, 96, 11));
+    let json = dir.0.join("report.json");
+    let cache = dir.0.join("cache");
+    let args = [
+        "eval",
+        "--classifier",
+        ck.to_str().unwrap(),
+        "--samples",
+        samples.to_str().unwrap(),
+        "--protocol",
+        "short,ensemble,time",
+        "--json",
+        json.to_str().unwrap(),
+        "--cache-dir",
+        cache.to_str().unwrap(),
+        "--name",
+        "synthetic-real",
+    ];
+    let output = csgn(&args);
+    let (stdout, stderr) = text(&output);
+    assert!(output.status.success(), "eval failed:\n{stdout}\n{stderr}");
+    for column in ["Method", "FID Short", "FID Ensemble", "FID Time", "IS Short", "IS Ensemble", "IS Time"] {
+        assert!(stdout.contains(column), "no column {column}:\n{stdout}");
+    }
+    assert!(stdout.contains("| synthetic-real |"), "{stdout}");
+    assert!(stdout.contains("M = 3 snippets"), "{stdout}");
+    assert!(!stderr.contains("cached"), "the first run computes the statistics: {stderr}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["n_sequences"], 6);
+    assert_eq!(report["n_snippets"], 3);
+    let scores = report["scores"].as_array().unwrap();
+    assert_eq!(scores.len(), 3);
+    for score in scores {
+        let fid = score["fid"].as_f64().unwrap();
+        let inception = score["inception"].as_f64().unwrap();
+        assert!(fid.is_finite() && fid >= 0.0, "{score}");
+        assert!((1.0..=12.0 + 1e-9).contains(&inception), "{score}");
+    }
+    // The real statistics are cached: a second run reads them and gives the same numbers.
+    assert_eq!(std::fs::read_dir(&cache).unwrap().count(), 1);
+    let again = csgn(&args);
+    let (stdout_again, stderr_again) = text(&again);
+    assert!(again.status.success(), "{stderr_again}");
+    assert!(stderr_again.contains("cached"), "{stderr_again}");
+    assert_eq!(stdout_again, stdout);
+
+    // Only the short protocol, with overlapping snippets.
+    let output = csgn(&[
+        "eval",
+        "--classifier",
+        ck.to_str().unwrap(),
+        "--samples",
+        samples.to_str().unwrap(),
+        "--protocol",
+        "short",
+        "--snippet-stride",
+        "16",
+        "--cache-dir",
+        cache.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = text(&output);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stdout.contains("| samples | "), "{stdout}");
+    assert!(stdout.contains("stride 16"), "{stdout}");
+    assert!(stdout.contains("M = 5 snippets"), "{stdout}");
+}
+
+fn eval_error(samples: &Path, extra: &[&str]) -> String {
+    let ck = classifier();
+    let mut args = vec!["eval", "--classifier", ck.to_str().unwrap(), "--samples", samples.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let output = csgn(&args);
+    let (stdout, stderr) = text(&output);
+    assert!(!output.status.success(), "eval should fail:\n{stdout}\n{stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    stderr
+}
+
+#[test]
+fn eval_rejects_samples_with_the_wrong_joint_count() {
+    let dir = TempDir::new("eval-cli-joints");
+    let samples = synthetic_samples(4, 64, 1);
+    let twenty = samples.slice(ndarray::s![.., .., .., ..20]).to_owned();
+    let path = write_samples(&dir.0, "twenty_joints.npy", &twenty);
+    let message = eval_error(&path, &[]);
+    assert!(message.contains("twenty_joints.npy"), "{message}");
+    assert!(message.contains("[4, 3, 64, 20]"), "{message}");
+    assert!(message.contains("(N, 3, T >= 32, 25)"), "{message}");
+    assert!(message.contains("classifier.ck"), "{message}");
+}
+
+#[test]
+fn eval_rejects_samples_with_the_wrong_channel_count() {
+    let dir = TempDir::new("eval-cli-channels");
+    let path = write_samples(&dir.0, "quaternions.npy", &Array4::from_elem((3, 4, 64, 25), 0.5));
+    let message = eval_error(&path, &[]);
+    assert!(message.contains("quaternions.npy"), "{message}");
+    assert!(message.contains("[3, 4, 64, 25]"), "{message}");
+    assert!(message.contains("(N, 3, T >= 32, 25)"), "{message}");
+}
+
+#[test]
+fn eval_rejects_sequences_shorter_than_a_snippet() {
+    let dir = TempDir::new("eval-cli-short");
+    let path = write_samples(&dir.0, "short.npy", &synthetic_samples(4, 16, 1));
+    let message = eval_error(&path, &[]);
+    assert!(message.contains("short.npy"), "{message}");
+    assert!(message.contains("16 frames"), "{message}");
+    assert!(message.contains("32-frame snippet"), "{message}");
+}
+
+#[test]
+fn eval_names_a_missing_samples_file() {
+    let dir = TempDir::new("eval-cli-missing");
+    let path = dir.0.join("no_such_samples.npy");
+    let message = eval_error(&path, &[]);
+    assert!(message.contains("no_such_samples.npy"), "{message}");
+    assert!(message.contains("does not exist"), "{message}");
+}
+
+#[test]
+fn eval_rejects_another_skeleton_and_unknown_protocols() {
+    let dir = TempDir::new("eval-cli-skeleton");
+    let path = write_samples(&dir.0, "samples.npy", &synthetic_samples(4, 64, 1));
+    let message = eval_error(&path, &["--skeleton", "mmd46"]);
+    assert!(message.contains("skeleton mmd46 does not match"), "{message}");
+    assert!(message.contains("\"mmd46\" with 46"), "{message}");
+    let message = eval_error(&path, &["--protocol", "short,forever"]);
+    assert!(message.contains("forever"), "{message}");
+}
+
+#[test]
+fn eval_names_a_missing_classifier() {
+    let dir = TempDir::new("eval-cli-no-classifier");
+    let path = write_samples(&dir.0, "samples.npy", &synthetic_samples(4, 64, 1));
+    let missing = dir.0.join("missing.ck");
+    let output =
+        csgn(&["eval", "--classifier", missing.to_str().unwrap(), "--samples", path.to_str().unwrap()]);
+    let (_, stderr) = text(&output);
+    assert!(!output.status.success());
+    assert!(stderr.contains("cannot load the classifier") && stderr.contains("missing.ck"), "{stderr}");
+}
