@@ -78,7 +78,7 @@ impl PlayerOptions {
 /// What [`write_player`] wrote.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PlayerReport {
-    /// Frames embedded per (longest) panel.
+    /// Frames embedded for the longest panel.
     pub n_frames: usize,
     /// Data frames between two embedded frames.
     pub stride: usize,
@@ -105,9 +105,8 @@ pub fn write_player(
         .columns
         .unwrap_or_else(|| (1..).find(|c| c * c >= panels.len()).unwrap_or(1))
         .clamp(1, panels.len());
+    let n_frames = range.len().div_ceil(stride);
     let json = player_json(panels, options, &fit, range, stride, columns);
-    let n_frames =
-        panels.iter().map(|p| json_frames(p.n_frames(), &options.frames, stride)).max().unwrap_or(0);
     let page = format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{title}</title>\n<style>\n\
 body {{ font-family: sans-serif; margin: 12px; color: #141414; }}\n\
@@ -133,13 +132,6 @@ canvas {{ border: 1px solid #ccc; cursor: grab; touch-action: none; }}\n\
     );
     io::write_atomic(path, page.as_bytes())?;
     Ok(PlayerReport { n_frames, stride, subsampled: stride > 1, n_bytes: page.len() })
-}
-
-/// Frames embedded for a panel of `n_frames` frames.
-fn json_frames(n_frames: usize, frames: &Option<Range<usize>>, stride: usize) -> usize {
-    let range = frames.clone().unwrap_or(0..n_frames);
-    let (start, end) = (range.start.min(n_frames), range.end.min(n_frames));
-    if start >= end { 1 } else { (end - start).div_ceil(stride) }
 }
 
 /// The embedded data: camera, fit, and per panel its label, colour, bones and frames (flat x, y, z per
