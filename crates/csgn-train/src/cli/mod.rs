@@ -5,6 +5,8 @@ pub mod data;
 pub mod eval;
 pub mod export;
 pub mod generate;
+pub mod plot;
+pub mod render;
 pub mod tour;
 pub mod train;
 
@@ -53,6 +55,12 @@ pub enum Command {
     Complete(generate::CompleteArgs),
     /// Interpolate between two sequences in latent space.
     Interpolate(generate::InterpolateArgs),
+    /// Draw sequences as an animated GIF, a PNG strip of frames or a self-contained HTML player.
+    #[command(long_about = render::RENDER_HELP)]
+    Render(render::RenderArgs),
+    /// Plot training curves or a skeleton's graph pyramid as SVG.
+    #[command(subcommand)]
+    Plot(plot::PlotCommand),
     /// Train the ST-GCN evaluation classifier of the metrics.
     #[command(subcommand)]
     Classifier(eval::ClassifierCommand),
@@ -75,6 +83,8 @@ pub fn run(cli: &Cli) -> Result<()> {
         Command::Predict(a) => generate::run_predict(a),
         Command::Complete(a) => generate::run_complete(a),
         Command::Interpolate(a) => generate::run_interpolate(a),
+        Command::Render(a) => render::run_render(a),
+        Command::Plot(c) => plot::run(c),
         Command::Classifier(c) => eval::run_classifier(c),
         Command::Eval(a) => eval::run_eval(a),
         Command::Export(a) => export::run_export(a),

@@ -1,0 +1,339 @@
+//! `csgn render`: animated GIFs, frame strips and HTML players of skeleton sequences (csgn-viz).
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use csgn_data::npy;
+use csgn_graph::Skeleton;
+use csgn_mmd::{MMD46_CENTRE, MMD46_N_JOINTS, Mmd46Rig, PmdModel};
+use csgn_train::config::SkeletonSection;
+use csgn_viz::gif::{GifOptions, write_gif};
+use csgn_viz::html::{PlayerOptions, write_player};
+use csgn_viz::strip::{StripOptions, write_strip_png};
+use csgn_viz::{Camera, Panel, Projection, UpAxis};
+use ndarray::{Array2, Array3, Array4, Axis};
+
+/// The long help of `csgn render`.
+pub const RENDER_HELP: &str = "Draw skeleton sequences: an animated GIF of a grid of panels, a PNG strip of \
+frames over time (one row per sequence, like the paper's Figure 6), or one self-contained HTML page that \
+plays them (play/pause, scrub, speed, drag to orbit, auto-orbit; no network access). The output kind \
+follows the extension of --out: .gif, .png or .html.\n\n\
+Each --input is a float32 .npy in data units (metres for NTU): (N, C, T, V) as `csgn sample` writes, or \
+one (C, T, V) sequence. --n takes the first N sequences of each file; give --input several times to put \
+real and generated side by side, and name them with --labels (one per file, comma-separated). \
+C = 3 is joint positions. C = 4 is mmd46 local quaternions (x, y, z, w), turned into positions by forward \
+kinematics with the rest offsets of --model M.pmd and the centre at its rest position; (4, 46, T) and \
+(3, 46, T) files of `csgn data convert-mmd` work too. NaN coordinates are drawn as missing joints.\n\n\
+The camera orbits the data: --camera AZ,EL in degrees (default: 180,10 for NTU, the Kinect's own view; \
+0,10 for mmd46, the model's front). Every panel and frame share one fit. Long sequences are subsampled \
+to at most --max-frames frames (the GIF says so on the terminal).\n\n\
+Examples:\n\n  \
+csgn render --input samples.npy --skeleton ntu25 --out samples.gif\n  \
+csgn render --input real.npy --input samples.npy --labels real,generated --n 2 --out strip.png\n  \
+csgn render --input samples.npy --out player.html --frames 0:900\n  \
+csgn render --input mmd_samples.npy --skeleton mmd46 --model mei.pmd --out dance.gif --camera 30,15";
+
+/// The data's up axis on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum UpArg {
+    /// +y is up (NTU, mmd46).
+    Y,
+    /// +z is up.
+    Z,
+    /// -y is up (image-like coordinates).
+    NegY,
+}
+
+/// Arguments of `csgn render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// A .npy of sequences, float32 (N, C, T, V) or (C, T, V); repeat for several files.
+    #[arg(long = "input", value_name = "FILE.npy", required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// One label per --input, comma-separated (default: the file names).
+    #[arg(long, value_delimiter = ',', value_name = "A,B,...")]
+    pub labels: Vec<String>,
+    /// ntu25, ntu25-stgcn-hands, mmd46 or a JSON/TOML skeleton spec file.
+    #[arg(long, default_value = "ntu25", value_name = "NAME|SPEC")]
+    pub skeleton: String,
+    /// The MikuMikuDance model (.pmd) whose rest offsets turn mmd46 quaternions (C = 4) into positions.
+    #[arg(long, value_name = "M.pmd")]
+    pub model: Option<PathBuf>,
+    /// The picture: .gif (animation), .png (strip) or .html (player).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Sequences taken from each (N, C, T, V) file (the first N).
+    #[arg(long, default_value_t = 4)]
+    pub n: usize,
+    /// Camera azimuth and elevation in degrees.
+    #[arg(long, value_name = "AZ,EL", allow_hyphen_values = true)]
+    pub camera: Option<String>,
+    /// Orthographic instead of perspective projection.
+    #[arg(long)]
+    pub orthographic: bool,
+    /// The data's up axis.
+    #[arg(long, value_enum, default_value = "y")]
+    pub up: UpArg,
+    /// Frame rate of the data.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Only frames START:END (END exclusive; either may be left out).
+    #[arg(long, value_name = "START:END")]
+    pub frames: Option<String>,
+    /// GIF: draw every STRIDE-th frame.
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+    /// GIF and HTML: at most this many frames (longer selections are subsampled).
+    #[arg(long)]
+    pub max_frames: Option<usize>,
+    /// PNG strip: number of frames per row.
+    #[arg(long, default_value_t = 8)]
+    pub columns: usize,
+    /// Panel size in pixels (GIF and HTML panels; PNG cell height).
+    #[arg(long, default_value_t = 240)]
+    pub size: u32,
+}
+
+/// The skeleton named on the command line: a built-in name or a spec file.
+pub fn skeleton_from_arg(name: &str) -> Result<Skeleton> {
+    if name == "mmd46" {
+        return Ok(csgn_mmd::mmd46_skeleton());
+    }
+    SkeletonSection { name: name.to_string() }.build().with_context(|| {
+        format!("--skeleton {name}: not ntu25, ntu25-stgcn-hands, mmd46 or a readable spec file")
+    })
+}
+
+/// Parses `START:END` (either side may be empty).
+pub fn parse_frames(text: &str) -> Result<Range<usize>> {
+    let Some((start, end)) = text.split_once(':') else {
+        bail!("--frames {text}: expected START:END, e.g. 0:300");
+    };
+    let parse = |s: &str, default: usize| -> Result<usize> {
+        if s.trim().is_empty() {
+            Ok(default)
+        } else {
+            s.trim().parse().with_context(|| format!("--frames {text}: '{s}' is not a frame number"))
+        }
+    };
+    let range = parse(start, 0)?..parse(end, usize::MAX)?;
+    if range.start >= range.end {
+        bail!("--frames {text}: the range is empty");
+    }
+    Ok(range)
+}
+
+/// Parses `AZ,EL`.
+fn parse_camera(text: &str) -> Result<(f64, f64)> {
+    let parts: Vec<&str> = text.split(',').collect();
+    let [az, el] = parts[..] else {
+        bail!("--camera {text}: expected AZ,EL in degrees, e.g. 180,10");
+    };
+    let az: f64 = az.trim().parse().with_context(|| format!("--camera {text}: bad azimuth '{az}'"))?;
+    let el: f64 = el.trim().parse().with_context(|| format!("--camera {text}: bad elevation '{el}'"))?;
+    Ok((az, el))
+}
+
+/// Reads the positions `(3, T, V)` of up to `n` sequences of `path` for `skeleton`, converting mmd46
+/// quaternions with `rig`.
+pub fn read_positions(
+    path: &Path,
+    n: usize,
+    skeleton: &Skeleton,
+    model: Option<&Path>,
+    rig: &mut Option<Mmd46Rig>,
+) -> Result<Vec<Array3<f32>>> {
+    if !path.is_file() {
+        bail!("input file {} does not exist", path.display());
+    }
+    let (shape, values) = npy::read_npy(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let n_joints = skeleton.n_joints();
+    let file = path.display();
+    let sequences: Vec<(usize, Array3<f32>)> = match shape[..] {
+        // (4, 46, T) and (3, 46, T) from `csgn data convert-mmd`: joints before frames.
+        [c @ (3 | 4), MMD46_N_JOINTS, t] if n_joints == MMD46_N_JOINTS && t != MMD46_N_JOINTS => {
+            let a = Array3::from_shape_vec((c, MMD46_N_JOINTS, t), values)?;
+            vec![(c, a.permuted_axes([0, 2, 1]).as_standard_layout().into_owned())]
+        }
+        [c, t, v] => vec![(c, Array3::from_shape_vec((c, t, v), values)?)],
+        [n_file, c, t, v] => {
+            let all = Array4::from_shape_vec((n_file, c, t, v), values)?;
+            all.outer_iter().take(n).map(|seq| (c, seq.to_owned())).collect()
+        }
+        _ => bail!("{file}: shape {shape:?} is neither (N, C, T, V) nor (C, T, V)"),
+    };
+    let mut out = Vec::new();
+    for (seq_idx, (channels, seq)) in sequences.into_iter().enumerate() {
+        let (n_frames, v) = (seq.shape()[1], seq.shape()[2]);
+        if v != n_joints {
+            bail!(
+                "{file}: sequence {seq_idx} has V = {v} joints, skeleton {} has {n_joints}",
+                skeleton.name()
+            );
+        }
+        if n_frames == 0 {
+            bail!("{file}: sequence {seq_idx} has no frames");
+        }
+        match channels {
+            3 => out.push(seq),
+            4 => {
+                if n_joints != MMD46_N_JOINTS || skeleton.name() != csgn_mmd::mmd46_skeleton().name() {
+                    bail!("{file}: C = 4 (mmd46 quaternions) needs --skeleton mmd46");
+                }
+                if rig.is_none() {
+                    let Some(model) = model else {
+                        bail!(
+                            "{file}: C = 4 holds mmd46 quaternions; give the model with --model M.pmd (e.g. mei.pmd)"
+                        );
+                    };
+                    let pmd = PmdModel::read_file(model)?;
+                    *rig = Some(
+                        Mmd46Rig::new(&pmd)
+                            .with_context(|| format!("binding the mmd46 joints to {}", model.display()))?,
+                    );
+                }
+                let rig = rig.as_ref().expect("set above");
+                // (4, T, 46) -> (4, 46, T), centre at rest.
+                let quaternions = seq.permuted_axes([0, 2, 1]).as_standard_layout().into_owned();
+                let rest_centre = rig.rest_positions().row(MMD46_CENTRE).mapv(|x| x as f32);
+                let centre: Array2<f32> =
+                    rest_centre.insert_axis(Axis(1)).broadcast((3, n_frames)).expect("3 rows").to_owned();
+                let positions = rig
+                    .forward_kinematics(quaternions.view(), centre.view())
+                    .with_context(|| format!("{file}: sequence {seq_idx}: forward kinematics"))?;
+                out.push(positions.permuted_axes([0, 2, 1]).as_standard_layout().into_owned());
+            }
+            c => bail!("{file}: C = {c} channels; expected 3 (positions) or 4 (mmd46 quaternions)"),
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `csgn render`.
+pub fn run_render(args: &RenderArgs) -> Result<()> {
+    let skeleton = skeleton_from_arg(&args.skeleton)?;
+    if args.n == 0 {
+        bail!("--n must be at least 1");
+    }
+    if !args.labels.is_empty() && args.labels.len() != args.inputs.len() {
+        bail!("--labels gives {} labels for {} --input files", args.labels.len(), args.inputs.len());
+    }
+    let mut rig = None;
+    let mut sequences: Vec<(String, Array3<f32>)> = Vec::new();
+    for (file_idx, path) in args.inputs.iter().enumerate() {
+        let base = match args.labels.get(file_idx) {
+            Some(label) => label.clone(),
+            None => path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+        };
+        let read = read_positions(path, args.n, &skeleton, args.model.as_deref(), &mut rig)?;
+        let several = read.len() > 1;
+        for (seq_idx, positions) in read.into_iter().enumerate() {
+            let label = if several { format!("{base} #{seq_idx}") } else { base.clone() };
+            sequences.push((label, positions));
+        }
+    }
+    let panels = sequences
+        .iter()
+        .map(|(label, positions)| Panel::new(label.clone(), positions.view(), &skeleton))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (default_az, default_el) =
+        if skeleton.name().starts_with("ntu25") { (180.0, 10.0) } else { (0.0, 10.0) };
+    let (azimuth_deg, elevation_deg) = match &args.camera {
+        Some(text) => parse_camera(text)?,
+        None => (default_az, default_el),
+    };
+    let camera = Camera {
+        azimuth_deg,
+        elevation_deg,
+        projection: if args.orthographic {
+            Projection::Orthographic
+        } else {
+            Projection::Perspective { distance: 4.0 }
+        },
+        up: match args.up {
+            UpArg::Y => UpAxis::Y,
+            UpArg::Z => UpAxis::Z,
+            UpArg::NegY => UpAxis::NegY,
+        },
+    };
+    let frames = args.frames.as_deref().map(parse_frames).transpose()?;
+    let extension = args.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let out = args.out.display();
+    match extension.as_str() {
+        "gif" => {
+            let defaults = GifOptions::default();
+            let options = GifOptions {
+                camera,
+                panel_width: args.size,
+                panel_height: args.size,
+                fps: args.fps,
+                stride: args.stride,
+                frames,
+                max_frames: args.max_frames.unwrap_or(defaults.max_frames),
+                ..defaults
+            };
+            let report = write_gif(&args.out, &panels, &options).with_context(|| format!("writing {out}"))?;
+            println!(
+                "wrote {out}: {} panels, {} frames of {} x {} pixels, every {} data frame(s){}",
+                panels.len(),
+                report.n_frames,
+                report.width,
+                report.height,
+                report.stride,
+                if report.subsampled {
+                    format!(" (subsampled from stride {} to stay within the GIF size caps)", args.stride)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        "png" => {
+            let options = StripOptions {
+                camera,
+                n_columns: args.columns,
+                cell_width: (args.size * 3 / 4).max(16),
+                cell_height: args.size,
+                frames,
+                ..StripOptions::default()
+            };
+            let report =
+                write_strip_png(&args.out, &panels, &options).with_context(|| format!("writing {out}"))?;
+            println!(
+                "wrote {out}: {} rows, frames {:?}, {} x {} pixels",
+                panels.len(),
+                report.frames,
+                report.width,
+                report.height
+            );
+        }
+        "html" | "htm" => {
+            let defaults = PlayerOptions::default();
+            let options = PlayerOptions {
+                camera,
+                panel_width: args.size,
+                panel_height: args.size,
+                fps: args.fps,
+                frames,
+                max_frames: args.max_frames.unwrap_or(defaults.max_frames),
+                title: format!(
+                    "csgn render: {}",
+                    sequences.iter().map(|s| s.0.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+                ..defaults
+            };
+            let report =
+                write_player(&args.out, &panels, &options).with_context(|| format!("writing {out}"))?;
+            println!(
+                "wrote {out}: {} panels, {} frames{}, {} bytes; open it in a browser",
+                panels.len(),
+                report.n_frames,
+                if report.subsampled { format!(" (every {}th frame)", report.stride) } else { String::new() },
+                report.n_bytes
+            );
+        }
+        _ => bail!("--out {out}: the extension must be .gif (animation), .png (strip) or .html (player)"),
+    }
+    Ok(())
+}
