@@ -44,12 +44,16 @@ lr = 0.0002
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
-latent_base_scale = 100.0      # GP prior: sigma_c = (c / C0) * base scale
+latent_base_scale = 10.0       # GP prior: sigma_c = (c / C0) * base scale, in latent steps. The paper's
+                               # 100 is for C0 = 1024 (sigma from 0.1 to 100); with the tiny preset's
+                               # C0 = 16 it would leave no channel below 6 steps, so long samples barely
+                               # change action; 10 spans 0.6 to 10 steps
 latent_rule = "spectrum"       # Table 3: "spectrum" (uses latent_base_scale), "single", "independent"
                                # (sigma = 0), "constant" (sigma = infinity)
 latent_single_scale = 1.0      # the one length scale of latent_rule = "single", in latent steps
-generator_ema = 0.0            # 0: sample from G itself (the paper); e.g. 0.99: sample from an
-                               # exponential moving average of G's weights (steadier samples)
+generator_ema = 0.99           # sample from an exponential moving average of G's weights: short
+                               # WGAN-GP runs swing from good to bad samples step to step, the average
+                               # does not; 0 samples from G itself as the paper does
 inverse = "joint"              # train H with G ("joint") or after G ("after", for inverse_steps steps)
 inverse_steps = 0
 cycle_weight = 1.0             # L1 latent cycle |H(G(z)) - z|
@@ -238,7 +242,7 @@ pub struct TrainingSection {
     #[serde(default = "default_single_scale")]
     pub latent_single_scale: f64,
     /// Decay of the exponential moving average of G's weights that sampling uses (0: none, sample
-    /// from G itself as the paper does).
+    /// from G itself as the paper does). The decay after step `s` is `min(decay, (1 + s) / (10 + s))`.
     #[serde(default)]
     pub generator_ema: f64,
     /// When `H` is trained.

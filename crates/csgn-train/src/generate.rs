@@ -18,7 +18,7 @@ use std::io::BufWriter;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use csgn_gp::{GpPrior, GpSampler, LengthScaleRule, Observations};
+use csgn_gp::{GpPrior, GpSampler, Observations};
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
@@ -32,7 +32,7 @@ use crate::config::TrainConfig;
 use crate::data::Normalizer;
 use crate::error::{Result, TrainError};
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
-use crate::trainer::{files, latest_checkpoint, read_normalizer};
+use crate::trainer::{EMA_PREFIX, files, latest_checkpoint, read_normalizer};
 
 /// Latent steps per window core in windowed generation.
 pub const WINDOW_CORE: usize = 64;
@@ -95,16 +95,18 @@ impl Model {
         let mut generator = Generator::new(&model, &pyramid, &mut rng)?;
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut rng)?;
         let mut bundle = NpzBundle::load(&path)?;
+        // Sampling uses the moving average of G's weights when the run kept one.
+        let g = if bundle.names().any(|n| n.starts_with(&format!("{EMA_PREFIX}."))) { EMA_PREFIX } else { "g" };
         let mut staged = Vec::new();
         for (name, p) in generator.parameters() {
-            staged.push((p.clone(), bundle.take_finite::<f32>(&format!("g.param.{name}"), &p.shape())?));
+            staged.push((p.clone(), bundle.take_finite::<f32>(&format!("{g}.param.{name}"), &p.shape())?));
         }
         for (name, p) in inverse.parameters() {
             staged.push((p.clone(), bundle.take_finite::<f32>(&format!("h.param.{name}"), &p.shape())?));
         }
         let mut buffers = Vec::new();
         for (name, b) in generator.buffers() {
-            buffers.push((b.clone(), bundle.take_finite::<f32>(&format!("g.buffer.{name}"), &b.shape())?));
+            buffers.push((b.clone(), bundle.take_finite::<f32>(&format!("{g}.buffer.{name}"), &b.shape())?));
         }
         for (p, v) in staged {
             p.set(v);
@@ -113,10 +115,7 @@ impl Model {
             b.set(v);
         }
         generator.set_training(false);
-        let prior = GpPrior::new(
-            model.latent_channels,
-            LengthScaleRule::Spectrum { base_scale: config.training.latent_base_scale },
-        )?;
+        let prior = GpPrior::new(model.latent_channels, config.training.length_scale_rule())?;
         Ok(Model { config, model, skeleton, generator, inverse, sampler: GpSampler::new(prior), normalizer })
     }
 
@@ -130,10 +129,7 @@ impl Model {
     ) -> Result<Model> {
         let model = config.model.resolve()?;
         generator.set_training(false);
-        let prior = GpPrior::new(
-            model.latent_channels,
-            LengthScaleRule::Spectrum { base_scale: config.training.latent_base_scale },
-        )?;
+        let prior = GpPrior::new(model.latent_channels, config.training.length_scale_rule())?;
         Ok(Model { config, model, skeleton, generator, inverse, sampler: GpSampler::new(prior), normalizer })
     }
 

@@ -147,6 +147,12 @@ fn copy_weights(to: &Generator, from: &Generator) {
     }
 }
 
+/// The moving average's decay after generator step `step`: `min(decay, (1 + step) / (10 + step))`, so
+/// that the average follows G closely in the first steps instead of remembering its initialisation.
+fn ema_decay(decay: f64, step: u64) -> f32 {
+    decay.min((1.0 + step as f64) / (10.0 + step as f64)) as f32
+}
+
 /// One step of the moving average `theta_ema <- d theta_ema + (1 - d) theta` over G's parameters; the
 /// batch-norm running statistics are copied, since they already are moving averages.
 fn update_moving_average(ema: &Generator, generator: &Generator, decay: f32) {
@@ -495,7 +501,8 @@ impl Trainer {
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
         self.opt_g.step(&grads);
         if let Some(ema) = &self.generator_ema {
-            update_moving_average(ema, &self.generator, self.config.training.generator_ema as f32);
+            let decay = ema_decay(self.config.training.generator_ema, self.step + 1);
+            update_moving_average(ema, &self.generator, decay);
         }
         let cycle = if self.config.training.inverse == InverseSchedule::Joint {
             Some(self.inverse_update(&z, &fake.detach())?)

@@ -164,7 +164,11 @@ impl ModelConfig {
     /// - `paper-miku`: the same with 4 output channels (quaternions);
     /// - `narrow`: `paper-ntu` with half the channels (CSGN-Narrow);
     /// - `small`: 64 latent, 64, 48, 32, 24, 16, temporal kernel 5 (403 451 parameters in G on NTU-25);
-    /// - `tiny`: 16 latent, 16, 16, 12, 8, 8, temporal kernel 3 (42 857 parameters in G on NTU-25; tests, CI).
+    /// - `tiny`: 16 latent, 16, 16, 12, 8, 8, temporal kernel 3 (42 857 parameters in G on NTU-25; tests, CI),
+    ///   with a critic of 16, 16, 24, 32, 32 channels: twice the mirror of G's widths, because the mirrored
+    ///   8-channel critic was too weak to tell samples from data (its Wasserstein estimate fell to about
+    ///   0.01 and samples did not beat the untrained generator; measured in session 2, see
+    ///   BENCHMARKS.md, csgn-train).
     pub fn preset(name: &str) -> Result<ModelConfig> {
         let paper = |out_channels| ModelConfig {
             variant: GeneratorVariant::Csgn,
@@ -194,7 +198,7 @@ impl ModelConfig {
                 latent_channels: 16,
                 channels: vec![16, 16, 12, 8, 8],
                 temporal_kernel: 3,
-                critic_channels: vec![8, 8, 12, 16, 16],
+                critic_channels: vec![16, 16, 24, 32, 32],
                 ..paper(3)
             },
             other => {
