@@ -1,0 +1,116 @@
+//! The evaluation classifier (paper section 6.1): an ST-GCN trained on clips no generator sees,
+//! cached by the hash of its training configuration and data, and the real-data statistics of FID,
+//! cached by csgn-metrics under the data key and the classifier's fingerprint.
+
+use std::fs;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use csgn_metrics::cache::cached_real_stats;
+use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy, centre_crops};
+use csgn_metrics::{Accuracy, FeatureStats, StgcnClassifier, StgcnConfig, real_stats, train_classifier};
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::PreparedData;
+use crate::plan::{ScaleSettings, config_hash};
+use crate::progress::Progress;
+use crate::runs::write_atomic;
+
+/// What is recorded next to a cached classifier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassifierInfo {
+    /// The training configuration.
+    pub config: ClassifierConfig,
+    /// Clips it was trained on.
+    pub n_train: usize,
+    /// Held-out accuracy (centre crops).
+    pub held_out: Accuracy,
+    /// Seconds of training.
+    pub train_seconds: f64,
+    /// The fingerprint of its weights.
+    pub fingerprint: String,
+}
+
+/// A trained classifier with its record and the real statistics.
+#[derive(Debug)]
+pub struct Evaluator {
+    /// The classifier.
+    pub classifier: StgcnClassifier,
+    /// Its record.
+    pub info: ClassifierInfo,
+    /// The real-data statistics (held-out clips, centre crops).
+    pub real: FeatureStats,
+    /// Whether the classifier came from the cache.
+    pub cached: bool,
+}
+
+/// The classifier's training configuration at `settings`.
+pub fn classifier_config(settings: &ScaleSettings, n_classes: usize, seed: u64) -> Result<ClassifierConfig> {
+    let model = StgcnConfig::by_name(&settings.classifier, n_classes)?;
+    let mut config = ClassifierConfig::reference(model, seed);
+    config.epochs = settings.classifier_epochs;
+    if settings.classifier_epochs < 80 {
+        config.batch_size = 16;
+        config.lr_steps = vec![settings.classifier_epochs * 3 / 4];
+    }
+    Ok(config)
+}
+
+/// Trains (or loads) the classifier for `data` and computes (or loads) the real statistics.
+pub fn prepare(
+    data: &PreparedData,
+    settings: &ScaleSettings,
+    seed: u64,
+    out: &Path,
+    estimate_seconds: f64,
+    progress: &Progress,
+) -> Result<Evaluator> {
+    let config = classifier_config(settings, data.classifier_train.n_classes, seed.wrapping_add(300))?;
+    let hash = config_hash(&(&config, &data.classifier_train.name, data.classifier_train.len(), &data.key));
+    let dir = out.join("classifier").join(hash);
+    fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let (weights, record) = (dir.join("classifier.bin"), dir.join("classifier.json"));
+    let (classifier, info, cached) = if weights.exists()
+        && let Ok(text) = fs::read_to_string(&record)
+        && let Ok(info) = serde_json::from_str::<ClassifierInfo>(&text)
+    {
+        progress.skip(estimate_seconds);
+        progress.println("[reproduce] evaluation classifier: trained already, loaded");
+        (StgcnClassifier::load(&weights)?, info, true)
+    } else {
+        progress.start_phase("evaluation classifier: training", config.epochs as u64);
+        let started = Instant::now();
+        let per_epoch = estimate_seconds / config.epochs.max(1) as f64;
+        let outcome = train_classifier(&config, &data.skeleton, &data.classifier_train, None, |epoch| {
+            progress.set_message(format!("loss {:.4}  train top-1 {:.3}", epoch.loss, epoch.train_top1));
+            progress.advance(1, per_epoch);
+            true
+        })?;
+        let train_seconds = started.elapsed().as_secs_f64();
+        let held_out = accuracy(&outcome.classifier, &data.held_out, 256)?;
+        let info = ClassifierInfo {
+            config: config.clone(),
+            n_train: data.classifier_train.len(),
+            held_out,
+            train_seconds,
+            fingerprint: outcome.classifier.fingerprint(),
+        };
+        outcome.classifier.save(&weights)?;
+        write_atomic(&record, &serde_json::to_string_pretty(&info)?)?;
+        (outcome.classifier, info, false)
+    };
+    progress.println(&format!(
+        "[reproduce] evaluation classifier: held-out top-1 {:.1}%, top-5 {:.1}% on {} clips",
+        info.held_out.top1 * 100.0,
+        info.held_out.top5 * 100.0,
+        info.held_out.n_clips
+    ));
+    let cache_dir = out.join("cache");
+    fs::create_dir_all(&cache_dir).with_context(|| format!("cannot create {}", cache_dir.display()))?;
+    let views: Vec<_> = data.held_out.clips.iter().map(|c| c.view()).collect();
+    let (real, _) = cached_real_stats(&cache_dir, &data.key, &classifier.fingerprint(), || {
+        real_stats(&classifier, centre_crops(&views, crate::plan::SNIPPET_LEN)?.view(), 256)
+    })?;
+    Ok(Evaluator { classifier, info, real, cached })
+}

@@ -1,0 +1,326 @@
+//! The data of a reproduction, split so that the generators and the evaluation classifier never share
+//! a clip (paper section 6.1): the generators' training clips, the classifier's training clips, and
+//! held-out clips for the classifier's accuracy and the real-data statistics of FID.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use csgn_data::loader::{MotionSource, StgcnSource, samples_from_bvh_files};
+use csgn_data::ntu::{Benchmark, NtuSkeleton, Part, list_skeleton_files};
+use csgn_data::preprocess::{CleanConfig, clean_sequence};
+use csgn_data::stgcn::StgcnDataset;
+use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
+use csgn_graph::Skeleton;
+use csgn_metrics::ClipDataset;
+use csgn_train::config::SkeletonSection;
+use csgn_train::data::DataSource;
+use csgn_train::generate::write_npy;
+use ndarray::{Array3, Array4, Axis, s, stack};
+
+use crate::options::DatasetArg;
+use crate::plan::{ScaleSettings, config_hash};
+
+/// Frames of every synthetic classifier clip (random 32-frame crops are taken in training).
+pub const CLASSIFIER_CLIP_FRAMES: usize = 44;
+
+/// BVH positions are multiplied by this (centimetres to metres).
+pub const BVH_SCALE: f64 = 0.01;
+
+/// The prepared data.
+#[derive(Debug, Clone)]
+pub struct PreparedData {
+    /// A key naming the data and its split (cache keys of the real statistics).
+    pub key: String,
+    /// One line for the report.
+    pub description: String,
+    /// The skeleton.
+    pub skeleton: Skeleton,
+    /// The skeleton as csgn-train's configuration names it.
+    pub skeleton_section: SkeletonSection,
+    /// The generators' training clips.
+    pub generator_source: DataSource,
+    /// The classifier's training clips (never seen by a generator).
+    pub classifier_train: ClipDataset,
+    /// The held-out clips: classifier accuracy and the real statistics.
+    pub held_out: ClipDataset,
+    /// Notes on how the data differs from the paper's.
+    pub notes: Vec<String>,
+}
+
+/// Prepares the data of `dataset` for `settings`, writing `.npy` files of real data into `data_dir`.
+pub fn prepare(
+    dataset: &DatasetArg,
+    settings: &ScaleSettings,
+    seed: u64,
+    data_dir: &Path,
+) -> Result<PreparedData> {
+    match dataset {
+        DatasetArg::Synthetic => Ok(synthetic(settings, seed)?),
+        DatasetArg::Ntu(path) => ntu(path, settings, seed, data_dir),
+        DatasetArg::Bvh(dir) => bvh(dir, settings, seed, data_dir),
+    }
+}
+
+fn synthetic_clips(name: &str, seed: u64, n_clips: usize) -> Result<ClipDataset> {
+    let generator = SynthGenerator::new(SynthConfig::default(), seed);
+    let clips: Vec<_> =
+        (0..n_clips as u64).map(|i| generator.clip_with_len(i, CLASSIFIER_CLIP_FRAMES)).collect();
+    Ok(ClipDataset::new(
+        name,
+        clips.iter().map(|c| c.data.clone()).collect(),
+        clips.iter().map(|c| c.label).collect(),
+        SynthAction::COUNT,
+    )?)
+}
+
+fn synthetic(settings: &ScaleSettings, seed: u64) -> Result<PreparedData> {
+    // Three synthetic datasets from three derived seeds: the generators', the classifier's and the
+    // held-out clips.
+    let (generator_seed, classifier_seed, held_out_seed) =
+        (seed.wrapping_add(7), seed.wrapping_add(100), seed.wrapping_add(200));
+    let classifier_train =
+        synthetic_clips("synth-classifier-train", classifier_seed, settings.classifier_clips)?;
+    let held_out = synthetic_clips("synth-held-out", held_out_seed, settings.real_clips)?;
+    Ok(PreparedData {
+        key: format!("synthetic-s{seed}-n{}", settings.real_clips),
+        description: format!(
+            "the embedded synthetic NTU-25 action data of csgn-data ({} actions): {} generator clips of {} \
+             frames (seed {generator_seed}), {} classifier clips and {} held-out clips of {CLASSIFIER_CLIP_FRAMES} \
+             frames (seeds {classifier_seed} and {held_out_seed})",
+            SynthAction::COUNT,
+            settings.generator_clips,
+            settings.seq_len,
+            settings.classifier_clips,
+            settings.real_clips
+        ),
+        skeleton: Skeleton::ntu25(),
+        skeleton_section: SkeletonSection { name: "ntu25".into() },
+        generator_source: DataSource::Synthetic {
+            n_clips: settings.generator_clips,
+            seed: generator_seed,
+            noise: false,
+        },
+        classifier_train,
+        held_out,
+        notes: vec![
+            "Synthetic NTU-25 actions (procedural motion, no sensor noise) stand in for NTU-RGB+D: the \
+             numbers are comparable between rows of a table, not with the paper's values."
+                .into(),
+        ],
+    })
+}
+
+/// Labelled sequences of one role.
+struct Labelled {
+    sequences: Vec<Array3<f32>>,
+    labels: Vec<usize>,
+}
+
+/// Cuts sequences into consecutive windows of `seq_len` frames, at most `max_clips` in all.
+fn windows(sequences: &[Array3<f32>], seq_len: usize, max_clips: usize) -> Vec<Array3<f32>> {
+    let mut out = Vec::new();
+    'outer: for seq in sequences {
+        let mut start = 0;
+        while start + seq_len <= seq.dim().1 {
+            out.push(seq.slice(s![.., start..start + seq_len, ..]).to_owned());
+            if out.len() >= max_clips {
+                break 'outer;
+            }
+            start += seq_len;
+        }
+    }
+    out
+}
+
+/// Writes the generator's windows to `data_dir/<key>-generator.npy` and builds the rest.
+#[allow(clippy::too_many_arguments)]
+fn from_sequences(
+    key: String,
+    description: String,
+    skeleton: Skeleton,
+    skeleton_section: SkeletonSection,
+    generator: Labelled,
+    classifier: Labelled,
+    n_classes: usize,
+    settings: &ScaleSettings,
+    data_dir: &Path,
+    notes: Vec<String>,
+) -> Result<PreparedData> {
+    let clips = windows(&generator.sequences, settings.seq_len, settings.generator_clips);
+    if clips.len() < settings.batch_size {
+        bail!(
+            "only {} generator clips of {} frames in the data; the scale needs at least {}",
+            clips.len(),
+            settings.seq_len,
+            settings.batch_size
+        );
+    }
+    let views: Vec<_> = clips.iter().map(|c| c.view()).collect();
+    let stacked: Array4<f32> = stack(Axis(0), &views)?;
+    std::fs::create_dir_all(data_dir).with_context(|| format!("cannot create {}", data_dir.display()))?;
+    let path = data_dir.join(format!("{key}-generator.npy"));
+    write_npy(&path, &stacked)?;
+    // Every fourth classifier sequence is held out (accuracy and real statistics).
+    let (mut train, mut train_labels, mut held, mut held_labels) = (vec![], vec![], vec![], vec![]);
+    for (idx, (seq, label)) in classifier.sequences.into_iter().zip(classifier.labels).enumerate() {
+        if seq.dim().1 < crate::plan::SNIPPET_LEN {
+            continue;
+        }
+        if idx % 4 == 3 {
+            held.push(seq);
+            held_labels.push(label);
+        } else {
+            train.push(seq);
+            train_labels.push(label);
+        }
+    }
+    if held.len() < 2 || train.is_empty() {
+        bail!(
+            "too few classifier sequences of at least 32 frames ({} held out, {} for training)",
+            held.len(),
+            train.len()
+        );
+    }
+    Ok(PreparedData {
+        key: key.clone(),
+        description,
+        skeleton,
+        skeleton_section,
+        generator_source: DataSource::Npy { path },
+        classifier_train: ClipDataset::new(format!("{key}-classifier"), train, train_labels, n_classes)?,
+        held_out: ClipDataset::new(format!("{key}-held-out"), held, held_labels, n_classes)?,
+        notes,
+    })
+}
+
+fn ntu(path: &Path, settings: &ScaleSettings, seed: u64, data_dir: &Path) -> Result<PreparedData> {
+    let clean = CleanConfig::default();
+    let (mut generator, mut classifier) =
+        (Labelled { sequences: vec![], labels: vec![] }, Labelled { sequences: vec![], labels: vec![] });
+    let stgcn_dir =
+        [path.to_path_buf(), path.join("xsub")].into_iter().find(|d| d.join("train_data.npy").exists());
+    let origin = if let Some(dir) = stgcn_dir {
+        for (part, target) in [(Part::Train, &mut generator), (Part::Val, &mut classifier)] {
+            let dataset = StgcnDataset::open_part(&dir, part)
+                .with_context(|| format!("cannot open ST-GCN files in {}", dir.display()))?;
+            let source = StgcnSource::new(dataset, 0).with_cleaning(clean.clone());
+            for idx in 0..source.len() {
+                let sample = source.get(idx)?;
+                target.sequences.push(sample.data);
+                target.labels.push(sample.label.unwrap_or(0));
+            }
+        }
+        format!("ST-GCN's preprocessed cross-subject files in {}", dir.display())
+    } else {
+        let files = list_skeleton_files(path, true)
+            .with_context(|| format!("{} holds neither ST-GCN files nor .skeleton files", path.display()))?;
+        if files.is_empty() {
+            bail!("{} holds neither ST-GCN files (train_data.npy) nor .skeleton files", path.display());
+        }
+        for (file, name) in &files {
+            let skeleton = NtuSkeleton::read(file)?;
+            let Some(body) = skeleton.main_body() else { continue };
+            let mut data = body.data;
+            clean_sequence(&mut data, Some(&body.tracking), &clean)?;
+            let target = match name.part(Benchmark::CrossSubject) {
+                Part::Train => &mut generator,
+                Part::Val => &mut classifier,
+            };
+            target.sequences.push(data);
+            target.labels.push(name.label());
+        }
+        format!("{} raw NTU RGB+D .skeleton files in {}", files.len(), path.display())
+    };
+    let n_classes = generator.labels.iter().chain(&classifier.labels).max().map_or(1, |m| m + 1);
+    let key = format!("ntu-{}", config_hash(&(path, settings.seq_len, settings.generator_clips, seed)));
+    let description = format!(
+        "NTU RGB+D, {origin}: the cross-subject training part trains the generators ({} sequences), its \
+         validation part the classifier ({} sequences); cleaned with outlier removal, Savitzky-Golay and \
+         median filters as the paper",
+        generator.sequences.len(),
+        classifier.sequences.len()
+    );
+    from_sequences(
+        key,
+        description,
+        Skeleton::ntu25(),
+        SkeletonSection { name: "ntu25".into() },
+        generator,
+        classifier,
+        n_classes,
+        settings,
+        data_dir,
+        vec![],
+    )
+}
+
+fn bvh(dir: &Path, settings: &ScaleSettings, seed: u64, data_dir: &Path) -> Result<PreparedData> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")))
+        .collect();
+    paths.sort();
+    if paths.is_empty() {
+        bail!("{} holds no .bvh files", dir.display());
+    }
+    let first = csgn_data::bvh::Bvh::read(&paths[0])?;
+    let skeleton = first.skeleton("bvh", None)?;
+    let names = first.joint_names();
+    let mut kept = Vec::new();
+    let mut notes = Vec::new();
+    for path in &paths {
+        let bvh = csgn_data::bvh::Bvh::read(path)?;
+        if bvh.joint_names() == names {
+            kept.push(path.clone());
+        } else {
+            notes.push(format!(
+                "{} was left out: its hierarchy differs from {}'s",
+                path.display(),
+                paths[0].display()
+            ));
+        }
+    }
+    let samples = samples_from_bvh_files(&kept, BVH_SCALE)?;
+    // The paper's MikuDance rule: the first half of every sequence trains the generators, the second
+    // half the classifier; the label is the sequence (dance) index.
+    let (mut generator, mut classifier) =
+        (Labelled { sequences: vec![], labels: vec![] }, Labelled { sequences: vec![], labels: vec![] });
+    for (label, sample) in samples.into_iter().enumerate() {
+        let half = sample.data.dim().1 / 2;
+        generator.sequences.push(sample.data.slice(s![.., ..half, ..]).to_owned());
+        generator.labels.push(label);
+        // The classifier half is cut in 64-frame pieces so that it has several clips per class.
+        let second = sample.data.slice(s![.., half.., ..]).to_owned();
+        for piece in windows(std::slice::from_ref(&second), 2 * crate::plan::SNIPPET_LEN, usize::MAX) {
+            classifier.sequences.push(piece);
+            classifier.labels.push(label);
+        }
+    }
+    let spec_path = data_dir.join("bvh-skeleton.json");
+    std::fs::create_dir_all(data_dir).with_context(|| format!("cannot create {}", data_dir.display()))?;
+    std::fs::write(&spec_path, skeleton.to_json_string()?)
+        .with_context(|| format!("cannot write {}", spec_path.display()))?;
+    let key = format!("bvh-{}", config_hash(&(dir, settings.seq_len, settings.generator_clips, seed)));
+    let description = format!(
+        "{} BVH files in {} ({} joints, positions x {BVH_SCALE}): first halves train the generators, \
+         second halves the classifier (the paper's MikuDance rule), one class per file",
+        kept.len(),
+        dir.display(),
+        skeleton.n_joints()
+    );
+    notes.push("BVH motions stand in for MikuDance; the paper's MikuDance columns are shown.".into());
+    let n_classes = kept.len();
+    from_sequences(
+        key,
+        description,
+        skeleton,
+        SkeletonSection { name: spec_path.display().to_string() },
+        generator,
+        classifier,
+        n_classes,
+        settings,
+        data_dir,
+        notes,
+    )
+}

@@ -1,0 +1,625 @@
+//! `cargo xtask reproduce`: the paper's Tables 2, 3 and 4 end to end.
+//!
+//! [`reproduce`] prepares the data ([`dataset`]: the generators and the evaluation classifier never
+//! share a clip), trains or loads the ST-GCN evaluation classifier and the real statistics
+//! ([`classifier`]), plans every generator configuration the chosen tables need ([`plan`]: Table 2's
+//! CSGN, Table 3's length-scale rows, Table 4's six designs; equal configurations share one run),
+//! trains each run with csgn-train's `Trainer` ([`runs`]: a folder per run named by the hash of its
+//! full configuration; finished runs are skipped, unfinished ones resume from their last checkpoint),
+//! generates `N` long sequences from each, scores the short, mean-ensemble and mean-time FID and IS
+//! (csgn-metrics' `evaluate`), and writes `REPORT.md`, the tables as CSV and JSON, and the figures
+//! ([`report`], [`figures`]) into the output folder, with the paper's numbers ([`paper`]) beside ours.
+//! [`progress`] draws one display for the whole job.
+//!
+//! ```
+//! use xtask::options::{Scale, TableId};
+//! use xtask::plan::ScaleSettings;
+//!
+//! // The quick scale: a smoke run; sequences of 32 M frames.
+//! let quick = ScaleSettings::of(Scale::Quick);
+//! assert_eq!(quick.n_frames(), 32 * quick.n_snippets);
+//! assert_eq!(TableId::parse_list("4,2,2").unwrap(), vec![TableId::Table2, TableId::Table4]);
+//! ```
+
+pub mod baselines;
+pub mod classifier;
+pub mod dataset;
+pub mod figures;
+pub mod options;
+pub mod paper;
+pub mod plan;
+pub mod progress;
+pub mod report;
+pub mod runs;
+pub mod versions;
+
+use std::fmt::Write as _;
+use std::fs;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::nn::Module;
+use csgn_train::config::TrainConfig;
+use csgn_train::model::{Generator, ModelConfig, table4_variants};
+use csgn_train::trainer::Trainer;
+use rand::SeedableRng;
+use serde::Serialize;
+
+use crate::options::{ReproduceOptions, Scale, TableId};
+use crate::plan::{Plan, RowSource, ScaleSettings};
+use crate::progress::Progress;
+use crate::report::{Cell, RowResult, TableResult};
+use crate::runs::{TrainStatus, Which};
+
+/// What a call of [`reproduce`] did.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Whether every table was written (false when the step budget interrupted training).
+    pub complete: bool,
+    /// The output folder.
+    pub out: PathBuf,
+    /// The tables (empty when interrupted).
+    pub tables: Vec<TableResult>,
+    /// Generator steps trained in this call.
+    pub trained_steps: u64,
+    /// Runs resumed from a checkpoint in this call.
+    pub resumed_runs: usize,
+    /// Runs found finished and skipped.
+    pub skipped_runs: usize,
+    /// Distinct training runs of the plan.
+    pub n_runs: usize,
+    /// Wall-clock seconds of this call.
+    pub seconds: f64,
+    /// The plan as printed.
+    pub plan_text: String,
+}
+
+/// Estimated seconds of the parts of a plan.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Estimate {
+    /// Seconds per generator step, per run.
+    pub step_seconds: Vec<f64>,
+    /// Classifier training.
+    pub classifier_seconds: f64,
+    /// Generation and scoring of one row.
+    pub eval_seconds: f64,
+    /// Table 4's parameter counts at paper size.
+    pub params_seconds: f64,
+    /// Whether the step times were measured on this machine just now (else taken from BENCHMARKS.md).
+    pub measured: bool,
+}
+
+impl Estimate {
+    /// The whole job.
+    pub fn total(&self, plan: &Plan) -> f64 {
+        let training: f64 = plan.runs.iter().zip(&self.step_seconds).map(|(r, s)| r.steps() as f64 * s).sum();
+        training
+            + self.classifier_seconds
+            + self.eval_seconds * plan.n_evaluations() as f64
+            + self.params_seconds
+    }
+}
+
+/// Seconds per step of the tiny preset at batch 16 and 32 frames on the 2-core development machine
+/// under load (BENCHMARKS.md, csgn-train: 0.65 s with 5 critic steps).
+const TINY_STEP_SECONDS: f64 = 0.65;
+
+/// The CSGN configuration of Table 2's CSGN row at `settings` on `data`.
+pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed: u64) -> TrainConfig {
+    let mut config = TrainConfig::example();
+    config.run.seed = seed;
+    config.skeleton = data.skeleton_section.clone();
+    config.model.preset = Some(settings.preset.clone());
+    config.data.source = data.generator_source.clone();
+    config.data.seq_len = settings.seq_len;
+    let t = &mut config.training;
+    t.steps = settings.steps;
+    t.batch_size = settings.batch_size;
+    t.n_critic = settings.n_critic;
+    t.latent_base_scale = csgn_gp::PAPER_BASE_SCALE;
+    t.checkpoint_every = settings.checkpoint_every;
+    t.keep_checkpoints = 2;
+    t.diagnostics_every = settings.diagnostics_every;
+    t.diagnostics_batch = 8;
+    config
+}
+
+/// Estimates the plan's durations; with `measure`, times two training steps of every run's model on
+/// this machine (after one warm-up step).
+pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
+    let s = &plan.settings;
+    let scale_factor =
+        (s.batch_size as f64 / 16.0) * (s.seq_len as f64 / 32.0) * (s.n_critic as f64 + 2.0) / 7.0;
+    let mut step_seconds = Vec::new();
+    for spec in &plan.runs {
+        let config = runs::csgn_config(spec);
+        let seconds = if measure {
+            let mut probe = config.clone();
+            probe.training.steps = 3;
+            let mut trainer = Trainer::new(probe, None, &[])?;
+            trainer.train_step()?;
+            let started = Instant::now();
+            trainer.train_step()?;
+            trainer.train_step()?;
+            started.elapsed().as_secs_f64() / 2.0
+        } else {
+            TINY_STEP_SECONDS * scale_factor
+        };
+        step_seconds.push(seconds);
+    }
+    // Classifier: about 2 ms per clip and epoch for the tiny ST-GCN; generation and scoring about
+    // 0.1 ms per generated frame (both measured on the development machine).
+    let classifier_factor = match s.classifier.as_str() {
+        "tiny" => 1.0,
+        "small" => 4.0,
+        _ => 30.0,
+    };
+    let classifier_seconds = 0.002 * classifier_factor * (s.classifier_clips * s.classifier_epochs) as f64;
+    let preset_factor = if s.preset == "tiny" { 1.0 } else { 50.0 };
+    let eval_seconds = 1e-4 * preset_factor * (s.n_sequences * s.n_frames()) as f64 + 1.0;
+    let params_seconds = if plan.tables.contains(&TableId::Table4) { 5.0 } else { 0.0 };
+    Ok(Estimate { step_seconds, classifier_seconds, eval_seconds, params_seconds, measured: measure })
+}
+
+fn duration_text(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    if s >= 86_400 {
+        format!("{:.1} days", seconds / 86_400.0)
+    } else if s >= 3600 {
+        format!("{} h {:02} min", s / 3600, (s % 3600) / 60)
+    } else {
+        format!("{} min {:02} s", s / 60, s % 60)
+    }
+}
+
+/// The plan as text: settings, runs with their estimated durations, rows, total ETA.
+pub fn plan_text(plan: &Plan, estimate: &Estimate, options: &ReproduceOptions) -> String {
+    let s = &plan.settings;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "Plan: {} at scale {} on {} (seed {}), output {}",
+        plan.tables.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "),
+        s.scale,
+        options.dataset,
+        options.seed,
+        options.out.display()
+    );
+    let _ = writeln!(
+        out,
+        "  generators: preset {}, {} steps x {} critic steps, batch {}, {} frames per clip; N = {} sequences \
+         of {} frames (M = {} snippets); classifier ST-GCN {} for {} epochs on {} clips",
+        s.preset,
+        s.steps,
+        s.n_critic,
+        s.batch_size,
+        s.seq_len,
+        s.n_sequences,
+        s.n_frames(),
+        s.n_snippets,
+        s.classifier,
+        s.classifier_epochs,
+        s.classifier_clips
+    );
+    let _ = writeln!(
+        out,
+        "  step times {} on this machine",
+        if estimate.measured { "measured just now" } else { "estimated from BENCHMARKS.md" }
+    );
+    let _ = writeln!(out, "  classifier: ~{}", duration_text(estimate.classifier_seconds));
+    for (i, (spec, secs)) in plan.runs.iter().zip(&estimate.step_seconds).enumerate() {
+        let done = runs::run_dir(spec).join(runs::DONE).exists();
+        let _ = writeln!(
+            out,
+            "  run {}/{} {}: {} steps at {:.2} s/step, ~{}{}",
+            i + 1,
+            plan.runs.len(),
+            spec.folder_name(),
+            spec.steps(),
+            secs,
+            duration_text(spec.steps() as f64 * secs),
+            if done { " (finished, cached)" } else { "" }
+        );
+    }
+    let _ = writeln!(
+        out,
+        "  evaluations: {} rows at ~{} each",
+        plan.n_evaluations(),
+        duration_text(estimate.eval_seconds)
+    );
+    for row in &plan.rows {
+        if let RowSource::Missing(why) = &row.source {
+            let _ = writeln!(out, "  {} row {} {}: missing ({why})", row.table, row.group, row.label);
+        }
+    }
+    let _ = writeln!(out, "  estimated total (nothing cached): {}", duration_text(estimate.total(plan)));
+    out
+}
+
+/// Parameter counts of a Table 4 design: (effective at paper size, stored at paper size), millions,
+/// on the NTU-25 skeleton, as `csgn params` prints them.
+fn paper_size_params(name: &str) -> Result<(f64, f64)> {
+    let row = table4_variants()
+        .into_iter()
+        .find(|r| r.name == name)
+        .with_context(|| format!("csgn-train's table4_variants has no {name}"))?;
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let generator = Generator::new(&row.config, &pyramid, &mut rng)?;
+    Ok((generator.num_effective_parameters() as f64 / 1e6, generator.num_parameters() as f64 / 1e6))
+}
+
+fn trained_size_params(config: &TrainConfig) -> Result<f64> {
+    let model: ModelConfig = config.model.resolve()?;
+    let skeleton = config.skeleton.build()?;
+    let pyramid = GraphPyramid::build(&skeleton);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let generator = Generator::new(&model, &pyramid, &mut rng)?;
+    Ok(generator.num_effective_parameters() as f64 / 1e6)
+}
+
+/// Runs the reproduction described by `options`.
+pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
+    let started = Instant::now();
+    let settings = ScaleSettings::of(options.scale);
+    let out = options.out.clone();
+    fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let out = out.canonicalize().with_context(|| format!("cannot resolve {}", out.display()))?;
+    let quiet = !options.progress && options.command.is_empty();
+    let data = dataset::prepare(&options.dataset, &settings, options.seed, &out.join("data"))?;
+    let base = base_config(&settings, &data, options.seed);
+    let plan = Plan::build(settings.clone(), &options.tables, &base, &out.join("runs"))?;
+    let estimate = estimate(&plan, options.scale == Scale::Default)?;
+    let text = plan_text(&plan, &estimate, options);
+    if !quiet {
+        eprint!("{text}");
+    }
+    runs::write_atomic(&out.join("PLAN.txt"), &text)?;
+    if options.scale == Scale::Paper && !options.yes {
+        bail!(
+            "--scale paper trains every generator at the paper's size for the paper's epochs and scores N = M = \
+             1000: estimated {} on this machine. Pass --yes to start it (it can be interrupted and resumed).",
+            duration_text(estimate.total(&plan))
+        );
+    }
+    let mut outcome = Outcome {
+        complete: false,
+        out: out.clone(),
+        tables: Vec::new(),
+        trained_steps: 0,
+        resumed_runs: 0,
+        skipped_runs: 0,
+        n_runs: plan.runs.len(),
+        seconds: 0.0,
+        plan_text: text,
+    };
+    if options.dry_run {
+        return Ok(outcome);
+    }
+    let progress = Progress::new(estimate.total(&plan), options.progress, quiet);
+    let evaluator =
+        classifier::prepare(&data, &settings, options.seed, &out, estimate.classifier_seconds, &progress)?;
+    let mut budget = options.max_steps;
+    let mut statuses = Vec::new();
+    for (i, (spec, step_seconds)) in plan.runs.iter().zip(&estimate.step_seconds).enumerate() {
+        let label = format!("run {}/{} {}", i + 1, plan.runs.len(), spec.slug);
+        let status =
+            runs::ensure_trained(spec, &label, &mut budget, *step_seconds, &progress, &options.command)?;
+        match &status {
+            TrainStatus::Done { trained_now, resumed_from, .. } => {
+                outcome.trained_steps += trained_now;
+                outcome.resumed_runs += usize::from(resumed_from.is_some());
+                outcome.skipped_runs += usize::from(*trained_now == 0 && resumed_from.is_none());
+            }
+            TrainStatus::Interrupted { at_step, trained_now, resumed_from } => {
+                outcome.trained_steps += trained_now;
+                outcome.resumed_runs += usize::from(resumed_from.is_some());
+                progress.finish();
+                progress.println(&format!(
+                    "[reproduce] step budget used up: {} checkpointed at step {at_step}; run the same command \
+                     again to resume",
+                    spec.folder_name()
+                ));
+                outcome.seconds = started.elapsed().as_secs_f64();
+                return Ok(outcome);
+            }
+        }
+        statuses.push(status);
+    }
+    let sample_seed = options.seed.wrapping_add(500);
+    let mikudance = options.dataset.compares_with_mikudance();
+    let mut tables = Vec::new();
+    for &table in &plan.tables {
+        let columns = report::columns(table);
+        let mut rows = Vec::new();
+        for row in plan.rows_of(table) {
+            let paper = Plan::paper_row(row, mikudance).map(|p| p.values);
+            let (cells, run, evaluation) = match &row.source {
+                RowSource::Missing(why) => (vec![Cell::Missing(why.clone()); columns.len()], None, None),
+                RowSource::Trained(idx) | RowSource::Untrained(idx) => {
+                    let spec = &plan.runs[*idx];
+                    let which = if matches!(row.source, RowSource::Trained(_)) {
+                        Which::Trained
+                    } else {
+                        Which::Untrained
+                    };
+                    let label = format!("{} {}", table, row.label);
+                    let evaluation = runs::evaluate_run(
+                        spec,
+                        which,
+                        &label,
+                        &evaluator.classifier,
+                        &evaluator.real,
+                        &settings,
+                        sample_seed,
+                        estimate.eval_seconds,
+                        &progress,
+                    )?;
+                    let mut cells = Vec::new();
+                    if table == TableId::Table4 {
+                        let design = row.variant.expect("Table 4 rows name their design");
+                        let (effective, stored) = paper_size_params(design.name())?;
+                        cells.push(Cell::Value(effective));
+                        cells.push(Cell::Value(stored));
+                        cells.push(Cell::Value(trained_size_params(runs::csgn_config(spec))?));
+                    }
+                    cells.extend(report::score_cells(table, &evaluation.report));
+                    (cells, Some(format!("runs/{}", spec.folder_name())), Some(evaluation.report))
+                }
+            };
+            rows.push(RowResult {
+                group: row.group.clone(),
+                label: row.label.clone(),
+                cells,
+                paper,
+                run,
+                evaluation,
+            });
+        }
+        tables.push(TableResult {
+            table,
+            title: report::title(table).to_string(),
+            columns,
+            paper_columns: report::paper_columns(table),
+            paper_dataset: if mikudance { "MikuDance" } else { "NTU-RGB+D" }.to_string(),
+            rows,
+            notes: Vec::new(),
+        });
+    }
+    progress.skip(estimate.params_seconds);
+    let figures = figures::write_figures(&plan, &out)?;
+    for table in &mut tables {
+        table.notes = notes_for(table, &plan);
+    }
+    progress.finish();
+    outcome.seconds = started.elapsed().as_secs_f64();
+    write_outputs(options, &plan, &data, &evaluator, &tables, &figures, &statuses, &outcome)?;
+    outcome.tables = tables;
+    outcome.complete = true;
+    if !quiet {
+        eprintln!(
+            "[reproduce] done in {}; report in {}",
+            duration_text(outcome.seconds),
+            out.join("REPORT.md").display()
+        );
+    }
+    Ok(outcome)
+}
+
+/// The notes under each table: what differs from the paper, and the checks of the paper's findings.
+fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
+    let s = &plan.settings;
+    let mut notes = Vec::new();
+    let missing: Vec<&str> = table
+        .rows
+        .iter()
+        .filter(|r| r.cells.iter().all(|c| c.value().is_none()))
+        .map(|r| r.label.as_str())
+        .collect();
+    if !missing.is_empty() {
+        notes.push(format!("Rows without numbers (the reason is in their cells): {}.", missing.join(", ")));
+    }
+    match table.table {
+        TableId::Table2 => {
+            match report::trained_vs_untrained(table) {
+                Some(columns) => {
+                    let beats = columns.iter().all(|(_, t, u)| t < u);
+                    let detail: Vec<String> =
+                        columns.iter().map(|(c, t, u)| format!("{c} {t:.2} vs {u:.2}")).collect();
+                    notes.push(format!(
+                        "Check: trained CSGN {} the untrained generator (the same run at step 0) on every FID \
+                         column ({}).",
+                        if beats { "beats" } else { "does NOT beat" },
+                        detail.join(", ")
+                    ));
+                }
+                None => notes.push("Check: trained vs untrained CSGN could not be compared.".into()),
+            }
+            let autoregressive: Vec<String> = ["ERD", "acLSTM"]
+                .iter()
+                .filter_map(|b| report::time_gap(table, b).map(|(gap, csgn)| (b, gap, csgn)))
+                .map(|(b, gap, csgn)| {
+                    if gap > csgn {
+                        format!(
+                            "as in the paper, {b}'s mean-time FID exceeds its mean-ensemble FID by {gap:.2}, more \
+                             than CSGN's {csgn:.2}"
+                        )
+                    } else {
+                        format!(
+                            "unlike the paper, {b}'s mean-time FID exceeds its mean-ensemble FID by {gap:.2}, NOT \
+                             more than CSGN's {csgn:.2}"
+                        )
+                    }
+                })
+                .collect();
+            if autoregressive.is_empty() {
+                notes.push(
+                    "The paper's finding that the autoregressive baselines lose more from mean-ensemble to \
+                     mean-time FID than CSGN is not checked: no autoregressive baseline row has numbers."
+                        .into(),
+                );
+            } else {
+                notes.push(format!("Check of the paper's Table 2 finding: {}.", autoregressive.join("; ")));
+            }
+        }
+        TableId::Table3 => notes.push(
+            "Spectrum 0 ~ 100 is the same run as Table 2's CSGN (the paper's choice); rows of one run share \
+             its folder."
+                .into(),
+        ),
+        TableId::Table4 => notes.push(format!(
+            "Parameters: generator parameters on NTU-25 at the paper's size (the paper-ntu preset; `csgn params`). \
+             \"Effective\" leaves out the zero padding csgn-nn stores in spatially varying graph convolutions and \
+             is the count to compare with the paper; \"trained size\" is the {} preset the FIDs were measured with.",
+            s.preset
+        )),
+    }
+    if s.scale != Scale::Paper {
+        notes.push(format!(
+            "Scale `{}`: {} preset, {} generator steps per run, N = {} and M = {} instead of the paper's \
+             full model, 50 epochs and N = M = 1000.",
+            s.scale, s.preset, s.steps, s.n_sequences, s.n_snippets
+        ));
+    }
+    notes
+}
+
+fn write_outputs(
+    options: &ReproduceOptions,
+    plan: &Plan,
+    data: &dataset::PreparedData,
+    evaluator: &classifier::Evaluator,
+    tables: &[TableResult],
+    figures: &figures::Figures,
+    statuses: &[TrainStatus],
+    outcome: &Outcome,
+) -> Result<()> {
+    let out = &outcome.out;
+    let versions = versions::Versions::collect();
+    let s = &plan.settings;
+    let mut md = String::from("# Reproduction of the CSGN paper's tables\n\n");
+    let _ = writeln!(
+        md,
+        "Yan et al., \"Convolutional Sequence Generation for Skeleton-Based Action Synthesis\", ICCV 2019. \
+         Written by `cargo xtask reproduce` at scale `{}` (this invocation: {}; the work of earlier \
+         invocations is cached, see Durations).\n",
+        s.scale,
+        duration_text(outcome.seconds)
+    );
+    let _ = writeln!(md, "## Data and protocol\n");
+    let _ = writeln!(md, "- Data: {}.", data.description);
+    for note in &data.notes {
+        let _ = writeln!(md, "- {note}");
+    }
+    let info = &evaluator.info;
+    let _ = writeln!(
+        md,
+        "- Evaluation classifier: ST-GCN `{}`, {} epochs on {} clips no generator sees; held-out top-1 {:.1}%, \
+         top-5 {:.1}% on {} clips (the paper's NTU classifier: 60.52% / 86.83%). Fingerprint `{}`.",
+        info.config.model.name,
+        info.config.epochs,
+        info.n_train,
+        info.held_out.top1 * 100.0,
+        info.held_out.top5 * 100.0,
+        info.held_out.n_clips,
+        info.fingerprint
+    );
+    let _ = writeln!(
+        md,
+        "- Real statistics: {} held-out clips (centre 32-frame crops). Generated: N = {} sequences of {} frames \
+         per row, cut into M = {} snippets of 32 frames (paper: N = M = 1000). Sampling seed {}.",
+        evaluator.real.n_samples,
+        s.n_sequences,
+        s.n_frames(),
+        s.n_snippets,
+        options.seed.wrapping_add(500)
+    );
+    let _ = writeln!(
+        md,
+        "- Generators: csgn-train preset `{}`, WGAN-GP ({} critic steps per generator step, penalty 10 towards \
+         norm 0.1, Adam 2e-4, betas 0.5/0.999), batch {}, {} steps, clips of {} frames, GP prior base scale 100; \
+         {} distinct runs.\n",
+        s.preset,
+        s.n_critic,
+        s.batch_size,
+        s.steps,
+        s.seq_len,
+        plan.runs.len()
+    );
+    let _ = writeln!(md, "## Tables\n");
+    for table in tables {
+        md.push_str(&report::to_markdown(table));
+        md.push('\n');
+        let stem = table.table.stem();
+        runs::write_atomic(&out.join(format!("{stem}.csv")), &report::to_csv(table))?;
+        runs::write_atomic(&out.join(format!("{stem}.json")), &serde_json::to_string_pretty(table)?)?;
+    }
+    md.push_str(&figures.markdown());
+    let _ = writeln!(md, "## Durations\n");
+    let _ = writeln!(md, "- evaluation classifier: {} of training", duration_text(info.train_seconds));
+    for (spec, status) in plan.runs.iter().zip(statuses) {
+        if let TrainStatus::Done { info, .. } = status {
+            let _ = writeln!(
+                md,
+                "- `{}`: {} steps in {} ({:.2} s/step)",
+                spec.folder_name(),
+                info.steps,
+                duration_text(info.train_seconds),
+                info.seconds_per_step
+            );
+        }
+    }
+    md.push('\n');
+    let _ = writeln!(md, "## Versions, seeds and commands\n");
+    let _ = writeln!(
+        md,
+        "- git commit: `{}`{}",
+        versions.git_commit,
+        if versions.git_dirty { " (with uncommitted changes)" } else { "" }
+    );
+    let _ = writeln!(md, "- rustc: `{}`", versions.rustc);
+    let _ = writeln!(
+        md,
+        "- crates: {}",
+        versions.crates.iter().map(|(n, v)| format!("{n} {v}")).collect::<Vec<_>>().join(", ")
+    );
+    let _ = writeln!(
+        md,
+        "- master seed: {} (data {}, classifier {}, runs {}, sampling {})",
+        options.seed,
+        options.seed.wrapping_add(7),
+        options.seed.wrapping_add(300),
+        options.seed,
+        options.seed.wrapping_add(500)
+    );
+    let command = if options.command.is_empty() {
+        format!(
+            "cargo xtask reproduce --scale {} --dataset {} --seed {}",
+            s.scale, options.dataset, options.seed
+        )
+    } else {
+        options.command.join(" ")
+    };
+    let _ = writeln!(md, "- command: `{command}`");
+    let _ = writeln!(md, "- runs (configuration, logs, checkpoints in `runs/<name>/`):");
+    for spec in &plan.runs {
+        let _ = writeln!(md, "  - `{}`", spec.folder_name());
+    }
+    let _ = writeln!(md, "\n## Plan\n\n```text\n{}```", outcome.plan_text);
+    runs::write_atomic(&out.join("REPORT.md"), &md)?;
+    let results = serde_json::json!({
+        "scale": s,
+        "dataset": options.dataset.to_string(),
+        "seed": options.seed,
+        "command": command,
+        "versions": versions,
+        "classifier": info,
+        "runs": plan.runs.iter().map(|r| r.folder_name()).collect::<Vec<_>>(),
+        "tables": tables,
+        "seconds": outcome.seconds,
+    });
+    runs::write_atomic(&out.join("results.json"), &serde_json::to_string_pretty(&results)?)?;
+    Ok(())
+}

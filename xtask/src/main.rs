@@ -1,0 +1,85 @@
+//! `cargo xtask reproduce`: the paper's tables end to end (see the library's documentation).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use xtask::options::{DatasetArg, ReproduceOptions, Scale, TableId};
+
+/// Project tasks of csgn-rs.
+#[derive(Debug, Parser)]
+#[command(name = "cargo xtask", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Task,
+}
+
+#[derive(Debug, Subcommand)]
+enum Task {
+    /// Reproduce the paper's Tables 2, 3 and 4 end to end.
+    #[command(
+        long_about = "Reproduce the paper's Tables 2, 3 and 4 end to end: train the ST-GCN evaluation \
+classifier on data no generator sees, train every generator configuration the tables need (Table 2: CSGN, \
+plus the baselines once csgn-train has them; Table 3: the length-scale rows; Table 4: the six designs), \
+generate N long sequences from each, score the short, mean-ensemble and mean-time FID and IS, and write \
+REPORT.md, the tables as CSV and JSON, and the figures into OUT.\n\n\
+Every run is cached in OUT/runs/<name>-<hash of its configuration>: running the command again skips \
+finished work and resumes unfinished training from its last checkpoint.\n\n\
+Scales: `quick` (a smoke run on a reduced table set, a few minutes), `default` (every table within an \
+hour on 2 cores), `paper` (the paper's model size, epochs and N = M = 1000; prints its estimated duration \
+and needs --yes).\n\n\
+Examples:\n\n  cargo xtask reproduce\n  cargo xtask reproduce --scale quick --table 2\n  \
+cargo xtask reproduce --dataset ntu:/data/nturgbd/xsub --table 2,4\n  \
+cargo xtask reproduce --dataset bvh:/data/dances --out target/repro-bvh"
+    )]
+    Reproduce(ReproduceArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ReproduceArgs {
+    /// The tables, comma-separated.
+    #[arg(long, default_value = "2,3,4", value_name = "LIST")]
+    table: String,
+    /// `synthetic`, `ntu:PATH` (raw .skeleton folder or ST-GCN's xsub files) or `bvh:DIR`.
+    #[arg(long, default_value = "synthetic", value_name = "DATA")]
+    dataset: DatasetArg,
+    /// `quick`, `default` or `paper`.
+    #[arg(long, default_value = "default")]
+    scale: Scale,
+    /// The output folder.
+    #[arg(long, default_value = "target/repro", value_name = "DIR")]
+    out: PathBuf,
+    /// The master seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Start a `--scale paper` run.
+    #[arg(long)]
+    yes: bool,
+    /// Stop after this many generator steps in this invocation (checkpointed; run again to resume).
+    #[arg(long, value_name = "STEPS")]
+    max_steps: Option<u64>,
+    /// Print the plan and its estimated duration, then stop.
+    #[arg(long)]
+    dry_run: bool,
+    /// Do not draw the progress display.
+    #[arg(long)]
+    no_progress: bool,
+}
+
+fn main() -> Result<()> {
+    let Cli { command: Task::Reproduce(args) } = Cli::parse();
+    let mut options = ReproduceOptions::new(args.scale, args.out);
+    options.tables = TableId::parse_list(&args.table)?;
+    options.dataset = args.dataset;
+    options.seed = args.seed;
+    options.yes = args.yes;
+    options.max_steps = args.max_steps;
+    options.dry_run = args.dry_run;
+    options.progress = !args.no_progress;
+    options.command = std::env::args().collect();
+    let outcome = xtask::reproduce(&options)?;
+    if !outcome.complete && !args.dry_run {
+        eprintln!("reproduce: interrupted by --max-steps; run the same command again to resume");
+    }
+    Ok(())
+}

@@ -1,0 +1,203 @@
+//! What `cargo xtask reproduce` is asked to do: tables, dataset, scale, output folder and seed.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::str::FromStr;
+
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
+
+/// One of the paper's tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum TableId {
+    /// Table 2: CSGN against the baselines, FID and IS in the three protocols.
+    Table2,
+    /// Table 3: the length-scale rules of the GP prior.
+    Table3,
+    /// Table 4: the six generator designs, with parameter counts.
+    Table4,
+}
+
+impl TableId {
+    /// All three, in the paper's order.
+    pub const ALL: [TableId; 3] = [TableId::Table2, TableId::Table3, TableId::Table4];
+
+    /// The table's number in the paper.
+    pub fn number(self) -> u8 {
+        match self {
+            TableId::Table2 => 2,
+            TableId::Table3 => 3,
+            TableId::Table4 => 4,
+        }
+    }
+
+    /// The file stem of the table's CSV and JSON files (`table2`, ...).
+    pub fn stem(self) -> String {
+        format!("table{}", self.number())
+    }
+
+    /// Parses a comma-separated list such as `2,3,4` (duplicates dropped, sorted).
+    pub fn parse_list(list: &str) -> Result<Vec<TableId>> {
+        let mut tables = Vec::new();
+        for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            tables.push(match item {
+                "2" => TableId::Table2,
+                "3" => TableId::Table3,
+                "4" => TableId::Table4,
+                other => bail!("--table: unknown table `{other}`; the paper's tables are 2, 3 and 4"),
+            });
+        }
+        if tables.is_empty() {
+            bail!("--table: name at least one table (2, 3 or 4)");
+        }
+        tables.sort();
+        tables.dedup();
+        Ok(tables)
+    }
+}
+
+impl fmt::Display for TableId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Table {}", self.number())
+    }
+}
+
+/// Where the motion data comes from.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum DatasetArg {
+    /// The embedded synthetic NTU-25 action data of csgn-data (no download).
+    Synthetic,
+    /// NTU RGB+D: a folder of raw `.skeleton` files or of ST-GCN's preprocessed `xsub` files.
+    Ntu(PathBuf),
+    /// A folder of BVH files (long sequences, split in halves as the paper's MikuDance).
+    Bvh(PathBuf),
+}
+
+impl DatasetArg {
+    /// A short name for reports: `synthetic`, `ntu`, `bvh`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            DatasetArg::Synthetic => "synthetic",
+            DatasetArg::Ntu(_) => "ntu",
+            DatasetArg::Bvh(_) => "bvh",
+        }
+    }
+
+    /// Whether the paper's MikuDance columns (long dances) are the closer comparison than NTU's.
+    pub fn compares_with_mikudance(&self) -> bool {
+        matches!(self, DatasetArg::Bvh(_))
+    }
+}
+
+impl FromStr for DatasetArg {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<DatasetArg> {
+        if s == "synthetic" {
+            return Ok(DatasetArg::Synthetic);
+        }
+        if let Some(path) = s.strip_prefix("ntu:") {
+            return Ok(DatasetArg::Ntu(PathBuf::from(path)));
+        }
+        if let Some(path) = s.strip_prefix("bvh:") {
+            return Ok(DatasetArg::Bvh(PathBuf::from(path)));
+        }
+        bail!("--dataset: expected `synthetic`, `ntu:PATH` or `bvh:DIR`, got `{s}`")
+    }
+}
+
+impl fmt::Display for DatasetArg {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DatasetArg::Synthetic => write!(f, "synthetic"),
+            DatasetArg::Ntu(p) => write!(f, "ntu:{}", p.display()),
+            DatasetArg::Bvh(p) => write!(f, "bvh:{}", p.display()),
+        }
+    }
+}
+
+/// How much compute the reproduction spends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Scale {
+    /// A smoke run for CI on a reduced table set (a few minutes).
+    Quick,
+    /// The README's main job: every table within an hour on a 2-core machine.
+    Default,
+    /// The paper's model size, epochs and N = M = 1000 (days to weeks on a CPU).
+    Paper,
+}
+
+impl Scale {
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scale::Quick => "quick",
+            Scale::Default => "default",
+            Scale::Paper => "paper",
+        }
+    }
+}
+
+impl FromStr for Scale {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<Scale> {
+        match s {
+            "quick" => Ok(Scale::Quick),
+            "default" => Ok(Scale::Default),
+            "paper" => Ok(Scale::Paper),
+            other => bail!("--scale: expected quick, default or paper, got `{other}`"),
+        }
+    }
+}
+
+impl fmt::Display for Scale {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Everything `reproduce` needs to know.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReproduceOptions {
+    /// The tables to produce.
+    pub tables: Vec<TableId>,
+    /// The data.
+    pub dataset: DatasetArg,
+    /// The compute scale.
+    pub scale: Scale,
+    /// The output folder (`target/repro`).
+    pub out: PathBuf,
+    /// The master seed every random choice flows from.
+    pub seed: u64,
+    /// Confirms a long run (`--scale paper` refuses to start without it).
+    pub yes: bool,
+    /// Stop after this many generator training steps in this invocation, checkpointed; a later
+    /// invocation resumes (used to test resumption, and to spread a long run over sessions).
+    pub max_steps: Option<u64>,
+    /// Draw the progress display.
+    pub progress: bool,
+    /// Print the plan and the estimate, then stop.
+    pub dry_run: bool,
+    /// The command line recorded in the report.
+    pub command: Vec<String>,
+}
+
+impl ReproduceOptions {
+    /// The defaults of the command line: every table, synthetic data, default scale, `target/repro`,
+    /// seed 1, with progress.
+    pub fn new(scale: Scale, out: PathBuf) -> ReproduceOptions {
+        ReproduceOptions {
+            tables: TableId::ALL.to_vec(),
+            dataset: DatasetArg::Synthetic,
+            scale,
+            out,
+            seed: 1,
+            yes: false,
+            max_steps: None,
+            progress: true,
+            dry_run: false,
+            command: Vec::new(),
+        }
+    }
+}

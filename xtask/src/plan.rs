@@ -1,0 +1,441 @@
+//! The plan of a reproduction: the settings of a scale, the rows of every table, and the training runs
+//! they need, each identified by a hash of its full configuration.
+
+use std::path::Path;
+
+use anyhow::Result;
+use csgn_metrics::cache::fnv1a64;
+use csgn_train::config::TrainConfig;
+use csgn_train::model::{GeneratorVariant, ModelConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::options::{Scale, TableId};
+use crate::paper;
+
+/// The compute settings of a scale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScaleSettings {
+    /// The scale.
+    pub scale: Scale,
+    /// csgn-train model preset of every generator.
+    pub preset: String,
+    /// Generator steps of every CSGN run (each with `n_critic` critic steps).
+    pub steps: u64,
+    /// Clips per batch.
+    pub batch_size: usize,
+    /// Critic steps per generator step (5 in WGAN-GP).
+    pub n_critic: usize,
+    /// Frames per training clip.
+    pub seq_len: usize,
+    /// Synthetic training clips of the generator.
+    pub generator_clips: usize,
+    /// Steps between checkpoints.
+    pub checkpoint_every: u64,
+    /// Steps between sample diagnostics.
+    pub diagnostics_every: u64,
+    /// Generated sequences `N` per evaluated row.
+    pub n_sequences: usize,
+    /// Snippets `M` of 32 frames per sequence (each sequence has `32 M` frames).
+    pub n_snippets: usize,
+    /// ST-GCN configuration of the evaluation classifier (`tiny`, `small`, `full`).
+    pub classifier: String,
+    /// Epochs of classifier training.
+    pub classifier_epochs: usize,
+    /// Synthetic clips the classifier trains on.
+    pub classifier_clips: usize,
+    /// Synthetic held-out clips (classifier accuracy and the real statistics).
+    pub real_clips: usize,
+    /// Generator steps of every baseline run.
+    pub baseline_steps: u64,
+}
+
+/// Frames per evaluation snippet (paper section 6.1).
+pub const SNIPPET_LEN: usize = 32;
+
+impl ScaleSettings {
+    /// The settings of `scale`. The default scale's numbers come from per-step times measured on the
+    /// 2-core development machine (BENCHMARKS.md, section xtask).
+    pub fn of(scale: Scale) -> ScaleSettings {
+        match scale {
+            Scale::Quick => ScaleSettings {
+                scale,
+                preset: "tiny".into(),
+                steps: 20,
+                batch_size: 8,
+                n_critic: 2,
+                seq_len: 32,
+                generator_clips: 128,
+                checkpoint_every: 5,
+                diagnostics_every: 10,
+                n_sequences: 24,
+                n_snippets: 4,
+                classifier: "tiny".into(),
+                classifier_epochs: 3,
+                classifier_clips: 240,
+                real_clips: 96,
+                baseline_steps: 20,
+            },
+            Scale::Default => ScaleSettings {
+                scale,
+                preset: "tiny".into(),
+                steps: 300,
+                batch_size: 16,
+                n_critic: 5,
+                seq_len: 32,
+                generator_clips: 512,
+                checkpoint_every: 50,
+                diagnostics_every: 50,
+                n_sequences: 64,
+                n_snippets: 8,
+                classifier: "tiny".into(),
+                classifier_epochs: 8,
+                classifier_clips: 600,
+                real_clips: 240,
+                baseline_steps: 300,
+            },
+            Scale::Paper => ScaleSettings {
+                scale,
+                preset: "paper-ntu".into(),
+                // 50 epochs over the NTU cross-subject training part (40 320 clips) in batches of 32.
+                steps: 50 * 40_320 / 32,
+                batch_size: 32,
+                n_critic: 5,
+                seq_len: 64,
+                generator_clips: 40_320,
+                checkpoint_every: 500,
+                diagnostics_every: 500,
+                n_sequences: 1000,
+                n_snippets: 1000,
+                classifier: "full".into(),
+                classifier_epochs: 80,
+                classifier_clips: 16_560,
+                real_clips: 16_560,
+                baseline_steps: 50 * 40_320 / 32,
+            },
+        }
+    }
+
+    /// Frames of every generated sequence, `32 M`.
+    pub fn n_frames(&self) -> usize {
+        SNIPPET_LEN * self.n_snippets
+    }
+}
+
+/// What a training run trains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum RunKind {
+    /// A CSGN generator (any Table 4 variant, any Table 3 prior) trained by csgn-train's `Trainer`.
+    Csgn(Box<TrainConfig>),
+}
+
+/// One training run, identified by the hash of its full configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// A readable name (`csgn-spectrum-100`).
+    pub slug: String,
+    /// 16 hex digits: FNV-1a of the canonical JSON of the configuration.
+    pub hash: String,
+    /// What is trained.
+    pub kind: RunKind,
+}
+
+impl RunSpec {
+    /// The folder name `<slug>-<hash>`.
+    pub fn folder_name(&self) -> String {
+        format!("{}-{}", self.slug, self.hash)
+    }
+
+    /// A CSGN run of `config`: the run folder name and output folder are set from the hash of the
+    /// rest of the configuration, so equal configurations share one run.
+    pub fn csgn(slug: &str, mut config: TrainConfig, runs_dir: &Path) -> RunSpec {
+        config.run.name = String::new();
+        config.run.out_dir = Default::default();
+        let hash = config_hash(&("csgn", &config));
+        let folder = format!("{slug}-{hash}");
+        config.run.name = folder;
+        config.run.out_dir = runs_dir.to_path_buf();
+        RunSpec { slug: slug.to_string(), hash, kind: RunKind::Csgn(Box::new(config)) }
+    }
+
+    /// Generator steps the run trains for.
+    pub fn steps(&self) -> u64 {
+        match &self.kind {
+            RunKind::Csgn(config) => config.training.steps,
+        }
+    }
+}
+
+/// A stable 16-hex-digit hash of a value's JSON (64-bit FNV-1a, csgn-metrics' fingerprint function;
+/// the JSON of a serde struct lists fields in declaration order, so it is canonical).
+pub fn config_hash<T: Serialize + ?Sized>(value: &T) -> String {
+    let json = serde_json::to_vec(value).expect("a configuration serialises");
+    format!("{:016x}", fnv1a64(&json))
+}
+
+/// Lower-case ASCII letters and digits, other characters as `-`.
+pub fn slugify(name: &str) -> String {
+    let slug: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect();
+    slug.trim_matches('-').to_string()
+}
+
+/// Where the numbers of a table row come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RowSource {
+    /// A trained CSGN run, evaluated from its last checkpoint.
+    Trained(usize),
+    /// The same run before training (its step-0 checkpoint): the reference every trained row must beat.
+    Untrained(usize),
+    /// The row cannot be computed; the reason is shown in its cells.
+    Missing(String),
+}
+
+/// One planned row of a table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedRow {
+    /// The table.
+    pub table: TableId,
+    /// The group of the paper's table (`Singular`, `Single`, `Spectrum` in Table 3), or empty.
+    pub group: String,
+    /// The row label as in the paper (`CSGN`, `0 ~ 100`, `CSGN-GC`).
+    pub label: String,
+    /// Where the numbers come from.
+    pub source: RowSource,
+    /// The generator design, for Table 4's parameter counts.
+    pub variant: Option<Table4Variant>,
+}
+
+/// A Table 4 design: one of the five variants, or CSGN-Narrow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Table4Variant {
+    /// The generator variant.
+    pub variant: GeneratorVariant,
+    /// Whether channels are halved (CSGN-Narrow).
+    pub narrow: bool,
+}
+
+impl Table4Variant {
+    /// The paper's name.
+    pub fn name(self) -> &'static str {
+        if self.narrow { "CSGN-Narrow" } else { self.variant.paper_name() }
+    }
+
+    /// The six designs in the paper's order.
+    pub fn all() -> [Table4Variant; 6] {
+        let v = |variant| Table4Variant { variant, narrow: false };
+        [
+            v(GeneratorVariant::TempConv),
+            v(GeneratorVariant::StGcn),
+            v(GeneratorVariant::StSgcn),
+            v(GeneratorVariant::CsgnGc),
+            v(GeneratorVariant::Csgn),
+            Table4Variant { variant: GeneratorVariant::Csgn, narrow: true },
+        ]
+    }
+
+    /// This design on top of `base` (a preset).
+    pub fn apply(self, base: &ModelConfig) -> ModelConfig {
+        let config = base.with_variant(self.variant);
+        if self.narrow { config.halved() } else { config }
+    }
+}
+
+/// A Table 3 prior: how the GP length scales are chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Table3Prior {
+    /// `sigma_c = 0` (independent noise).
+    Independent,
+    /// `sigma_c = infinity` (constant latents).
+    Constant,
+    /// One length scale for every channel.
+    Single(f64),
+    /// The spectrum `sigma_c = (c / C0) b`, `0 ~ b`.
+    Spectrum(f64),
+}
+
+impl Table3Prior {
+    /// The ten rows of Table 3 with their groups and labels.
+    pub fn rows() -> Vec<(&'static str, String, Table3Prior)> {
+        let mut rows = vec![
+            ("Singular", "0".to_string(), Table3Prior::Independent),
+            ("Singular", "inf".to_string(), Table3Prior::Constant),
+        ];
+        for s in [1.0, 10.0, 100.0, 1000.0] {
+            rows.push(("Single", format!("{s}"), Table3Prior::Single(s)));
+        }
+        for b in [1.0, 10.0, 100.0, 1000.0] {
+            rows.push(("Spectrum", format!("0 ~ {b}"), Table3Prior::Spectrum(b)));
+        }
+        rows
+    }
+
+    /// The training configuration for this prior on top of `base`, or why csgn-train cannot train it.
+    ///
+    /// csgn-train's configuration chooses the prior by `training.latent_base_scale` alone (the
+    /// spectrum rule); the singular and single rules of csgn-gp's `LengthScaleRule` have no field in
+    /// `TrainConfig` yet, so those rows are reported as missing with this reason.
+    pub fn configure(self, base: &TrainConfig) -> std::result::Result<TrainConfig, String> {
+        match self {
+            Table3Prior::Spectrum(b) => {
+                let mut config = base.clone();
+                config.training.latent_base_scale = b;
+                Ok(config)
+            }
+            Table3Prior::Independent | Table3Prior::Constant | Table3Prior::Single(_) => {
+                Err("csgn-train's TrainConfig selects only the spectrum prior (training.latent_base_scale); \
+                 it has no field for csgn-gp's LengthScaleRule::Independent/Constant/Single"
+                    .to_string())
+            }
+        }
+    }
+}
+
+/// The names of Table 2's baselines, in the paper's order.
+pub const BASELINES: [&str; 4] = ["ERD", "acLSTM", "HP-GAN", "Two-Stage"];
+
+/// The full plan of a reproduction.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The scale's settings.
+    pub settings: ScaleSettings,
+    /// The tables, in order.
+    pub tables: Vec<TableId>,
+    /// Every row of every table.
+    pub rows: Vec<PlannedRow>,
+    /// The distinct training runs, in training order.
+    pub runs: Vec<RunSpec>,
+}
+
+impl Plan {
+    /// Plans `tables` at `settings`, with `base` the CSGN configuration of Table 2's CSGN row (data,
+    /// preset and schedule already set) and `runs_dir` the folder of run folders.
+    ///
+    /// The quick scale keeps a reduced set: Table 2's CSGN and untrained rows (and ERD), Table 3's
+    /// spectra `0 ~ 10` and `0 ~ 100`, Table 4's CSGN-GC and CSGN.
+    pub fn build(
+        settings: ScaleSettings,
+        tables: &[TableId],
+        base: &TrainConfig,
+        runs_dir: &Path,
+    ) -> Result<Plan> {
+        let quick = settings.scale == Scale::Quick;
+        let mut plan = Plan { settings, tables: tables.to_vec(), rows: Vec::new(), runs: Vec::new() };
+        let base_model = base.model.resolve()?;
+        for &table in tables {
+            match table {
+                TableId::Table2 => {
+                    let idx = plan.add_run(RunSpec::csgn("csgn-spectrum-100", base.clone(), runs_dir));
+                    plan.push(table, "", "CSGN", RowSource::Trained(idx), None);
+                    for name in BASELINES {
+                        if quick && name != "ERD" {
+                            continue;
+                        }
+                        let why = crate::baselines::missing_reason(name);
+                        plan.push(table, "", name, RowSource::Missing(why), None);
+                    }
+                    plan.push(table, "reference", "CSGN, untrained", RowSource::Untrained(idx), None);
+                }
+                TableId::Table3 => {
+                    for (group, label, prior) in Table3Prior::rows() {
+                        if quick && !matches!(prior, Table3Prior::Spectrum(b) if b == 10.0 || b == 100.0) {
+                            continue;
+                        }
+                        let source = match prior.configure(base) {
+                            Ok(config) => {
+                                let slug = match prior {
+                                    Table3Prior::Spectrum(b) => format!("csgn-spectrum-{b}"),
+                                    _ => unreachable!("only the spectrum is configured"),
+                                };
+                                RowSource::Trained(plan.add_run(RunSpec::csgn(&slug, config, runs_dir)))
+                            }
+                            Err(why) => RowSource::Missing(why),
+                        };
+                        plan.push(table, group, &label, source, None);
+                    }
+                }
+                TableId::Table4 => {
+                    for design in Table4Variant::all() {
+                        if quick && !matches!(design.name(), "CSGN" | "CSGN-GC") {
+                            continue;
+                        }
+                        let model = design.apply(&base_model);
+                        let mut config = base.clone();
+                        config.model.variant = Some(model.variant);
+                        config.model.channels = Some(model.channels.clone());
+                        config.model.critic_channels = Some(model.critic_channels.clone());
+                        // The CSGN row is the same run as Table 2's when the overrides equal the preset.
+                        let config = canonical_model(config, &base_model);
+                        let slug = if design.name() == "CSGN" {
+                            "csgn-spectrum-100".to_string()
+                        } else {
+                            slugify(design.name())
+                        };
+                        let idx = plan.add_run(RunSpec::csgn(&slug, config, runs_dir));
+                        plan.push(table, "", design.name(), RowSource::Trained(idx), Some(design));
+                    }
+                }
+            }
+        }
+        Ok(plan)
+    }
+
+    fn push(
+        &mut self,
+        table: TableId,
+        group: &str,
+        label: &str,
+        source: RowSource,
+        variant: Option<Table4Variant>,
+    ) {
+        self.rows.push(PlannedRow {
+            table,
+            group: group.to_string(),
+            label: label.to_string(),
+            source,
+            variant,
+        });
+    }
+
+    /// Adds a run unless one with the same hash is planned; returns its index.
+    fn add_run(&mut self, spec: RunSpec) -> usize {
+        if let Some(idx) = self.runs.iter().position(|r| r.hash == spec.hash) {
+            return idx;
+        }
+        self.runs.push(spec);
+        self.runs.len() - 1
+    }
+
+    /// The rows of one table.
+    pub fn rows_of(&self, table: TableId) -> impl Iterator<Item = &PlannedRow> {
+        self.rows.iter().filter(move |r| r.table == table)
+    }
+
+    /// Training steps of all runs.
+    pub fn total_steps(&self) -> u64 {
+        self.runs.iter().map(RunSpec::steps).sum()
+    }
+
+    /// Rows that need an evaluation (everything except missing rows).
+    pub fn n_evaluations(&self) -> usize {
+        self.rows.iter().filter(|r| !matches!(r.source, RowSource::Missing(_))).count()
+    }
+
+    /// The paper's numbers for a row, if the paper has the row.
+    pub fn paper_row(row: &PlannedRow, mikudance: bool) -> Option<paper::PaperRow> {
+        paper::row(row.table, &row.group, &row.label, mikudance)
+    }
+}
+
+/// Drops model overrides that equal the preset's values, so that equal models hash equally.
+fn canonical_model(mut config: TrainConfig, base: &ModelConfig) -> TrainConfig {
+    if config.model.variant == Some(base.variant) {
+        config.model.variant = None;
+    }
+    if config.model.channels.as_ref() == Some(&base.channels) {
+        config.model.channels = None;
+    }
+    if config.model.critic_channels.as_ref() == Some(&base.critic_channels) {
+        config.model.critic_channels = None;
+    }
+    config
+}

@@ -1,0 +1,292 @@
+//! Training runs, cached by configuration hash and resumable, and their evaluation, cached too.
+//!
+//! A run folder (`<out>/runs/<slug>-<hash>/`) is csgn-train's run folder (`config.toml`, `run.json`,
+//! `normalizer.json`, `log.jsonl`, `diagnostics.jsonl`, `checkpoints/`) plus `untrained.npz` (the
+//! step-0 state), `done.json` once training has finished, and `eval-<which>-<hash>.json` for every
+//! evaluation. Running again skips a finished run, resumes an unfinished one from its newest checkpoint
+//! (`Trainer::resume`, bitwise exact), and starts over only when no checkpoint was written yet.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use csgn_metrics::{EvalConfig, FeatureStats, Report, StgcnClassifier, evaluate};
+use csgn_train::config::{InverseSchedule, TrainConfig};
+use csgn_train::generate::{Model, write_npy};
+use csgn_train::trainer::{DiagnosticsLog, StepLog, Trainer, files, latest_checkpoint};
+use ndarray::{Array4, Axis, s, stack};
+use serde::{Deserialize, Serialize};
+
+use crate::plan::{RunKind, RunSpec, ScaleSettings, config_hash};
+use crate::progress::Progress;
+
+/// The file marking a finished run.
+pub const DONE: &str = "done.json";
+/// The step-0 checkpoint of a run (the untrained reference).
+pub const UNTRAINED: &str = "untrained.npz";
+
+/// What `done.json` records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DoneInfo {
+    /// Generator steps trained.
+    pub steps: u64,
+    /// Seconds of training, summed over `log.jsonl` (all invocations).
+    pub train_seconds: f64,
+    /// Mean seconds per step.
+    pub seconds_per_step: f64,
+}
+
+/// How `ensure_trained` left a run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainStatus {
+    /// Training is complete.
+    Done {
+        /// The record of the finished run.
+        info: DoneInfo,
+        /// Steps trained in this invocation (0 when the run was already finished).
+        trained_now: u64,
+        /// The step training resumed from, when it resumed.
+        resumed_from: Option<u64>,
+    },
+    /// The step budget ran out; the run is checkpointed at `at_step`.
+    Interrupted {
+        /// The step of the last checkpoint.
+        at_step: u64,
+        /// Steps trained in this invocation.
+        trained_now: u64,
+        /// The step training resumed from, when it resumed.
+        resumed_from: Option<u64>,
+    },
+}
+
+fn append_line(path: &Path, line: &str) -> Result<()> {
+    let mut file = fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    writeln!(file, "{line}").with_context(|| format!("cannot append to {}", path.display()))
+}
+
+/// Writes `text` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+}
+
+/// The training log of a run folder.
+pub fn read_log(run_dir: &Path) -> Result<Vec<StepLog>> {
+    let path = run_dir.join(files::LOG);
+    let Ok(text) = fs::read_to_string(&path) else { return Ok(Vec::new()) };
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .enumerate()
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .with_context(|| format!("{}: line {} is not a step log", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// The CSGN configuration of a run.
+pub fn csgn_config(spec: &RunSpec) -> &TrainConfig {
+    match &spec.kind {
+        RunKind::Csgn(config) => config,
+    }
+}
+
+/// The run folder of a run.
+pub fn run_dir(spec: &RunSpec) -> PathBuf {
+    csgn_config(spec).run_dir()
+}
+
+/// Trains the run of `spec` to its configured steps, skipping a finished run and resuming an
+/// unfinished one. `budget` counts generator steps left for this invocation (`None`: no limit) and is
+/// decremented; `step_seconds` is the estimated time per step for the progress display.
+pub fn ensure_trained(
+    spec: &RunSpec,
+    label: &str,
+    budget: &mut Option<u64>,
+    step_seconds: f64,
+    progress: &Progress,
+    command: &[String],
+) -> Result<TrainStatus> {
+    let config = csgn_config(spec);
+    let dir = config.run_dir();
+    let total = config.training.steps;
+    if let Ok(text) = fs::read_to_string(dir.join(DONE)) {
+        let info: DoneInfo = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a done record", dir.join(DONE).display()))?;
+        progress.skip(total as f64 * step_seconds);
+        progress.println(&format!("[reproduce] {label}: trained already ({} steps), skipped", info.steps));
+        return Ok(TrainStatus::Done { info, trained_now: 0, resumed_from: None });
+    }
+    anyhow::ensure!(
+        config.training.inverse == InverseSchedule::Joint,
+        "xtask trains H jointly (inverse = \"joint\"); {label} asks for {:?}",
+        config.training.inverse
+    );
+    let has_checkpoint = latest_checkpoint(&dir).is_ok_and(|p| p.exists());
+    let (mut trainer, resumed_from) = if dir.join(files::CONFIG).exists() && has_checkpoint {
+        let trainer =
+            Trainer::resume(&dir).with_context(|| format!("cannot resume the run in {}", dir.display()))?;
+        let step = trainer.step();
+        progress.println(&format!("[reproduce] {label}: resuming from step {step} of {total}"));
+        (trainer, Some(step))
+    } else {
+        if dir.exists() {
+            // A folder without a checkpoint holds nothing worth keeping.
+            fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+        }
+        let mut trainer = Trainer::new(config.clone(), Some(dir.clone()), command)?;
+        trainer.save_checkpoint_to(&dir.join(UNTRAINED))?;
+        trainer.save_checkpoint()?;
+        (trainer, None)
+    };
+    progress.start_phase(&format!("{label}: training"), total);
+    progress.set_phase_position(trainer.step());
+    progress.skip(trainer.step() as f64 * step_seconds);
+    let log_path = dir.join(files::LOG);
+    let diagnostics_path = dir.join(files::DIAGNOSTICS);
+    let mut trained_now = 0;
+    let mut last_saved = trainer.step();
+    while trainer.step() < total {
+        if budget.is_some_and(|b| b == 0) {
+            if last_saved != trainer.step() {
+                trainer.save_checkpoint()?;
+            }
+            return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
+        }
+        let log = trainer.train_step()?;
+        append_line(&log_path, &serde_json::to_string(&log)?)?;
+        let step = trainer.step();
+        let every = config.training.diagnostics_every;
+        if every > 0 && step.is_multiple_of(every) {
+            let line = DiagnosticsLog { step, diagnostics: trainer.diagnostics()? };
+            append_line(&diagnostics_path, &serde_json::to_string(&line)?)?;
+        }
+        if step.is_multiple_of(config.training.checkpoint_every) || step == total {
+            trainer.save_checkpoint()?;
+            last_saved = step;
+        }
+        trained_now += 1;
+        if let Some(b) = budget.as_mut() {
+            *b -= 1;
+        }
+        progress.set_message(format!(
+            "W {:.4}  G {:.4}  {:.2} s/step",
+            log.wasserstein, log.generator_loss, log.step_time_s
+        ));
+        progress.advance(1, step_seconds);
+    }
+    let logs = read_log(&dir)?;
+    let train_seconds: f64 = logs.iter().map(|l| l.step_time_s).sum();
+    let info =
+        DoneInfo { steps: total, train_seconds, seconds_per_step: train_seconds / total.max(1) as f64 };
+    write_atomic(&dir.join(DONE), &serde_json::to_string_pretty(&info)?)?;
+    Ok(TrainStatus::Done { info, trained_now, resumed_from })
+}
+
+/// Which state of a run is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Which {
+    /// The newest checkpoint (the trained generator).
+    Trained,
+    /// The step-0 checkpoint.
+    Untrained,
+}
+
+impl Which {
+    fn name(self) -> &'static str {
+        match self {
+            Which::Trained => "trained",
+            Which::Untrained => "untrained",
+        }
+    }
+}
+
+/// A cached evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// FID and IS in the three protocols.
+    pub report: Report,
+    /// The sampling seed.
+    pub sample_seed: u64,
+    /// Seconds spent generating.
+    pub generate_seconds: f64,
+    /// Seconds spent scoring.
+    pub score_seconds: f64,
+    /// The first generated sequence, `(1, C, T, V)` in data units (`sample-<which>.npy` in the run folder).
+    pub sample_path: PathBuf,
+}
+
+/// The file holding the first generated sequence of an evaluation, `(1, C, T, V)` in data units.
+pub fn sample_path(spec: &RunSpec, which: Which) -> PathBuf {
+    run_dir(spec).join(format!("sample-{}.npy", which.name()))
+}
+
+/// Generates `settings.n_sequences` sequences of `32 M` frames from the run (`which` state) and scores
+/// them; cached in the run folder by a hash of the classifier, the settings and the seed.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_run(
+    spec: &RunSpec,
+    which: Which,
+    label: &str,
+    classifier: &StgcnClassifier,
+    real: &FeatureStats,
+    settings: &ScaleSettings,
+    sample_seed: u64,
+    eval_seconds: f64,
+    progress: &Progress,
+) -> Result<Evaluation> {
+    let dir = run_dir(spec);
+    let eval_config = EvalConfig::default();
+    let key = config_hash(&(
+        classifier.fingerprint(),
+        real.n_samples,
+        settings.n_sequences,
+        settings.n_frames(),
+        sample_seed,
+        &eval_config,
+    ));
+    let cache = dir.join(format!("eval-{}-{key}.json", which.name()));
+    if let Ok(text) = fs::read_to_string(&cache)
+        && let Ok(evaluation) = serde_json::from_str::<Evaluation>(&text)
+    {
+        progress.skip(eval_seconds);
+        return Ok(evaluation);
+    }
+    let model = match which {
+        Which::Trained => Model::load(&dir, None)?,
+        Which::Untrained => Model::load(&dir, Some(&dir.join(UNTRAINED)))?,
+    };
+    let n = settings.n_sequences;
+    progress.start_phase(&format!("{label}: generating and scoring"), n as u64 + 1);
+    let started = Instant::now();
+    let mut sequences = Vec::with_capacity(n);
+    let per_unit = eval_seconds / (n as f64 + 1.0);
+    for i in 0..n as u64 {
+        sequences.push(model.sample_one(sample_seed, i, settings.n_frames())?);
+        progress.advance(1, per_unit);
+    }
+    let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
+    let samples: Array4<f32> = stack(Axis(0), &views)?;
+    let generate_seconds = started.elapsed().as_secs_f64();
+    let sample_path = sample_path(spec, which);
+    write_npy(&sample_path, &samples.slice(s![0..1, .., .., ..]).to_owned())?;
+    let started = Instant::now();
+    let report = evaluate(classifier, real, samples.view(), &eval_config)?;
+    progress.advance(1, per_unit);
+    let evaluation = Evaluation {
+        report,
+        sample_seed,
+        generate_seconds,
+        score_seconds: started.elapsed().as_secs_f64(),
+        sample_path,
+    };
+    write_atomic(&cache, &serde_json::to_string_pretty(&evaluation)?)?;
+    Ok(evaluation)
+}

@@ -1,0 +1,164 @@
+//! The quick scale end to end on its reduced table set: an interrupted first call (a step budget), a
+//! second call that resumes and finishes, a third that finds everything cached; then the structure and
+//! sanity of the output.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use xtask::options::{ReproduceOptions, Scale, TableId};
+use xtask::report::{Cell, TableResult};
+use xtask::{Outcome, reproduce};
+
+/// Steps the first call may train before it is "interrupted".
+const BUDGET: u64 = 7;
+
+struct Fixture {
+    out: PathBuf,
+    first: Outcome,
+    second: Outcome,
+    third: Outcome,
+}
+
+fn fixture() -> &'static Fixture {
+    static FIXTURE: OnceLock<Fixture> = OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let out = std::env::temp_dir().join(format!("xtask-quick-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let mut options = ReproduceOptions::new(Scale::Quick, out.clone());
+        options.progress = false;
+        options.max_steps = Some(BUDGET);
+        let first = reproduce(&options).expect("the interrupted call runs");
+        options.max_steps = None;
+        let second = reproduce(&options).expect("the resuming call runs");
+        let third = reproduce(&options).expect("the cached call runs");
+        Fixture { out: first.out.clone(), first, second, third }
+    })
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+}
+
+fn table<'a>(outcome: &'a Outcome, id: TableId) -> &'a TableResult {
+    outcome.tables.iter().find(|t| t.table == id).unwrap_or_else(|| panic!("{id} missing"))
+}
+
+#[test]
+fn interruption_resumes_and_finished_work_is_skipped() {
+    let f = fixture();
+    assert!(!f.first.complete, "the step budget must interrupt the first call");
+    assert_eq!(f.first.trained_steps, BUDGET);
+    assert!(f.first.tables.is_empty());
+    assert!(!f.out.join("REPORT.md").exists() || f.second.complete);
+
+    assert!(f.second.complete);
+    assert_eq!(f.second.resumed_runs, 1, "the interrupted run resumes from its checkpoint");
+    let total_steps: u64 = 20 * f.second.n_runs as u64;
+    assert_eq!(f.first.trained_steps + f.second.trained_steps, total_steps, "no step is trained twice");
+
+    assert!(f.third.complete);
+    assert_eq!(f.third.trained_steps, 0);
+    assert_eq!(f.third.skipped_runs, f.third.n_runs);
+    // Cached evaluations give the same tables (JSON keeps f64 to within the last bit).
+    for (a, b) in f.third.tables.iter().zip(&f.second.tables) {
+        for (row_a, row_b) in a.rows.iter().zip(&b.rows) {
+            assert_eq!(row_a.label, row_b.label);
+            for (x, y) in row_a.cells.iter().zip(&row_b.cells) {
+                match (x.value(), y.value()) {
+                    (Some(x), Some(y)) => assert!(close(x, y), "{} {}: {x} vs {y}", a.table, row_a.label),
+                    (x, y) => assert_eq!(x, y),
+                }
+            }
+        }
+    }
+
+    // Every run's log has each step exactly once, in order.
+    let runs: Vec<_> = std::fs::read_dir(f.out.join("runs")).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(runs.len(), f.second.n_runs);
+    for run in runs {
+        let steps: Vec<u64> = xtask::runs::read_log(&run).unwrap().iter().map(|l| l.step).collect();
+        assert_eq!(steps, (1..=20).collect::<Vec<_>>(), "{}", run.display());
+        assert!(run.join(xtask::runs::DONE).exists());
+        assert!(run.join(xtask::runs::UNTRAINED).exists());
+    }
+}
+
+#[test]
+fn output_is_complete_and_consistent() {
+    let f = fixture();
+    let outcome = &f.second;
+    assert_eq!(outcome.tables.iter().map(|t| t.table).collect::<Vec<_>>(), TableId::ALL.to_vec());
+    let report = read(&f.out.join("REPORT.md"));
+    for table in &outcome.tables {
+        assert!(report.contains(&table.title), "REPORT.md lacks {}", table.title);
+        let stem = table.table.stem();
+        let csv = read(&f.out.join(format!("{stem}.csv")));
+        let json: serde_json::Value =
+            serde_json::from_str(&read(&f.out.join(format!("{stem}.json")))).unwrap();
+        let json_rows = json["rows"].as_array().unwrap();
+        assert_eq!(json_rows.len(), table.rows.len());
+        let csv_lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(csv_lines.len(), table.rows.len() + 1, "{stem}.csv: a header and one line per row");
+        for (row_idx, row) in table.rows.iter().enumerate() {
+            assert_eq!(row.cells.len(), table.columns.len());
+            assert!(
+                report.contains(&format!("| {} | {} |", row.group, row.label)),
+                "REPORT.md lacks row {}",
+                row.label
+            );
+            assert!(csv_lines[row_idx + 1].contains(&row.label));
+            for (col, cell) in row.cells.iter().enumerate() {
+                let json_cell = &json_rows[row_idx]["cells"][col];
+                match cell {
+                    Cell::Value(v) => {
+                        assert!(v.is_finite(), "{stem} {} {}: {v}", row.label, table.columns[col]);
+                        assert!(
+                            close(json_cell.as_f64().unwrap(), *v),
+                            "{stem} {}: JSON {json_cell}",
+                            row.label
+                        );
+                        assert!(report.contains(&format!("{v:.2}")));
+                        assert!(csv_lines[row_idx + 1].contains(&format!("{v}")));
+                    }
+                    Cell::Missing(why) => {
+                        // Only baseline rows may be missing at the quick scale, with a reason.
+                        assert!(!why.is_empty());
+                        assert_eq!(table.table, TableId::Table2, "{} {}", stem, row.label);
+                        assert!(xtask::plan::BASELINES.contains(&row.label.as_str()));
+                        assert!(report.contains(&format!("missing: {why}")));
+                    }
+                }
+            }
+            if row.label.starts_with("CSGN") || table.table != TableId::Table2 {
+                assert!(row.cells.iter().all(|c| c.value().is_some()), "{stem} {} must be filled", row.label);
+            }
+        }
+    }
+    // Table 4's parameter counts at paper size next to the paper's (effective CSGN within 5 %).
+    let t4 = table(outcome, TableId::Table4);
+    let csgn = t4.row("CSGN").unwrap();
+    let effective = csgn.cells[0].value().unwrap();
+    let paper = csgn.paper.as_ref().unwrap()[0].unwrap();
+    assert!((effective - paper).abs() / paper < 0.05, "CSGN {effective}M vs the paper's {paper}M");
+    // Figures: a GIF per evaluated row and the curves of every run.
+    let figures = std::fs::read_dir(f.out.join("figures")).unwrap().count();
+    assert!(figures >= f.second.n_runs + 4, "{figures} figure files");
+    assert!(report.contains("git commit"));
+    assert!(report.contains("rustc"));
+}
+
+#[test]
+fn trained_csgn_beats_the_untrained_generator_on_every_fid_column() {
+    let f = fixture();
+    let t2 = table(&f.second, TableId::Table2);
+    let columns = xtask::report::trained_vs_untrained(t2).expect("both rows have FIDs");
+    let report = read(&f.out.join("REPORT.md"));
+    let beats = columns.iter().all(|(_, trained, untrained)| trained < untrained);
+    // The report states the outcome plainly either way.
+    assert!(report.contains(if beats { "trained CSGN beats the untrained" } else { "does NOT beat" }));
+    assert!(beats, "trained vs untrained FID (column, trained, untrained): {columns:?}");
+}
