@@ -203,7 +203,7 @@ fn ntu(path: &Path, settings: &ScaleSettings, seed: u64, data_dir: &Path) -> Res
         for (part, target) in [(Part::Train, &mut generator), (Part::Val, &mut classifier)] {
             let dataset = StgcnDataset::open_part(&dir, part)
                 .with_context(|| format!("cannot open ST-GCN files in {}", dir.display()))?;
-            let source = StgcnSource::new(dataset, 0).with_cleaning(clean.clone());
+            let source = StgcnSource::new(dataset, 0).with_cleaning(clean);
             for idx in 0..source.len() {
                 let sample = source.get(idx)?;
                 target.sequences.push(sample.data);

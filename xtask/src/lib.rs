@@ -118,7 +118,11 @@ pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed:
     t.steps = settings.steps;
     t.batch_size = settings.batch_size;
     t.n_critic = settings.n_critic;
-    t.latent_base_scale = csgn_gp::PAPER_BASE_SCALE;
+    // The paper's spectrum 0 ~ 100 at paper size; at the smaller scales the csgn-train example's base
+    // scale, chosen for the tiny preset's 16 latent channels.
+    if settings.scale == Scale::Paper {
+        t.latent_base_scale = csgn_gp::PAPER_BASE_SCALE;
+    }
     t.checkpoint_every = settings.checkpoint_every;
     t.keep_checkpoints = 2;
     t.diagnostics_every = settings.diagnostics_every;
@@ -464,11 +468,12 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
                 notes.push(format!("Check of the paper's Table 2 finding: {}.", autoregressive.join("; ")));
             }
         }
-        TableId::Table3 => notes.push(
-            "Spectrum 0 ~ 100 is the same run as Table 2's CSGN (the paper's choice); rows of one run share \
-             its folder."
-                .into(),
-        ),
+        TableId::Table3 => notes.push(format!(
+            "Spectrum 0 ~ {} is the same run as Table 2's CSGN (the paper's CSGN uses 0 ~ 100; at scale `{}` the \
+             csgn-train example's base scale for the preset's latent width is used); rows of one run share its \
+             folder.",
+            plan.base_scale, s.scale
+        )),
         TableId::Table4 => notes.push(format!(
             "Parameters: generator parameters on NTU-25 at the paper's size (the paper-ntu preset; `csgn params`). \
              \"Effective\" leaves out the zero padding csgn-nn stores in spatially varying graph convolutions and \
@@ -539,13 +544,14 @@ fn write_outputs(
     let _ = writeln!(
         md,
         "- Generators: csgn-train preset `{}`, WGAN-GP ({} critic steps per generator step, penalty 10 towards \
-         norm 0.1, Adam 2e-4, betas 0.5/0.999), batch {}, {} steps, clips of {} frames, GP prior base scale 100; \
-         {} distinct runs.\n",
+         norm 0.1, Adam 2e-4, betas 0.5/0.999), batch {}, {} steps, clips of {} frames, GP prior spectrum 0 ~ {} \
+         (Table 2's CSGN); {} distinct runs.\n",
         s.preset,
         s.n_critic,
         s.batch_size,
         s.steps,
         s.seq_len,
+        plan.base_scale,
         plan.runs.len()
     );
     let _ = writeln!(md, "## Tables\n");

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use csgn_metrics::cache::fnv1a64;
-use csgn_train::config::TrainConfig;
+use csgn_train::config::{LatentRule, TrainConfig};
 use csgn_train::model::{GeneratorVariant, ModelConfig};
 use serde::{Deserialize, Serialize};
 
@@ -269,23 +269,33 @@ impl Table3Prior {
         rows
     }
 
-    /// The training configuration for this prior on top of `base`, or why csgn-train cannot train it.
-    ///
-    /// csgn-train's configuration chooses the prior by `training.latent_base_scale` alone (the
-    /// spectrum rule); the singular and single rules of csgn-gp's `LengthScaleRule` have no field in
-    /// `TrainConfig` yet, so those rows are reported as missing with this reason.
-    pub fn configure(self, base: &TrainConfig) -> std::result::Result<TrainConfig, String> {
+    /// The training configuration for this prior on top of `base` (csgn-train's `training.latent_rule`,
+    /// `latent_base_scale` and `latent_single_scale`).
+    pub fn configure(self, base: &TrainConfig) -> TrainConfig {
+        let mut config = base.clone();
+        let t = &mut config.training;
         match self {
             Table3Prior::Spectrum(b) => {
-                let mut config = base.clone();
-                config.training.latent_base_scale = b;
-                Ok(config)
+                t.latent_rule = LatentRule::Spectrum;
+                t.latent_base_scale = b;
             }
-            Table3Prior::Independent | Table3Prior::Constant | Table3Prior::Single(_) => {
-                Err("csgn-train's TrainConfig selects only the spectrum prior (training.latent_base_scale); \
-                 it has no field for csgn-gp's LengthScaleRule::Independent/Constant/Single"
-                    .to_string())
+            Table3Prior::Single(sigma) => {
+                t.latent_rule = LatentRule::Single;
+                t.latent_single_scale = sigma;
             }
+            Table3Prior::Independent => t.latent_rule = LatentRule::Independent,
+            Table3Prior::Constant => t.latent_rule = LatentRule::Constant,
+        }
+        config
+    }
+
+    /// A slug for run folders.
+    pub fn slug(self) -> String {
+        match self {
+            Table3Prior::Spectrum(b) => format!("csgn-spectrum-{b}"),
+            Table3Prior::Single(s) => format!("csgn-single-{s}"),
+            Table3Prior::Independent => "csgn-sigma-0".into(),
+            Table3Prior::Constant => "csgn-sigma-inf".into(),
         }
     }
 }
@@ -304,6 +314,8 @@ pub struct Plan {
     pub rows: Vec<PlannedRow>,
     /// The distinct training runs, in training order.
     pub runs: Vec<RunSpec>,
+    /// The GP base scale of Table 2's CSGN row.
+    pub base_scale: f64,
 }
 
 impl Plan {
@@ -319,12 +331,19 @@ impl Plan {
         runs_dir: &Path,
     ) -> Result<Plan> {
         let quick = settings.scale == Scale::Quick;
-        let mut plan = Plan { settings, tables: tables.to_vec(), rows: Vec::new(), runs: Vec::new() };
+        let mut plan = Plan {
+            settings,
+            tables: tables.to_vec(),
+            rows: Vec::new(),
+            runs: Vec::new(),
+            base_scale: base.training.latent_base_scale,
+        };
         let base_model = base.model.resolve()?;
         for &table in tables {
             match table {
                 TableId::Table2 => {
-                    let idx = plan.add_run(RunSpec::csgn("csgn-spectrum-100", base.clone(), runs_dir));
+                    let slug = format!("csgn-spectrum-{}", base.training.latent_base_scale);
+                    let idx = plan.add_run(RunSpec::csgn(&slug, base.clone(), runs_dir));
                     plan.push(table, "", "CSGN", RowSource::Trained(idx), None);
                     for name in BASELINES {
                         if quick && name != "ERD" {
@@ -340,16 +359,9 @@ impl Plan {
                         if quick && !matches!(prior, Table3Prior::Spectrum(b) if b == 10.0 || b == 100.0) {
                             continue;
                         }
-                        let source = match prior.configure(base) {
-                            Ok(config) => {
-                                let slug = match prior {
-                                    Table3Prior::Spectrum(b) => format!("csgn-spectrum-{b}"),
-                                    _ => unreachable!("only the spectrum is configured"),
-                                };
-                                RowSource::Trained(plan.add_run(RunSpec::csgn(&slug, config, runs_dir)))
-                            }
-                            Err(why) => RowSource::Missing(why),
-                        };
+                        let config = prior.configure(base);
+                        let source =
+                            RowSource::Trained(plan.add_run(RunSpec::csgn(&prior.slug(), config, runs_dir)));
                         plan.push(table, group, &label, source, None);
                     }
                 }
@@ -366,7 +378,7 @@ impl Plan {
                         // The CSGN row is the same run as Table 2's when the overrides equal the preset.
                         let config = canonical_model(config, &base_model);
                         let slug = if design.name() == "CSGN" {
-                            "csgn-spectrum-100".to_string()
+                            format!("csgn-spectrum-{}", base.training.latent_base_scale)
                         } else {
                             slugify(design.name())
                         };

@@ -43,7 +43,7 @@ fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
 }
 
-fn table<'a>(outcome: &'a Outcome, id: TableId) -> &'a TableResult {
+fn table(outcome: &Outcome, id: TableId) -> &TableResult {
     outcome.tables.iter().find(|t| t.table == id).unwrap_or_else(|| panic!("{id} missing"))
 }
 
@@ -90,7 +90,8 @@ fn interruption_resumes_and_finished_work_is_skipped() {
 #[test]
 fn output_is_complete_and_consistent() {
     let f = fixture();
-    let outcome = &f.second;
+    // The files on disk were written by the last (fully cached) call.
+    let outcome = &f.third;
     assert_eq!(outcome.tables.iter().map(|t| t.table).collect::<Vec<_>>(), TableId::ALL.to_vec());
     let report = read(&f.out.join("REPORT.md"));
     for table in &outcome.tables {
