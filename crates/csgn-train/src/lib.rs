@@ -30,6 +30,7 @@
 //! assert!(log.critic_loss.is_finite() && log.gradient_penalty >= 0.0);
 //! ```
 
+pub mod baselines;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
