@@ -143,13 +143,16 @@ def main():
         sys.exit(f"unknown case {case}: use stgcn, svgc, critic or conv")
     run()  # warm-up
     times = []
+    cpu_start = time.process_time()
     for _ in range(iterations):
         start = time.perf_counter()
         run()
         times.append((time.perf_counter() - start) * 1e3)
+    cpu_ms = (time.process_time() - cpu_start) * 1e3 / iterations
     times.sort()
     print(f"torch {torch.__version__} {case}: median {statistics.median(times):.1f} ms, "
-          f"mean {statistics.fmean(times):.1f} ms, min {times[0]:.1f} ms over {iterations} iterations "
+          f"mean {statistics.fmean(times):.1f} ms, min {times[0]:.1f} ms, CPU {cpu_ms:.1f} ms per iteration "
+          f"over {iterations} iterations "
           f"({torch.get_num_threads()} threads)")
 
 

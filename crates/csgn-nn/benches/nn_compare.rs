@@ -13,6 +13,17 @@ use csgn_nn::Tensor;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// CPU time (user + system) of this process in seconds, from `/proc/self/stat` (Linux; `None`
+/// elsewhere). On an oversubscribed machine it is a steadier measure than the wall clock.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();
     let case = args.first().map(String::as_str).unwrap_or("stgcn");
@@ -51,6 +62,7 @@ fn main() {
         }
     };
     run(); // warm-up
+    let cpu_start = process_cpu_seconds();
     let mut times: Vec<f64> = (0..iterations)
         .map(|_| {
             let start = Instant::now();
@@ -58,10 +70,15 @@ fn main() {
             start.elapsed().as_secs_f64() * 1e3
         })
         .collect();
+    let cpu_ms = match (cpu_start, process_cpu_seconds()) {
+        (Some(a), Some(b)) => format!("{:.1} ms", (b - a) * 1e3 / iterations as f64),
+        _ => "n/a".to_string(),
+    };
     times.sort_by(f64::total_cmp);
     let mean = times.iter().sum::<f64>() / times.len() as f64;
     println!(
-        "csgn-nn {case}: median {:.1} ms, mean {mean:.1} ms, min {:.1} ms over {iterations} iterations ({} rayon threads)",
+        "csgn-nn {case}: median {:.1} ms, mean {mean:.1} ms, min {:.1} ms, CPU {cpu_ms} per iteration over \
+         {iterations} iterations ({} rayon threads)",
         times[times.len() / 2],
         times[0],
         rayon::current_num_threads()
