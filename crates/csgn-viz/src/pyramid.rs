@@ -137,10 +137,11 @@ font-family=\"sans-serif\">",
         let _ = writeln!(svg, "<g class=\"level\" data-level=\"{level_idx}\">");
         let _ = writeln!(
             svg,
-            "<text x=\"{}\" y=\"{}\" font-size=\"13\" text-anchor=\"middle\">level {level_idx}: {} vertices</text>",
+            "<text x=\"{}\" y=\"{}\" font-size=\"13\" text-anchor=\"middle\">level {level_idx}: {} {}</text>",
             fmt_num(level_idx as f64 * pw + 0.5 * pw, 1),
             fmt_num(title_h + 16.0, 1),
-            level.n_vertices()
+            level.n_vertices(),
+            if level.n_vertices() == 1 { "vertex" } else { "vertices" }
         );
         if options.show_context {
             for &(a, b) in skeleton.edges() {

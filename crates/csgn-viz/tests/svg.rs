@@ -118,9 +118,10 @@ fn ntu_pyramid_svg_has_every_level_vertex_and_edge() {
     assert_eq!(count(&doc, "line", "edge"), n_edges);
     assert_eq!(report.edges_per_level.iter().sum::<usize>(), n_edges);
     assert_eq!(count(&doc, "line", "context"), 4 * skeleton.edges().len());
-    for (level_idx, n) in [25, 11, 5, 1].iter().enumerate() {
+    for (level_idx, n) in [25, 11, 5].iter().enumerate() {
         assert!(text.contains(&format!("level {level_idx}: {n} vertices")));
     }
+    assert!(text.contains("level 3: 1 vertex<"));
     // Vertices of level 1 sit on their original joints' rest positions: the same x offset in level 0's
     // panel plus one panel width.
     let cx = |level: &str, joint: &str| -> f64 {
