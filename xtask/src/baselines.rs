@@ -1,10 +1,26 @@
-//! Table 2's baselines (ERD, acLSTM, HP-GAN, Two-Stage).
+//! Table 2's baselines (ERD, acLSTM, HP-GAN, Two-Stage), trained by `csgn_train::baselines`.
 //!
-//! They are trained by `csgn_train::baselines` (`BaselineConfig::preset`, `BaselineTrainer`,
-//! `BaselineModel`), a module being written in parallel with this crate. Until it exists, every
-//! baseline row of Table 2 is shown as `missing: <reason>`.
+//! Seeds: every baseline continues 10 real frames (`BaselineModel::seed_clips`: the first frames of
+//! random clips of the generator's training data); the seed frames are not part of the scored
+//! sequences. Two-Stage generates one clip of its fixed length, so only its Short column is scored,
+//! as in the paper.
 
-/// Why the baseline `name` has no row yet.
-pub fn missing_reason(name: &str) -> String {
-    format!("csgn_train::baselines (the {name} model) has not landed in csgn-train yet")
+use anyhow::{Context, Result};
+use csgn_train::baselines::BaselineKind;
+
+/// The baseline of a Table 2 row label.
+pub fn kind_of(name: &str) -> Result<BaselineKind> {
+    BaselineKind::ALL
+        .into_iter()
+        .find(|k| k.paper_name() == name)
+        .with_context(|| format!("csgn-train has no baseline named {name}"))
+}
+
+/// The baseline preset for a CSGN preset: `tiny` for `tiny`, `small` for `small`, `paper` otherwise.
+pub fn preset_for(csgn_preset: &str) -> &'static str {
+    match csgn_preset {
+        "tiny" => "tiny",
+        "small" => "small",
+        _ => "paper",
+    }
 }

@@ -72,14 +72,14 @@ pub fn write_figures(plan: &Plan, out: &Path) -> Result<Figures> {
         GifOptions { panel_width: 160, panel_height: 160, max_frames: 160, ..GifOptions::default() };
     for row in &plan.rows {
         let (idx, which) = match row.source {
-            RowSource::Trained(idx) => (idx, Which::Trained),
+            RowSource::Trained(idx) | RowSource::Baseline(idx) => (idx, Which::Trained),
             RowSource::Untrained(idx) => (idx, Which::Untrained),
             RowSource::Missing(_) => continue,
         };
         let spec = &plan.runs[idx];
         let sample = runs::sample_path(spec, which);
         let sequence = read_sequence_npy(&sample, 0)?;
-        let skeleton = runs::csgn_config(spec).skeleton.build()?;
+        let skeleton = runs::skeleton_of(spec).build()?;
         let caption = format!("{} {} {}", row.table, row.group, row.label).replace("  ", " ");
         let panel = Panel::new(caption.clone(), sequence.view(), &skeleton)?;
         let path = dir.join(format!(

@@ -138,8 +138,7 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
         (s.batch_size as f64 / 16.0) * (s.seq_len as f64 / 32.0) * (s.n_critic as f64 + 2.0) / 7.0;
     let mut step_seconds = Vec::new();
     for spec in &plan.runs {
-        let config = runs::csgn_config(spec);
-        let seconds = if measure {
+        let seconds = if let (true, Some(config)) = (measure, runs::csgn_config(spec)) {
             let mut probe = config.clone();
             probe.training.steps = 3;
             let mut trainer = Trainer::new(probe, None, &[])?;
@@ -342,12 +341,12 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
             let paper = Plan::paper_row(row, mikudance).map(|p| p.values);
             let (cells, run, evaluation) = match &row.source {
                 RowSource::Missing(why) => (vec![Cell::Missing(why.clone()); columns.len()], None, None),
-                RowSource::Trained(idx) | RowSource::Untrained(idx) => {
+                RowSource::Trained(idx) | RowSource::Untrained(idx) | RowSource::Baseline(idx) => {
                     let spec = &plan.runs[*idx];
-                    let which = if matches!(row.source, RowSource::Trained(_)) {
-                        Which::Trained
-                    } else {
+                    let which = if matches!(row.source, RowSource::Untrained(_)) {
                         Which::Untrained
+                    } else {
+                        Which::Trained
                     };
                     let label = format!("{} {}", table, row.label);
                     let evaluation = runs::evaluate_run(
@@ -367,7 +366,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
                         let (effective, stored) = paper_size_params(design.name())?;
                         cells.push(Cell::Value(effective));
                         cells.push(Cell::Value(stored));
-                        cells.push(Cell::Value(trained_size_params(runs::csgn_config(spec))?));
+                        let config = runs::csgn_config(spec).context("Table 4 rows are CSGN runs")?;
+                        cells.push(Cell::Value(trained_size_params(config)?));
                     }
                     cells.extend(report::score_cells(table, &evaluation.report));
                     (cells, Some(format!("runs/{}", spec.folder_name())), Some(evaluation.report))

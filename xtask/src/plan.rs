@@ -5,6 +5,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use csgn_metrics::cache::fnv1a64;
+use csgn_train::baselines::{BaselineConfig, BaselineKind};
 use csgn_train::config::{LatentRule, TrainConfig};
 use csgn_train::model::{GeneratorVariant, ModelConfig};
 use serde::{Deserialize, Serialize};
@@ -126,6 +127,8 @@ impl ScaleSettings {
 pub enum RunKind {
     /// A CSGN generator (any Table 4 variant, any Table 3 prior) trained by csgn-train's `Trainer`.
     Csgn(Box<TrainConfig>),
+    /// A Table 2 baseline trained by csgn-train's `BaselineTrainer`.
+    Baseline(Box<BaselineConfig>),
 }
 
 /// One training run, identified by the hash of its full configuration.
@@ -157,10 +160,38 @@ impl RunSpec {
         RunSpec { slug: slug.to_string(), hash, kind: RunKind::Csgn(Box::new(config)) }
     }
 
+    /// A baseline run of `kind` at `preset` size on the CSGN row's data, skeleton and seed.
+    pub fn baseline(
+        kind: BaselineKind,
+        preset: &str,
+        steps: u64,
+        base: &TrainConfig,
+        runs_dir: &Path,
+    ) -> Result<RunSpec> {
+        let mut config = BaselineConfig::preset(
+            kind,
+            preset,
+            base.data.source.clone(),
+            base.skeleton.clone(),
+            runs_dir.to_path_buf(),
+            "pending".into(),
+            base.run.seed,
+        )?;
+        config.set_steps(steps as usize);
+        config.run.name = String::new();
+        config.run.out_dir = Default::default();
+        let hash = config_hash(&("baseline", &config));
+        let slug = slugify(kind.paper_name());
+        config.run.name = format!("{slug}-{hash}");
+        config.run.out_dir = runs_dir.to_path_buf();
+        Ok(RunSpec { slug, hash, kind: RunKind::Baseline(Box::new(config)) })
+    }
+
     /// Generator steps the run trains for.
     pub fn steps(&self) -> u64 {
         match &self.kind {
             RunKind::Csgn(config) => config.training.steps,
+            RunKind::Baseline(config) => config.training.steps,
         }
     }
 }
@@ -186,6 +217,8 @@ pub enum RowSource {
     Trained(usize),
     /// The same run before training (its step-0 checkpoint): the reference every trained row must beat.
     Untrained(usize),
+    /// A trained baseline run.
+    Baseline(usize),
     /// The row cannot be computed; the reason is shown in its cells.
     Missing(String),
 }
@@ -349,8 +382,16 @@ impl Plan {
                         if quick && name != "ERD" {
                             continue;
                         }
-                        let why = crate::baselines::missing_reason(name);
-                        plan.push(table, "", name, RowSource::Missing(why), None);
+                        let kind = crate::baselines::kind_of(name)?;
+                        let spec = RunSpec::baseline(
+                            kind,
+                            crate::baselines::preset_for(&plan.settings.preset),
+                            plan.settings.baseline_steps,
+                            base,
+                            runs_dir,
+                        )?;
+                        let idx = plan.add_run(spec);
+                        plan.push(table, "", name, RowSource::Baseline(idx), None);
                     }
                     plan.push(table, "reference", "CSGN, untrained", RowSource::Untrained(idx), None);
                 }

@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use csgn_metrics::{EvalConfig, FeatureStats, Report, StgcnClassifier, evaluate};
+use csgn_train::baselines::{BaselineConfig, BaselineModel, BaselineTrainer};
 use csgn_train::config::{InverseSchedule, TrainConfig};
 use csgn_train::generate::{Model, write_npy};
 use csgn_train::trainer::{DiagnosticsLog, StepLog, Trainer, files, latest_checkpoint};
@@ -91,16 +92,99 @@ pub fn read_log(run_dir: &Path) -> Result<Vec<StepLog>> {
         .collect()
 }
 
-/// The CSGN configuration of a run.
-pub fn csgn_config(spec: &RunSpec) -> &TrainConfig {
+/// The CSGN configuration of a run (`None` for a baseline).
+pub fn csgn_config(spec: &RunSpec) -> Option<&TrainConfig> {
     match &spec.kind {
-        RunKind::Csgn(config) => config,
+        RunKind::Csgn(config) => Some(config),
+        RunKind::Baseline(_) => None,
+    }
+}
+
+/// The skeleton section of a run.
+pub fn skeleton_of(spec: &RunSpec) -> &csgn_train::config::SkeletonSection {
+    match &spec.kind {
+        RunKind::Csgn(config) => &config.skeleton,
+        RunKind::Baseline(config) => &config.skeleton,
     }
 }
 
 /// The run folder of a run.
 pub fn run_dir(spec: &RunSpec) -> PathBuf {
-    csgn_config(spec).run_dir()
+    match &spec.kind {
+        RunKind::Csgn(config) => config.run_dir(),
+        RunKind::Baseline(config) => config.run_dir(),
+    }
+}
+
+fn read_done(dir: &Path) -> Result<Option<DoneInfo>> {
+    match fs::read_to_string(dir.join(DONE)) {
+        Ok(text) => Ok(Some(
+            serde_json::from_str(&text)
+                .with_context(|| format!("{} is not a done record", dir.join(DONE).display()))?,
+        )),
+        Err(_) => Ok(None),
+    }
+}
+
+/// Trains a baseline run to its steps, skipping a finished run and resuming an unfinished one.
+fn ensure_baseline_trained(
+    spec: &RunSpec,
+    config: &BaselineConfig,
+    label: &str,
+    budget: &mut Option<u64>,
+    step_seconds: f64,
+    progress: &Progress,
+) -> Result<TrainStatus> {
+    let dir = config.run_dir();
+    let total = config.training.steps;
+    if let Some(info) = read_done(&dir)? {
+        progress.skip(total as f64 * step_seconds);
+        progress.println(&format!("[reproduce] {label}: trained already ({} steps), skipped", info.steps));
+        return Ok(TrainStatus::Done { info, trained_now: 0, resumed_from: None });
+    }
+    let resumed = if dir.exists() { BaselineTrainer::resume(&dir).ok() } else { None };
+    let (mut trainer, resumed_from) = match resumed {
+        Some(trainer) => {
+            let step = trainer.step();
+            progress.println(&format!("[reproduce] {label}: resuming from step {step} of {total}"));
+            (trainer, Some(step))
+        }
+        None => {
+            if dir.exists() {
+                fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+            }
+            (
+                BaselineTrainer::new((*config).clone())
+                    .with_context(|| format!("cannot start {}", spec.folder_name()))?,
+                None,
+            )
+        }
+    };
+    progress.start_phase(&format!("{label}: training"), total);
+    progress.set_phase_position(trainer.step());
+    progress.skip(trainer.step() as f64 * step_seconds);
+    let mut trained_now = 0;
+    let started = Instant::now();
+    while trainer.step() < total {
+        let chunk = budget.map_or(10, |b| b.min(10));
+        if chunk == 0 {
+            // `run_steps` checkpoints when it stops, so the run resumes from here.
+            return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
+        }
+        let before = trainer.step();
+        trainer.run_steps(chunk, false)?;
+        let done = trainer.step() - before;
+        trained_now += done;
+        if let Some(b) = budget.as_mut() {
+            *b -= done;
+        }
+        progress.advance(done, done as f64 * step_seconds);
+    }
+    let train_seconds = started.elapsed().as_secs_f64();
+    let info =
+        DoneInfo { steps: total, train_seconds, seconds_per_step: train_seconds / trained_now.max(1) as f64 };
+    write_atomic(&dir.join(DONE), &serde_json::to_string_pretty(&info)?)?;
+    Ok(TrainStatus::Done { info, trained_now, resumed_from })
 }
 
 /// Trains the run of `spec` to its configured steps, skipping a finished run and resuming an
@@ -114,7 +198,12 @@ pub fn ensure_trained(
     progress: &Progress,
     command: &[String],
 ) -> Result<TrainStatus> {
-    let config = csgn_config(spec);
+    let config: &TrainConfig = match &spec.kind {
+        RunKind::Csgn(config) => config,
+        RunKind::Baseline(config) => {
+            return ensure_baseline_trained(spec, config, label, budget, step_seconds, progress);
+        }
+    };
     let dir = config.run_dir();
     let total = config.training.steps;
     if let Ok(text) = fs::read_to_string(dir.join(DONE)) {
@@ -259,21 +348,42 @@ pub fn evaluate_run(
         progress.skip(eval_seconds);
         return Ok(evaluation);
     }
-    let model = match which {
-        Which::Trained => Model::load(&dir, None)?,
-        Which::Untrained => Model::load(&dir, Some(&dir.join(UNTRAINED)))?,
-    };
     let n = settings.n_sequences;
     progress.start_phase(&format!("{label}: generating and scoring"), n as u64 + 1);
     let started = Instant::now();
-    let mut sequences = Vec::with_capacity(n);
     let per_unit = eval_seconds / (n as f64 + 1.0);
-    for i in 0..n as u64 {
-        sequences.push(model.sample_one(sample_seed, i, settings.n_frames())?);
-        progress.advance(1, per_unit);
-    }
-    let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
-    let samples: Array4<f32> = stack(Axis(0), &views)?;
+    let mut eval_config = eval_config;
+    let samples: Array4<f32> = match &spec.kind {
+        RunKind::Csgn(_) => {
+            let model = match which {
+                Which::Trained => Model::load(&dir, None)?,
+                Which::Untrained => Model::load(&dir, Some(&dir.join(UNTRAINED)))?,
+            };
+            let mut sequences = Vec::with_capacity(n);
+            for i in 0..n as u64 {
+                sequences.push(model.sample_one(sample_seed, i, settings.n_frames())?);
+                progress.advance(1, per_unit);
+            }
+            let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
+            stack(Axis(0), &views)?
+        }
+        RunKind::Baseline(_) => {
+            let model = BaselineModel::load(&dir)?;
+            // Seeds: 10 real frames of the generator's training clips, not scored.
+            let seeds = model.seed_clips(n, sample_seed)?;
+            let n_frames = match model.fixed_length() {
+                Some(fixed) => {
+                    // Two-Stage: one clip of its fixed length; Short only, as the paper.
+                    eval_config.protocols = vec![csgn_metrics::Protocol::Short];
+                    (fixed / crate::plan::SNIPPET_LEN).max(1) * crate::plan::SNIPPET_LEN
+                }
+                None => settings.n_frames(),
+            };
+            let generated = model.generate(seeds.view(), n_frames, sample_seed)?;
+            progress.advance(n as u64, per_unit * n as f64);
+            generated
+        }
+    };
     let generate_seconds = started.elapsed().as_secs_f64();
     let sample_path = sample_path(spec, which);
     write_npy(&sample_path, &samples.slice(s![0..1, .., .., ..]).to_owned())?;

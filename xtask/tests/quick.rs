@@ -79,7 +79,9 @@ fn interruption_resumes_and_finished_work_is_skipped() {
     // Every run's log has each step exactly once, in order.
     let runs: Vec<_> = std::fs::read_dir(f.out.join("runs")).unwrap().map(|e| e.unwrap().path()).collect();
     assert_eq!(runs.len(), f.second.n_runs);
-    for run in runs {
+    for run in
+        runs.into_iter().filter(|r| r.file_name().is_some_and(|n| n.to_string_lossy().starts_with("csgn")))
+    {
         let steps: Vec<u64> = xtask::runs::read_log(&run).unwrap().iter().map(|l| l.step).collect();
         assert_eq!(steps, (1..=20).collect::<Vec<_>>(), "{}", run.display());
         assert!(run.join(xtask::runs::DONE).exists());
@@ -162,4 +164,20 @@ fn trained_csgn_beats_the_untrained_generator_on_every_fid_column() {
     // The report states the outcome plainly either way.
     assert!(report.contains(if beats { "trained CSGN beats the untrained" } else { "does NOT beat" }));
     assert!(beats, "trained vs untrained FID (column, trained, untrained): {columns:?}");
+}
+
+#[test]
+fn the_report_states_the_autoregressive_time_gap_check_plainly() {
+    let f = fixture();
+    let t2 = table(&f.third, TableId::Table2);
+    let (erd_gap, csgn_gap) =
+        xtask::report::time_gap(t2, "ERD").expect("ERD and CSGN have FIDs at the quick scale");
+    let report = read(&f.out.join("REPORT.md"));
+    // The paper: an autoregressive baseline loses more from mean-ensemble to mean-time FID than CSGN.
+    // Whatever the measurement says, the report must say it plainly.
+    let expected = if erd_gap > csgn_gap { "as in the paper, ERD's" } else { "unlike the paper, ERD's" };
+    assert!(
+        report.contains(expected),
+        "ERD gap {erd_gap}, CSGN gap {csgn_gap}; REPORT.md must say `{expected}`"
+    );
 }
