@@ -242,7 +242,7 @@ pub struct TrainingSection {
     #[serde(default = "default_single_scale")]
     pub latent_single_scale: f64,
     /// Decay of the exponential moving average of G's weights that sampling uses (0: none, sample
-    /// from G itself as the paper does). The decay after step `s` is `min(decay, (1 + s) / (10 + s))`.
+    /// from G itself as the paper does). The decay after step `s` is `min(decay, s / (s + 2))`.
     #[serde(default)]
     pub generator_ema: f64,
     /// When `H` is trained.

@@ -96,7 +96,8 @@ impl Model {
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut rng)?;
         let mut bundle = NpzBundle::load(&path)?;
         // Sampling uses the moving average of G's weights when the run kept one.
-        let g = if bundle.names().any(|n| n.starts_with(&format!("{EMA_PREFIX}."))) { EMA_PREFIX } else { "g" };
+        let g =
+            if bundle.names().any(|n| n.starts_with(&format!("{EMA_PREFIX}."))) { EMA_PREFIX } else { "g" };
         let mut staged = Vec::new();
         for (name, p) in generator.parameters() {
             staged.push((p.clone(), bundle.take_finite::<f32>(&format!("{g}.param.{name}"), &p.shape())?));

@@ -147,10 +147,12 @@ fn copy_weights(to: &Generator, from: &Generator) {
     }
 }
 
-/// The moving average's decay after generator step `step`: `min(decay, (1 + step) / (10 + step))`, so
-/// that the average follows G closely in the first steps instead of remembering its initialisation.
+/// The moving average's decay after generator step `step`: `min(decay, step / (step + 2))`, so that
+/// early on the average spans about the latest half of training instead of remembering the
+/// initialisation (measured: with a plain 0.99 the average still lost to the untrained generator after
+/// 100 tiny steps).
 fn ema_decay(decay: f64, step: u64) -> f32 {
-    decay.min((1.0 + step as f64) / (10.0 + step as f64)) as f32
+    decay.min(step as f64 / (step as f64 + 2.0)) as f32
 }
 
 /// One step of the moving average `theta_ema <- d theta_ema + (1 - d) theta` over G's parameters; the

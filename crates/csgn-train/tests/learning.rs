@@ -1,44 +1,89 @@
-//! Evidence of learning: the tiny preset on the synthetic NTU-25 dataset (clean clips of 32 frames,
-//! batch 16, 5 critic steps per generator step, the paper's optimiser settings).
+//! Evidence of learning: the example configuration (tiny preset, synthetic NTU-25 clips of 32 frames,
+//! batch 16, 5 critic steps per generator step, the paper's optimiser settings, sampling from the moving
+//! average of G) trained for 200 generator steps, against the same generator untrained.
 //!
-//! Measured (2 cores, test profile, `cargo run --profile test -p csgn-train --example learning_curve --
-//! 150 25`): the training Wasserstein estimate, averaged over blocks of 25 steps, rises to 1.84 while
-//! the critic learns to separate the untrained generator (steps 26-50) and falls to 0.03 by steps
-//! 126-150; the bone-length error of the fixed-latent samples (mean `|l - L| / L` against the data's
-//! bone lengths) peaks at 5.16 (step 50) and falls to 2.82 (step 150). It is still above the untrained
-//! generator's 1.53 after 150 steps: the tiny model's samples are jittery (joint speed 5x the data's)
-//! this early, so the test checks the fall from the peak, not a win over the untrained generator.
+//! Checked: (1) the critic's Wasserstein estimate, averaged over blocks of 25 steps, falls clearly from
+//! its peak (the critic first separates the untrained generator, then G closes the gap); (2) the FID of
+//! long samples (N = 48 sequences of 256 frames, short, mean-ensemble and mean-time protocols) from a
+//! tiny ST-GCN classifier trained on clips the generator never sees is clearly below the untrained
+//! generator's on every protocol; (3) the bone-length error is reported, not asserted: samples keep
+//! a few centimetres of joint noise, which the relative error of the 2-4 cm hand bones magnifies, so
+//! it stays above the untrained generator's (which outputs one static average pose) at this scale.
 //!
-//! Ignored by default because it takes about 100 s on 2 cores; run it with
+//! Measured (2 cores, loaded, release): W blocks peak at 3.59 (steps 26-50) and end at 0.34 (steps
+//! 176-200); FID short/ensemble/time untrained 44.25 / 45.98 / 45.66, trained 7.32 / 13.59 / 16.37;
+//! bone-length error untrained 1.528, trained 1.991.
+//!
+//! Ignored by default because it takes about four minutes on 2 cores; `cargo xtask reproduce
+//! --scale quick` checks the same "trained beats untrained on every FID column" in CI. Run it with
 //! `cargo test --release -p csgn-train --test learning -- --ignored --nocapture`.
 
 mod common;
 
 use anyhow::Result;
 use common::TempDir;
+use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
+use csgn_graph::Skeleton;
+use csgn_metrics::train::{TrainConfig as ClassifierConfig, centre_crops};
+use csgn_metrics::{ClipDataset, EvalConfig, StgcnConfig, evaluate, real_stats, train_classifier};
 use csgn_train::data::DataSource;
 use csgn_train::trainer::Trainer;
 
-const STEPS: u64 = 150;
+const STEPS: u64 = 200;
 const BLOCK: u64 = 25;
-/// The last block's W estimate must be below this fraction of the largest block's (measured 0.015).
+/// The last block's W estimate must be below this fraction of the largest block's.
 const W_RATIO: f64 = 0.25;
-/// The last bone-length error must be below this fraction of the largest one (measured 0.55).
-const BONE_RATIO: f64 = 0.7;
+/// Every trained FID must be below this fraction of the untrained generator's on the same protocol.
+const FID_RATIO: f64 = 0.6;
+
+fn clips(name: &str, seed: u64, n_clips: usize) -> Result<ClipDataset> {
+    let generator = SynthGenerator::new(SynthConfig::default(), seed);
+    let clips: Vec<_> = (0..n_clips as u64).map(|i| generator.clip_with_len(i, 44)).collect();
+    Ok(ClipDataset::new(
+        name,
+        clips.iter().map(|c| c.data.clone()).collect(),
+        clips.iter().map(|c| c.label).collect(),
+        SynthAction::COUNT,
+    )?)
+}
 
 #[test]
-#[ignore = "about 100 s on 2 cores; run with --ignored (see the module documentation)"]
+#[ignore = "about four minutes on 2 cores; run with --ignored (see the module documentation)"]
 fn the_tiny_preset_learns_the_synthetic_dataset() -> Result<()> {
+    let skeleton = Skeleton::ntu25();
+    let classifier_config = ClassifierConfig {
+        epochs: 8,
+        batch_size: 16,
+        lr_steps: vec![6],
+        ..ClassifierConfig::reference(StgcnConfig::tiny(SynthAction::COUNT), 1)
+    };
+    let classifier =
+        train_classifier(&classifier_config, &skeleton, &clips("train", 101, 600)?, None, |_| true)?
+            .classifier;
+    let held_out = clips("held-out", 201, 240)?;
+    let views: Vec<_> = held_out.clips.iter().map(|c| c.view()).collect();
+    let real = real_stats(&classifier, centre_crops(&views, 32)?.view(), 256)?;
+
     let tmp = TempDir::new("learn");
     let mut config = common::tiny_config(&tmp.0, "learn");
-    config.data.source = DataSource::Synthetic { n_clips: 256, seed: 7, noise: false };
+    config.data.source = DataSource::Synthetic { n_clips: 512, seed: 8, noise: false };
     config.training.steps = STEPS;
     config.training.batch_size = 16;
     config.training.n_critic = 5;
     config.training.diagnostics_batch = 32;
     let mut trainer = Trainer::new(config, None, &[])?;
+    let latents = trainer.sampler().sample_f32_batch(48, 256 / 16, 999)?;
+    let normalizer = trainer.pool().normalizer();
+    let score = |trainer: &mut Trainer| -> Result<Vec<f64>> {
+        let mut samples = trainer.generate_eval(latents.clone());
+        normalizer.denormalize_in_place(&mut samples);
+        let report = evaluate(&classifier, &real, samples.view(), &EvalConfig::default())?;
+        Ok(report.scores.iter().map(|s| s.fid).collect())
+    };
+    let untrained_fid = score(&mut trainer)?;
+    let untrained_bone = trainer.diagnostics()?.bone_length_error;
+
     let mut w_blocks = Vec::new();
-    let mut bone_errors = Vec::new();
     while trainer.step() < STEPS {
         let mut w = 0.0;
         for _ in 0..BLOCK {
@@ -47,20 +92,23 @@ fn the_tiny_preset_learns_the_synthetic_dataset() -> Result<()> {
             w += log.wasserstein / BLOCK as f64;
         }
         w_blocks.push(w);
-        bone_errors.push(trainer.diagnostics()?.bone_length_error);
-        println!("step {}: W {w:.4}, bone-length error {:.4}", trainer.step(), bone_errors.last().unwrap());
+        println!("step {}: W {w:.4}", trainer.step());
     }
-    let max = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let (w_last, bone_last) = (*w_blocks.last().unwrap(), *bone_errors.last().unwrap());
-    assert!(
-        w_last < W_RATIO * max(&w_blocks),
-        "W estimate {w_last} not clearly below its peak {}",
-        max(&w_blocks)
-    );
-    assert!(
-        bone_last < BONE_RATIO * max(&bone_errors),
-        "bone-length error {bone_last} not clearly below its peak {}",
-        max(&bone_errors)
-    );
+    let trained_fid = score(&mut trainer)?;
+    let trained_bone = trainer.diagnostics()?.bone_length_error;
+    println!("FID short/ensemble/time: untrained {untrained_fid:.2?}, trained {trained_fid:.2?}");
+    println!("bone-length error: untrained {untrained_bone:.3}, trained {trained_bone:.3}");
+
+    let peak = w_blocks.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let w_last = *w_blocks.last().expect("blocks");
+    assert!(w_last < W_RATIO * peak, "W estimate {w_last} not clearly below its peak {peak}");
+    for ((trained, untrained), protocol) in
+        trained_fid.iter().zip(&untrained_fid).zip(["short", "ensemble", "time"])
+    {
+        assert!(
+            *trained < FID_RATIO * untrained,
+            "{protocol} FID {trained:.2} is not clearly below the untrained generator's {untrained:.2}"
+        );
+    }
     Ok(())
 }
