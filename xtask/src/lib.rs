@@ -106,6 +106,9 @@ impl Estimate {
 /// under load (BENCHMARKS.md, csgn-train: 0.65 s with 5 critic steps).
 const TINY_STEP_SECONDS: f64 = 0.65;
 
+/// Seconds per step of a tiny baseline (ERD measured at 0.04 s at batch 8; a margin for the GANs).
+const BASELINE_STEP_SECONDS: f64 = 0.1;
+
 /// The CSGN configuration of Table 2's CSGN row at `settings` on `data`.
 pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed: u64) -> TrainConfig {
     let mut config = TrainConfig::example();
@@ -147,8 +150,11 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
             trainer.train_step()?;
             trainer.train_step()?;
             started.elapsed().as_secs_f64() / 2.0
-        } else {
+        } else if runs::csgn_config(spec).is_some() {
             TINY_STEP_SECONDS * scale_factor
+        } else {
+            // The tiny baselines train at about 0.04 s per step at batch 8 (quick scale, measured).
+            BASELINE_STEP_SECONDS * scale_factor
         };
         step_seconds.push(seconds);
     }

@@ -54,8 +54,10 @@ pub struct ScaleSettings {
 pub const SNIPPET_LEN: usize = 32;
 
 impl ScaleSettings {
-    /// The settings of `scale`. The default scale's numbers come from per-step times measured on the
-    /// 2-core development machine (BENCHMARKS.md, section xtask).
+    /// The settings of `scale`. The default scale's step count comes from per-step times measured on
+    /// the 2-core development machine by `cargo xtask reproduce --dry-run` (2026-12-12, load average
+    /// about 10: 0.4 to 1.3 s per tiny CSGN step with 5 critic steps, 19 runs), so that every table fits
+    /// in an hour.
     pub fn of(scale: Scale) -> ScaleSettings {
         match scale {
             Scale::Quick => ScaleSettings {
@@ -79,7 +81,7 @@ impl ScaleSettings {
             Scale::Default => ScaleSettings {
                 scale,
                 preset: "tiny".into(),
-                steps: 300,
+                steps: 200,
                 batch_size: 16,
                 n_critic: 5,
                 seq_len: 32,
@@ -92,7 +94,7 @@ impl ScaleSettings {
                 classifier_epochs: 8,
                 classifier_clips: 600,
                 real_clips: 240,
-                baseline_steps: 300,
+                baseline_steps: 200,
             },
             Scale::Paper => ScaleSettings {
                 scale,
