@@ -106,6 +106,10 @@ impl Estimate {
 /// under load (BENCHMARKS.md, csgn-train: 0.65 s with 5 critic steps).
 const TINY_STEP_SECONDS: f64 = 0.65;
 
+/// Seconds per step of the paper-ntu preset at batch 32, 64 frames, 5 critic steps (BENCHMARKS.md,
+/// csgn-train: 64.6 s); the paper-size baselines are counted at the same rate.
+const PAPER_STEP_SECONDS: f64 = 64.6;
+
 /// Seconds per step of a tiny baseline (ERD measured at 0.04 s at batch 8; a margin for the GANs).
 const BASELINE_STEP_SECONDS: f64 = 0.1;
 
@@ -151,7 +155,9 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
             trainer.train_step()?;
             started.elapsed().as_secs_f64() / 2.0
         } else if runs::csgn_config(spec).is_some() {
-            TINY_STEP_SECONDS * scale_factor
+            if s.preset == "tiny" { TINY_STEP_SECONDS * scale_factor } else { PAPER_STEP_SECONDS }
+        } else if s.preset != "tiny" {
+            PAPER_STEP_SECONDS
         } else {
             // The tiny baselines train at about 0.04 s per step at batch 8 (quick scale, measured).
             BASELINE_STEP_SECONDS * scale_factor
