@@ -264,23 +264,32 @@ fn bvh(dir: &Path, settings: &ScaleSettings, seed: u64, data_dir: &Path) -> Resu
     if paths.is_empty() {
         bail!("{} holds no .bvh files", dir.display());
     }
-    let first = csgn_data::bvh::Bvh::read(&paths[0])?;
-    let skeleton = first.skeleton("bvh", None)?;
-    let names = first.joint_names();
-    let mut kept = Vec::new();
-    let mut notes = Vec::new();
+    // Files must share one hierarchy; the hierarchy most files share is kept.
+    let mut groups: Vec<(Vec<String>, Vec<PathBuf>, csgn_data::bvh::Bvh)> = Vec::new();
     for path in &paths {
         let bvh = csgn_data::bvh::Bvh::read(path)?;
-        if bvh.joint_names() == names {
-            kept.push(path.clone());
-        } else {
-            notes.push(format!(
-                "{} was left out: its hierarchy differs from {}'s",
-                path.display(),
-                paths[0].display()
-            ));
+        let names = bvh.joint_names();
+        match groups.iter_mut().find(|g| g.0 == names) {
+            Some(group) => group.1.push(path.clone()),
+            None => groups.push((names, vec![path.clone()], bvh)),
         }
     }
+    groups.sort_by_key(|g| std::cmp::Reverse(g.1.len()));
+    let (_, kept, first) = groups.remove(0);
+    let mut notes: Vec<String> = groups
+        .iter()
+        .flat_map(|g| g.1.iter())
+        .map(|p| format!("{} was left out: its hierarchy differs from the one most files share", p.display()))
+        .collect();
+    if kept.len() < 2 {
+        bail!(
+            "bvh:{}: the classifier needs at least two files with one hierarchy (one class per file); the \
+             largest group sharing a hierarchy has {} file(s)",
+            dir.display(),
+            kept.len()
+        );
+    }
+    let skeleton = first.skeleton("bvh", None)?;
     let samples = samples_from_bvh_files(&kept, BVH_SCALE)?;
     // The paper's MikuDance rule: the first half of every sequence trains the generators, the second
     // half the classifier; the label is the sequence (dance) index.
