@@ -146,7 +146,8 @@ pub fn to_frames(x: ArrayView4<'_, f32>) -> Array3<f32> {
 pub fn from_frames(x: Array3<f32>, channels: usize, joints: usize) -> Array4<f32> {
     let (b, t, d) = x.dim();
     assert_eq!(d, channels * joints, "from_frames: {d} values per frame for {channels} x {joints}");
-    let split = x.into_shape_with_order((b, t, channels, joints)).expect("contiguous frames");
+    let standard = x.as_standard_layout().into_owned();
+    let split = standard.into_shape_with_order((b, t, channels, joints)).expect("contiguous frames");
     split.permuted_axes([0, 2, 1, 3]).as_standard_layout().into_owned()
 }
 

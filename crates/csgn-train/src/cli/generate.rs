@@ -178,6 +178,9 @@ fn load_model(run_dir: &Path, checkpoint: Option<&Path>) -> Result<Model> {
 
 /// Runs `csgn sample`.
 pub fn run_sample(args: &SampleArgs) -> Result<()> {
+    if csgn_train::baselines::is_baseline_run(&args.run_dir) {
+        return run_sample_baseline(args);
+    }
     let model = load_model(&args.run_dir, args.checkpoint.as_deref())?;
     if args.frames == 0 || args.n == 0 {
         bail!("--n and --frames must be at least 1");
@@ -186,6 +189,34 @@ pub fn run_sample(args: &SampleArgs) -> Result<()> {
     model.sample_to_npy(&args.out, args.n, args.frames, args.seed, |done| bar.set_position(done as u64))?;
     bar.finish();
     eprintln!("csgn sample: wrote {} sequences of {} frames to {}", args.n, args.frames, args.out.display());
+    Ok(())
+}
+
+/// `csgn sample` on a baseline run: seeds are the first frames of training clips drawn with --seed;
+/// --out receives the generated frames after each seed and `<out>.seeds.npy` the seeds.
+fn run_sample_baseline(args: &SampleArgs) -> Result<()> {
+    use csgn_train::baselines::BaselineModel;
+    let model = match &args.checkpoint {
+        Some(checkpoint) => BaselineModel::load_checkpoint(&args.run_dir, checkpoint),
+        None => BaselineModel::load(&args.run_dir),
+    }
+    .with_context(|| format!("cannot load the baseline run {}", args.run_dir.display()))?;
+    if args.frames == 0 || args.n == 0 {
+        bail!("--n and --frames must be at least 1");
+    }
+    let (seeds, generated) = model.sample(args.n, args.frames, args.seed)?;
+    write_npy(&args.out, &generated)?;
+    let seeds_path = args.out.with_extension("seeds.npy");
+    write_npy(&seeds_path, &seeds)?;
+    eprintln!(
+        "csgn sample: {} wrote {} sequences of {} frames (after {}-frame training seeds, in {}) to {}",
+        model.kind().paper_name(),
+        args.n,
+        generated.shape()[2],
+        seeds.shape()[2],
+        seeds_path.display(),
+        args.out.display()
+    );
     Ok(())
 }
 

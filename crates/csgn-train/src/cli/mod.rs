@@ -1,6 +1,7 @@
 //! The `csgn` command line: one subcommand per task. New subcommands add a variant to [`Command`]
 //! and a module of their own beside `data`.
 
+pub mod baseline;
 pub mod data;
 pub mod eval;
 pub mod export;
@@ -45,6 +46,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Continue a run from its newest checkpoint (bitwise-exact resume).
     Resume(train::ResumeArgs),
+    /// Print the presets and parameter counts of the Table 2 baselines (ERD, acLSTM, HP-GAN, Two-Stage).
+    Baselines(baseline::BaselinesArgs),
     /// Print the parameter counts of the Table 4 generator variants.
     Params(train::ParamsArgs),
     /// Generate sequences of any length from a trained run (.npy).
@@ -79,6 +82,7 @@ pub fn run(cli: &Cli) -> Result<()> {
         Command::Train(a) => train::run_train(a),
         Command::Resume(a) => train::run_resume(a),
         Command::Params(a) => train::run_params(a),
+        Command::Baselines(a) => baseline::run_baselines(a),
         Command::Sample(a) => generate::run_sample(a),
         Command::Predict(a) => generate::run_predict(a),
         Command::Complete(a) => generate::run_complete(a),

@@ -6,6 +6,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::nn::Module;
+use csgn_train::baselines::{BaselineConfig, BaselineKind, BaselineTrainer, is_baseline_run};
 use csgn_train::config::{EXAMPLE_CONFIG, TrainConfig};
 use csgn_train::model::{Generator, table4_variants};
 use csgn_train::trainer::Trainer;
@@ -24,15 +25,28 @@ The run folder <out_dir>/<name> receives config.toml, run.json (command, seed, v
 (one line per step: critic loss, Wasserstein estimate, gradient penalty, generator loss, cycle loss, step \
 time), diagnostics.jsonl, and checkpoints/ (every checkpoint_every steps, written atomically). If a loss \
 becomes NaN or infinite, training stops and the last good checkpoint is kept; continue with \
-`csgn resume RUN_DIR`."
+`csgn resume RUN_DIR`.\n\n\
+The baselines of the paper's Table 2 train with --model erd|aclstm|hpgan|two-stage, each with its own \
+recipe (BASELINES.md). Without --config, --preset tiny|small|paper trains on 512 synthetic clips into \
+runs/<model>-<preset>; with --config FILE the file is a baseline configuration:\n\n  \
+csgn train --model erd --print-example-config > erd.toml\n  \
+csgn train --model erd --config erd.toml\n  \
+csgn sample runs/erd-small --n 8 --frames 300 --out erd.npy"
 )]
 pub struct TrainArgs {
-    /// The TOML configuration file.
-    #[arg(long, value_name = "FILE", required_unless_present = "print_example_config")]
+    /// The TOML configuration file (CSGN's, or a baseline's with --model).
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["print_example_config", "model"])]
     pub config: Option<PathBuf>,
     /// Print a commented example configuration (tiny preset, synthetic data) and exit.
     #[arg(long)]
     pub print_example_config: bool,
+    /// Train a Table 2 baseline instead of CSGN: erd, aclstm, hpgan or two-stage (default: csgn).
+    #[arg(long, value_name = "MODEL")]
+    pub model: Option<String>,
+    /// Baseline preset (tiny, small, paper) used without --config (on 512 synthetic clips) and by
+    /// --print-example-config with --model.
+    #[arg(long, value_name = "PRESET", default_value = "small")]
+    pub preset: String,
     /// Do not draw a progress bar.
     #[arg(long)]
     pub no_progress: bool,
@@ -65,6 +79,9 @@ pub struct ParamsArgs {}
 
 /// Runs `csgn train`.
 pub fn run_train(args: &TrainArgs) -> Result<()> {
+    if let Some(model) = args.model.as_deref().filter(|m| *m != "csgn") {
+        return run_train_baseline(args, model);
+    }
     if args.print_example_config {
         print!("{EXAMPLE_CONFIG}");
         return Ok(());
@@ -91,8 +108,67 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// Runs `csgn train --model erd|aclstm|hpgan|two-stage`.
+fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
+    let kind: BaselineKind = model.parse()?;
+    if args.print_example_config {
+        print!("{}", BaselineConfig::example(kind, &args.preset)?);
+        return Ok(());
+    }
+    let config = match &args.config {
+        Some(path) => {
+            let config = BaselineConfig::load(path)?;
+            if config.kind() != kind {
+                anyhow::bail!(
+                    "{} configures {} (model.kind), not {kind}",
+                    path.display(),
+                    config.kind()
+                );
+            }
+            config
+        }
+        None => BaselineConfig::preset(
+            kind,
+            &args.preset,
+            csgn_train::data::DataSource::Synthetic { n_clips: 512, seed: 7, noise: false },
+            csgn_train::config::SkeletonSection { name: "ntu25".into() },
+            PathBuf::from("runs"),
+            format!("{kind}-{}", args.preset),
+            1,
+        )?,
+    };
+    let run_dir = config.run_dir();
+    let command: Vec<String> = std::env::args().collect();
+    let mut trainer = BaselineTrainer::new_with_command(config, &command)
+        .with_context(|| format!("cannot start the run in {}", run_dir.display()))?;
+    let counts: Vec<String> =
+        trainer.parameter_counts().iter().map(|(name, n)| format!("{name} {n}")).collect();
+    eprintln!(
+        "csgn train: {} run folder {}; parameters: {}",
+        kind.paper_name(),
+        run_dir.display(),
+        counts.join(", ")
+    );
+    trainer.run(!args.no_progress)?;
+    eprintln!("csgn train: done at step {}; checkpoints in {}/checkpoints", trainer.step(), run_dir.display());
+    Ok(())
+}
+
 /// Runs `csgn resume`.
 pub fn run_resume(args: &ResumeArgs) -> Result<()> {
+    if is_baseline_run(&args.run_dir) {
+        let mut trainer = BaselineTrainer::resume(&args.run_dir)
+            .with_context(|| format!("cannot resume the baseline run in {}", args.run_dir.display()))?;
+        eprintln!(
+            "csgn resume: continuing {} ({}) from step {}",
+            args.run_dir.display(),
+            trainer.kind().paper_name(),
+            trainer.step()
+        );
+        trainer.run(!args.no_progress)?;
+        eprintln!("csgn resume: done at step {}", trainer.step());
+        return Ok(());
+    }
     let mut trainer = Trainer::resume(&args.run_dir)
         .with_context(|| format!("cannot resume the run in {}", args.run_dir.display()))?;
     eprintln!("csgn resume: continuing {} from step {}", args.run_dir.display(), trainer.step());
