@@ -333,3 +333,20 @@ fn epoch_times_small_preset() -> Result<()> {
     }
     Ok(())
 }
+
+/// ERD and acLSTM learn on the synthetic data: over 40 tiny steps the mean loss of the last 5 steps
+/// falls below 0.8 of the first 5 (measured ratios are printed; see the report for the values).
+#[test]
+fn regression_losses_fall() -> Result<()> {
+    for kind in [BaselineKind::Erd, BaselineKind::AcLstm] {
+        let mut config = tiny(kind, Path::new("unused"), "x");
+        config.set_steps(40);
+        let mut trainer = BaselineTrainer::in_memory(config)?;
+        let logs = trainer.run_steps(40, false)?;
+        let mean = |l: &[BaselineStepLog]| l.iter().map(|x| x.loss.unwrap()).sum::<f64>() / l.len() as f64;
+        let (first, last) = (mean(&logs[..5]), mean(&logs[35..]));
+        println!("{kind}: first {first:.5} last {last:.5} ratio {:.3}", last / first);
+        assert!(last < 0.8 * first, "{kind}: loss {first} -> {last}");
+    }
+    Ok(())
+}
