@@ -72,6 +72,8 @@ fn adam(module: &dyn Module<f32>, lr: f64, betas: (f64, f64), weight_decay: f64)
 }
 
 /// The networks and optimizers of one baseline.
+// One value per trainer or model, never in a collection: boxing the larger variants would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Nets {
     /// ERD and its momentum SGD.

@@ -47,7 +47,7 @@ pub fn run_baselines(args: &BaselinesArgs) -> Result<()> {
     if !PRESETS.contains(&args.preset.as_str()) {
         anyhow::bail!("unknown preset `{}`; choose one of {}", args.preset, PRESETS.join(", "));
     }
-    println!("{:<10} {:<8} {:<10} {:>12}   {}", "model", "preset", "network", "parameters", "original");
+    println!("{:<10} {:<8} {:<10} {:>12}   original", "model", "preset", "network", "parameters");
     for kind in BaselineKind::ALL {
         let config = BaselineConfig::preset(
             kind,
