@@ -119,11 +119,7 @@ fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
         Some(path) => {
             let config = BaselineConfig::load(path)?;
             if config.kind() != kind {
-                anyhow::bail!(
-                    "{} configures {} (model.kind), not {kind}",
-                    path.display(),
-                    config.kind()
-                );
+                anyhow::bail!("{} configures {} (model.kind), not {kind}", path.display(), config.kind());
             }
             config
         }
@@ -150,7 +146,11 @@ fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
         counts.join(", ")
     );
     trainer.run(!args.no_progress)?;
-    eprintln!("csgn train: done at step {}; checkpoints in {}/checkpoints", trainer.step(), run_dir.display());
+    eprintln!(
+        "csgn train: done at step {}; checkpoints in {}/checkpoints",
+        trainer.step(),
+        run_dir.display()
+    );
     Ok(())
 }
 
