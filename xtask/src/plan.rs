@@ -60,23 +60,26 @@ impl ScaleSettings {
     /// in an hour.
     pub fn of(scale: Scale) -> ScaleSettings {
         match scale {
+            // The full recipe (5 critic steps, batch 16) for 100 steps: a smoke run of every phase.
+            // Measured 2026-12-12, it does not yet beat the untrained generator (FID 99 / 117 / 129
+            // against 81 / 84 / 84); at 20 steps with 2 critic steps it lost far worse (1012 against 17).
             Scale::Quick => ScaleSettings {
                 scale,
                 preset: "tiny".into(),
-                steps: 20,
-                batch_size: 8,
-                n_critic: 2,
+                steps: 100,
+                batch_size: 16,
+                n_critic: 5,
                 seq_len: 32,
-                generator_clips: 128,
-                checkpoint_every: 5,
-                diagnostics_every: 10,
-                n_sequences: 24,
+                generator_clips: 256,
+                checkpoint_every: 25,
+                diagnostics_every: 50,
+                n_sequences: 32,
                 n_snippets: 4,
                 classifier: "tiny".into(),
-                classifier_epochs: 3,
-                classifier_clips: 240,
-                real_clips: 96,
-                baseline_steps: 20,
+                classifier_epochs: 4,
+                classifier_clips: 360,
+                real_clips: 120,
+                baseline_steps: 100,
             },
             Scale::Default => ScaleSettings {
                 scale,
