@@ -107,7 +107,7 @@ pub fn load_with(
     let mut bundle = NpzBundle::load(path)?;
     let mut staged_params = Vec::new();
     let mut staged_buffers = Vec::new();
-    let modules = plain.iter().copied().chain(nets.iter().map(|(prefix, module, _)| (*prefix, *module)));
+    let modules = nets.iter().map(|(prefix, module, _)| (*prefix, *module)).chain(plain.iter().copied());
     for (prefix, module) in modules.collect::<Vec<_>>() {
         for (name, p) in module.parameters() {
             let value = bundle.take_finite::<f32>(&format!("{prefix}.param.{name}"), &p.shape())?;
