@@ -170,14 +170,14 @@ fn update_moving_average(ema: &Generator, generator: &Generator, decay: f32) {
 }
 
 /// The seed of one of the independent random streams derived from the master seed.
-fn stream_seed(seed: u64, stream: u64) -> u64 {
+pub(crate) fn stream_seed(seed: u64, stream: u64) -> u64 {
     let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
 }
 
-fn write_atomic(path: &Path, text: &str) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
     let tmp = path.with_extension("tmp");
     let mut file = fs::File::create(&tmp).map_err(|e| TrainError::io(&tmp, "create", &e))?;
     file.write_all(text.as_bytes()).map_err(|e| TrainError::io(&tmp, "write", &e))?;
@@ -185,7 +185,7 @@ fn write_atomic(path: &Path, text: &str) -> Result<()> {
     fs::rename(&tmp, path).map_err(|e| TrainError::io(path, "rename", &e))
 }
 
-fn append_line(path: &Path, line: &str) -> Result<()> {
+pub(crate) fn append_line(path: &Path, line: &str) -> Result<()> {
     let mut file = fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -195,7 +195,7 @@ fn append_line(path: &Path, line: &str) -> Result<()> {
 }
 
 /// Keeps only the lines of a JSON-lines log whose `step` is at most `step` (after a resume).
-fn truncate_log(path: &Path, step: u64) -> Result<()> {
+pub(crate) fn truncate_log(path: &Path, step: u64) -> Result<()> {
     let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
     let kept: Vec<&str> = text
         .lines()
@@ -218,7 +218,7 @@ fn adam(module: &dyn Module<f32>, config: &TrainConfig) -> Adam<f32> {
     Adam::new(module.parameters(), AdamConfig { lr: t.lr, betas: t.betas, ..AdamConfig::default() })
 }
 
-fn finite(step: u64, loss: &'static str, value: f64, last: &Option<PathBuf>) -> Result<f64> {
+pub(crate) fn finite(step: u64, loss: &'static str, value: f64, last: &Option<PathBuf>) -> Result<f64> {
     if value.is_finite() {
         Ok(value)
     } else {
@@ -233,7 +233,7 @@ fn finite(step: u64, loss: &'static str, value: f64, last: &Option<PathBuf>) -> 
     }
 }
 
-fn scalar(t: &Tensor<f32>) -> f64 {
+pub(crate) fn scalar(t: &Tensor<f32>) -> f64 {
     f64::from(t.item())
 }
 
@@ -699,7 +699,7 @@ pub fn latest_checkpoint(run_dir: &Path) -> Result<PathBuf> {
     Ok(run_dir.join(files::CHECKPOINTS).join(name.trim()))
 }
 
-fn prune_checkpoints(dir: &Path, keep: usize) -> Result<()> {
+pub(crate) fn prune_checkpoints(dir: &Path, keep: usize) -> Result<()> {
     let mut found: Vec<PathBuf> = fs::read_dir(dir)
         .map_err(|e| TrainError::io(dir, "list", &e))?
         .filter_map(|entry| entry.ok().map(|e| e.path()))

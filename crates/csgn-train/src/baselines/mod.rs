@@ -46,9 +46,7 @@ pub mod state;
 pub mod trainer;
 
 use std::fmt;
-use std::fs;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::str::FromStr;
 
 use ndarray::{Array3, Array4, ArrayView4, Axis};
@@ -157,64 +155,6 @@ pub(crate) fn concat_time(parts: &[Array3<f32>]) -> Array3<f32> {
     ndarray::concatenate(Axis(1), &views).expect("frame sequences share batch and frame size")
 }
 
-/// The seed of one of the independent random streams derived from a master seed (SplitMix64).
-pub(crate) fn stream_seed(seed: u64, stream: u64) -> u64 {
-    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    let mut file = fs::File::create(&tmp).map_err(|e| TrainError::io(&tmp, "create", &e))?;
-    file.write_all(text.as_bytes()).map_err(|e| TrainError::io(&tmp, "write", &e))?;
-    file.sync_all().map_err(|e| TrainError::io(&tmp, "sync", &e))?;
-    fs::rename(&tmp, path).map_err(|e| TrainError::io(path, "rename", &e))
-}
-
-pub(crate) fn append_line(path: &Path, line: &str) -> Result<()> {
-    let mut file = fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| TrainError::io(path, "open", &e))?;
-    writeln!(file, "{line}").map_err(|e| TrainError::io(path, "append", &e))
-}
-
-/// Keeps only the lines of a JSON-lines log whose `step` is at most `step` (after a resume).
-pub(crate) fn truncate_log(path: &Path, step: u64) -> Result<()> {
-    let Ok(text) = fs::read_to_string(path) else { return Ok(()) };
-    let kept: Vec<&str> = text
-        .lines()
-        .filter(|line| {
-            serde_json::from_str::<serde_json::Value>(line)
-                .ok()
-                .and_then(|v| v.get("step").and_then(serde_json::Value::as_u64))
-                .is_some_and(|s| s <= step)
-        })
-        .collect();
-    let mut out = kept.join("\n");
-    if !out.is_empty() {
-        out.push('\n');
-    }
-    write_atomic(path, &out)
-}
-
-pub(crate) fn prune_checkpoints(dir: &Path, keep: usize) -> Result<()> {
-    let mut found: Vec<PathBuf> = fs::read_dir(dir)
-        .map_err(|e| TrainError::io(dir, "list", &e))?
-        .filter_map(|entry| entry.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().is_some_and(|e| e == "npz")
-                && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("step-"))
-        })
-        .collect();
-    found.sort();
-    if found.len() > keep {
-        for old in &found[..found.len() - keep] {
-            fs::remove_file(old).map_err(|e| TrainError::io(old, "remove an old checkpoint", &e))?;
-        }
-    }
-    Ok(())
-}
+// The run-folder file helpers and the stream seeds are CSGN's own (`trainer.rs`), shared so that
+// baseline and CSGN runs write the same files the same way.
+pub(crate) use crate::trainer::{append_line, prune_checkpoints, stream_seed, truncate_log, write_atomic};

@@ -44,7 +44,7 @@ use crate::baselines::{
 };
 use crate::data::{ClipPool, Normalizer, raw_clips};
 use crate::error::{Result, TrainError};
-use crate::trainer::{files, latest_checkpoint, read_normalizer};
+use crate::trainer::{files, finite, latest_checkpoint, read_normalizer, scalar};
 
 /// What one training step measured (a line of `log.jsonl`); absent fields do not apply to the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -162,25 +162,6 @@ impl std::fmt::Debug for BaselineTrainer {
     }
 }
 
-fn non_finite(step: u64, loss: &'static str, value: f64, last: &Option<PathBuf>) -> Result<f64> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(TrainError::NonFiniteLoss {
-            step,
-            loss,
-            value,
-            last_good: last
-                .as_ref()
-                .map_or_else(|| "not written yet".to_string(), |p| p.display().to_string()),
-        })
-    }
-}
-
-fn scalar(t: &Tensor<f32>) -> f64 {
-    f64::from(t.item())
-}
-
 fn constant(x: Array3<f32>) -> Tensor<f32> {
     Tensor::from_array(x.into_dyn())
 }
@@ -272,7 +253,7 @@ fn critic_update(
     };
     let penalty = norms.sub_scalar(1.0).square().mean_all().mul_scalar(gp_weight as f32);
     let loss = d_fake.sub(&d_real).add(&penalty);
-    let loss_value = non_finite(step, "critic loss", scalar(&loss), last)?;
+    let loss_value = finite(step, "critic loss", scalar(&loss), last)?;
     let grads = loss.backward_wrt(params);
     opt.step(&grads);
     let norm_values = norms.to_vec();
@@ -477,7 +458,7 @@ impl BaselineTrainer {
                 let target = constant(batch.slice(s![.., 1.., ..]).to_owned());
                 let objective =
                     Tensor::stack(&outputs, 1).sub(&target).square().sum_all().div_scalar(b as f32);
-                let value = non_finite(step, "ERD loss", scalar(&objective), &self.last_checkpoint)?;
+                let value = finite(step, "ERD loss", scalar(&objective), &self.last_checkpoint)?;
                 let grads = objective.backward_wrt(&net.parameter_tensors());
                 let (clipped, norm) = clip_grad_norm(&grads, spec.clip_norm);
                 opt.set_lr(lr);
@@ -504,7 +485,7 @@ impl BaselineTrainer {
                 }
                 let target = constant(batch.slice(s![.., 1.., ..]).to_owned());
                 let loss = Tensor::stack(&outputs, 1).sub(&target).square().mean_all();
-                let value = non_finite(step, "acLSTM loss", scalar(&loss), &self.last_checkpoint)?;
+                let value = finite(step, "acLSTM loss", scalar(&loss), &self.last_checkpoint)?;
                 let grads = loss.backward_wrt(&net.parameter_tensors());
                 opt.step(&grads);
                 let mut log = BaselineStepLog::new(step, "aclstm", spec.lr);
@@ -568,7 +549,7 @@ impl BaselineTrainer {
             let loss = adversarial
                 .add(&consistency_term.mul_scalar(spec.consistency_weight as f32))
                 .add(&bone_term.mul_scalar(spec.bone_weight as f32));
-            let value = non_finite(step, "generator loss", scalar(&loss), &self.last_checkpoint)?;
+            let value = finite(step, "generator loss", scalar(&loss), &self.last_checkpoint)?;
             let grads = loss.backward_wrt(&g.parameter_tensors());
             opt_g.step(&grads);
             let w = 1.0 / spec.n_generator as f64;
@@ -640,7 +621,7 @@ impl BaselineTrainer {
             };
             let fake = pose_g.forward(&z).unsqueeze(1);
             let loss = pose_d.forward(&fake).mean_all().neg();
-            let value = non_finite(step, "pose generator loss", scalar(&loss), &self.last_checkpoint)?;
+            let value = finite(step, "pose generator loss", scalar(&loss), &self.last_checkpoint)?;
             let grads = loss.backward_wrt(&pose_g.parameter_tensors());
             opt_pose_g.step(&grads);
             log = BaselineStepLog::new(step, "pose", spec.lr);
@@ -682,7 +663,7 @@ impl BaselineTrainer {
                 unreachable!("Two-Stage nets")
             };
             let loss = seq_d.forward(&seq_g.forward(pose_g, &z0, &noise)).mean_all().neg();
-            let value = non_finite(step, "sequence generator loss", scalar(&loss), &self.last_checkpoint)?;
+            let value = finite(step, "sequence generator loss", scalar(&loss), &self.last_checkpoint)?;
             let grads = loss.backward_wrt(&seq_g.parameter_tensors());
             opt_seq_g.step(&grads);
             log = BaselineStepLog::new(step, "sequence", spec.lr);
