@@ -4,6 +4,7 @@
 //! autodiff graph. Each fast kernel has a slow nested-loop twin in a `reference` module that the tests
 //! compare against.
 
+pub mod batch_norm;
 pub mod copy;
 pub mod graph_agg;
 pub mod temporal_conv;

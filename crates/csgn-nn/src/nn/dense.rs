@@ -4,6 +4,7 @@ use ndarray::{ArrayD, IxDyn};
 use rand::Rng;
 
 use crate::autograd::no_grad;
+use crate::nn::functional::batch_norm_with_stats;
 use crate::nn::module::{Buffer, Init, Module, Parameter, default_uniform};
 use crate::tensor::{Float, Tensor};
 
@@ -62,7 +63,8 @@ impl<T: Float> Module<T> for Linear<T> {
 ///
 /// Training mode normalises with the batch mean and biased variance and updates the running
 /// statistics with `running = (1 - momentum) running + momentum batch` (the running variance takes the
-/// unbiased batch variance); eval mode normalises with the running statistics.
+/// unbiased batch variance); eval mode normalises with the running statistics. Training mode runs on
+/// the fused primitive [`crate::nn::functional::batch_norm`] (one pass forward, two backward).
 #[derive(Debug, Clone)]
 pub struct BatchNorm<T: Float = f32> {
     /// Scale `gamma` `(C)`, initialised to 1.
@@ -107,39 +109,34 @@ impl<T: Float> BatchNorm<T> {
             "BatchNorm: input {:?} does not have {n_channels} channels",
             x.shape()
         );
-        let axes: Vec<usize> = (0..x.ndim()).filter(|&a| a != 1).collect();
-        let mut stat_shape = vec![1; x.ndim()];
-        stat_shape[1] = n_channels;
-        let eps = T::from_f64(self.eps);
-        let normalised = if self.training {
-            let count: usize = axes.iter().map(|&a| x.shape()[a]).product();
-            let mean = x.mean(&axes, true);
-            let centred = x.sub(&mean);
-            let var = centred.square().mean(&axes, true);
-            let normalised = centred.div(&var.add_scalar(eps).sqrt());
+        if self.training {
+            // The fused primitive normalises and applies the affine map in one pass.
+            let (y, stats) = batch_norm_with_stats(x, &self.weight.tensor(), &self.bias.tensor(), self.eps);
             no_grad(|| {
+                let count = stats.count;
                 let m = T::from_f64(self.momentum);
                 let unbias = T::from_f64(count as f64 / (count.max(2) - 1) as f64);
                 let batch_mean =
-                    mean.to_array().into_shape_with_order(IxDyn(&[n_channels])).expect("per-channel mean");
-                let batch_var =
-                    var.to_array().into_shape_with_order(IxDyn(&[n_channels])).expect("per-channel var");
+                    ArrayD::from_shape_vec(IxDyn(&[n_channels]), stats.mean).expect("one mean per channel");
+                let batch_var = ArrayD::from_shape_vec(IxDyn(&[n_channels]), stats.var)
+                    .expect("one variance per channel");
                 let rm = self.running_mean.get() * (T::one() - m) + batch_mean * m;
                 let rv = self.running_var.get() * (T::one() - m) + batch_var * (m * unbias);
                 self.running_mean.set(rm);
                 self.running_var.set(rv);
             });
-            normalised
-        } else {
-            let mean = Tensor::from_array(
-                self.running_mean.get().into_shape_with_order(IxDyn(&stat_shape)).expect("stat shape"),
-            );
-            let scale = self.running_var.get().mapv(|v| T::one() / (v + eps).sqrt());
-            let scale =
-                Tensor::from_array(scale.into_shape_with_order(IxDyn(&stat_shape)).expect("stat shape"));
-            x.sub(&mean).mul(&scale)
-        };
-        normalised
+            return y;
+        }
+        let mut stat_shape = vec![1; x.ndim()];
+        stat_shape[1] = n_channels;
+        let eps = T::from_f64(self.eps);
+        let mean = Tensor::from_array(
+            self.running_mean.get().into_shape_with_order(IxDyn(&stat_shape)).expect("stat shape"),
+        );
+        let scale = self.running_var.get().mapv(|v| T::one() / (v + eps).sqrt());
+        let scale = Tensor::from_array(scale.into_shape_with_order(IxDyn(&stat_shape)).expect("stat shape"));
+        x.sub(&mean)
+            .mul(&scale)
             .mul(&self.weight.tensor().reshape(&stat_shape))
             .add(&self.bias.tensor().reshape(&stat_shape))
     }

@@ -23,10 +23,13 @@
 //! | `agg_transpose(gy, a)` | `gh` | `agg(g, a)` | `agg_weight_grad(g, gy)` |
 //! | `agg_weight_grad(h, gy)` | `ga` | `agg_transpose(gy, g)` | `agg(h, g)` |
 
-use ndarray::{Ix3, Ix4, Ix5};
+use std::sync::Arc;
+
+use ndarray::{Ix2, Ix3, Ix4, Ix5};
 
 use crate::autograd::BackwardOp;
 use crate::kernels::ConvGeometry;
+use crate::kernels::batch_norm::{self as bn_kernels, BatchStats};
 use crate::kernels::graph_agg;
 use crate::kernels::temporal_conv as kernels;
 use crate::tensor::{Float, Tensor};
@@ -282,4 +285,265 @@ pub fn graph_aggregate_weight_grad<T: Float>(h: &Tensor<T>, gy: &Tensor<T>) -> T
         as4("graph_aggregate_weight_grad", gy),
     );
     Tensor::from_op(value.into_dyn(), GraphAggregateWeightGradOp, vec![h.clone(), gy.clone()])
+}
+
+/// The per-channel values of a `(C)` tensor, panicking with the op's name and both shapes otherwise.
+fn channel_values<T: Float>(op: &str, what: &str, t: &Tensor<T>, x: &Tensor<T>) -> Vec<T> {
+    let fits = x.ndim() >= 2 && t.ndim() == 1 && t.shape()[0] == x.shape()[1];
+    assert!(
+        fits,
+        "{op}: {what} {:?} does not have one entry per channel of input {:?}",
+        t.shape(),
+        x.shape()
+    );
+    t.to_vec()
+}
+
+fn check_same_shape<T: Float>(op: &str, x: &Tensor<T>, g: &Tensor<T>) {
+    assert_eq!(
+        x.shape(),
+        g.shape(),
+        "{op}: input {:?} and gradient {:?} differ in shape",
+        x.shape(),
+        g.shape()
+    );
+}
+
+/// Row `row` of a `(2, C)` tensor as a `(C)` tensor (composed: `slice`, `reshape`).
+fn sums_row<T: Float>(sums: &Tensor<T>, row: usize) -> Tensor<T> {
+    let n_channels = sums.shape()[1];
+    sums.slice(0, row, row + 1, 1).reshape(&[n_channels])
+}
+
+/// The shape `(1, C, 1, ...)` that broadcasts per-channel values against `x`.
+fn channel_shape<T: Float>(x: &Tensor<T>) -> Vec<usize> {
+    let mut shape = vec![1; x.ndim()];
+    shape[1] = x.shape()[1];
+    shape
+}
+
+/// Every axis of `x` but the channel axis 1.
+fn non_channel_axes<T: Float>(x: &Tensor<T>) -> Vec<usize> {
+    (0..x.ndim()).filter(|&a| a != 1).collect()
+}
+
+struct BatchNormOp<T> {
+    stats: Arc<BatchStats<T>>,
+    eps: f64,
+}
+
+impl<T: Float> BackwardOp<T> for BatchNormOp<T> {
+    fn name(&self) -> &'static str {
+        "batch_norm"
+    }
+
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (x, gamma) = (&inputs[0], &inputs[1]);
+        // The sums serve the parameter gradients and save the input gradient a pass.
+        let sums = param_grad_with(x, grad_output, &self.stats, self.eps);
+        let g_x =
+            needs_grad[0].then(|| input_grad_with(x, gamma, grad_output, &self.stats, self.eps, Some(&sums)));
+        let g_gamma = needs_grad[1].then(|| sums_row(&sums, 1));
+        let g_beta = needs_grad[2].then(|| sums_row(&sums, 0));
+        vec![g_x, g_gamma, g_beta]
+    }
+}
+
+struct BatchNormParamGradOp<T> {
+    stats: Arc<BatchStats<T>>,
+    eps: f64,
+}
+
+impl<T: Float> BackwardOp<T> for BatchNormParamGradOp<T> {
+    fn name(&self) -> &'static str {
+        "batch_norm_param_grad"
+    }
+
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (x, g) = (&inputs[0], &inputs[1]);
+        let (w_beta, w_gamma) = (sums_row(grad_output, 0), sums_row(grad_output, 1));
+        let g_x = needs_grad[0].then(|| input_grad_with(x, &w_gamma, g, &self.stats, self.eps, None));
+        let g_g = needs_grad[1].then(|| batch_norm_with(x, &w_gamma, &w_beta, &self.stats, self.eps));
+        vec![g_x, g_g]
+    }
+}
+
+struct BatchNormInputGradOp<T> {
+    stats: Arc<BatchStats<T>>,
+    eps: f64,
+}
+
+impl<T: Float> BackwardOp<T> for BatchNormInputGradOp<T> {
+    fn name(&self) -> &'static str {
+        "batch_norm_input_grad"
+    }
+
+    /// With `S = <u, gx>`, `a_u = mean(u xhat)`, `a_g = mean(g xhat)` and
+    /// `q = mean(u g) - mean(u) mean(g) - a_u a_g` per channel:
+    /// `dS/dg = gx(x, gamma, u)`, `dS/dgamma = M r q` and
+    /// `dS/dx = -gamma r^2 (xhat (q - 2 a_u a_g) + a_g (u - mean(u)) + a_u (g - mean(g)))`,
+    /// composed from the closed set and elementwise ops, so every order stays differentiable.
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (x, gamma, g) = (&inputs[0], &inputs[1], &inputs[2]);
+        let u = grad_output;
+        let g_g = needs_grad[2].then(|| input_grad_with(x, gamma, u, &self.stats, self.eps, None));
+        if !needs_grad[0] && !needs_grad[1] {
+            return vec![None, None, g_g];
+        }
+        let axes = non_channel_axes(x);
+        let shape = channel_shape(x);
+        let inv_count = T::one() / T::from_f64(self.stats.count.max(1) as f64);
+        let sums_u = param_grad_with(x, u, &self.stats, self.eps);
+        let sums_g = param_grad_with(x, g, &self.stats, self.eps);
+        let mean_u = sums_row(&sums_u, 0).mul_scalar(inv_count);
+        let mean_g = sums_row(&sums_g, 0).mul_scalar(inv_count);
+        let a_u = sums_row(&sums_u, 1).mul_scalar(inv_count);
+        let a_g = sums_row(&sums_g, 1).mul_scalar(inv_count);
+        let a_ug = a_u.mul(&a_g);
+        let q = u.mul(g).mean(&axes, false).sub(&mean_u.mul(&mean_g)).sub(&a_ug);
+        // r = (var + eps)^(-1/2) as a differentiable function of x.
+        let centred = x.sub(&x.mean(&axes, true));
+        let r = centred.square().mean(&axes, false).add_scalar(T::from_f64(self.eps)).pow(T::from_f64(-0.5));
+        let g_gamma = needs_grad[1].then(|| r.mul(&q).mul_scalar(T::from_f64(self.stats.count as f64)));
+        let g_x = needs_grad[0].then(|| {
+            let n_channels = x.shape()[1];
+            let ones = Tensor::ones(&[n_channels]);
+            let zeros = Tensor::zeros(&[n_channels]);
+            let xhat = batch_norm_with(x, &ones, &zeros, &self.stats, self.eps);
+            let coef = q.sub(&a_ug.mul_scalar(T::from_f64(2.0)));
+            let term = xhat
+                .mul(&coef.reshape(&shape))
+                .add(&u.sub(&mean_u.reshape(&shape)).mul(&a_g.reshape(&shape)))
+                .add(&g.sub(&mean_g.reshape(&shape)).mul(&a_u.reshape(&shape)));
+            term.mul(&gamma.mul(&r).mul(&r).neg().reshape(&shape))
+        });
+        vec![g_x, g_gamma, g_g]
+    }
+}
+
+fn batch_norm_with<T: Float>(
+    x: &Tensor<T>,
+    gamma: &Tensor<T>,
+    beta: &Tensor<T>,
+    stats: &Arc<BatchStats<T>>,
+    eps: f64,
+) -> Tensor<T> {
+    let gamma_values = channel_values("batch_norm", "gamma", gamma, x);
+    let beta_values = channel_values("batch_norm", "beta", beta, x);
+    let value = bn_kernels::batch_norm_forward(x.view(), &gamma_values, &beta_values, stats);
+    Tensor::from_op(
+        value,
+        BatchNormOp { stats: Arc::clone(stats), eps },
+        vec![x.clone(), gamma.clone(), beta.clone()],
+    )
+}
+
+fn param_grad_with<T: Float>(
+    x: &Tensor<T>,
+    g: &Tensor<T>,
+    stats: &Arc<BatchStats<T>>,
+    eps: f64,
+) -> Tensor<T> {
+    check_same_shape("batch_norm_param_grad", x, g);
+    let value = bn_kernels::batch_norm_param_sums(x.view(), g.view(), stats);
+    Tensor::from_op(
+        value.into_dyn(),
+        BatchNormParamGradOp { stats: Arc::clone(stats), eps },
+        vec![x.clone(), g.clone()],
+    )
+}
+
+fn input_grad_with<T: Float>(
+    x: &Tensor<T>,
+    gamma: &Tensor<T>,
+    g: &Tensor<T>,
+    stats: &Arc<BatchStats<T>>,
+    eps: f64,
+    sums: Option<&Tensor<T>>,
+) -> Tensor<T> {
+    check_same_shape("batch_norm_input_grad", x, g);
+    let gamma_values = channel_values("batch_norm_input_grad", "gamma", gamma, x);
+    let sums_value = sums.map(|s| s.view().into_dimensionality::<Ix2>().expect("sums are (2, C)"));
+    let value = bn_kernels::batch_norm_input_grad(x.view(), &gamma_values, g.view(), stats, sums_value);
+    Tensor::from_op(
+        value,
+        BatchNormInputGradOp { stats: Arc::clone(stats), eps },
+        vec![x.clone(), gamma.clone(), g.clone()],
+    )
+}
+
+/// Training-mode batch normalisation (fused primitive; the `BN` of the paper's Table 1): for `x` of
+/// shape `(N, C, ...)` and per-channel `gamma`, `beta` (`(C)`),
+/// `y = gamma (x - mu_c) / sqrt(var_c + eps) + beta` with the batch mean `mu_c` and biased variance
+/// `var_c` of channel `c` over every other axis. Returns `y` and the statistics (for running averages).
+///
+/// Its closed set of rules (`xhat = (x - mu) r`, `r = 1 / sqrt(var + eps)`):
+///
+/// | primitive | value | rules |
+/// |---|---|---|
+/// | `bn(x, gamma, beta)` | `y` | `x`: `bn_input_grad(x, gamma, g)`; `gamma`, `beta`: rows of `bn_param_grad(x, g)` |
+/// | `bn_param_grad(x, g)` | `(sum g, sum g xhat)` | `x`: `bn_input_grad(x, w_gamma, g)`; `g`: `bn(x, w_gamma, w_beta)` |
+/// | `bn_input_grad(x, gamma, g)` | `gamma r (g - mean g - xhat mean(g xhat))` | `g`: `bn_input_grad(x, gamma, u)`; `x`, `gamma`: composed (see the rule) |
+///
+/// Panics naming the shapes if `gamma` or `beta` does not have one entry per channel of `x`.
+pub fn batch_norm_with_stats<T: Float>(
+    x: &Tensor<T>,
+    gamma: &Tensor<T>,
+    beta: &Tensor<T>,
+    eps: f64,
+) -> (Tensor<T>, BatchStats<T>) {
+    assert!(x.ndim() >= 2, "batch_norm: expected an (N, C, ...) input, got {:?}", x.shape());
+    let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
+    let y = batch_norm_with(x, gamma, beta, &stats, eps);
+    (y, (*stats).clone())
+}
+
+/// [`batch_norm_with_stats`] without the statistics.
+pub fn batch_norm<T: Float>(x: &Tensor<T>, gamma: &Tensor<T>, beta: &Tensor<T>, eps: f64) -> Tensor<T> {
+    assert!(x.ndim() >= 2, "batch_norm: expected an (N, C, ...) input, got {:?}", x.shape());
+    let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
+    batch_norm_with(x, gamma, beta, &stats, eps)
+}
+
+/// The parameter gradients of [`batch_norm`] for an output gradient `g` (fused primitive): a `(2, C)`
+/// tensor, row 0 `sum g` (for `beta`), row 1 `sum g xhat` (for `gamma`), sums over every axis but 1.
+///
+/// Panics naming the shapes if `x` and `g` differ in shape.
+pub fn batch_norm_param_grad<T: Float>(x: &Tensor<T>, g: &Tensor<T>, eps: f64) -> Tensor<T> {
+    assert!(x.ndim() >= 2, "batch_norm_param_grad: expected an (N, C, ...) input, got {:?}", x.shape());
+    let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
+    param_grad_with(x, g, &stats, eps)
+}
+
+/// The input gradient of [`batch_norm`] for an output gradient `g` (fused primitive):
+/// `gamma r (g - mean(g) - xhat mean(g xhat))` per channel.
+///
+/// Panics naming the shapes if they do not fit.
+pub fn batch_norm_input_grad<T: Float>(
+    x: &Tensor<T>,
+    gamma: &Tensor<T>,
+    g: &Tensor<T>,
+    eps: f64,
+) -> Tensor<T> {
+    assert!(x.ndim() >= 2, "batch_norm_input_grad: expected an (N, C, ...) input, got {:?}", x.shape());
+    let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
+    input_grad_with(x, gamma, g, &stats, eps, None)
 }
