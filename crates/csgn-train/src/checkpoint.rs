@@ -1,17 +1,19 @@
-//! Training checkpoints: G, D and H (parameters and batch-norm buffers), their three Adam states, the
+//! Training checkpoints: networks (parameters and batch-norm buffers), their optimizer states, the
 //! training random generator and the step, in one `.npz` file written atomically (csgn-nn's
-//! [`NpzBundle::save`]: temporary file, fsync, rename). NumPy's `np.load` reads it.
+//! [`NpzBundle::save`]: temporary file, fsync, rename). NumPy's `np.load` reads it. CSGN's trainer
+//! stores G, D and H with their three Adams; the baselines ([`crate::baselines::state`]) store their
+//! own networks with Adam or momentum SGD through the same two functions.
 //!
-//! Array names: `<net>.param.<name>`, `<net>.buffer.<name>` for `net` in `g`, `d`, `h` (and `g_ema`,
-//! the moving average of G's weights, when the run keeps one; it has no optimizer);
-//! `<net>.optim.<name>` for the Adam states; `step`; `rng.seed` (four 64-bit words), `rng.stream`,
-//! `rng.word_pos` (two 64-bit words, high first).
+//! Array names: `<net>.param.<name>`, `<net>.buffer.<name>` for each network `net` (CSGN: `g`, `d`,
+//! `h`, and `g_ema`, the moving average of G's weights, when the run keeps one; it has no optimizer);
+//! `<net>.optim.<name>` for the optimizer states; `step`; `rng.seed` (four 64-bit words),
+//! `rng.stream`, `rng.word_pos` (two 64-bit words, high first).
 
 use std::path::Path;
 
 use csgn_nn::io::{NpzArray, NpzBundle};
 use csgn_nn::nn::Module;
-use csgn_nn::optim::{Adam, Optimizer};
+use csgn_nn::optim::Optimizer;
 use ndarray::{ArrayD, IxDyn};
 use rand_chacha::ChaCha8Rng;
 
@@ -19,12 +21,12 @@ use crate::error::Result;
 
 /// One network with its optimizer, as stored in a checkpoint.
 pub struct NetState<'a> {
-    /// Short name (`g`, `d`, `h`).
+    /// Short name (`g`, `d`, `h`; a baseline's own names).
     pub prefix: &'static str,
     /// The network.
     pub module: &'a dyn Module<f32>,
-    /// Its optimizer.
-    pub optimizer: &'a Adam<f32>,
+    /// Its optimizer (Adam, SGD, or anything with [`Optimizer::state`]).
+    pub optimizer: &'a dyn Optimizer<f32>,
 }
 
 fn words(values: &[u64]) -> NpzArray {
@@ -91,16 +93,20 @@ pub struct Restored {
     pub rng: ChaCha8Rng,
 }
 
-/// Reads a checkpoint into the networks and optimizers. Every array is checked (present, shape,
-/// dtype, finite, nothing extra) before anything changes; errors name the file and the array.
-pub fn load(path: &Path, nets: &mut [(&'static str, &dyn Module<f32>, &mut Adam<f32>)]) -> Result<Restored> {
+/// Reads a checkpoint into the networks and optimizers `(prefix, network, optimizer)`. Every array is
+/// checked (present, shape, dtype, finite, nothing extra) before anything changes; errors name the file
+/// and the array. The optimizers are cloned so that their states are validated before any changes.
+pub fn load<O: Optimizer<f32> + Clone>(
+    path: &Path,
+    nets: &mut [(&'static str, &dyn Module<f32>, &mut O)],
+) -> Result<Restored> {
     load_with(path, nets, &[])
 }
 
 /// [`load`] with networks that have no optimizer (`plain`), all checked before anything changes.
-pub fn load_with(
+pub fn load_with<O: Optimizer<f32> + Clone>(
     path: &Path,
-    nets: &mut [(&'static str, &dyn Module<f32>, &mut Adam<f32>)],
+    nets: &mut [(&'static str, &dyn Module<f32>, &mut O)],
     plain: &[PlainNet<'_>],
 ) -> Result<Restored> {
     use rand::SeedableRng;

@@ -1,7 +1,7 @@
-//! The networks and optimizers of each baseline, and their checkpoints: the file format of
+//! The networks and optimizers of each baseline, and their checkpoints, written and read by
 //! [`crate::checkpoint`] (`<net>.param.<name>`, `<net>.buffer.<name>`, `<net>.optim.<name>`, `step`,
 //! `rng.seed`, `rng.stream`, `rng.word_pos`; one `.npz` written atomically) with optimizers that may be
-//! Adam or momentum SGD.
+//! Adam or momentum SGD ([`AnyOptimizer`]).
 
 use std::path::Path;
 
@@ -9,14 +9,13 @@ use csgn_nn::Tensor;
 use csgn_nn::io::{NpzArray, NpzBundle, NpzError};
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Adam, AdamConfig, Optimizer, Sgd, SgdConfig};
-use ndarray::{ArrayD, IxDyn};
-use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::baselines::config::{BaselineConfig, ModelSpec};
 use crate::baselines::nets::{
     AcLstm, Erd, HpGanCritic, HpGanGenerator, PoseCritic, PoseGenerator, SequenceCritic, ShiftGenerator,
 };
+use crate::checkpoint::{self, NetState};
 use crate::error::Result;
 
 /// Adam or SGD, with a clone for staged checkpoint loads.
@@ -42,24 +41,26 @@ impl AnyOptimizer {
             AnyOptimizer::Sgd(o) => o,
         }
     }
+}
 
-    /// One update from gradients in parameter order.
-    pub fn step(&mut self, grads: &[Tensor<f32>]) {
+impl Optimizer<f32> for AnyOptimizer {
+    fn step(&mut self, grads: &[Tensor<f32>]) {
         self.inner_mut().step(grads);
     }
 
-    /// Sets the learning rate.
-    pub fn set_lr(&mut self, lr: f64) {
+    fn lr(&self) -> f64 {
+        self.inner().lr()
+    }
+
+    fn set_lr(&mut self, lr: f64) {
         self.inner_mut().set_lr(lr);
     }
 
-    /// The state arrays.
-    pub fn state(&self) -> Vec<(String, NpzArray)> {
+    fn state(&self) -> Vec<(String, NpzArray)> {
         self.inner().state()
     }
 
-    /// Restores the state arrays named `prefix` + name.
-    pub fn load_state(&mut self, bundle: &mut NpzBundle, prefix: &str) -> Result<(), NpzError> {
+    fn load_state(&mut self, bundle: &mut NpzBundle, prefix: &str) -> Result<(), NpzError> {
         self.inner_mut().load_state(bundle, prefix)
     }
 }
@@ -206,82 +207,19 @@ impl Nets {
     }
 }
 
-fn words(values: &[u64]) -> NpzArray {
-    NpzArray::I64(
-        ArrayD::from_shape_vec(IxDyn(&[values.len()]), values.iter().map(|&w| w as i64).collect())
-            .expect("1-D"),
-    )
-}
-
-/// Writes a checkpoint of `nets`, the training generator and the step, atomically.
+/// Writes a checkpoint of `nets`, the training generator and the step, atomically, in the format of
+/// [`crate::checkpoint`].
 pub fn save(path: &Path, nets: &Nets, rng: &ChaCha8Rng, step: u64) -> Result<()> {
-    let mut bundle = NpzBundle::new();
-    for (prefix, module, optimizer) in nets.parts() {
-        for (name, p) in module.parameters() {
-            bundle.insert(format!("{prefix}.param.{name}"), p.tensor().to_array())?;
-        }
-        for (name, b) in module.buffers() {
-            bundle.insert(format!("{prefix}.buffer.{name}"), b.get())?;
-        }
-        for (name, array) in optimizer.state() {
-            bundle.insert(format!("{prefix}.optim.{name}"), array)?;
-        }
-    }
-    bundle.insert("step", words(&[step]))?;
-    let seed = rng.get_seed();
-    let seed_words: Vec<u64> =
-        seed.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes"))).collect();
-    bundle.insert("rng.seed", words(&seed_words))?;
-    bundle.insert("rng.stream", words(&[rng.get_stream()]))?;
-    let pos = rng.get_word_pos();
-    bundle.insert("rng.word_pos", words(&[(pos >> 64) as u64, pos as u64]))?;
-    bundle.save(path)?;
-    Ok(())
+    let parts = nets.parts();
+    let states: Vec<NetState<'_>> =
+        parts.iter().map(|&(prefix, module, optimizer)| NetState { prefix, module, optimizer }).collect();
+    checkpoint::save(path, &states, rng, step)
 }
 
 /// Reads a checkpoint into `nets`; returns the step and the training generator. Every array is
-/// checked (present, shape, dtype, finite, nothing extra) before anything changes.
+/// checked (present, shape, dtype, finite, nothing extra) before anything changes
+/// ([`crate::checkpoint::load`]).
 pub fn load(path: &Path, nets: &mut Nets) -> Result<(u64, ChaCha8Rng)> {
-    let mut bundle = NpzBundle::load(path)?;
-    let mut parts = nets.parts_mut();
-    let mut staged_params = Vec::new();
-    let mut staged_buffers = Vec::new();
-    for (prefix, module, _) in parts.iter() {
-        for (name, p) in module.parameters() {
-            let value = bundle.take_finite::<f32>(&format!("{prefix}.param.{name}"), &p.shape())?;
-            staged_params.push((p, value));
-        }
-        for (name, b) in module.buffers() {
-            let value = bundle.take_finite::<f32>(&format!("{prefix}.buffer.{name}"), &b.shape())?;
-            staged_buffers.push((b, value));
-        }
-    }
-    let mut staged_optims = Vec::new();
-    for (prefix, _, optimizer) in parts.iter() {
-        let mut clone = (**optimizer).clone();
-        clone.load_state(&mut bundle, &format!("{prefix}.optim."))?;
-        staged_optims.push(clone);
-    }
-    let step = bundle.take::<i64>("step", &[1])?[[0]].max(0) as u64;
-    let seed_words = bundle.take::<i64>("rng.seed", &[4])?;
-    let stream = bundle.take::<i64>("rng.stream", &[1])?[[0]] as u64;
-    let pos = bundle.take::<i64>("rng.word_pos", &[2])?;
-    bundle.finish()?;
-    let mut seed = [0u8; 32];
-    for (chunk, &w) in seed.chunks_exact_mut(8).zip(seed_words.iter()) {
-        chunk.copy_from_slice(&(w as u64).to_le_bytes());
-    }
-    let mut rng = ChaCha8Rng::from_seed(seed);
-    rng.set_stream(stream);
-    rng.set_word_pos((u128::from(pos[[0]] as u64) << 64) | u128::from(pos[[1]] as u64));
-    for (p, value) in staged_params {
-        p.set(value);
-    }
-    for (b, value) in staged_buffers {
-        b.set(value);
-    }
-    for ((_, _, optimizer), staged) in parts.iter_mut().zip(staged_optims) {
-        **optimizer = staged;
-    }
-    Ok((step, rng))
+    let restored = checkpoint::load(path, &mut nets.parts_mut())?;
+    Ok((restored.step, restored.rng))
 }

@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use csgn_nn::nn::Module;
-use csgn_nn::optim::clip_grad_norm;
+use csgn_nn::optim::{Optimizer, clip_grad_norm};
 use csgn_nn::{Tensor, grad, no_grad};
 use ndarray::{Array3, ArrayD, Axis, IxDyn, s};
 use rand::{RngExt, SeedableRng};
