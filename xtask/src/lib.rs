@@ -125,6 +125,7 @@ pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed:
     t.steps = settings.steps;
     t.batch_size = settings.batch_size;
     t.n_critic = settings.n_critic;
+    t.generator_ema = settings.generator_ema;
     // The paper's spectrum 0 ~ 100 at paper size; at the smaller scales the csgn-train example's base
     // scale, chosen for the tiny preset's 16 latent channels.
     if settings.scale == Scale::Paper {

@@ -48,6 +48,10 @@ pub struct ScaleSettings {
     pub real_clips: usize,
     /// Generator steps of every baseline run.
     pub baseline_steps: u64,
+    /// Decay of the moving average of G's weights that samples are drawn from (csgn-train's
+    /// `training.generator_ema`): its horizon `1 / (1 - decay)` steps must be short next to the run,
+    /// so that the average does not reach back into the first, worst steps.
+    pub generator_ema: f64,
 }
 
 /// Frames per evaluation snippet (paper section 6.1).
@@ -61,8 +65,10 @@ impl ScaleSettings {
     pub fn of(scale: Scale) -> ScaleSettings {
         match scale {
             // The full recipe (5 critic steps, batch 16) for 100 steps: a smoke run of every phase.
-            // Measured 2026-12-12, it does not yet beat the untrained generator (FID 99 / 117 / 129
-            // against 81 / 84 / 84); at 20 steps with 2 critic steps it lost far worse (1012 against 17).
+            // Measured 2026-12-12 (seed 1), the trained generator scores FID 22 / 24 / 30 against the
+            // untrained 81 / 84 / 84 with an average of decay 0.9; with the default's 0.99 the average
+            // still held the first 50 steps' weights and lost (99 / 117 / 129), without an average
+            // it scored 43 / 38 / 44.
             Scale::Quick => ScaleSettings {
                 scale,
                 preset: "tiny".into(),
@@ -80,6 +86,7 @@ impl ScaleSettings {
                 classifier_clips: 360,
                 real_clips: 120,
                 baseline_steps: 100,
+                generator_ema: 0.9,
             },
             Scale::Default => ScaleSettings {
                 scale,
@@ -98,6 +105,7 @@ impl ScaleSettings {
                 classifier_clips: 600,
                 real_clips: 240,
                 baseline_steps: 200,
+                generator_ema: 0.99,
             },
             Scale::Paper => ScaleSettings {
                 scale,
@@ -117,6 +125,9 @@ impl ScaleSettings {
                 classifier_clips: 16_560,
                 real_clips: 16_560,
                 baseline_steps: 50 * 40_320 / 32,
+                // The paper samples G itself; over 63 000 steps an average of horizon 1000 steps only
+                // smooths the last few epochs.
+                generator_ema: 0.999,
             },
         }
     }

@@ -161,11 +161,10 @@ fn output_is_complete_and_consistent() {
     assert!(report.contains("rustc"));
 }
 
-/// Ignored: at the quick scale (100 steps, 256 clips) the trained tiny CSGN did not beat the untrained
-/// generator when measured (FID 99 / 117 / 129 against 81 / 84 / 84, 2026-12-12); csgn-train's learning
-/// test shows it at 200 steps (7.3 / 13.6 / 16.4 against 44.3 / 46.0 / 45.7). Run it with `--ignored`.
+/// The sanity check: Table 2's trained CSGN row beats the same generator untrained on every FID
+/// column. Measured 2026-12-12 at the quick scale (100 steps, moving average of decay 0.9): 22 / 24 / 30
+/// against 81 / 84 / 84 for seed 1, 34 / 44 / 51 against 99 / 98 / 98 for seed 2.
 #[test]
-#[ignore = "does not hold at the quick scale yet (measured); see the doc comment"]
 fn trained_csgn_beats_the_untrained_generator_on_every_fid_column() {
     let f = fixture();
     let t2 = table(&f.second, TableId::Table2);
