@@ -7,16 +7,22 @@ use std::path::Path;
 
 use anyhow::Result;
 use common::TempDir;
+use csgn_nn::nn::Module;
+use csgn_nn::{Tensor, no_grad};
 use csgn_train::TrainError;
 use csgn_train::baselines::state::Nets;
 use csgn_train::baselines::{
     BaselineConfig, BaselineKind, BaselineModel, BaselineStepLog, BaselineTrainer, ModelSpec, PenaltyMode,
     is_baseline_run,
 };
+use csgn_train::baselines::{from_frames, to_frames};
 use csgn_train::config::SkeletonSection;
 use csgn_train::data::DataSource;
+use csgn_train::diagnostics::{DataReference, SampleDiagnostics};
 use csgn_train::trainer::files;
-use rand::SeedableRng;
+use ndarray::{Array2, Array3, Axis, s};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 fn tiny(kind: BaselineKind, parent: &Path, name: &str) -> BaselineConfig {
     let mut config = BaselineConfig::preset(
@@ -57,7 +63,7 @@ fn count(kind: BaselineKind, preset: &str, dim: usize) -> Vec<(&'static str, usi
         0,
     )
     .unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
     Nets::build(&config, dim, &mut rng).parameter_counts()
 }
 
@@ -348,5 +354,290 @@ fn regression_losses_fall() -> Result<()> {
         println!("{kind}: first {first:.5} last {last:.5} ratio {:.3}", last / first);
         assert!(last < 0.8 * first, "{kind}: loss {first} -> {last}");
     }
+    Ok(())
+}
+
+/// What a generator's samples look like against the training clips, in network units: the
+/// bone-length error (mean `|l - L| / L` against the data's mean bone lengths; 0.07 on the synthetic
+/// clips themselves), the mean RMS distance of root-relative poses to the data's mean root-relative
+/// pose (0.22 on the clips), and the mean joint speed over the data's (1 on the clips; 0 for single
+/// poses, which do not move).
+#[derive(Debug, Clone, Copy)]
+struct SampleStats {
+    bone_error: f64,
+    pose_distance: f64,
+    speed_ratio: f64,
+}
+
+/// The training clips' statistics that samples are measured against.
+struct DataStats {
+    bones: Vec<(usize, usize)>,
+    reference: DataReference,
+    mean_pose: Array2<f64>,
+    channels: usize,
+    joints: usize,
+}
+
+impl DataStats {
+    fn of(trainer: &BaselineTrainer) -> Result<DataStats> {
+        let bones = trainer.config().skeleton.build()?.edges().to_vec();
+        let clips = trainer.pool().clips();
+        let (n, channels, t, joints) = clips.dim();
+        let mut mean_pose = Array2::zeros((channels, joints));
+        for clip in clips.outer_iter() {
+            for frame in clip.axis_iter(Axis(1)) {
+                for c in 0..channels {
+                    for v in 0..joints {
+                        mean_pose[[c, v]] += f64::from(frame[[c, v]] - frame[[c, 0]]) / (n * t) as f64;
+                    }
+                }
+            }
+        }
+        Ok(DataStats { reference: DataReference::of(clips, &bones), bones, mean_pose, channels, joints })
+    }
+
+    /// Statistics of frame sequences `(B, T, D)`.
+    fn measure(&self, frames: Array3<f32>) -> SampleStats {
+        let clips = from_frames(frames, self.channels, self.joints);
+        let diagnostics = SampleDiagnostics::of(clips.view(), &self.bones, &self.reference);
+        let (n, channels, t, joints) = clips.dim();
+        let mut total = 0.0;
+        for clip in clips.outer_iter() {
+            for frame in clip.axis_iter(Axis(1)) {
+                let mut squares = 0.0;
+                for c in 0..channels {
+                    for v in 0..joints {
+                        squares +=
+                            (f64::from(frame[[c, v]] - frame[[c, 0]]) - self.mean_pose[[c, v]]).powi(2);
+                    }
+                }
+                total += (squares / joints as f64).sqrt();
+            }
+        }
+        SampleStats {
+            bone_error: diagnostics.bone_length_error,
+            pose_distance: total / (n * t) as f64,
+            speed_ratio: diagnostics.speed_ratio,
+        }
+    }
+}
+
+/// Samples evaluated on: 64 sequences, with their real clips and noise drawn from one fixed seed so that
+/// every evaluation of a run sees the same inputs.
+const EVAL_SAMPLES: usize = 64;
+
+fn uniform_noise(shape: &[usize], range: f64, rng: &mut ChaCha8Rng) -> Tensor<f32> {
+    let n: usize = shape.iter().product();
+    let values: Vec<f32> = (0..n).map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * range) as f32).collect();
+    Tensor::from_vec(values, shape).expect("the values fill the shape")
+}
+
+/// HP-GAN's predictions (B, pred_len, D) after the first `seed_len` frames of real clips.
+fn hpgan_samples(trainer: &BaselineTrainer) -> Array3<f32> {
+    let (Nets::HpGan { g, .. }, ModelSpec::HpGan(spec)) = (trainer.nets(), &trainer.config().model) else {
+        panic!("an HP-GAN trainer");
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(1234);
+    let real = to_frames(trainer.pool().sample_batch(EVAL_SAMPLES, &mut rng).view());
+    let inputs = real.slice(s![.., ..trainer.config().training.seed_len, ..]).to_owned();
+    let z = uniform_noise(&[EVAL_SAMPLES, spec.noise_dim], spec.noise_range, &mut rng);
+    let predicted = no_grad(|| g.forward(&Tensor::from_array(inputs.into_dyn()), &z, spec.pred_len));
+    predicted.to_array().into_dimensionality().expect("(B, P, D)")
+}
+
+/// Two-Stage's single poses `(B, 1, D)` and sequences `(B, T, D)`, with the pose generator's batch
+/// norm in evaluation mode as generation uses it.
+fn two_stage_samples(trainer: &BaselineTrainer) -> (Array3<f32>, Array3<f32>) {
+    let mut nets = trainer.nets().clone();
+    let (Nets::TwoStage { pose_g, seq_g, .. }, ModelSpec::TwoStage(spec)) =
+        (&mut nets, &trainer.config().model)
+    else {
+        panic!("a Two-Stage trainer");
+    };
+    pose_g.set_training(false);
+    let mut rng = ChaCha8Rng::seed_from_u64(1234);
+    let z = uniform_noise(&[EVAL_SAMPLES, spec.pose_noise_dim], 1.0, &mut rng);
+    let poses = no_grad(|| pose_g.forward(&z));
+    let dim = poses.shape()[1];
+    let poses = poses.to_array().into_shape_with_order((EVAL_SAMPLES, 1, dim)).expect("(B, 1, D)");
+    let t = trainer.config().data.seq_len;
+    let noise = Tensor::randn(&[EVAL_SAMPLES, t - 1, spec.seq_noise_dim], &mut rng);
+    let sequences = no_grad(|| seq_g.forward(pose_g, &z, &noise));
+    (poses, sequences.to_array().into_dimensionality().expect("(B, T, D)"))
+}
+
+/// The mean Wasserstein estimate of each block of `block` steps: `(peak, last)`.
+fn wasserstein_peak_and_last(logs: &[BaselineStepLog], block: usize) -> (f64, f64) {
+    let means: Vec<f64> = logs
+        .chunks(block)
+        .map(|c| c.iter().map(|l| l.wasserstein.expect("a GAN step")).sum::<f64>() / c.len() as f64)
+        .collect();
+    let rounded: Vec<String> = means.iter().map(|w| format!("{w:.2}")).collect();
+    println!("    W per {block}-step block: {}", rounded.join(" "));
+    (means.iter().copied().fold(f64::NEG_INFINITY, f64::max), *means.last().expect("a block"))
+}
+
+fn show(label: &str, before: SampleStats, after: SampleStats) {
+    println!(
+        "    {label}: bone error {:.3} -> {:.3} ({:.2}x), pose distance {:.3} -> {:.3} ({:.2}x), speed ratio {:.2} -> {:.2}",
+        before.bone_error,
+        after.bone_error,
+        after.bone_error / before.bone_error,
+        before.pose_distance,
+        after.pose_distance,
+        after.pose_distance / before.pose_distance,
+        before.speed_ratio,
+        after.speed_ratio
+    );
+}
+
+struct HpGanLearning {
+    peak: f64,
+    last: f64,
+    before: SampleStats,
+    after: SampleStats,
+}
+
+fn hpgan_learning(seed: u64) -> Result<HpGanLearning> {
+    let mut config = tiny(BaselineKind::HpGan, Path::new("unused"), "x");
+    config.run.seed = seed;
+    config.training.batch_size = 8;
+    config.set_steps(120);
+    let mut trainer = BaselineTrainer::in_memory(config)?;
+    let data = DataStats::of(&trainer)?;
+    let before = data.measure(hpgan_samples(&trainer));
+    let logs = trainer.run_steps(120, false)?;
+    let after = data.measure(hpgan_samples(&trainer));
+    println!("HP-GAN, seed {seed}, 120 steps:");
+    let (peak, last) = wasserstein_peak_and_last(&logs, 20);
+    show("predictions", before, after);
+    Ok(HpGanLearning { peak, last, before, after })
+}
+
+/// HP-GAN learns on the synthetic data (tiny preset, batch 8, 120 steps of 5 critic updates and one
+/// generator update). Measured with seeds 3, 4, 5, 6 (this test runs seed 3):
+/// the critic's Wasserstein estimate per 20-step block peaks at 4.4 to 9.1 and the last block is at
+/// -0.35 to 0.83 (at most 0.09 of the peak); against the untrained generator on the same 64 real seeds
+/// and noise, the bone-length error of the 20 predicted frames falls from 2.0-2.1 to 0.45-0.79 (0.22 to
+/// 0.39 times) and the distance of the poses to the data's mean pose from 0.51-0.62 to 0.13-0.19 (0.24 to
+/// 0.37 times). Thresholds: a peak above 1, the last block below half the peak, both statistics
+/// below 0.6 times the untrained generator's.
+#[test]
+fn hpgan_learns() -> Result<()> {
+    let m = hpgan_learning(3)?;
+    assert!(m.peak > 1.0, "HP-GAN: the critic never separated data and samples (peak W {})", m.peak);
+    assert!(m.last < 0.5 * m.peak, "HP-GAN: W {} in the last block against the peak {}", m.last, m.peak);
+    assert!(
+        m.after.bone_error < 0.6 * m.before.bone_error,
+        "HP-GAN bone error {:?} -> {:?}",
+        m.before,
+        m.after
+    );
+    assert!(
+        m.after.pose_distance < 0.6 * m.before.pose_distance,
+        "HP-GAN pose distance {:?} -> {:?}",
+        m.before,
+        m.after
+    );
+    Ok(())
+}
+
+struct TwoStageLearning {
+    pose_peak: f64,
+    pose_last: f64,
+    pose_before: SampleStats,
+    pose_after: SampleStats,
+    seq_peak: f64,
+    seq_before: SampleStats,
+    seq_after: SampleStats,
+}
+
+const POSE_STEPS: usize = 400;
+const SEQUENCE_STEPS: usize = 80;
+
+fn two_stage_learning(seed: u64) -> Result<TwoStageLearning> {
+    let mut config = tiny(BaselineKind::TwoStage, Path::new("unused"), "x");
+    config.run.seed = seed;
+    config.training.batch_size = 8;
+    config.set_steps(POSE_STEPS + SEQUENCE_STEPS);
+    if let ModelSpec::TwoStage(spec) = &mut config.model {
+        spec.pose_fraction = POSE_STEPS as f64 / (POSE_STEPS + SEQUENCE_STEPS) as f64;
+    }
+    let mut trainer = BaselineTrainer::in_memory(config)?;
+    assert_eq!(trainer.pose_steps(), POSE_STEPS as u64);
+    let data = DataStats::of(&trainer)?;
+    let (poses, _) = two_stage_samples(&trainer);
+    let pose_before = data.measure(poses);
+    let pose_logs = trainer.run_steps(POSE_STEPS as u64, false)?;
+    assert!(pose_logs.iter().all(|l| l.stage == "pose"));
+    let (poses, sequences) = two_stage_samples(&trainer);
+    let (pose_after, seq_before) = (data.measure(poses), data.measure(sequences));
+    let seq_logs = trainer.run_steps(SEQUENCE_STEPS as u64, false)?;
+    assert!(seq_logs.iter().all(|l| l.stage == "sequence"));
+    let (poses, sequences) = two_stage_samples(&trainer);
+    let seq_after = data.measure(sequences);
+    let frozen = data.measure(poses);
+    assert_eq!(
+        frozen.bone_error.to_bits(),
+        pose_after.bone_error.to_bits(),
+        "the pose generator stays frozen"
+    );
+    println!("Two-Stage, seed {seed}, {POSE_STEPS} pose steps then {SEQUENCE_STEPS} sequence steps:");
+    let (pose_peak, pose_last) = wasserstein_peak_and_last(&pose_logs, 40);
+    show("poses", pose_before, pose_after);
+    // The sequence critic's last block is printed, not asserted (see the test's documentation).
+    let (seq_peak, _) = wasserstein_peak_and_last(&seq_logs, 20);
+    show("sequences", seq_before, seq_after);
+    Ok(TwoStageLearning { pose_peak, pose_last, pose_before, pose_after, seq_peak, seq_before, seq_after })
+}
+
+/// `|ln(speed ratio)|`: how far the samples' joint speed is from the data's, as a factor.
+fn speed_error(stats: SampleStats) -> f64 {
+    stats.speed_ratio.ln().abs()
+}
+
+/// Two-Stage learns in both stages on the synthetic data (tiny preset, batch 8, 400 pose steps then
+/// 80 sequence steps, 5 critic updates per step). Measured with seeds 3, 4, 5 (this test runs seed 3):
+///
+/// - Pose GAN: the Wasserstein estimate per 40-step block peaks at 1.11 to 1.26 and ends at 0.31 to
+///   0.37 (0.25 to 0.32 of the peak); against the untrained pose generator (batch norm in evaluation
+///   mode, as generation uses it) on the same 64 latents, the bone-length error of single poses falls
+///   from 3.0-3.3 to 1.29-1.43 (0.41 to 0.47 times) and the distance to the data's mean pose from
+///   0.56-0.62 to 0.32-0.36 (0.55 to 0.62 times).
+/// - Sequence GAN (pose generator frozen): against the untrained latent-shift generator on the trained
+///   pose generator, the sequences' bone-length error falls from 3.7-6.1 to 1.46-1.70 (0.28 to 0.45
+///   times; the untrained shifts walk the latents out of the pose generator's training range), the
+///   distance to the mean pose 0.32 to 0.50 times, and the joint speed from 6.2-8.1 times the data's to
+///   2.2-2.8 times (`|ln|` of the ratio 0.41 to 0.50 times). The critic separates the two (peak block
+///   2.4 to 5.7), but its estimate is no sign of learning here: the frozen pose generator leaves a gap
+///   the sequence generator cannot close, and as the critic learns to see it the estimate falls after
+///   its peak for seeds 3 and 4 (3.06 -> 2.03, 5.70 -> 2.34) and keeps rising for seed 5 (0.76 -> 2.38
+///   in 80 steps, 3.39 at 160) while that seed's samples improve as much as the others'. So only the
+///   pose stage's estimate is asserted to fall.
+///
+/// Thresholds: pose W peak above 0.5 and last block below half of it; pose bone error below 0.6 times
+/// and pose distance below 0.75 times the untrained; sequence critic peak above 1; sequence bone error
+/// below 0.6 times, pose distance below 0.7 times and speed error below 0.7 times the untrained.
+#[test]
+fn two_stage_learns_in_both_stages() -> Result<()> {
+    let m = two_stage_learning(3)?;
+    assert!(m.pose_peak > 0.5, "pose critic never separated poses (peak W {})", m.pose_peak);
+    assert!(
+        m.pose_last < 0.5 * m.pose_peak,
+        "pose W {} in the last block, peak {}",
+        m.pose_last,
+        m.pose_peak
+    );
+    let (before, after) = (m.pose_before, m.pose_after);
+    assert!(after.bone_error < 0.6 * before.bone_error, "pose bone error {before:?} -> {after:?}");
+    assert!(after.pose_distance < 0.75 * before.pose_distance, "pose distance {before:?} -> {after:?}");
+    assert!(m.seq_peak > 1.0, "sequence critic never separated sequences (peak W {})", m.seq_peak);
+    let (before, after) = (m.seq_before, m.seq_after);
+    assert!(after.bone_error < 0.6 * before.bone_error, "sequence bone error {before:?} -> {after:?}");
+    assert!(
+        after.pose_distance < 0.7 * before.pose_distance,
+        "sequence pose distance {before:?} -> {after:?}"
+    );
+    assert!(speed_error(after) < 0.7 * speed_error(before), "sequence speed {before:?} -> {after:?}");
     Ok(())
 }
