@@ -164,7 +164,8 @@ fn generation_shapes_lengths_and_seeds() -> Result<()> {
         let n_frames = match model.fixed_length() {
             Some(fixed) => {
                 assert_eq!(kind, BaselineKind::TwoStage);
-                assert_eq!(fixed, 16);
+                // The tiny preset's fixed length is the evaluation snippet (32 frames).
+                assert_eq!(fixed, 32);
                 let too_long = model.generate(seeds.view(), fixed + 1, 0);
                 assert!(matches!(too_long, Err(TrainError::BadData { .. })));
                 fixed
@@ -559,6 +560,8 @@ fn two_stage_learning(seed: u64) -> Result<TwoStageLearning> {
     let mut config = tiny(BaselineKind::TwoStage, Path::new("unused"), "x");
     config.run.seed = seed;
     config.training.batch_size = 8;
+    // Half the preset's 32-frame window, so that the sequence stage stays quick.
+    config.data.seq_len = 16;
     config.set_steps(POSE_STEPS + SEQUENCE_STEPS);
     if let ModelSpec::TwoStage(spec) = &mut config.model {
         spec.pose_fraction = POSE_STEPS as f64 / (POSE_STEPS + SEQUENCE_STEPS) as f64;
@@ -596,8 +599,8 @@ fn speed_error(stats: SampleStats) -> f64 {
     stats.speed_ratio.ln().abs()
 }
 
-/// Two-Stage learns in both stages on the synthetic data (tiny preset, batch 8, 400 pose steps then
-/// 80 sequence steps, 5 critic updates per step). Measured with seeds 3, 4, 5 (this test runs seed 3):
+/// Two-Stage learns in both stages on the synthetic data (tiny preset with a 16-frame window, batch 8,
+/// 400 pose steps then 80 sequence steps, 5 critic updates per step). Measured with seeds 3, 4, 5 (this test runs seed 3):
 ///
 /// - Pose GAN: the Wasserstein estimate per 40-step block peaks at 1.11 to 1.26 and ends at 0.31 to
 ///   0.37 (0.25 to 0.32 of the peak); against the untrained pose generator (batch norm in evaluation
@@ -639,5 +642,48 @@ fn two_stage_learns_in_both_stages() -> Result<()> {
         "sequence pose distance {before:?} -> {after:?}"
     );
     assert!(speed_error(after) < 0.7 * speed_error(before), "sequence speed {before:?} -> {after:?}");
+    Ok(())
+}
+
+fn csgn(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_csgn")).args(args).output().expect("run csgn")
+}
+
+/// `csgn train --model KIND --config FILE` and `csgn sample` through the binary for every baseline:
+/// the samples hold only the generated frames (as many as asked), the seeds file the 10 real seed
+/// frames, and Two-Stage refuses more than its fixed length, naming it.
+#[test]
+fn csgn_train_and_sample_every_baseline() -> Result<()> {
+    let tmp = TempDir::new("baseline-cli");
+    for kind in BaselineKind::ALL {
+        let mut config = tiny(kind, &tmp.0, kind.name());
+        config.set_steps(2);
+        config.training.checkpoint_every = 1;
+        let config_path = tmp.0.join(format!("{kind}.toml"));
+        std::fs::write(&config_path, config.to_toml_string())?;
+        let config_arg = config_path.to_str().expect("a UTF-8 path");
+        let train = csgn(&["train", "--model", kind.name(), "--config", config_arg, "--no-progress"]);
+        assert!(train.status.success(), "{kind}: {}", String::from_utf8_lossy(&train.stderr));
+        let run_dir = tmp.0.join(kind.name());
+        assert!(is_baseline_run(&run_dir), "{kind}");
+        let frames = if kind == BaselineKind::TwoStage { 32 } else { 45 };
+        let out = tmp.0.join(format!("{kind}.npy"));
+        let (dir_arg, out_arg) = (run_dir.to_str().expect("UTF-8"), out.to_str().expect("UTF-8"));
+        let frames_arg = frames.to_string();
+        let sample =
+            csgn(&["sample", dir_arg, "--n", "2", "--frames", &frames_arg, "--seed", "1", "--out", out_arg]);
+        assert!(sample.status.success(), "{kind}: {}", String::from_utf8_lossy(&sample.stderr));
+        let generated = csgn_train::generate::read_sequence_npy(&out, 1)?;
+        assert_eq!(generated.shape(), &[3, frames, 25], "{kind}");
+        assert!(generated.iter().all(|x| x.is_finite()), "{kind}");
+        let seeds = csgn_train::generate::read_sequence_npy(&out.with_extension("seeds.npy"), 1)?;
+        assert_eq!(seeds.shape(), &[3, 10, 25], "{kind}");
+        if kind == BaselineKind::TwoStage {
+            let too_long = csgn(&["sample", dir_arg, "--n", "1", "--frames", "33", "--out", out_arg]);
+            assert!(!too_long.status.success());
+            let message = String::from_utf8_lossy(&too_long.stderr);
+            assert!(message.contains("fixed length 32"), "{message}");
+        }
+    }
     Ok(())
 }

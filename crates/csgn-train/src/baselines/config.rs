@@ -311,8 +311,9 @@ fn preset_seq_len(kind: BaselineKind, preset: &str) -> usize {
         (BaselineKind::Erd | BaselineKind::AcLstm, _) => 32,
         (BaselineKind::HpGan, _) => 30,
         (BaselineKind::TwoStage, "paper") => 50,
-        (BaselineKind::TwoStage, "small") => 32,
-        (BaselineKind::TwoStage, _) => 16,
+        // Small and tiny: the evaluation snippet length (32 frames), the one length Two-Stage produces
+        // and the Short protocol scores.
+        (BaselineKind::TwoStage, _) => 32,
     }
 }
 
