@@ -519,7 +519,7 @@ fn hpgan_learning(seed: u64) -> Result<HpGanLearning> {
 /// generator update). Measured with seeds 3, 4, 5, 6 (this test runs seed 3):
 /// the critic's Wasserstein estimate per 20-step block peaks at 4.4 to 9.1 and the last block is at
 /// -0.35 to 0.83 (at most 0.09 of the peak); against the untrained generator on the same 64 real seeds
-/// and noise, the bone-length error of the 20 predicted frames falls from 2.0-2.1 to 0.45-0.79 (0.22 to
+/// and noise, the bone-length error of the 20 predicted frames falls from 2.0-2.4 to 0.45-0.79 (0.22 to
 /// 0.39 times) and the distance of the poses to the data's mean pose from 0.51-0.62 to 0.13-0.19 (0.24 to
 /// 0.37 times). Thresholds: a peak above 1, the last block below half the peak, both statistics
 /// below 0.6 times the untrained generator's.
