@@ -7,22 +7,23 @@
 //!
 //! `y[n, o, t, v] = sum_{c, k} w[o, c, k] x[n, c, t s - p + k d, v]` (zero outside `0..T`).
 //!
-//! The fast kernels lower the convolution to matrix products (im2col + GEMM through
-//! [`csgn_linalg`]), run samples in parallel on rayon and are deterministic: every output element is
+//! The fast kernels lower the convolution to matrix products through [`csgn_linalg`], one per kernel
+//! tap on a shifted window of the input (no im2col copy; strided inputs are first split into phases),
+//! run samples in parallel on rayon and are deterministic: every output element is
 //! computed by the same sequence of operations whatever the thread count, and the weight gradient sums
 //! per-chunk partial products in a fixed chunk order whose chunk boundaries do not depend on the thread
 //! count.
 
 use csgn_linalg::faer_engine::gemm_with;
 use csgn_linalg::{Element, Threading};
-use ndarray::{Array2, Array3, Array4, ArrayView2, ArrayView3, ArrayView4, ArrayViewMut2, Axis, Zip};
+use ndarray::{Array3, Array4, ArrayView2, ArrayView3, ArrayView4, ArrayViewMut2, Axis, Zip, s};
 use rayon::prelude::*;
 
 use crate::kernels::copy::standard_cow;
 
-/// Samples per partial sum of the weight gradient. Fixed, so that the summation order (and hence the
-/// bits of the result) does not depend on how many threads run.
-const WEIGHT_GRAD_CHUNK: usize = 2;
+/// Number of partial sums of the weight gradient (consecutive chunks of the batch). Fixed, so that the
+/// summation order (and hence the bits of the result) does not depend on how many threads run.
+const WEIGHT_GRAD_CHUNKS: usize = 8;
 
 /// Kernel size, stride, zero padding and dilation of a temporal convolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -75,58 +76,80 @@ impl ConvGeometry {
     }
 }
 
-/// Fills `col` (`(C_in K_t, T_out V)`, row-major) with the im2col lowering of one sample `x_n`
-/// (`(C_in, T, V)`, standard layout).
-fn im2col<T: Element>(x_n: ArrayView3<'_, T>, geom: &ConvGeometry, t_out: usize, col: &mut [T]) {
-    let (c_in, t_in, n_vertices) = x_n.dim();
-    let k_t = geom.kernel_size;
-    let x_flat = x_n.as_slice().expect("im2col: input sample must be in standard layout");
-    let row_len = t_out * n_vertices;
-    for c in 0..c_in {
-        for k in 0..k_t {
-            let row = &mut col[(c * k_t + k) * row_len..(c * k_t + k + 1) * row_len];
-            for t in 0..t_out {
-                let dst = &mut row[t * n_vertices..(t + 1) * n_vertices];
-                match geom.input_index(t, k, t_in) {
-                    Some(ti) => {
-                        let src = (c * t_in + ti) * n_vertices;
-                        dst.copy_from_slice(&x_flat[src..src + n_vertices]);
-                    }
-                    None => dst.fill(T::zero()),
-                }
-            }
-        }
-    }
+/// One kernel tap `k` as a shifted window of the phase-split input: output steps `t0..t1` read
+/// frames `src_start..src_start + (t1 - t0)` of phase `phase` (input frames `phase, phase + s, ...`).
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    k: usize,
+    phase: usize,
+    src_start: usize,
+    t0: usize,
+    t1: usize,
 }
 
-/// Adds the columns `col` (`(C_in K_t, T_out V)`) back onto one input-gradient sample `gx_n`
-/// (`(C_in, T, V)`, standard layout, zero on entry): the adjoint of [`im2col`].
-fn col2im<T: Element>(
-    col: &[T],
-    geom: &ConvGeometry,
-    t_out: usize,
-    gx_n: &mut [T],
-    c_in: usize,
-    t_in: usize,
-    n_vertices: usize,
-) {
-    let k_t = geom.kernel_size;
-    let row_len = t_out * n_vertices;
+/// The taps that read inside the input, and the frames per phase `ceil(T / s)`.
+///
+/// Output step `t` and tap `k` read input frame `t s + o` with `o = k d - p`; writing
+/// `o = shift s + phase` (Euclidean division), that is frame `t + shift` of phase `phase`.
+fn taps(geom: &ConvGeometry, t_in: usize, t_out: usize) -> (usize, Vec<Tap>) {
+    let s = geom.stride;
+    let t_phase = t_in.div_ceil(s);
+    let taps = (0..geom.kernel_size)
+        .filter_map(|k| {
+            let o = (k * geom.dilation) as isize - geom.padding as isize;
+            let phase = o.rem_euclid(s as isize) as usize;
+            let shift = o.div_euclid(s as isize);
+            let len = if phase < t_in { (t_in - phase).div_ceil(s) } else { 0 } as isize;
+            let t0 = (-shift).max(0);
+            let t1 = (t_out as isize).min(len - shift);
+            (t0 < t1).then(|| Tap {
+                k,
+                phase,
+                src_start: (t0 + shift) as usize,
+                t0: t0 as usize,
+                t1: t1 as usize,
+            })
+        })
+        .collect();
+    (t_phase, taps)
+}
+
+/// One sample `(C, T, V)` split into `s` phases `(s, C, ceil(T / s), V)` (zero-padded), so that every
+/// tap reads a contiguous window of each row; for stride 1 the sample itself.
+fn phased<'a, T: Element>(
+    x_n: &'a [T],
+    (c_in, t_in, n_vertices): (usize, usize, usize),
+    s: usize,
+) -> std::borrow::Cow<'a, [T]> {
+    if s == 1 {
+        return std::borrow::Cow::Borrowed(x_n);
+    }
+    let t_phase = t_in.div_ceil(s);
+    let mut out = vec![T::zero(); s * c_in * t_phase * n_vertices];
     for c in 0..c_in {
-        for k in 0..k_t {
-            let row = &col[(c * k_t + k) * row_len..(c * k_t + k + 1) * row_len];
-            for t in 0..t_out {
-                if let Some(ti) = geom.input_index(t, k, t_in) {
-                    let dst = (c * t_in + ti) * n_vertices;
-                    for (g, &r) in
-                        gx_n[dst..dst + n_vertices].iter_mut().zip(&row[t * n_vertices..(t + 1) * n_vertices])
-                    {
-                        *g += r;
-                    }
-                }
-            }
+        for t in 0..t_in {
+            let dst = (((t % s) * c_in + c) * t_phase + t / s) * n_vertices;
+            let src = (c * t_in + t) * n_vertices;
+            out[dst..dst + n_vertices].copy_from_slice(&x_n[src..src + n_vertices]);
         }
     }
+    std::borrow::Cow::Owned(out)
+}
+
+/// The window of `tap` in a phase-split sample, `(C, (t1 - t0) V)`.
+fn window<'a, T>(
+    phased: &'a [T],
+    tap: &Tap,
+    (c, t_phase, n_vertices): (usize, usize, usize),
+) -> ArrayView2<'a, T> {
+    let block = &phased[tap.phase * c * t_phase * n_vertices..(tap.phase + 1) * c * t_phase * n_vertices];
+    let all = ArrayView2::from_shape((c, t_phase * n_vertices), block).expect("phase block shape");
+    all.slice_move(s![.., tap.src_start * n_vertices..(tap.src_start + tap.t1 - tap.t0) * n_vertices])
+}
+
+/// The weight as `K_t` contiguous `(C_out, C_in)` matrices.
+fn taps_first<T: Element>(w: ArrayView3<'_, T>) -> Array3<T> {
+    w.permuted_axes([2, 0, 1]).as_standard_layout().into_owned()
 }
 
 fn check_weight(op: &str, x_shape: &[usize], w_shape: &[usize], geom: &ConvGeometry) {
@@ -140,6 +163,9 @@ fn check_weight(op: &str, x_shape: &[usize], w_shape: &[usize], geom: &ConvGeome
 /// Forward temporal convolution `y = conv_t(x, w)`: `x` is `(N, C_in, T, V)`, `w` is `(C_out, C_in, K_t)`,
 /// the result is `(N, C_out, T_out, V)`.
 ///
+/// Every sample is `K_t` accumulated products `W_k @ window_k(x_n)` of `(C_out, C_in)` by a shifted
+/// window of the (phase-split, for stride > 1) input; no im2col copy.
+///
 /// Panics (naming both shapes) if the weight does not fit the input or the input is too short.
 pub fn temporal_conv_forward<T: Element>(
     x: ArrayView4<'_, T>,
@@ -151,17 +177,19 @@ pub fn temporal_conv_forward<T: Element>(
     let c_out = w.shape()[0];
     let t_out = geom.output_len_or_panic("temporal_conv_forward", t_in);
     let x = standard_cow(x);
-    let w = standard_cow(w);
-    let w2 = w.view().into_shape_with_order((c_out, c_in * geom.kernel_size)).expect("weight is contiguous");
+    let w_taps = taps_first(w);
+    let (t_phase, taps) = taps(geom, t_in, t_out);
     let mut y = Array4::<T>::zeros((n_batch, c_out, t_out, n_vertices));
     Zip::from(y.axis_iter_mut(Axis(0))).and(x.axis_iter(Axis(0))).par_for_each(|y_n, x_n| {
-        let mut col = vec![T::zero(); c_in * geom.kernel_size * t_out * n_vertices];
-        im2col(x_n, geom, t_out, &mut col);
-        let col =
-            ArrayView2::from_shape((c_in * geom.kernel_size, t_out * n_vertices), &col).expect("col shape");
-        let y_n: ArrayViewMut2<'_, T> =
+        let x_flat = x_n.to_slice().expect("standard layout");
+        let x_ph = phased(x_flat, (c_in, t_in, n_vertices), geom.stride);
+        let mut y_n: ArrayViewMut2<'_, T> =
             y_n.into_shape_with_order((c_out, t_out * n_vertices)).expect("output sample is contiguous");
-        gemm_with(y_n, false, w2, col, T::one(), Threading::Sequential);
+        for tap in &taps {
+            let src = window(&x_ph, tap, (c_in, t_phase, n_vertices));
+            let dst = y_n.slice_mut(s![.., tap.t0 * n_vertices..tap.t1 * n_vertices]);
+            gemm_with(dst, true, w_taps.index_axis(Axis(0), tap.k), src, T::one(), Threading::Sequential);
+        }
     });
     y
 }
@@ -169,6 +197,9 @@ pub fn temporal_conv_forward<T: Element>(
 /// Input gradient of the temporal convolution (a transposed convolution): given `gy`
 /// (`(N, C_out, T_out, V)`) and `w` (`(C_out, C_in, K_t)`), returns `gx` (`(N, C_in, t_in, V)`) with
 /// `gx[n, c, t_in, v] = sum_{o, k, t : t s - p + k d = t_in} w[o, c, k] gy[n, o, t, v]`.
+///
+/// Every sample accumulates `W_k^T @ gy_n` into the shifted windows (of the phase-split gradient for
+/// stride > 1).
 ///
 /// `t_in` is needed because several input lengths give the same output length when the stride exceeds 1.
 /// Panics (naming the shapes) if `gy` does not have the output length of `t_in` or the weight does not fit.
@@ -189,25 +220,38 @@ pub fn temporal_conv_input_grad<T: Element>(
         w.shape()
     );
     let gy = standard_cow(gy);
-    let w = standard_cow(w);
-    let w2 = w.view().into_shape_with_order((c_out, c_in * k_t)).expect("weight is contiguous");
-    let w2t = w2.t();
+    let w_taps = taps_first(w);
+    let (t_phase, taps) = taps(geom, t_in, t_out);
+    let s = geom.stride;
     let mut gx = Array4::<T>::zeros((n_batch, c_in, t_in, n_vertices));
     Zip::from(gx.axis_iter_mut(Axis(0))).and(gy.axis_iter(Axis(0))).par_for_each(|mut gx_n, gy_n| {
         let gy_n =
             gy_n.into_shape_with_order((c_out, t_out * n_vertices)).expect("gradient sample is contiguous");
-        let mut col = Array2::<T>::zeros((c_in * k_t, t_out * n_vertices));
-        gemm_with(col.view_mut(), false, w2t, gy_n, T::one(), Threading::Sequential);
-        let gx_slice = gx_n.as_slice_mut().expect("fresh gradient is contiguous");
-        col2im(
-            col.as_slice().expect("fresh col is contiguous"),
-            geom,
-            t_out,
-            gx_slice,
-            c_in,
-            t_in,
-            n_vertices,
-        );
+        let gx_flat = gx_n.as_slice_mut().expect("fresh gradient is contiguous");
+        let mut split = if s == 1 { Vec::new() } else { vec![T::zero(); s * c_in * t_phase * n_vertices] };
+        let target: &mut [T] = if s == 1 { gx_flat } else { &mut split };
+        for tap in &taps {
+            let block_len = c_in * t_phase * n_vertices;
+            let block = &mut target[tap.phase * block_len..(tap.phase + 1) * block_len];
+            let mut all =
+                ArrayViewMut2::from_shape((c_in, t_phase * n_vertices), block).expect("phase block shape");
+            let dst = all.slice_mut(s![
+                ..,
+                tap.src_start * n_vertices..(tap.src_start + tap.t1 - tap.t0) * n_vertices
+            ]);
+            let src = gy_n.slice(s![.., tap.t0 * n_vertices..tap.t1 * n_vertices]);
+            gemm_with(dst, true, w_taps.index_axis(Axis(0), tap.k).t(), src, T::one(), Threading::Sequential);
+        }
+        if s > 1 {
+            let gx_flat = gx_n.as_slice_mut().expect("fresh gradient is contiguous");
+            for c in 0..c_in {
+                for t in 0..t_in {
+                    let src = (((t % s) * c_in + c) * t_phase + t / s) * n_vertices;
+                    let dst = (c * t_in + t) * n_vertices;
+                    gx_flat[dst..dst + n_vertices].copy_from_slice(&split[src..src + n_vertices]);
+                }
+            }
+        }
     });
     gx
 }
@@ -215,6 +259,10 @@ pub fn temporal_conv_input_grad<T: Element>(
 /// Weight gradient of the temporal convolution: given the input `x` (`(N, C_in, T, V)`) and the output
 /// gradient `gy` (`(N, C_out, T_out, V)`), returns `gw` (`(C_out, C_in, K_t)`) with
 /// `gw[o, c, k] = sum_{n, t, v} gy[n, o, t, v] x[n, c, t s - p + k d, v]`.
+///
+/// The batch is cut into [`WEIGHT_GRAD_CHUNKS`] fixed chunks; within a chunk every sample's products
+/// `gy_n window_k(x_n)^T` accumulate into one `(K_t, C_out, C_in)` sum (one long product over the
+/// chunk's samples), and the chunk sums are added in chunk order.
 ///
 /// Panics (naming both shapes) if the shapes do not fit.
 pub fn temporal_conv_weight_grad<T: Element>(
@@ -235,31 +283,43 @@ pub fn temporal_conv_weight_grad<T: Element>(
     let k_t = geom.kernel_size;
     let x = standard_cow(x);
     let gy = standard_cow(gy);
-    let n_chunks = n_batch.div_ceil(WEIGHT_GRAD_CHUNK);
-    let partials: Vec<Array2<T>> = (0..n_chunks)
+    let (t_phase, taps) = taps(geom, t_in, t_out);
+    let chunk_len = n_batch.div_ceil(WEIGHT_GRAD_CHUNKS).max(1);
+    let n_chunks = n_batch.div_ceil(chunk_len);
+    let partials: Vec<Array3<T>> = (0..n_chunks)
         .into_par_iter()
         .map(|chunk| {
-            let mut acc = Array2::<T>::zeros((c_out, c_in * k_t));
-            let mut col = vec![T::zero(); c_in * k_t * t_out * n_vertices];
-            let start = chunk * WEIGHT_GRAD_CHUNK;
-            for n in start..(start + WEIGHT_GRAD_CHUNK).min(n_batch) {
-                im2col(x.index_axis(Axis(0), n), geom, t_out, &mut col);
-                let col_view =
-                    ArrayView2::from_shape((c_in * k_t, t_out * n_vertices), &col).expect("col shape");
+            let mut acc = Array3::<T>::zeros((k_t, c_out, c_in));
+            let start = chunk * chunk_len;
+            for n in start..(start + chunk_len).min(n_batch) {
+                let x_n = x.index_axis(Axis(0), n);
+                let x_ph =
+                    phased(x_n.to_slice().expect("standard layout"), (c_in, t_in, n_vertices), geom.stride);
                 let gy_n = gy
                     .index_axis(Axis(0), n)
                     .into_shape_with_order((c_out, t_out * n_vertices))
                     .expect("gradient sample is contiguous");
-                gemm_with(acc.view_mut(), n > start, gy_n, col_view.t(), T::one(), Threading::Sequential);
+                for tap in &taps {
+                    let src = window(&x_ph, tap, (c_in, t_phase, n_vertices));
+                    let g = gy_n.slice(s![.., tap.t0 * n_vertices..tap.t1 * n_vertices]);
+                    gemm_with(
+                        acc.index_axis_mut(Axis(0), tap.k),
+                        true,
+                        g,
+                        src.t(),
+                        T::one(),
+                        Threading::Sequential,
+                    );
+                }
             }
             acc
         })
         .collect();
-    let mut total = Array2::<T>::zeros((c_out, c_in * k_t));
+    let mut total = Array3::<T>::zeros((k_t, c_out, c_in));
     for partial in &partials {
         total += partial;
     }
-    total.into_shape_with_order((c_out, c_in, k_t)).expect("weight gradient is contiguous")
+    total.permuted_axes([1, 2, 0]).as_standard_layout().into_owned()
 }
 
 /// Slow nested-loop references of the three kernels, written straight from the defining sums.

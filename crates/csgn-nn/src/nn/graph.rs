@@ -8,7 +8,8 @@ use ndarray::{Array2, Array3, ArrayD, Axis};
 use rand::Rng;
 
 use crate::error::NnError;
-use crate::nn::functional::graph_aggregate;
+use crate::kernels::ConvGeometry;
+use crate::nn::functional::{graph_aggregate, temporal_conv};
 use crate::nn::module::{Module, Parameter, default_uniform};
 use crate::tensor::{Float, Tensor};
 
@@ -74,8 +75,10 @@ impl<T: Float> GraphConv<T> {
             self.partition.shape()
         );
         let c_out = self.c_out;
-        let h = weight
-            .matmul(&x.reshape(&[n_batch, c_in, t_len * n_in]))
+        // The 1x1 convolution is the fused temporal convolution with kernel 1: one product per sample,
+        // samples in parallel, and a weight gradient accumulated over the batch without a per-sample
+        // (N, K C_out, C_in) intermediate.
+        let h = temporal_conv(x, &weight.reshape(&[k * c_out, c_in, 1]), ConvGeometry::new(1, 1, 0, 1))
             .reshape(&[n_batch, k, c_out, t_len, n_in]);
         let a = match &self.edge_importance {
             Some(m) => self.partition.mul(&m.tensor()),

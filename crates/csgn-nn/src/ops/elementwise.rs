@@ -193,6 +193,44 @@ impl<T: Float> BackwardOp<T> for TanhOp {
     }
 }
 
+/// `leaky_relu(a)`; rule: `leaky_relu_mask(g, a)`.
+struct LeakyReluOp<T> {
+    slope: T,
+}
+impl<T: Float> BackwardOp<T> for LeakyReluOp<T> {
+    fn name(&self) -> &'static str {
+        "leaky_relu"
+    }
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.leaky_relu_mask(&inputs[0], self.slope))]
+    }
+}
+
+/// `leaky_relu_mask(a, m)`; rule: `(leaky_relu_mask(g, m), None)` (zero almost everywhere in `m`).
+struct LeakyReluMaskOp<T> {
+    slope: T,
+}
+impl<T: Float> BackwardOp<T> for LeakyReluMaskOp<T> {
+    fn name(&self) -> &'static str {
+        "leaky_relu_mask"
+    }
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _out: &Tensor<T>,
+        g: &Tensor<T>,
+        _needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        vec![Some(g.leaky_relu_mask(&inputs[1], self.slope)), None]
+    }
+}
+
 fn unary<T: Float>(
     x: &Tensor<T>,
     f: impl Fn(T) -> T + Sync + Send,
@@ -267,7 +305,7 @@ impl<T: Float> Tensor<T> {
     }
 
     /// `self * mask` for a constant `mask` (broadcast): the primitive `mul` with a constant operand.
-    /// Relu, leaky relu, abs and dropout are built on it, so their second derivatives are zero.
+    /// Abs and dropout are built on it, so their second derivatives are zero.
     pub fn mul_constant(&self, mask: ndarray::ArrayD<T>) -> Tensor<T> {
         self.mul(&Tensor::from_array(mask))
     }
@@ -321,16 +359,35 @@ impl<T: Float> Tensor<T> {
         self.mul_constant(sign)
     }
 
-    /// `max(self, 0)` (composed: `self * [self > 0]` with a constant mask).
+    /// `max(self, 0)`: [`Tensor::leaky_relu`] with slope 0.
     pub fn relu(&self) -> Tensor<T> {
-        let mask = self.value().mapv(|x| if x > T::zero() { T::one() } else { T::zero() });
-        self.mul_constant(mask)
+        self.leaky_relu(T::zero())
     }
 
-    /// Leaky relu: `x` for `x > 0`, `slope x` otherwise (composed with a constant mask).
+    /// Leaky relu: `x` for `x > 0`, `slope x` otherwise (primitive, one pass). Its rule is
+    /// [`Tensor::leaky_relu_mask`] of the gradient by the input, whose own rule is itself (its
+    /// derivative in the input is zero almost everywhere, as for a constant mask).
     pub fn leaky_relu(&self, slope: T) -> Tensor<T> {
-        let mask = self.value().mapv(|x| if x > T::zero() { T::one() } else { slope });
-        self.mul_constant(mask)
+        unary(self, move |x| if x > T::zero() { x } else { slope * x }, LeakyReluOp { slope })
+    }
+
+    /// `self` where `by > 0` and `slope self` elsewhere (primitive, one pass; the backward rule of
+    /// [`Tensor::leaky_relu`]). `self` and `by` have the same shape. The gradient flows to `self` only:
+    /// the derivative in `by` is zero almost everywhere.
+    ///
+    /// Panics naming both shapes if they differ.
+    pub fn leaky_relu_mask(&self, by: &Tensor<T>, slope: T) -> Tensor<T> {
+        assert_eq!(
+            self.shape(),
+            by.shape(),
+            "leaky_relu_mask: values {:?} and mask input {:?} differ in shape",
+            self.shape(),
+            by.shape()
+        );
+        let value = map_binary("leaky_relu_mask", &self.view(), &by.view(), move |g, x| {
+            if x > T::zero() { g } else { slope * g }
+        });
+        Tensor::from_op(value, LeakyReluMaskOp { slope }, vec![self.clone(), by.clone()])
     }
 
     /// Logistic sigmoid `1 / (1 + exp(-x))`, composed stably as `(tanh(x / 2) + 1) / 2`.
