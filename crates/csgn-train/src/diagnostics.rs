@@ -3,6 +3,9 @@
 //! - Bone-length consistency: a real skeleton keeps its bone lengths over time, so for each bone the
 //!   relative standard deviation of its length over the frames of a sequence (std / mean), averaged
 //!   over sequences, is near 0 on clean data and grows for implausible samples.
+//! - Bone-length error against the data's mean bone lengths `L_b`, per bone relative (`|l - L| / L`
+//!   averaged over bones, which the 2-4 cm hand bones dominate) and length-weighted
+//!   (`sum |l - L| / sum L`: the fraction of the skeleton's total bone length that is wrong).
 //! - Joint speed: the mean and standard deviation of per-frame joint displacement, against the data's.
 //! - Range: the fraction of frames with a coordinate outside the data's per-channel range.
 
@@ -56,6 +59,11 @@ pub struct SampleDiagnostics {
     /// length in a frame and `L` that bone's mean length in the data. Zero for skeletons with the data's
     /// bone lengths in every frame; it catches both inconsistent and wrongly sized bones.
     pub bone_length_error: f64,
+    /// The length-weighted bone-length error `sum |l - L| / sum L` over bones, frames and samples: every
+    /// centimetre of error counts the same whatever the bone, so short bones do not dominate. 1 for
+    /// samples that collapse to a point, 0 for the data's bone lengths in every frame.
+    #[serde(default)]
+    pub bone_length_error_weighted: f64,
     /// Mean joint speed of the samples.
     pub speed_mean: f64,
     /// Standard deviation of the joint speed of the samples.
@@ -87,6 +95,11 @@ impl SampleDiagnostics {
         }
         SampleDiagnostics {
             bone_length_error: bone_length_error(samples, bones, &reference.bone_mean_length),
+            bone_length_error_weighted: bone_length_error_weighted(
+                samples,
+                bones,
+                &reference.bone_mean_length,
+            ),
             bone_rel_std_mean: mean(&bone_rel_std),
             bone_rel_std,
             speed_mean,
@@ -172,6 +185,26 @@ pub fn bone_length_error(x: ArrayView4<'_, f32>, bones: &[(usize, usize)], refer
     if count == 0 { 0.0 } else { total / count as f64 }
 }
 
+/// `sum |l - L| / sum L` over bones, frames and sequences (see
+/// [`SampleDiagnostics::bone_length_error_weighted`]); 0 when the reference lengths sum to 0.
+pub fn bone_length_error_weighted(
+    x: ArrayView4<'_, f32>,
+    bones: &[(usize, usize)],
+    reference_lengths: &[f64],
+) -> f64 {
+    let (n, _, t, _) = x.dim();
+    let mut error = 0.0;
+    for (&bone, &reference) in bones.iter().zip(reference_lengths) {
+        for s in 0..n {
+            for f in 0..t {
+                error += (bone_length(&x, s, f, bone) - reference).abs();
+            }
+        }
+    }
+    let total: f64 = reference_lengths.iter().take(bones.len()).sum::<f64>() * (n * t) as f64;
+    if total > 0.0 { error / total } else { 0.0 }
+}
+
 /// Mean and standard deviation of the per-frame displacement of every joint of `x` `(N, C, T, V)`.
 pub fn speed_stats(x: ArrayView4<'_, f32>) -> (f64, f64) {
     let (n, c, t, v) = x.dim();
@@ -192,4 +225,65 @@ pub fn speed_stats(x: ArrayView4<'_, f32>) -> (f64, f64) {
         speeds.iter().map(|s| (s - m).powi(2)).sum::<f64>() / speeds.len() as f64
     };
     (m, var.sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use ndarray::Array4;
+
+    use super::*;
+
+    /// Three joints on the x axis; `lengths[f] = (a, b)` puts joint 1 at `a` and joint 2 at `a + b`.
+    fn chain(lengths: &[(f32, f32)]) -> Array4<f32> {
+        let mut x = Array4::zeros((1, 3, lengths.len(), 3));
+        for (f, &(a, b)) in lengths.iter().enumerate() {
+            x[[0, 0, f, 1]] = a;
+            x[[0, 0, f, 2]] = a + b;
+        }
+        x
+    }
+
+    const BONES: [(usize, usize); 2] = [(0, 1), (1, 2)];
+
+    #[test]
+    fn bone_errors_weigh_bones_by_length_or_not() {
+        // Reference lengths 1 and 10; every frame is 1 off on both bones.
+        let x = chain(&[(2.0, 11.0), (0.0, 9.0)]);
+        let reference = [1.0, 10.0];
+        let relative = bone_length_error(x.view(), &BONES, &reference);
+        assert!((relative - (1.0 + 0.1) / 2.0).abs() < 1e-12, "{relative}");
+        let weighted = bone_length_error_weighted(x.view(), &BONES, &reference);
+        assert!((weighted - 2.0 / 11.0).abs() < 1e-12, "{weighted}");
+    }
+
+    #[test]
+    fn exact_bones_score_zero_and_a_collapsed_skeleton_scores_one() {
+        let exact = chain(&[(1.0, 10.0), (1.0, 10.0), (1.0, 10.0)]);
+        let reference = DataReference::of(exact.view(), &BONES);
+        assert_eq!(reference.bone_mean_length, vec![1.0, 10.0]);
+        let d = SampleDiagnostics::of(exact.view(), &BONES, &reference);
+        assert_eq!((d.bone_length_error, d.bone_length_error_weighted, d.bone_rel_std_mean), (0.0, 0.0, 0.0));
+        assert_eq!((d.speed_mean, d.frac_frames_out_of_range), (0.0, 0.0));
+
+        let point = Array4::zeros((2, 3, 4, 3));
+        let d = SampleDiagnostics::of(point.view(), &BONES, &reference);
+        assert_eq!(d.bone_length_error, 1.0);
+        assert_eq!(d.bone_length_error_weighted, 1.0);
+    }
+
+    #[test]
+    fn rel_std_speed_and_range_by_hand() {
+        // Bone 0 has lengths 1 and 3 (mean 2, std 1); joint 2 moves by 2 and joint 1 by 2 along x.
+        let x = chain(&[(1.0, 1.0), (3.0, 1.0)]);
+        let rel = bone_length_rel_std(x.view(), &BONES);
+        assert!((rel[0] - 0.5).abs() < 1e-12 && rel[1] == 0.0, "{rel:?}");
+        let (mean_speed, std_speed) = speed_stats(x.view());
+        // Displacements of joints 0, 1, 2: 0, 2, 2.
+        assert!((mean_speed - 4.0 / 3.0).abs() < 1e-12);
+        assert!((std_speed - (8.0f64 / 9.0).sqrt()).abs() < 1e-12);
+        let reference = DataReference::of(chain(&[(1.0, 1.0)]).view(), &BONES);
+        // The second frame's x = 3 and 4 lie beyond the data's x range [0, 2].
+        let d = SampleDiagnostics::of(x.view(), &BONES, &reference);
+        assert_eq!(d.frac_frames_out_of_range, 0.5);
+    }
 }

@@ -173,46 +173,35 @@ fn eval_error(samples: &Path, extra: &[&str]) -> String {
     stderr
 }
 
+/// Bad samples files, as data: the file written (or `None` for a missing one), extra arguments, and
+/// what the error must name.
 #[test]
-fn eval_rejects_samples_with_the_wrong_joint_count() {
-    let dir = TempDir::new("eval-cli-joints");
+fn eval_names_the_file_and_the_problem_of_bad_samples() {
+    let dir = TempDir::new("eval-cli-bad-samples");
     let samples = synthetic_samples(4, 64, 1);
     let twenty = samples.slice(ndarray::s![.., .., .., ..20]).to_owned();
-    let path = write_samples(&dir.0, "twenty_joints.npy", &twenty);
-    let message = eval_error(&path, &[]);
-    assert!(message.contains("twenty_joints.npy"), "{message}");
-    assert!(message.contains("[4, 3, 64, 20]"), "{message}");
-    assert!(message.contains("(N, 3, T >= 32, 25)"), "{message}");
-    assert!(message.contains("classifier.ck"), "{message}");
-}
-
-#[test]
-fn eval_rejects_samples_with_the_wrong_channel_count() {
-    let dir = TempDir::new("eval-cli-channels");
-    let path = write_samples(&dir.0, "quaternions.npy", &Array4::from_elem((3, 4, 64, 25), 0.5));
-    let message = eval_error(&path, &[]);
-    assert!(message.contains("quaternions.npy"), "{message}");
-    assert!(message.contains("[3, 4, 64, 25]"), "{message}");
-    assert!(message.contains("(N, 3, T >= 32, 25)"), "{message}");
-}
-
-#[test]
-fn eval_rejects_sequences_shorter_than_a_snippet() {
-    let dir = TempDir::new("eval-cli-short");
-    let path = write_samples(&dir.0, "short.npy", &synthetic_samples(4, 16, 1));
-    let message = eval_error(&path, &[]);
-    assert!(message.contains("short.npy"), "{message}");
-    assert!(message.contains("16 frames"), "{message}");
-    assert!(message.contains("32-frame snippet"), "{message}");
-}
-
-#[test]
-fn eval_names_a_missing_samples_file() {
-    let dir = TempDir::new("eval-cli-missing");
-    let path = dir.0.join("no_such_samples.npy");
-    let message = eval_error(&path, &[]);
-    assert!(message.contains("no_such_samples.npy"), "{message}");
-    assert!(message.contains("does not exist"), "{message}");
+    type Case<'a> = (&'a str, Option<Array4<f32>>, &'a [&'a str]);
+    let cases: [Case; 4] = [
+        ("twenty_joints.npy", Some(twenty), &["[4, 3, 64, 20]", "(N, 3, T >= 32, 25)", "classifier.ck"]),
+        (
+            "quaternions.npy",
+            Some(Array4::from_elem((3, 4, 64, 25), 0.5)),
+            &["[3, 4, 64, 25]", "(N, 3, T >= 32, 25)"],
+        ),
+        ("short.npy", Some(synthetic_samples(4, 16, 1)), &["16 frames", "32-frame snippet"]),
+        ("no_such_samples.npy", None, &["does not exist"]),
+    ];
+    for (name, array, expected) in cases {
+        let path = match array {
+            Some(array) => write_samples(&dir.0, name, &array),
+            None => dir.0.join(name),
+        };
+        let message = eval_error(&path, &[]);
+        assert!(message.contains(name), "{message}");
+        for part in expected {
+            assert!(message.contains(part), "{name}: `{part}` missing from {message}");
+        }
+    }
 }
 
 #[test]
