@@ -29,6 +29,7 @@ pub mod kernels;
 pub mod nn;
 pub mod ops;
 pub mod optim;
+mod pool;
 pub mod tensor;
 
 pub use autograd::{BackwardOp, GradModeGuard, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard};

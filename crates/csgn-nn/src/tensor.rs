@@ -75,9 +75,14 @@ struct Inner<T: Float> {
 }
 
 impl<T: Float> Drop for Inner<T> {
-    /// Dismantles the graph below this tensor iteratively, so that dropping a very long chain of ops
+    /// Hands a large value's storage to the buffer pool when this was its last reference, and
+    /// dismantles the graph below this tensor iteratively, so that dropping a very long chain of ops
     /// cannot overflow the stack.
     fn drop(&mut self) {
+        if crate::pool::is_pooled::<T>(self.value.len()) {
+            let value = std::mem::replace(&mut self.value, ArcArray::from_vec(Vec::new()).into_dyn());
+            crate::pool::recycle(value);
+        }
         let Some(node) = self.node.take() else { return };
         let mut stack = node.inputs;
         while let Some(tensor) = stack.pop() {

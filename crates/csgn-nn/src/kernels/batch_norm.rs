@@ -16,7 +16,7 @@
 //! eight accumulators per row, rows combined in `f64`), and the elementwise passes split their work at
 //! shape-fixed boundaries, so results are bitwise the same for any thread count.
 
-use ndarray::{Array2, ArrayD, ArrayView2, ArrayViewD, IxDyn};
+use ndarray::{Array2, ArrayD, ArrayView2, ArrayViewD};
 use rayon::prelude::*;
 
 use crate::kernels::copy::standard_cow;
@@ -178,7 +178,8 @@ pub fn batch_norm_forward<T: Float>(
         })
         .collect();
     let x = standard_cow(x);
-    let mut y = ArrayD::<T>::zeros(IxDyn(x.shape()));
+    // Every element is written, so a pooled buffer's stale values are all overwritten.
+    let mut y = crate::pool::for_overwrite(x.shape(), T::zero());
     affine_pass(
         y.as_slice_mut().expect("fresh array"),
         x.as_slice().expect("standard layout"),
@@ -280,7 +281,7 @@ pub fn batch_norm_input_grad<T: Float>(
             [k1, -k2, k3].map(T::from_f64)
         })
         .collect();
-    let mut gx = ArrayD::<T>::zeros(IxDyn(x.shape()));
+    let mut gx = crate::pool::for_overwrite(x.shape(), T::zero());
     affine_pass(gx.as_slice_mut().expect("fresh array"), gs, Some(xs), (n_channels, row_len), &coefficients);
     gx
 }
@@ -372,7 +373,7 @@ pub mod reference {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ndarray::Dimension;
+    use ndarray::{Dimension, IxDyn};
 
     fn ramp(shape: &[usize], scale: f64) -> ArrayD<f64> {
         ArrayD::from_shape_fn(IxDyn(shape), |i| {

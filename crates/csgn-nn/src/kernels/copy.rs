@@ -10,7 +10,7 @@
 //! contiguous axis, so that reads and writes both stay in cache. Large copies are split along the
 //! leading axes of the result and run on rayon; a copy is exact, so the split cannot change the result.
 
-use ndarray::{ArrayD, ArrayViewD, CowArray, Dimension, IxDyn};
+use ndarray::{ArrayD, ArrayViewD, CowArray, Dimension};
 use num_traits::Zero;
 use rayon::prelude::*;
 
@@ -29,7 +29,7 @@ const MAX_CHUNKS: usize = 256;
 /// module docs; other views (strided slices, negative strides, broadcasts) use ndarray's copy.
 pub fn to_standard_layout<T>(x: &ArrayViewD<'_, T>) -> ArrayD<T>
 where
-    T: Copy + Zero + Send + Sync,
+    T: Copy + Zero + Send + Sync + 'static,
 {
     if x.is_standard_layout() {
         return x.to_owned();
@@ -43,7 +43,7 @@ where
 /// `x` itself when it is in standard layout, otherwise a standard-layout copy (any dimension type).
 pub fn standard_cow<'a, T, D>(x: ndarray::ArrayView<'a, T, D>) -> CowArray<'a, T, D>
 where
-    T: Copy + Zero + Send + Sync,
+    T: Copy + Zero + Send + Sync + 'static,
     D: Dimension,
 {
     if x.is_standard_layout() {
@@ -78,18 +78,19 @@ fn merged_axes(shape: &[usize], strides: &[isize]) -> (Vec<usize>, Vec<usize>) {
 
 fn permuted_copy<T>(x: &ArrayViewD<'_, T>) -> Option<ArrayD<T>>
 where
-    T: Copy + Zero + Send + Sync,
+    T: Copy + Zero + Send + Sync + 'static,
 {
     if x.strides().iter().any(|&s| s < 0) {
         return None;
     }
     let src = x.as_slice_memory_order()?;
     let (shape, strides) = merged_axes(x.shape(), x.strides());
-    let mut out = vec![T::zero(); x.len()];
+    // Every element is copied, so a pooled buffer's stale values are all overwritten.
+    let mut out = crate::pool::for_overwrite(x.shape(), T::zero());
     if !out.is_empty() {
-        copy_parallel(src, &shape, &strides, &mut out);
+        copy_parallel(src, &shape, &strides, out.as_slice_mut().expect("fresh standard layout"));
     }
-    Some(ArrayD::from_shape_vec(IxDyn(x.shape()), out).expect("one value per element"))
+    Some(out)
 }
 
 /// Splits the copy into chunks along leading output axes (neither the innermost axis nor the
@@ -218,7 +219,7 @@ fn copy_strided<T: Copy>(src: &[T], base: usize, shape: &[usize], strides: &[usi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ndarray::{Array, Axis, Slice};
+    use ndarray::{Array, Axis, IxDyn, Slice};
 
     fn ramp(shape: &[usize]) -> ArrayD<f64> {
         let len: usize = shape.iter().product();

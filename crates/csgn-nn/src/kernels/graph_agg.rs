@@ -41,6 +41,11 @@ fn check_shapes(op: &str, h_shape: &[usize], a_shape: &[usize], g_shape: &[usize
     );
 }
 
+/// A zeroed `(N, C, T, W)` array (from the buffer pool when large).
+fn zeroed4<T: Element>(shape: [usize; 4]) -> Array4<T> {
+    crate::pool::filled(&shape, T::zero()).into_dimensionality::<ndarray::Ix4>().expect("four axes")
+}
+
 /// Row blocks `(start, end)` of `rows` rows.
 fn blocks(rows: usize) -> Vec<(usize, usize)> {
     (0..rows.div_ceil(ROW_BLOCK).max(1)).map(|b| (b * ROW_BLOCK, ((b + 1) * ROW_BLOCK).min(rows))).collect()
@@ -56,7 +61,7 @@ pub fn graph_aggregate<T: Element>(h: ArrayView5<'_, T>, a: ArrayView3<'_, T>) -
     let h = standard_cow(h);
     let a = standard_cow(a);
     let rows = c * t_len;
-    let mut y = Array4::<T>::zeros((n_batch, c, t_len, n_out));
+    let mut y = zeroed4([n_batch, c, t_len, n_out]);
     if y.is_empty() {
         return y;
     }
@@ -101,7 +106,9 @@ pub fn graph_aggregate_transpose<T: Element>(g: ArrayView4<'_, T>, a: ArrayView3
     let g = standard_cow(g);
     let a = standard_cow(a);
     let rows = c * t_len;
-    let mut gh = Array5::<T>::zeros((n_batch, k_groups, c, t_len, n_in));
+    let mut gh = crate::pool::filled(&[n_batch, k_groups, c, t_len, n_in], T::zero())
+        .into_dimensionality::<ndarray::Ix5>()
+        .expect("five axes");
     if gh.is_empty() {
         return gh;
     }

@@ -152,6 +152,11 @@ fn taps_first<T: Element>(w: ArrayView3<'_, T>) -> Array3<T> {
     w.permuted_axes([2, 0, 1]).as_standard_layout().into_owned()
 }
 
+/// A zeroed `(N, C, T, V)` array (from the buffer pool when large).
+fn zeroed4<T: Element>(shape: [usize; 4]) -> Array4<T> {
+    crate::pool::filled(&shape, T::zero()).into_dimensionality::<ndarray::Ix4>().expect("four axes")
+}
+
 fn check_weight(op: &str, x_shape: &[usize], w_shape: &[usize], geom: &ConvGeometry) {
     assert!(
         w_shape[1] == x_shape[1] && w_shape[2] == geom.kernel_size,
@@ -179,7 +184,7 @@ pub fn temporal_conv_forward<T: Element>(
     let x = standard_cow(x);
     let w_taps = taps_first(w);
     let (t_phase, taps) = taps(geom, t_in, t_out);
-    let mut y = Array4::<T>::zeros((n_batch, c_out, t_out, n_vertices));
+    let mut y = zeroed4([n_batch, c_out, t_out, n_vertices]);
     Zip::from(y.axis_iter_mut(Axis(0))).and(x.axis_iter(Axis(0))).par_for_each(|y_n, x_n| {
         let x_flat = x_n.to_slice().expect("standard layout");
         let x_ph = phased(x_flat, (c_in, t_in, n_vertices), geom.stride);
@@ -223,7 +228,7 @@ pub fn temporal_conv_input_grad<T: Element>(
     let w_taps = taps_first(w);
     let (t_phase, taps) = taps(geom, t_in, t_out);
     let s = geom.stride;
-    let mut gx = Array4::<T>::zeros((n_batch, c_in, t_in, n_vertices));
+    let mut gx = zeroed4([n_batch, c_in, t_in, n_vertices]);
     Zip::from(gx.axis_iter_mut(Axis(0))).and(gy.axis_iter(Axis(0))).par_for_each(|mut gx_n, gy_n| {
         let gy_n =
             gy_n.into_shape_with_order((c_out, t_out * n_vertices)).expect("gradient sample is contiguous");

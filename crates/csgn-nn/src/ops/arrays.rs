@@ -44,7 +44,13 @@ pub(crate) fn broadcasts_to(from: &[usize], to: &[usize]) -> bool {
 
 /// `f` applied to every element.
 pub(crate) fn map_unary<T: Float>(a: &ArrayViewD<'_, T>, f: impl Fn(T) -> T + Sync + Send) -> ArrayD<T> {
-    if a.len() >= PARALLEL_LEN { Zip::from(a).par_map_collect(|&x| f(x)) } else { a.mapv(f) }
+    if a.len() >= PARALLEL_LEN {
+        let mut out = crate::pool::for_overwrite(a.shape(), T::zero());
+        Zip::from(&mut out).and(a).par_for_each(|o, &x| *o = f(x));
+        out
+    } else {
+        a.mapv(f)
+    }
 }
 
 /// `f` applied elementwise to `a` and `b` broadcast together.
@@ -59,7 +65,9 @@ pub(crate) fn map_binary<T: Float>(
     let a_b = a.broadcast(dim.clone()).expect("broadcast shape checked");
     let b_b = b.broadcast(dim).expect("broadcast shape checked");
     if a_b.len() >= PARALLEL_LEN {
-        Zip::from(&a_b).and(&b_b).par_map_collect(|&x, &y| f(x, y))
+        let mut out = crate::pool::for_overwrite(&shape, T::zero());
+        Zip::from(&mut out).and(&a_b).and(&b_b).par_for_each(|o, &x, &y| *o = f(x, y));
+        out
     } else {
         Zip::from(&a_b).and(&b_b).map_collect(|&x, &y| f(x, y))
     }

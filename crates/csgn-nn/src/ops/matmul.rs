@@ -70,7 +70,12 @@ pub(crate) fn batched_matmul<T: Float>(a: &ArrayViewD<'_, T>, b: &ArrayViewD<'_,
     out_shape.extend([m, n]);
     let a_b = a.broadcast(IxDyn(&a_shape)).expect("batch shape checked");
     let b_b = b.broadcast(IxDyn(&b_shape)).expect("batch shape checked");
-    let mut out = ArrayD::<T>::zeros(IxDyn(&out_shape));
+    // Every product overwrites its block (`k = 0` gives zeros), so pooled stale values never survive.
+    let mut out = if k == 0 {
+        ArrayD::<T>::zeros(IxDyn(&out_shape))
+    } else {
+        crate::pool::for_overwrite(&out_shape, T::zero())
+    };
     let n_batches: usize = batch.iter().product();
     if n_batches == 0 || m * n == 0 {
         return out;
