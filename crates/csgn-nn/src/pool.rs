@@ -21,7 +21,7 @@ use ndarray::{ArcArray, ArrayD, IxDyn};
 pub(crate) const MIN_BYTES: usize = 1 << 18;
 
 /// The most bytes the pool keeps.
-pub(crate) const MAX_BYTES: usize = 768 << 20;
+pub(crate) const MAX_BYTES: usize = 1536 << 20;
 
 struct Entry {
     type_id: TypeId,

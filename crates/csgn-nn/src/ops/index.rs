@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use ndarray::{ArrayD, Axis, IxDyn};
+use ndarray::Axis;
 
 use crate::autograd::BackwardOp;
 use crate::tensor::{Float, Tensor};
@@ -67,7 +67,15 @@ impl<T: Float> Tensor<T> {
         assert!(axis < self.ndim(), "index_select: axis {axis} is out of range for shape {:?}", self.shape());
         let input_len = self.shape()[axis];
         check_indices("index_select", axis, self.shape(), &indices, input_len);
-        let value = self.value().select(Axis(axis), &indices);
+        let mut shape = self.shape().to_vec();
+        shape[axis] = indices.len();
+        // Every position along `axis` is written once, so a pooled buffer's stale values are all
+        // overwritten.
+        let mut value = crate::pool::for_overwrite(&shape, T::zero());
+        let source = self.view();
+        for (i, &src) in indices.iter().enumerate() {
+            value.index_axis_mut(Axis(axis), i).assign(&source.index_axis(Axis(axis), src));
+        }
         Tensor::from_op(value, IndexSelectOp { axis, indices, input_len }, vec![self.clone()])
     }
 
@@ -92,7 +100,7 @@ impl<T: Float> Tensor<T> {
         check_indices("scatter_add", axis, self.shape(), &indices, output_len);
         let mut shape = self.shape().to_vec();
         shape[axis] = output_len;
-        let mut value = ArrayD::<T>::zeros(IxDyn(&shape));
+        let mut value = crate::pool::filled(&shape, T::zero());
         let source = self.view();
         for (i, &target) in indices.iter().enumerate() {
             let mut dst = value.index_axis_mut(Axis(axis), target);

@@ -1,7 +1,7 @@
 //! Shape primitives: `reshape`, `permute`, `slice` and its adjoint `embed` (strided zero padding),
 //! `concat` (adjoint: slices); and the ops composed from them.
 
-use ndarray::{ArrayD, Axis, IxDyn, Slice};
+use ndarray::{Axis, IxDyn, Slice};
 
 use crate::autograd::BackwardOp;
 use crate::ops::arrays::to_standard;
@@ -213,7 +213,7 @@ impl<T: Float> Tensor<T> {
         }
         let mut shape = self.shape().to_vec();
         shape[axis] = output_len;
-        let mut value = ArrayD::zeros(IxDyn(&shape));
+        let mut value = crate::pool::filled(&shape, T::zero());
         value
             .slice_axis_mut(Axis(axis), Slice::new(start as isize, Some(end as isize), step as isize))
             .assign(&self.view());
