@@ -10,6 +10,7 @@ use anyhow::{Context, Result};
 use csgn_metrics::cache::cached_real_stats;
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy, centre_crops};
 use csgn_metrics::{Accuracy, FeatureStats, StgcnClassifier, StgcnConfig, real_stats, train_classifier};
+use csgn_train::diagnostics::DataReference;
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::PreparedData;
@@ -41,6 +42,12 @@ pub struct Evaluator {
     pub info: ClassifierInfo,
     /// The real-data statistics (held-out clips, centre crops).
     pub real: FeatureStats,
+    /// Bone lengths, joint speed and value range of the same held-out crops in data units, each crop
+    /// centred on its first frame's root joint, which the sample diagnostics of every evaluated row are
+    /// measured against.
+    pub reference: DataReference,
+    /// The skeleton's bones `(parent, child)`, for the diagnostics.
+    pub bones: Vec<(usize, usize)>,
     /// Whether the classifier came from the cache.
     pub cached: bool,
 }
@@ -109,8 +116,10 @@ pub fn prepare(
     let cache_dir = out.join("cache");
     fs::create_dir_all(&cache_dir).with_context(|| format!("cannot create {}", cache_dir.display()))?;
     let views: Vec<_> = data.held_out.clips.iter().map(|c| c.view()).collect();
+    let crops = centre_crops(&views, crate::plan::SNIPPET_LEN)?;
     let (real, _) = cached_real_stats(&cache_dir, &data.key, &classifier.fingerprint(), || {
-        real_stats(&classifier, centre_crops(&views, crate::plan::SNIPPET_LEN)?.view(), 256)
+        real_stats(&classifier, crops.view(), 256)
     })?;
-    Ok(Evaluator { classifier, info, real, cached })
+    let reference = DataReference::of(crate::runs::root_centred(crops).view(), data.skeleton.edges());
+    Ok(Evaluator { classifier, info, real, reference, bones: data.skeleton.edges().to_vec(), cached })
 }

@@ -126,6 +126,7 @@ pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed:
     t.batch_size = settings.batch_size;
     t.n_critic = settings.n_critic;
     t.generator_ema = settings.generator_ema;
+    t.lr = settings.lr;
     // The paper's spectrum 0 ~ 100 at paper size; at the smaller scales the csgn-train example's base
     // scale, chosen for the tiny preset's 16 latent channels.
     if settings.scale == Scale::Paper {
@@ -352,8 +353,10 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
         let mut rows = Vec::new();
         for row in plan.rows_of(table) {
             let paper = Plan::paper_row(row, mikudance).map(|p| p.values);
-            let (cells, run, evaluation) = match &row.source {
-                RowSource::Missing(why) => (vec![Cell::Missing(why.clone()); columns.len()], None, None),
+            let (cells, run, evaluation, diagnostics) = match &row.source {
+                RowSource::Missing(why) => {
+                    (vec![Cell::Missing(why.clone()); columns.len()], None, None, None)
+                }
                 RowSource::Trained(idx) | RowSource::Untrained(idx) | RowSource::Baseline(idx) => {
                     let spec = &plan.runs[*idx];
                     let which = if matches!(row.source, RowSource::Untrained(_)) {
@@ -366,8 +369,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
                         spec,
                         which,
                         &label,
-                        &evaluator.classifier,
-                        &evaluator.real,
+                        &evaluator,
                         &settings,
                         sample_seed,
                         estimate.eval_seconds,
@@ -383,7 +385,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
                         cells.push(Cell::Value(trained_size_params(config)?));
                     }
                     cells.extend(report::score_cells(table, &evaluation.report));
-                    (cells, Some(format!("runs/{}", spec.folder_name())), Some(evaluation.report))
+                    let run = Some(format!("runs/{}", spec.folder_name()));
+                    (cells, run, Some(evaluation.report), Some(evaluation.diagnostics))
                 }
             };
             rows.push(RowResult {
@@ -393,6 +396,7 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
                 paper,
                 run,
                 evaluation,
+                diagnostics,
             });
         }
         tables.push(TableResult {
@@ -424,6 +428,9 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     }
     Ok(outcome)
 }
+
+/// Samples whose mean joint speed is below this fraction of the data's are called nearly frozen.
+const FROZEN_SPEED_RATIO: f64 = 0.1;
 
 /// The notes under each table: what differs from the paper, and the checks of the paper's findings.
 fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
@@ -494,6 +501,20 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
             s.preset
         )),
     }
+    let frozen: Vec<String> = table
+        .rows
+        .iter()
+        .filter_map(|r| r.diagnostics.as_ref().map(|d| (r, d)))
+        .filter(|(_, d)| d.speed_ratio < FROZEN_SPEED_RATIO)
+        .map(|(r, d)| format!("{} ({:.3})", r.label, d.speed_ratio))
+        .collect();
+    if !frozen.is_empty() {
+        notes.push(format!(
+            "Nearly frozen samples (joint speed below {FROZEN_SPEED_RATIO} of the data's): {}; their FIDs score \
+             poses, not motion, and a frozen sequence's mean-time FID cannot exceed its mean-ensemble FID.",
+            frozen.join(", ")
+        ));
+    }
     if s.scale != Scale::Paper {
         notes.push(format!(
             "Scale `{}`: {} preset, {} generator steps per run, N = {} and M = {} instead of the paper's \
@@ -557,10 +578,13 @@ fn write_outputs(
     let _ = writeln!(
         md,
         "- Generators: csgn-train preset `{}`, WGAN-GP ({} critic steps per generator step, penalty 10 towards \
-         norm 0.1, Adam 2e-4, betas 0.5/0.999), batch {}, {} steps, clips of {} frames, GP prior spectrum 0 ~ {} \
-         (Table 2's CSGN); {} distinct runs.\n",
+         norm 0.1, Adam {:e} (paper: 2e-4), betas 0.5/0.999; samples from a moving average of G's weights of \
+         decay {}), batch {}, {} steps, clips of {} frames, GP prior spectrum 0 ~ {} (Table 2's CSGN); {} \
+         distinct runs.\n",
         s.preset,
         s.n_critic,
+        s.lr,
+        s.generator_ema,
         s.batch_size,
         s.steps,
         s.seq_len,

@@ -52,6 +52,9 @@ pub struct ScaleSettings {
     /// `training.generator_ema`): its horizon `1 / (1 - decay)` steps must be short next to the run,
     /// so that the average does not reach back into the first, worst steps.
     pub generator_ema: f64,
+    /// Adam's learning rate of every CSGN run (the paper's 2e-4 except where a short run measured
+    /// better with a larger one).
+    pub lr: f64,
 }
 
 /// Frames per evaluation snippet (paper section 6.1).
@@ -87,6 +90,7 @@ impl ScaleSettings {
                 real_clips: 120,
                 baseline_steps: 100,
                 generator_ema: 0.9,
+                lr: 2e-4,
             },
             Scale::Default => ScaleSettings {
                 scale,
@@ -106,6 +110,11 @@ impl ScaleSettings {
                 real_clips: 240,
                 baseline_steps: 200,
                 generator_ema: 0.99,
+                // Measured 2026-12-12 (seed 1, the tiny preset, 200 steps): 1e-3 gives FID 12.7 / 13.3 /
+                // 21.8 and a length-weighted bone error of 0.59 where the paper's 2e-4 gives 12.8 / 25.1
+                // / 29.3 and 1.18 (the untrained generator: 383 / 392 / 391 and 0.95); the samples'
+                // skeletons hold together visibly better (BENCHMARKS.md, csgn-train, Learning).
+                lr: 1e-3,
             },
             Scale::Paper => ScaleSettings {
                 scale,
@@ -128,6 +137,7 @@ impl ScaleSettings {
                 // The paper samples G itself; over 63 000 steps an average of horizon 1000 steps only
                 // smooths the last few epochs.
                 generator_ema: 0.999,
+                lr: 2e-4,
             },
         }
     }

@@ -4,6 +4,7 @@
 use std::fmt::Write as _;
 
 use csgn_metrics::{Protocol, Report};
+use csgn_train::diagnostics::SampleDiagnostics;
 use serde::Serialize;
 
 use crate::options::TableId;
@@ -52,6 +53,9 @@ pub struct RowResult {
     pub run: Option<String>,
     /// The full evaluation (all protocols, standard deviations), when the row was evaluated.
     pub evaluation: Option<Report>,
+    /// Bone lengths, joint speed and range of the row's generated sequences against held-out real
+    /// clips, when the row was evaluated.
+    pub diagnostics: Option<SampleDiagnostics>,
 }
 
 impl RowResult {
@@ -200,6 +204,34 @@ pub fn to_markdown(table: &TableResult) -> String {
             None => cells.extend(table.paper_columns.iter().map(|_| "not in the paper".to_string())),
         }
         let _ = writeln!(out, "| {} |", cells.join(" | "));
+    }
+    let diagnosed: Vec<_> =
+        table.rows.iter().filter_map(|r| r.diagnostics.as_ref().map(|d| (r, d))).collect();
+    if !diagnosed.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nSample diagnostics of the same generated sequences against the held-out real clips (what the \
+             classifier's features may not show): the length-weighted bone-length error `sum |l - L| / sum L` \
+             (0 for the data's bones, about 1 for joints collapsed to a point), the relative standard \
+             deviation of bone lengths over time (0 for rigid bones), the mean joint speed as a multiple of \
+             the data's (0: frozen), and the fraction of frames with a coordinate outside the data's range.\n"
+        );
+        let _ = writeln!(
+            out,
+            "| Row | bone-length error | bone length rel. std | joint speed / data's | frames out of range |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|");
+        for (row, d) in diagnosed {
+            let _ = writeln!(
+                out,
+                "| {} | {:.3} | {:.3} | {:.2} | {:.2} |",
+                row.label,
+                d.bone_length_error_weighted,
+                d.bone_rel_std_mean,
+                d.speed_ratio,
+                d.frac_frames_out_of_range
+            );
+        }
     }
     if !table.notes.is_empty() {
         out.push('\n');

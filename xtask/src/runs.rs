@@ -12,14 +12,16 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use csgn_metrics::{EvalConfig, FeatureStats, Report, StgcnClassifier, evaluate};
+use csgn_metrics::{EvalConfig, Report, evaluate};
 use csgn_train::baselines::{BaselineConfig, BaselineModel, BaselineTrainer};
 use csgn_train::config::{InverseSchedule, TrainConfig};
+use csgn_train::diagnostics::SampleDiagnostics;
 use csgn_train::generate::{Model, write_npy};
 use csgn_train::trainer::{DiagnosticsLog, StepLog, Trainer, files, latest_checkpoint};
 use ndarray::{Array4, Axis, s, stack};
 use serde::{Deserialize, Serialize};
 
+use crate::classifier::Evaluator;
 use crate::plan::{RunKind, RunSpec, ScaleSettings, config_hash};
 use crate::progress::Progress;
 
@@ -310,7 +312,26 @@ pub struct Evaluation {
     pub score_seconds: f64,
     /// The first generated sequence, `(1, C, T, V)` in data units (`sample-<which>.npy` in the run folder).
     pub sample_path: PathBuf,
+    /// Bone lengths, joint speed and value range of all generated sequences against the held-out real
+    /// clips ([`crate::classifier::Evaluator::reference`]), in data units.
+    pub diagnostics: SampleDiagnostics,
 }
+
+/// `x` `(N, C, T, V)` with every sequence translated so that its first frame's root joint (joint 0)
+/// is the origin: generated sequences come out in the normaliser's centred frame and real clips in the
+/// camera's, so value ranges are compared in this common frame (bone lengths and speeds do not move).
+pub fn root_centred(mut x: Array4<f32>) -> Array4<f32> {
+    for mut sequence in x.outer_iter_mut() {
+        for mut channel in sequence.outer_iter_mut() {
+            let origin = channel[[0, 0]];
+            channel.mapv_inplace(|v| v - origin);
+        }
+    }
+    x
+}
+
+/// Bumped when an evaluation's contents change, so that cached evaluations are recomputed.
+const EVALUATION_VERSION: u32 = 3;
 
 /// The file holding the first generated sequence of an evaluation, `(1, C, T, V)` in data units.
 pub fn sample_path(spec: &RunSpec, which: Which) -> PathBuf {
@@ -324,8 +345,7 @@ pub fn evaluate_run(
     spec: &RunSpec,
     which: Which,
     label: &str,
-    classifier: &StgcnClassifier,
-    real: &FeatureStats,
+    evaluator: &Evaluator,
     settings: &ScaleSettings,
     sample_seed: u64,
     eval_seconds: f64,
@@ -334,8 +354,9 @@ pub fn evaluate_run(
     let dir = run_dir(spec);
     let eval_config = EvalConfig::default();
     let key = config_hash(&(
-        classifier.fingerprint(),
-        real.n_samples,
+        EVALUATION_VERSION,
+        evaluator.classifier.fingerprint(),
+        evaluator.real.n_samples,
         settings.n_sequences,
         settings.n_frames(),
         sample_seed,
@@ -375,7 +396,13 @@ pub fn evaluate_run(
                 Some(fixed) => {
                     // Two-Stage: one clip of its fixed length; Short only, as the paper.
                     eval_config.protocols = vec![csgn_metrics::Protocol::Short];
-                    (fixed / crate::plan::SNIPPET_LEN).max(1) * crate::plan::SNIPPET_LEN
+                    let snippet = crate::plan::SNIPPET_LEN;
+                    anyhow::ensure!(
+                        fixed >= snippet,
+                        "{label}: the model generates {fixed} frames, fewer than one {snippet}-frame \
+                         evaluation snippet; use a preset whose window is at least {snippet} frames"
+                    );
+                    (fixed / snippet) * snippet
                 }
                 None => settings.n_frames(),
             };
@@ -388,7 +415,9 @@ pub fn evaluate_run(
     let sample_path = sample_path(spec, which);
     write_npy(&sample_path, &samples.slice(s![0..1, .., .., ..]).to_owned())?;
     let started = Instant::now();
-    let report = evaluate(classifier, real, samples.view(), &eval_config)?;
+    let report = evaluate(&evaluator.classifier, &evaluator.real, samples.view(), &eval_config)?;
+    let diagnostics =
+        SampleDiagnostics::of(root_centred(samples).view(), &evaluator.bones, &evaluator.reference);
     progress.advance(1, per_unit);
     let evaluation = Evaluation {
         report,
@@ -396,7 +425,32 @@ pub fn evaluate_run(
         generate_seconds,
         score_seconds: started.elapsed().as_secs_f64(),
         sample_path,
+        diagnostics,
     };
     write_atomic(&cache, &serde_json::to_string_pretty(&evaluation)?)?;
     Ok(evaluation)
+}
+
+#[cfg(test)]
+mod tests {
+    use ndarray::Array4;
+
+    #[test]
+    fn root_centred_moves_each_sequence_to_its_first_root_position() {
+        let x = Array4::from_shape_fn((2, 3, 4, 5), |(n, c, t, v)| {
+            (100 * n + 10 * c + t) as f32 + 0.5 * v as f32
+        });
+        let centred = super::root_centred(x.clone());
+        for n in 0..2 {
+            for c in 0..3 {
+                assert_eq!(centred[[n, c, 0, 0]], 0.0);
+                for t in 0..4 {
+                    for v in 0..5 {
+                        let expected = x[[n, c, t, v]] - x[[n, c, 0, 0]];
+                        assert_eq!(centred[[n, c, t, v]], expected);
+                    }
+                }
+            }
+        }
+    }
 }

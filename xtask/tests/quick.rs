@@ -191,3 +191,51 @@ fn the_report_states_the_autoregressive_time_gap_check_plainly() {
         "ERD gap {erd_gap}, CSGN gap {csgn_gap}; REPORT.md must say `{expected}`"
     );
 }
+
+#[test]
+fn every_evaluated_row_has_sample_diagnostics_in_the_report() {
+    let f = fixture();
+    let report = read(&f.out.join("REPORT.md"));
+    for table in &f.third.tables {
+        for row in &table.rows {
+            let Some(d) = &row.diagnostics else {
+                assert!(
+                    row.cells.iter().all(|c| c.value().is_none()),
+                    "{} {} lacks diagnostics",
+                    table.table,
+                    row.label
+                );
+                continue;
+            };
+            for value in
+                [d.bone_length_error_weighted, d.bone_rel_std_mean, d.speed_ratio, d.frac_frames_out_of_range]
+            {
+                assert!(value.is_finite() && value >= 0.0, "{} {}: {d:?}", table.table, row.label);
+            }
+            assert!(
+                report.contains(&format!(
+                    "| {} | {:.3} | {:.3} |",
+                    row.label, d.bone_length_error_weighted, d.bone_rel_std_mean
+                )),
+                "REPORT.md lacks the diagnostics of {} {}",
+                table.table,
+                row.label
+            );
+            // The report calls out frozen samples by name.
+            let frozen = d.speed_ratio < 0.1;
+            let named = table
+                .notes
+                .iter()
+                .any(|n| n.starts_with("Nearly frozen") && n.contains(&format!("{} (", row.label)));
+            assert_eq!(frozen, named, "{} {}: speed ratio {}", table.table, row.label, d.speed_ratio);
+        }
+    }
+    // Trained CSGN moves like the data within a factor of a few; the untrained generator barely moves.
+    let t2 = table(&f.third, TableId::Table2);
+    let trained = t2.row("CSGN").and_then(|r| r.diagnostics.as_ref()).expect("CSGN diagnostics");
+    assert!(trained.speed_ratio > 0.3 && trained.speed_ratio < 5.0, "{trained:?}");
+    // Ranges are compared with both centred on the first frame's root: the untrained generator's
+    // near-point output lies inside the data's range.
+    let untrained = t2.row("CSGN, untrained").and_then(|r| r.diagnostics.as_ref()).expect("diagnostics");
+    assert!(untrained.frac_frames_out_of_range < 0.5, "{untrained:?}");
+}
