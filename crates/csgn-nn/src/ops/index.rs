@@ -3,9 +3,71 @@
 use std::sync::Arc;
 
 use ndarray::Axis;
+use rayon::prelude::*;
 
 use crate::autograd::BackwardOp;
 use crate::tensor::{Float, Tensor};
+
+/// Elements per parallel task of the row-wise gather and scatter (whole outer rows, at least one).
+const TASK_LEN: usize = 1 << 14;
+
+/// Gather on standard-layout data viewed as `(outer, axis, inner)`:
+/// `dst[o, i, :] = src[o, indices[i], :]`, outer rows in parallel (a pure copy, so any split gives the
+/// same bits).
+fn gather_rows<T: Float>(src: &[T], dst: &mut [T], indices: &[usize], axis_len: usize, inner: usize) {
+    let (src_row, dst_row) = (axis_len * inner, indices.len() * inner);
+    if dst_row == 0 {
+        return;
+    }
+    let rows_per_task = (TASK_LEN / dst_row).max(1);
+    let body = |(task, chunk): (usize, &mut [T])| {
+        for (r, out) in chunk.chunks_mut(dst_row).enumerate() {
+            let row = &src[(task * rows_per_task + r) * src_row..][..src_row];
+            if inner == 1 {
+                for (o, &i) in out.iter_mut().zip(indices) {
+                    *o = row[i];
+                }
+            } else {
+                for (o, &i) in out.chunks_mut(inner).zip(indices) {
+                    o.copy_from_slice(&row[i * inner..(i + 1) * inner]);
+                }
+            }
+        }
+    };
+    if dst.len() >= crate::ops::arrays::PARALLEL_LEN {
+        dst.par_chunks_mut(rows_per_task * dst_row).enumerate().for_each(body);
+    } else {
+        dst.chunks_mut(rows_per_task * dst_row).enumerate().for_each(body);
+    }
+}
+
+/// Scatter-add on standard-layout data viewed as `(outer, axis, inner)`:
+/// `dst[o, indices[i], :] += src[o, i, :]` in index order for every element (the order of the
+/// sequential definition), outer rows in parallel.
+fn scatter_rows<T: Float>(src: &[T], dst: &mut [T], indices: &[usize], output_len: usize, inner: usize) {
+    let (src_row, dst_row) = (indices.len() * inner, output_len * inner);
+    if dst_row == 0 {
+        return;
+    }
+    let rows_per_task = (TASK_LEN / dst_row).max(1);
+    let body = |(task, chunk): (usize, &mut [T])| {
+        for (r, out) in chunk.chunks_mut(dst_row).enumerate() {
+            let row = &src[(task * rows_per_task + r) * src_row..][..src_row];
+            for (i, &target) in indices.iter().enumerate() {
+                for (o, &v) in
+                    out[target * inner..(target + 1) * inner].iter_mut().zip(&row[i * inner..(i + 1) * inner])
+                {
+                    *o += v;
+                }
+            }
+        }
+    };
+    if dst.len() >= crate::ops::arrays::PARALLEL_LEN {
+        dst.par_chunks_mut(rows_per_task * dst_row).enumerate().for_each(body);
+    } else {
+        dst.chunks_mut(rows_per_task * dst_row).enumerate().for_each(body);
+    }
+}
 
 /// `out[.., i, ..] = x[.., indices[i], ..]`; rule: `scatter_add` of `g` into the input length.
 struct IndexSelectOp {
@@ -73,8 +135,16 @@ impl<T: Float> Tensor<T> {
         // overwritten.
         let mut value = crate::pool::for_overwrite(&shape, T::zero());
         let source = self.view();
-        for (i, &src) in indices.iter().enumerate() {
-            value.index_axis_mut(Axis(axis), i).assign(&source.index_axis(Axis(axis), src));
+        match (source.as_slice(), value.as_slice_mut()) {
+            (Some(src), Some(dst)) => {
+                let inner: usize = self.shape()[axis + 1..].iter().product();
+                gather_rows(src, dst, &indices, input_len, inner);
+            }
+            _ => {
+                for (i, &src) in indices.iter().enumerate() {
+                    value.index_axis_mut(Axis(axis), i).assign(&source.index_axis(Axis(axis), src));
+                }
+            }
         }
         Tensor::from_op(value, IndexSelectOp { axis, indices, input_len }, vec![self.clone()])
     }
@@ -102,9 +172,17 @@ impl<T: Float> Tensor<T> {
         shape[axis] = output_len;
         let mut value = crate::pool::filled(&shape, T::zero());
         let source = self.view();
-        for (i, &target) in indices.iter().enumerate() {
-            let mut dst = value.index_axis_mut(Axis(axis), target);
-            dst += &source.index_axis(Axis(axis), i);
+        match (source.as_slice(), value.as_slice_mut()) {
+            (Some(src), Some(dst)) => {
+                let inner: usize = self.shape()[axis + 1..].iter().product();
+                scatter_rows(src, dst, &indices, output_len, inner);
+            }
+            _ => {
+                for (i, &target) in indices.iter().enumerate() {
+                    let mut dst = value.index_axis_mut(Axis(axis), target);
+                    dst += &source.index_axis(Axis(axis), i);
+                }
+            }
         }
         Tensor::from_op(value, ScatterAddOp { axis, indices }, vec![self.clone()])
     }
