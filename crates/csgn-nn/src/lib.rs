@@ -29,9 +29,10 @@ pub mod kernels;
 pub mod nn;
 pub mod ops;
 pub mod optim;
-mod pool;
+pub mod pool;
 pub mod tensor;
 
 pub use autograd::{BackwardOp, GradModeGuard, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard};
 pub use error::NnError;
+pub use pool::{pooled_bytes, release_pooled_buffers};
 pub use tensor::{Float, Tensor};

@@ -10,6 +10,7 @@
 //! Buffers are matched by element type and exact length, newest first; the pool holds at most
 //! [`MAX_BYTES`] and drops its oldest buffers beyond that. A taken buffer holds stale values: callers
 //! either overwrite every element or ask for a zeroed one. So the pool never changes a result.
+//! [`release_pooled_buffers`] frees what the pool holds (after training, before other work, say).
 
 use std::any::{Any, TypeId};
 use std::collections::VecDeque;
@@ -87,6 +88,23 @@ pub(crate) fn give<T: Copy + Send + 'static>(buffer: Vec<T>) {
     drop(evicted);
 }
 
+/// Frees every pooled buffer now and returns how many bytes that released.
+pub fn release_pooled_buffers() -> usize {
+    let (entries, bytes) = {
+        let mut pool = lock();
+        let bytes = pool.bytes;
+        pool.bytes = 0;
+        (std::mem::take(&mut pool.entries), bytes)
+    };
+    drop(entries);
+    bytes
+}
+
+/// The bytes the pool holds now.
+pub fn pooled_bytes() -> usize {
+    lock().bytes
+}
+
 /// Returns the storage of a shared array to the pool when this was its last reference and it is
 /// large; otherwise just drops it.
 pub(crate) fn recycle<T: Copy + Send + 'static>(value: ArcArray<T, IxDyn>) {
@@ -144,5 +162,10 @@ mod tests {
         // Small buffers are not pooled.
         give(vec![1.0f64; 4]);
         assert!(take::<f64>(4).is_none());
+        // Releasing empties the pool.
+        give(vec![0.0f64; MIN_BYTES / 8 + 5]);
+        assert!(pooled_bytes() > 0);
+        release_pooled_buffers();
+        assert!(take::<f64>(MIN_BYTES / 8 + 5).is_none());
     }
 }
