@@ -48,8 +48,32 @@ pub struct Evaluator {
     pub reference: DataReference,
     /// The skeleton's bones `(parent, child)`, for the diagnostics.
     pub bones: Vec<(usize, usize)>,
+    /// Why FID and IS cannot be computed with this classifier, if they cannot: its features do not vary
+    /// over the held-out real clips (a classifier trained on too little data, with every feature unit
+    /// dead), so every FID would be 0 and every IS 1 whatever is scored.
+    pub degenerate: Option<String>,
     /// Whether the classifier came from the cache.
     pub cached: bool,
+}
+
+/// The classifier counts as degenerate when the total feature variance on the real clips is at most this
+/// fraction of the features' mean square (measured 2026-12-12: 0.47 for the synthetic default's
+/// classifier, 6e-7 for one trained on three BVH files, whose FIDs all came out near 1e-6).
+pub const DEGENERATE_SPREAD: f64 = 1e-4;
+
+/// Why FID and IS cannot be computed from `real` (the classifier's statistics of the held-out real
+/// clips), if they cannot: see [`Evaluator::degenerate`] and [`DEGENERATE_SPREAD`].
+pub fn degeneracy(real: &FeatureStats, n_train: usize) -> Option<String> {
+    let spread: f64 = real.sigma.diag().sum();
+    let mean_square = real.mu.dot(&real.mu) + spread;
+    (spread <= DEGENERATE_SPREAD * mean_square).then(|| {
+        format!(
+            "the evaluation classifier's features are nearly constant on the {} held-out real clips (total \
+             variance {spread:.1e} against a mean square of {mean_square:.1e}), so FID and IS would not measure \
+             anything; the data is too small for the classifier ({n_train} training clips)",
+            real.n_samples
+        )
+    })
 }
 
 /// The classifier's training configuration at `settings`.
@@ -121,5 +145,38 @@ pub fn prepare(
         real_stats(&classifier, crops.view(), 256)
     })?;
     let reference = DataReference::of(crate::runs::root_centred(crops).view(), data.skeleton.edges());
-    Ok(Evaluator { classifier, info, real, reference, bones: data.skeleton.edges().to_vec(), cached })
+    let degenerate = degeneracy(&real, data.classifier_train.len());
+    if let Some(why) = &degenerate {
+        progress.println(&format!("[reproduce] warning: {why}; FID and IS cells are left empty"));
+    }
+    Ok(Evaluator {
+        classifier,
+        info,
+        real,
+        reference,
+        bones: data.skeleton.edges().to_vec(),
+        degenerate,
+        cached,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use csgn_metrics::FeatureStats;
+    use ndarray::{Array1, Array2};
+
+    fn stats(mu: f64, variance: f64) -> FeatureStats {
+        FeatureStats { mu: Array1::from_elem(4, mu), sigma: Array2::eye(4) * variance, n_samples: 3 }
+    }
+
+    #[test]
+    fn nearly_constant_features_are_degenerate() {
+        // Three BVH files: variance 1.4e-7 against a mean square of 0.23.
+        let why = super::degeneracy(&stats(0.24, 3.5e-8), 10).expect("degenerate");
+        assert!(why.contains("3 held-out real clips") && why.contains("10 training clips"), "{why}");
+        // The synthetic default: variance 11.7 against 13.3.
+        assert!(super::degeneracy(&stats(1.8, 2.9), 450).is_none());
+        // Features that vary around zero mean are not degenerate however small.
+        assert!(super::degeneracy(&stats(0.0, 1e-9), 450).is_none());
+    }
 }

@@ -324,6 +324,8 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
         let label = format!("run {}/{} {}", i + 1, plan.runs.len(), spec.slug);
         let status =
             runs::ensure_trained(spec, &label, &mut budget, *step_seconds, &progress, &options.command)?;
+        // The next run's tensors have other sizes: hand csgn-nn's pooled buffers back.
+        csgn_nn::release_pooled_buffers();
         match &status {
             TrainStatus::Done { trained_now, resumed_from, .. } => {
                 outcome.trained_steps += trained_now;
@@ -384,7 +386,13 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
                         let config = runs::csgn_config(spec).context("Table 4 rows are CSGN runs")?;
                         cells.push(Cell::Value(trained_size_params(config)?));
                     }
-                    cells.extend(report::score_cells(table, &evaluation.report));
+                    match &evaluator.degenerate {
+                        Some(why) => {
+                            let n_scores = columns.len() - cells.len();
+                            cells.extend(std::iter::repeat_n(Cell::Missing(why.clone()), n_scores));
+                        }
+                        None => cells.extend(report::score_cells(table, &evaluation.report)),
+                    }
                     let run = Some(format!("runs/{}", spec.folder_name()));
                     (cells, run, Some(evaluation.report), Some(evaluation.diagnostics))
                 }
@@ -591,6 +599,30 @@ fn write_outputs(
         plan.base_scale,
         plan.runs.len()
     );
+    let mut seed_lens: Vec<usize> = plan
+        .runs
+        .iter()
+        .filter_map(|r| match &r.kind {
+            plan::RunKind::Baseline(config) => Some(config.training.seed_len),
+            plan::RunKind::Csgn(_) => None,
+        })
+        .collect();
+    seed_lens.sort_unstable();
+    seed_lens.dedup();
+    if !seed_lens.is_empty() {
+        let _ = writeln!(
+            md,
+            "- Baselines (Table 2): csgn-train's `{}` presets with their own recipes, {} generator steps each, on \
+             the same generator clips. Each generated sequence continues {} real frames of a random generator \
+             training clip, drawn from the sampling seed; those frames are not scored. ERD, acLSTM and HP-GAN \
+             generate the same N sequences of {} frames as CSGN (closed loop; HP-GAN by chaining windows); \
+             Two-Stage generates its fixed length, scored with the short protocol only, as in the paper.\n",
+            s.preset,
+            s.baseline_steps,
+            seed_lens.iter().map(ToString::to_string).collect::<Vec<_>>().join(" or "),
+            s.n_frames()
+        );
+    }
     let _ = writeln!(md, "## Tables\n");
     for table in tables {
         md.push_str(&report::to_markdown(table));

@@ -157,6 +157,8 @@ fn output_is_complete_and_consistent() {
     // Figures: a GIF per evaluated row and the curves of every run.
     let figures = std::fs::read_dir(f.out.join("figures")).unwrap().count();
     assert!(figures >= f.second.n_runs + 4, "{figures} figure files");
+    // The baselines' seed protocol is documented.
+    assert!(report.contains("continues 10 real frames of a random generator training clip"), "{report}");
     assert!(report.contains("git commit"));
     assert!(report.contains("rustc"));
 }
