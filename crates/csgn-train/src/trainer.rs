@@ -185,6 +185,39 @@ pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
     fs::rename(&tmp, path).map_err(|e| TrainError::io(path, "rename", &e))
 }
 
+/// `value` as pretty JSON, written atomically.
+pub(crate) fn write_json<V: Serialize + ?Sized>(path: &Path, value: &V) -> Result<()> {
+    write_atomic(path, &serde_json::to_string_pretty(value).expect("run records serialise"))
+}
+
+/// Seconds since the Unix epoch (0 if the clock is before it).
+pub(crate) fn unix_now_s() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs())
+}
+
+/// Creates the new run folder `dir` with its `checkpoints/` folder and writes `config_text` into
+/// `config_name`; a folder that already holds a run (any of `run_files`) is refused with the way out.
+pub(crate) fn create_run_folder(
+    dir: &Path,
+    run_files: &[&str],
+    config_name: &str,
+    config_text: &str,
+) -> Result<()> {
+    if run_files.iter().any(|name| dir.join(name).exists()) {
+        return Err(TrainError::config(
+            "run.name",
+            format!(
+                "{} already holds a run; use `csgn resume {}` or choose another run.name",
+                dir.display(),
+                dir.display()
+            ),
+        ));
+    }
+    fs::create_dir_all(dir.join(files::CHECKPOINTS))
+        .map_err(|e| TrainError::io(dir, "create the run folder", &e))?;
+    write_atomic(&dir.join(config_name), config_text)
+}
+
 pub(crate) fn append_line(path: &Path, line: &str) -> Result<()> {
     let mut file = fs::OpenOptions::new()
         .create(true)
@@ -246,40 +279,17 @@ impl Trainer {
         let pool = ClipPool::load(&config.data.source, config.data.seq_len)?;
         let trainer = Trainer::build(config, run_dir, pool)?;
         if let Some(dir) = &trainer.run_dir {
-            if dir.join(files::CONFIG).exists() {
-                return Err(TrainError::config(
-                    "run.name",
-                    format!(
-                        "{} already holds a run; use `csgn resume {}` or choose another run.name",
-                        dir.display(),
-                        dir.display()
-                    ),
-                ));
-            }
-            fs::create_dir_all(dir.join(files::CHECKPOINTS))
-                .map_err(|e| TrainError::io(dir, "create the run folder", &e))?;
-            write_atomic(&dir.join(files::CONFIG), &trainer.config.to_toml_string())?;
+            create_run_folder(dir, &[files::CONFIG], files::CONFIG, &trainer.config.to_toml_string())?;
             let info = RunInfo {
                 command: command.to_vec(),
                 seed: trainer.config.run.seed,
                 csgn_version: env!("CARGO_PKG_VERSION").to_string(),
                 rust_version: env!("CARGO_PKG_RUST_VERSION").to_string(),
-                started_unix_s: std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.as_secs()),
+                started_unix_s: unix_now_s(),
             };
-            write_atomic(
-                &dir.join(files::RUN_INFO),
-                &serde_json::to_string_pretty(&info).expect("serialises"),
-            )?;
-            write_atomic(
-                &dir.join(files::NORMALIZER),
-                &serde_json::to_string_pretty(&trainer.pool.normalizer()).expect("serialises"),
-            )?;
-            write_atomic(
-                &dir.join(files::DATA_REFERENCE),
-                &serde_json::to_string_pretty(&trainer.reference).expect("serialises"),
-            )?;
+            write_json(&dir.join(files::RUN_INFO), &info)?;
+            write_json(&dir.join(files::NORMALIZER), &trainer.pool.normalizer())?;
+            write_json(&dir.join(files::DATA_REFERENCE), &trainer.reference)?;
         }
         Ok(trainer)
     }

@@ -44,7 +44,9 @@ use crate::baselines::{
 };
 use crate::data::{ClipPool, Normalizer, raw_clips};
 use crate::error::{Result, TrainError};
-use crate::trainer::{files, finite, latest_checkpoint, read_normalizer, scalar};
+use crate::trainer::{
+    create_run_folder, files, finite, latest_checkpoint, read_normalizer, scalar, unix_now_s, write_json,
+};
 
 /// What one training step measured (a line of `log.jsonl`); absent fields do not apply to the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -299,19 +301,12 @@ impl BaselineTrainer {
         let pool = ClipPool::load(&config.data.source, config.data.seq_len)?;
         let trainer = BaselineTrainer::build(config, run_dir, pool)?;
         if let Some(dir) = &trainer.run_dir {
-            if dir.join(baseline_files::BASELINE_CONFIG).exists() || dir.join(files::CONFIG).exists() {
-                return Err(TrainError::config(
-                    "run.name",
-                    format!(
-                        "{} already holds a run; use `csgn resume {}` or choose another run.name",
-                        dir.display(),
-                        dir.display()
-                    ),
-                ));
-            }
-            fs::create_dir_all(dir.join(files::CHECKPOINTS))
-                .map_err(|e| TrainError::io(dir, "create the run folder", &e))?;
-            write_atomic(&dir.join(baseline_files::BASELINE_CONFIG), &trainer.config.to_toml_string())?;
+            create_run_folder(
+                dir,
+                &[baseline_files::BASELINE_CONFIG, files::CONFIG],
+                baseline_files::BASELINE_CONFIG,
+                &trainer.config.to_toml_string(),
+            )?;
             let info = BaselineRunInfo {
                 model: trainer.config.kind(),
                 channels: trainer.channels,
@@ -320,18 +315,10 @@ impl BaselineTrainer {
                 command: command.to_vec(),
                 seed: trainer.config.run.seed,
                 csgn_version: env!("CARGO_PKG_VERSION").to_string(),
-                started_unix_s: std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.as_secs()),
+                started_unix_s: unix_now_s(),
             };
-            write_atomic(
-                &dir.join(files::RUN_INFO),
-                &serde_json::to_string_pretty(&info).expect("serialises"),
-            )?;
-            write_atomic(
-                &dir.join(files::NORMALIZER),
-                &serde_json::to_string_pretty(&trainer.pool.normalizer()).expect("serialises"),
-            )?;
+            write_json(&dir.join(files::RUN_INFO), &info)?;
+            write_json(&dir.join(files::NORMALIZER), &trainer.pool.normalizer())?;
         }
         Ok(trainer)
     }
