@@ -330,8 +330,9 @@ pub fn root_centred(mut x: Array4<f32>) -> Array4<f32> {
     x
 }
 
-/// Bumped when an evaluation's contents change, so that cached evaluations are recomputed.
-const EVALUATION_VERSION: u32 = 3;
+/// Bumped when an evaluation's contents change, so that cached evaluations are recomputed (4: CSGN
+/// samples carry the generator's edge margin).
+const EVALUATION_VERSION: u32 = 4;
 
 /// The file holding the first generated sequence of an evaluation, `(1, C, T, V)` in data units.
 pub fn sample_path(spec: &RunSpec, which: Which) -> PathBuf {

@@ -55,6 +55,29 @@ fn sampling_writes_any_length_deterministically() -> Result<()> {
 }
 
 #[test]
+fn the_edge_margin_cuts_the_ends_off_a_longer_draw() -> Result<()> {
+    let tmp = TempDir::new("margin");
+    let model = Model::load(&trained_run(&tmp)?, None)?;
+    assert_eq!(model.edge_margin(), csgn_train::generate::DEFAULT_EDGE_MARGIN);
+    let (margin, n_frames) = (3, 48);
+    let model = model.with_edge_margin(margin);
+    let sample = model.sample_one(4, 2, n_frames)?;
+    assert_eq!(sample.shape(), &[3, n_frames, 25]);
+    // Without a margin, a draw longer by the margin on both sides is the same latent draw; its middle
+    // frames are the margined sample.
+    let model = model.with_edge_margin(0);
+    let long = model.sample_one(4, 2, n_frames + 2 * margin * 16)?;
+    let middle = long.slice(s![.., margin * 16..margin * 16 + n_frames, ..]);
+    let max_diff = sample.iter().zip(middle.iter()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(
+        max_diff < 1e-5,
+        "the margined sample is the middle of the longer draw (max difference {max_diff})"
+    );
+    assert_ne!(sample, model.sample_one(4, 2, n_frames)?, "the margin changes the sample");
+    Ok(())
+}
+
+#[test]
 fn prediction_and_completion_report_the_observed_error() -> Result<()> {
     let tmp = TempDir::new("predict");
     let model = Model::load(&trained_run(&tmp)?, None)?;

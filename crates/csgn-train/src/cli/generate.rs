@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csgn_data::synth::{SynthConfig, SynthGenerator};
-use csgn_train::generate::{Model, read_sequence_npy, write_npy};
+use csgn_train::generate::{DEFAULT_EDGE_MARGIN, Model, read_sequence_npy, write_npy};
 use ndarray::Array3;
 
 /// Where a given sequence comes from.
@@ -40,6 +40,15 @@ impl SequenceInput {
     }
 }
 
+/// How far beyond each end of a sequence the generator runs before the ends are cut off.
+#[derive(Debug, Args)]
+pub struct EdgeMarginArg {
+    /// Latent steps (16 frames each) generated beyond each end of every sequence and cut off: the
+    /// generator's zero padding makes the outermost frames shrink towards a point. 0 turns it off.
+    #[arg(long, value_name = "STEPS", default_value_t = DEFAULT_EDGE_MARGIN)]
+    pub edge_margin: usize,
+}
+
 /// Generate skeleton sequences of any length from a trained run.
 #[derive(Debug, Args)]
 #[command(
@@ -65,6 +74,9 @@ pub struct SampleArgs {
     /// Seed of the latent draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The edge margin.
+    #[command(flatten)]
+    pub margin: EdgeMarginArg,
     /// Output .npy file.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -98,6 +110,9 @@ pub struct PredictArgs {
     /// Seed of the conditional latent draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The edge margin.
+    #[command(flatten)]
+    pub margin: EdgeMarginArg,
     /// Output .npy file.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -128,6 +143,9 @@ pub struct CompleteArgs {
     /// Seed of the conditional latent draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The edge margin.
+    #[command(flatten)]
+    pub margin: EdgeMarginArg,
     /// Output .npy file.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -167,12 +185,16 @@ pub struct InterpolateArgs {
     pub out: PathBuf,
 }
 
-fn load_model(run_dir: &Path, checkpoint: Option<&Path>) -> Result<Model> {
-    Model::load(run_dir, checkpoint).with_context(|| {
+fn load_model(run_dir: &Path, checkpoint: Option<&Path>, margin: Option<&EdgeMarginArg>) -> Result<Model> {
+    let model = Model::load(run_dir, checkpoint).with_context(|| {
         format!(
             "cannot load the trained model of {} (train it first with `csgn train --config FILE`)",
             run_dir.display()
         )
+    })?;
+    Ok(match margin {
+        Some(margin) => model.with_edge_margin(margin.edge_margin),
+        None => model,
     })
 }
 
@@ -181,7 +203,7 @@ pub fn run_sample(args: &SampleArgs) -> Result<()> {
     if csgn_train::baselines::is_baseline_run(&args.run_dir) {
         return run_sample_baseline(args);
     }
-    let model = load_model(&args.run_dir, args.checkpoint.as_deref())?;
+    let model = load_model(&args.run_dir, args.checkpoint.as_deref(), Some(&args.margin))?;
     if args.frames == 0 || args.n == 0 {
         bail!("--n and --frames must be at least 1");
     }
@@ -222,7 +244,7 @@ fn run_sample_baseline(args: &SampleArgs) -> Result<()> {
 
 /// Runs `csgn predict`.
 pub fn run_predict(args: &PredictArgs) -> Result<()> {
-    let model = load_model(&args.run_dir, None)?;
+    let model = load_model(&args.run_dir, None, Some(&args.margin))?;
     let mut given = args.given.load()?;
     if let Some(observed) = args.observed {
         if observed == 0 || observed > given.shape()[1] {
@@ -258,7 +280,7 @@ pub fn parse_range(text: &str) -> Result<Range<usize>> {
 
 /// Runs `csgn complete`.
 pub fn run_complete(args: &CompleteArgs) -> Result<()> {
-    let model = load_model(&args.run_dir, None)?;
+    let model = load_model(&args.run_dir, None, Some(&args.margin))?;
     let given = args.given.load()?;
     let ranges = args.keep.iter().map(|r| parse_range(r)).collect::<Result<Vec<_>>>()?;
     let result = model.complete(given.view(), &ranges, args.k, args.seed)?;
@@ -275,7 +297,7 @@ pub fn run_complete(args: &CompleteArgs) -> Result<()> {
 
 /// Runs `csgn interpolate`.
 pub fn run_interpolate(args: &InterpolateArgs) -> Result<()> {
-    let model = load_model(&args.run_dir, None)?;
+    let model = load_model(&args.run_dir, None, None)?;
     let synth = SynthGenerator::new(SynthConfig::clean(), 7);
     let pick = |file: &Option<PathBuf>, clip: Option<u64>, name: &str| -> Result<Array3<f32>> {
         match (file, clip) {
