@@ -88,18 +88,39 @@ pub fn classifier_config(settings: &ScaleSettings, n_classes: usize, seed: u64) 
     Ok(config)
 }
 
-/// Trains (or loads) the classifier for `data` and computes (or loads) the real statistics.
+/// What identifies the evaluation classifier of a reproduction: its training configuration and the
+/// hash of that configuration with its data (the cache folder `classifier/<hash>`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClassifierSpec {
+    /// The training configuration.
+    pub config: ClassifierConfig,
+    /// The cache key of the configuration and the data.
+    pub hash: String,
+}
+
+/// The seed the classifier trains with under master seed `seed`.
+pub fn classifier_seed(seed: u64) -> u64 {
+    seed.wrapping_add(300)
+}
+
+/// The classifier of `data` at `settings` under master seed `seed` (one per reproduction, whatever the
+/// number of repeats of the generators).
+pub fn spec(data: &PreparedData, settings: &ScaleSettings, seed: u64) -> Result<ClassifierSpec> {
+    let config = classifier_config(settings, data.classifier_train.n_classes, classifier_seed(seed))?;
+    let hash = config_hash(&(&config, &data.classifier_train.name, data.classifier_train.len(), &data.key));
+    Ok(ClassifierSpec { config, hash })
+}
+
+/// Trains (or loads) the classifier `spec` for `data` and computes (or loads) the real statistics.
 pub fn prepare(
     data: &PreparedData,
-    settings: &ScaleSettings,
-    seed: u64,
+    spec: &ClassifierSpec,
     out: &Path,
     estimate_seconds: f64,
     progress: &Progress,
 ) -> Result<Evaluator> {
-    let config = classifier_config(settings, data.classifier_train.n_classes, seed.wrapping_add(300))?;
-    let hash = config_hash(&(&config, &data.classifier_train.name, data.classifier_train.len(), &data.key));
-    let dir = out.join("classifier").join(hash);
+    let config = spec.config.clone();
+    let dir = out.join("classifier").join(&spec.hash);
     fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let (weights, record) = (dir.join("classifier.bin"), dir.join("classifier.json"));
     let (classifier, info, cached) = if weights.exists()

@@ -71,9 +71,10 @@ pub fn write_figures(plan: &Plan, out: &Path) -> Result<Figures> {
     let options =
         GifOptions { panel_width: 160, panel_height: 160, max_frames: 160, ..GifOptions::default() };
     for row in &plan.rows {
-        let (idx, which) = match row.source {
-            RowSource::Trained(idx) | RowSource::Baseline(idx) => (idx, Which::Trained),
-            RowSource::Untrained(idx) => (idx, Which::Untrained),
+        // The GIF shows repeat 0's sequence.
+        let (idx, which) = match &row.source {
+            RowSource::Trained(runs) | RowSource::Baseline(runs) => (runs[0], Which::Trained),
+            RowSource::Untrained(runs) => (runs[0], Which::Untrained),
             RowSource::Missing(_) => continue,
         };
         let spec = &plan.runs[idx];

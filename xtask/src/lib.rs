@@ -50,7 +50,7 @@ use serde::Serialize;
 use crate::options::{ReproduceOptions, Scale, TableId};
 use crate::plan::{Plan, RowSource, ScaleSettings};
 use crate::progress::Progress;
-use crate::report::{Cell, RowResult, TableResult};
+use crate::report::{Cell, RepeatResult, RowResult, SeedSpread, TableResult};
 use crate::runs::{TrainStatus, Which};
 
 /// What a call of [`reproduce`] did.
@@ -113,6 +113,47 @@ const PAPER_STEP_SECONDS: f64 = 64.6;
 /// Seconds per step of a tiny baseline (ERD measured at 0.04 s at batch 8; a margin for the GANs).
 const BASELINE_STEP_SECONDS: f64 = 0.1;
 
+/// Everything a reproduction decides before it trains: the settings, the data, Table 2's CSGN
+/// configuration, the plan of runs (with its repeats) and the one evaluation classifier.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// The scale's settings.
+    pub settings: ScaleSettings,
+    /// The prepared data.
+    pub data: dataset::PreparedData,
+    /// The configuration of Table 2's CSGN row (repeat 0).
+    pub base: TrainConfig,
+    /// The plan.
+    pub plan: Plan,
+    /// The evaluation classifier, shared by every row and repeat.
+    pub classifier: classifier::ClassifierSpec,
+}
+
+/// Prepares the data of `options` under the output folder `out` and plans the reproduction (nothing
+/// is trained).
+pub fn setup(options: &ReproduceOptions, out: &std::path::Path) -> Result<Setup> {
+    if options.repeats == 0 {
+        bail!("--repeats: every row needs at least one training run (got 0)");
+    }
+    let settings = ScaleSettings::of(options.scale);
+    let data = dataset::prepare(&options.dataset, &settings, options.seed, &out.join("data"))?;
+    let base = base_config(&settings, &data, options.seed);
+    let plan =
+        Plan::build_repeated(settings.clone(), &options.tables, &base, &out.join("runs"), options.repeats)?;
+    let classifier = classifier::spec(&data, &settings, options.seed)?;
+    Ok(Setup { settings, data, base, plan, classifier })
+}
+
+/// The progress label of a run: `run 3/12 csgn-gc`, with ` seed 2/3` when rows are repeated.
+pub fn run_label(plan: &Plan, idx: usize) -> String {
+    let spec = &plan.runs[idx];
+    let mut label = format!("run {}/{} {}", idx + 1, plan.runs.len(), spec.slug);
+    if plan.repeats() > 1 {
+        let _ = write!(label, " seed {}/{}", spec.repeat + 1, plan.repeats());
+    }
+    label
+}
+
 /// The CSGN configuration of Table 2's CSGN row at `settings` on `data`.
 pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed: u64) -> TrainConfig {
     let mut config = TrainConfig::example();
@@ -146,8 +187,19 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
     let scale_factor =
         (s.batch_size as f64 / 16.0) * (s.seq_len as f64 / 32.0) * (s.n_critic as f64 + 2.0) / 7.0;
     let mut step_seconds = Vec::new();
+    // Repeats differ only in their seed: each configuration is timed once.
+    let mut measured: Vec<(String, f64)> = Vec::new();
     for spec in &plan.runs {
         let seconds = if let (true, Some(config)) = (measure, runs::csgn_config(spec)) {
+            let mut unseeded = config.clone();
+            unseeded.run.seed = 0;
+            unseeded.run.name = String::new();
+            unseeded.run.out_dir = Default::default();
+            let key = plan::config_hash(&unseeded);
+            if let Some((_, seconds)) = measured.iter().find(|(k, _)| *k == key) {
+                step_seconds.push(*seconds);
+                continue;
+            }
             let mut probe = config.clone();
             probe.training.steps = 3;
             let mut trainer = Trainer::new(probe, None, &[])?;
@@ -155,7 +207,9 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
             let started = Instant::now();
             trainer.train_step()?;
             trainer.train_step()?;
-            started.elapsed().as_secs_f64() / 2.0
+            let seconds = started.elapsed().as_secs_f64() / 2.0;
+            measured.push((key, seconds));
+            seconds
         } else if runs::csgn_config(spec).is_some() {
             if s.preset == "tiny" { TINY_STEP_SECONDS * scale_factor } else { PAPER_STEP_SECONDS }
         } else if s.preset != "tiny" {
@@ -191,8 +245,14 @@ fn duration_text(seconds: f64) -> String {
     }
 }
 
-/// The plan as text: settings, runs with their estimated durations, rows, total ETA.
-pub fn plan_text(plan: &Plan, estimate: &Estimate, options: &ReproduceOptions) -> String {
+/// The plan as text: settings, repeats, the classifier, runs with their estimated durations, rows,
+/// total ETA.
+pub fn plan_text(
+    plan: &Plan,
+    estimate: &Estimate,
+    options: &ReproduceOptions,
+    classifier: &classifier::ClassifierSpec,
+) -> String {
     let s = &plan.settings;
     let mut out = String::new();
     let _ = writeln!(
@@ -220,6 +280,19 @@ pub fn plan_text(plan: &Plan, estimate: &Estimate, options: &ReproduceOptions) -
         s.classifier_epochs,
         s.classifier_clips
     );
+    let seeds = |seeds: &[u64]| seeds.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
+    let _ = writeln!(
+        out,
+        "  repeats: K = {} training run(s) per generator row (training seeds {}; sampling seeds {})",
+        plan.repeats(),
+        seeds(&plan.train_seeds),
+        seeds(&plan.sample_seeds())
+    );
+    let _ = writeln!(
+        out,
+        "  evaluation classifier (one for all rows and repeats): classifier/{} (seed {})",
+        classifier.hash, classifier.config.seed
+    );
     let _ = writeln!(
         out,
         "  step times {} on this machine",
@@ -228,9 +301,14 @@ pub fn plan_text(plan: &Plan, estimate: &Estimate, options: &ReproduceOptions) -
     let _ = writeln!(out, "  classifier: ~{}", duration_text(estimate.classifier_seconds));
     for (i, (spec, secs)) in plan.runs.iter().zip(&estimate.step_seconds).enumerate() {
         let done = runs::run_dir(spec).join(runs::DONE).exists();
+        let repeat = if plan.repeats() > 1 {
+            format!(" (seed {}/{}: {})", spec.repeat + 1, plan.repeats(), spec.seed())
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "  run {}/{} {}: {} steps at {:.2} s/step, ~{}{}",
+            "  run {}/{} {}{repeat}: {} steps at {:.2} s/step, ~{}{}",
             i + 1,
             plan.runs.len(),
             spec.folder_name(),
@@ -240,10 +318,12 @@ pub fn plan_text(plan: &Plan, estimate: &Estimate, options: &ReproduceOptions) -
             if done { " (finished, cached)" } else { "" }
         );
     }
+    let n_rows = plan.rows.iter().filter(|r| !r.source.runs().is_empty()).count();
     let _ = writeln!(
         out,
-        "  evaluations: {} rows at ~{} each",
+        "  evaluations: {} ({n_rows} rows x {} repeats) at ~{} each",
         plan.n_evaluations(),
+        plan.repeats(),
         duration_text(estimate.eval_seconds)
     );
     for row in &plan.rows {
@@ -280,16 +360,13 @@ fn trained_size_params(config: &TrainConfig) -> Result<f64> {
 /// Runs the reproduction described by `options`.
 pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     let started = Instant::now();
-    let settings = ScaleSettings::of(options.scale);
     let out = options.out.clone();
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let out = out.canonicalize().with_context(|| format!("cannot resolve {}", out.display()))?;
     let quiet = !options.progress && options.command.is_empty();
-    let data = dataset::prepare(&options.dataset, &settings, options.seed, &out.join("data"))?;
-    let base = base_config(&settings, &data, options.seed);
-    let plan = Plan::build(settings.clone(), &options.tables, &base, &out.join("runs"))?;
+    let Setup { data, plan, classifier: classifier_spec, .. } = setup(options, &out)?;
     let estimate = estimate(&plan, options.scale == Scale::Default)?;
-    let text = plan_text(&plan, &estimate, options);
+    let text = plan_text(&plan, &estimate, options, &classifier_spec);
     if !quiet {
         eprint!("{text}");
     }
@@ -317,11 +394,11 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     }
     let progress = Progress::new(estimate.total(&plan), options.progress, quiet);
     let evaluator =
-        classifier::prepare(&data, &settings, options.seed, &out, estimate.classifier_seconds, &progress)?;
+        classifier::prepare(&data, &classifier_spec, &out, estimate.classifier_seconds, &progress)?;
     let mut budget = options.max_steps;
     let mut statuses = Vec::new();
     for (i, (spec, step_seconds)) in plan.runs.iter().zip(&estimate.step_seconds).enumerate() {
-        let label = format!("run {}/{} {}", i + 1, plan.runs.len(), spec.slug);
+        let label = run_label(&plan, i);
         let status =
             runs::ensure_trained(spec, &label, &mut budget, *step_seconds, &progress, &options.command)?;
         // The next run's tensors have other sizes: hand csgn-nn's pooled buffers back.
@@ -347,65 +424,15 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
         }
         statuses.push(status);
     }
-    let sample_seed = options.seed.wrapping_add(500);
     let mikudance = options.dataset.compares_with_mikudance();
     let mut tables = Vec::new();
     for &table in &plan.tables {
         let columns = report::columns(table);
         let mut rows = Vec::new();
         for row in plan.rows_of(table) {
-            let paper = Plan::paper_row(row, mikudance).map(|p| p.values);
-            let (cells, run, evaluation, diagnostics) = match &row.source {
-                RowSource::Missing(why) => {
-                    (vec![Cell::Missing(why.clone()); columns.len()], None, None, None)
-                }
-                RowSource::Trained(idx) | RowSource::Untrained(idx) | RowSource::Baseline(idx) => {
-                    let spec = &plan.runs[*idx];
-                    let which = if matches!(row.source, RowSource::Untrained(_)) {
-                        Which::Untrained
-                    } else {
-                        Which::Trained
-                    };
-                    let label = format!("{} {}", table, row.label);
-                    let evaluation = runs::evaluate_run(
-                        spec,
-                        which,
-                        &label,
-                        &evaluator,
-                        &settings,
-                        sample_seed,
-                        estimate.eval_seconds,
-                        &progress,
-                    )?;
-                    let mut cells = Vec::new();
-                    if table == TableId::Table4 {
-                        let design = row.variant.expect("Table 4 rows name their design");
-                        let (effective, stored) = paper_size_params(design.name())?;
-                        cells.push(Cell::Value(effective));
-                        cells.push(Cell::Value(stored));
-                        let config = runs::csgn_config(spec).context("Table 4 rows are CSGN runs")?;
-                        cells.push(Cell::Value(trained_size_params(config)?));
-                    }
-                    match &evaluator.degenerate {
-                        Some(why) => {
-                            let n_scores = columns.len() - cells.len();
-                            cells.extend(std::iter::repeat_n(Cell::Missing(why.clone()), n_scores));
-                        }
-                        None => cells.extend(report::score_cells(table, &evaluation.report)),
-                    }
-                    let run = Some(format!("runs/{}", spec.folder_name()));
-                    (cells, run, Some(evaluation.report), Some(evaluation.diagnostics))
-                }
-            };
-            rows.push(RowResult {
-                group: row.group.clone(),
-                label: row.label.clone(),
-                cells,
-                paper,
-                run,
-                evaluation,
-                diagnostics,
-            });
+            let mut result = evaluate_row(&plan, row, &columns, &evaluator, &estimate, &progress)?;
+            result.paper = Plan::paper_row(row, mikudance).map(|p| p.values);
+            rows.push(result);
         }
         tables.push(TableResult {
             table,
@@ -415,12 +442,16 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
             paper_dataset: if mikudance { "MikuDance" } else { "NTU-RGB+D" }.to_string(),
             rows,
             notes: Vec::new(),
+            seed_spread: None,
         });
     }
     progress.skip(estimate.params_seconds);
     let figures = figures::write_figures(&plan, &out)?;
     for table in &mut tables {
         table.notes = notes_for(table, &plan);
+        if plan.repeats() > 1 {
+            table.seed_spread = Some(SeedSpread::of(table, &plan.train_seeds, &plan.sample_seeds()));
+        }
     }
     progress.finish();
     outcome.seconds = started.elapsed().as_secs_f64();
@@ -435,6 +466,90 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
         );
     }
     Ok(outcome)
+}
+
+/// Evaluates every repeat of `row` and combines the cells over the repeats ([`Cell::combine`]); the
+/// paper's values are left for the caller.
+fn evaluate_row(
+    plan: &Plan,
+    row: &plan::PlannedRow,
+    columns: &[String],
+    evaluator: &classifier::Evaluator,
+    estimate: &Estimate,
+    progress: &Progress,
+) -> Result<RowResult> {
+    let mut result = RowResult {
+        group: row.group.clone(),
+        label: row.label.clone(),
+        cells: Vec::new(),
+        paper: None,
+        run: None,
+        evaluation: None,
+        diagnostics: None,
+        diagnostic_cells: Vec::new(),
+        repeats: Vec::new(),
+    };
+    if let RowSource::Missing(why) = &row.source {
+        result.cells = vec![Cell::Missing(why.clone()); columns.len()];
+        return Ok(result);
+    }
+    let which = if matches!(row.source, RowSource::Untrained(_)) { Which::Untrained } else { Which::Trained };
+    let table = row.table;
+    // Parameter counts depend on the design only, not on the repeat.
+    let mut fixed_cells = Vec::new();
+    if table == TableId::Table4 {
+        let design = row.variant.expect("Table 4 rows name their design");
+        let (effective, stored) = paper_size_params(design.name())?;
+        fixed_cells.push(Cell::Value(effective));
+        fixed_cells.push(Cell::Value(stored));
+        let first = &plan.runs[row.source.runs()[0]];
+        let config = runs::csgn_config(first).context("Table 4 rows are CSGN runs")?;
+        fixed_cells.push(Cell::Value(trained_size_params(config)?));
+    }
+    let n_scores = columns.len() - fixed_cells.len();
+    let mut score_cells = Vec::new();
+    let mut diagnostic_cells = Vec::new();
+    for (repeat, &idx) in row.source.runs().iter().enumerate() {
+        let spec = &plan.runs[idx];
+        let sample_seed = plan.sample_seed(repeat);
+        let mut label = format!("{} {}", table, row.label);
+        if plan.repeats() > 1 {
+            let _ = write!(label, " seed {}/{}", repeat + 1, plan.repeats());
+        }
+        let evaluation = runs::evaluate_run(
+            spec,
+            which,
+            &label,
+            evaluator,
+            &plan.settings,
+            sample_seed,
+            estimate.eval_seconds,
+            progress,
+        )?;
+        score_cells.push(match &evaluator.degenerate {
+            Some(why) => vec![Cell::Missing(why.clone()); n_scores],
+            None => report::score_cells(table, &evaluation.report),
+        });
+        diagnostic_cells.push(report::diagnostic_cells(&evaluation.diagnostics));
+        let run = format!("runs/{}", spec.folder_name());
+        if repeat == 0 {
+            result.run = Some(run.clone());
+            result.evaluation = Some(evaluation.report.clone());
+            result.diagnostics = Some(evaluation.diagnostics.clone());
+        }
+        result.repeats.push(RepeatResult {
+            repeat,
+            train_seed: spec.seed(),
+            sample_seed,
+            run,
+            evaluation: evaluation.report,
+            diagnostics: evaluation.diagnostics,
+        });
+    }
+    result.cells = fixed_cells;
+    result.cells.extend(Cell::combine_columns(&score_cells));
+    result.diagnostic_cells = Cell::combine_columns(&diagnostic_cells);
+    Ok(result)
 }
 
 /// Samples whose mean joint speed is below this fraction of the data's are called nearly frozen.
@@ -458,8 +573,19 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
             match report::trained_vs_untrained(table) {
                 Some(columns) => {
                     let beats = columns.iter().all(|(_, t, u)| t < u);
-                    let detail: Vec<String> =
-                        columns.iter().map(|(c, t, u)| format!("{c} {t:.2} vs {u:.2}")).collect();
+                    let cell_text = |label: &str, column: &str, mean: f64| {
+                        table
+                            .row(label)
+                            .and_then(|r| r.cell(&table.columns, column))
+                            .filter(|c| c.spread().is_some())
+                            .map_or(format!("{mean:.2}"), Cell::text)
+                    };
+                    let detail: Vec<String> = columns
+                        .iter()
+                        .map(|(c, t, u)| {
+                            format!("{c} {} vs {}", cell_text("CSGN", c, *t), cell_text("CSGN, untrained", c, *u))
+                        })
+                        .collect();
                     notes.push(format!(
                         "Check: trained CSGN {} the untrained generator (the same run at step 0) on every FID \
                          column ({}).",
@@ -509,12 +635,13 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
             s.preset
         )),
     }
+    // The joint-speed ratio is the third diagnostics column (its mean over the repeats).
     let frozen: Vec<String> = table
         .rows
         .iter()
-        .filter_map(|r| r.diagnostics.as_ref().map(|d| (r, d)))
-        .filter(|(_, d)| d.speed_ratio < FROZEN_SPEED_RATIO)
-        .map(|(r, d)| format!("{} ({:.3})", r.label, d.speed_ratio))
+        .filter_map(|r| r.diagnostic_cells.get(2).and_then(Cell::value).map(|speed| (r, speed)))
+        .filter(|(_, speed)| *speed < FROZEN_SPEED_RATIO)
+        .map(|(r, speed)| format!("{} ({speed:.3})", r.label))
         .collect();
     if !frozen.is_empty() {
         notes.push(format!(
@@ -531,6 +658,10 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
         ));
     }
     notes
+}
+
+fn join_seeds(seeds: &[u64]) -> String {
+    seeds.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ")
 }
 
 fn write_outputs(
@@ -581,8 +712,27 @@ fn write_outputs(
         s.n_sequences,
         s.n_frames(),
         s.n_snippets,
-        options.seed.wrapping_add(500)
+        join_seeds(&plan.sample_seeds())
     );
+    if plan.repeats() > 1 {
+        let _ = writeln!(
+            md,
+            "- Repeats: every generator row is trained K = {} times (training seeds {}, each repeat sampled with its \
+             own seed {}); the data, the evaluation classifier and the real statistics are the same for all \
+             repeats. Cells are mean ± sample standard deviation (n - 1) over the repeats; the CSV and JSON \
+             files also hold every repeat's value, and each table's Seed spread paragraph says which rows the \
+             spread separates.",
+            plan.repeats(),
+            join_seeds(&plan.train_seeds),
+            join_seeds(&plan.sample_seeds())
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "- Every row is a single training run (one seed), so differences between rows include seed noise of \
+             unknown size; `--repeats K` trains every generator row with K seeds and reports mean ± sd."
+        );
+    }
     let _ = writeln!(
         md,
         "- Generators: csgn-train preset `{}`, WGAN-GP ({} critic steps per generator step, penalty 10 towards \
@@ -665,15 +815,19 @@ fn write_outputs(
         "- master seed: {} (data {}, classifier {}, runs {}, sampling {})",
         options.seed,
         options.seed.wrapping_add(7),
-        options.seed.wrapping_add(300),
-        options.seed,
-        options.seed.wrapping_add(500)
+        classifier::classifier_seed(options.seed),
+        join_seeds(&plan.train_seeds),
+        join_seeds(&plan.sample_seeds())
     );
     let command = if options.command.is_empty() {
-        format!(
+        let mut command = format!(
             "cargo xtask reproduce --scale {} --dataset {} --seed {}",
             s.scale, options.dataset, options.seed
-        )
+        );
+        if plan.repeats() > 1 {
+            let _ = write!(command, " --repeats {}", plan.repeats());
+        }
+        command
     } else {
         options.command.join(" ")
     };
@@ -688,6 +842,9 @@ fn write_outputs(
         "scale": s,
         "dataset": options.dataset.to_string(),
         "seed": options.seed,
+        "repeats": plan.repeats(),
+        "train_seeds": plan.train_seeds,
+        "sample_seeds": plan.sample_seeds(),
         "command": command,
         "versions": versions,
         "classifier": info,

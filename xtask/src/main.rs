@@ -30,6 +30,7 @@ hour on 2 cores), `paper` (the paper's model size, epochs and N = M = 1000; prin
 and needs --yes).\n\n\
 Examples:\n\n  cargo xtask reproduce\n  cargo xtask reproduce --scale quick --table 2\n  \
 cargo xtask reproduce --dataset ntu:/data/nturgbd/xsub --table 2,4\n  \
+cargo xtask reproduce --repeats 3   (every row trained with 3 seeds: mean ± sd, which rows are separated)\n  \
 cargo xtask reproduce --dataset bvh:/data/dances --out target/repro-bvh"
     )]
     Reproduce(ReproduceArgs),
@@ -52,6 +53,10 @@ struct ReproduceArgs {
     /// The master seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Train every generator row K times (training seeds SEED, SEED + 1000, ...); cells become
+    /// mean ± sd over the repeats and the report says which rows the spread separates.
+    #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=1000))]
+    repeats: u64,
     /// Start a `--scale paper` run.
     #[arg(long)]
     yes: bool,
@@ -72,6 +77,7 @@ fn main() -> Result<()> {
     options.tables = TableId::parse_list(&args.table)?;
     options.dataset = args.dataset;
     options.seed = args.seed;
+    options.repeats = args.repeats as usize;
     options.yes = args.yes;
     options.max_steps = args.max_steps;
     options.dry_run = args.dry_run;

@@ -170,6 +170,10 @@ pub struct ReproduceOptions {
     pub out: PathBuf,
     /// The master seed every random choice flows from.
     pub seed: u64,
+    /// Training runs per generator row, `K` (`--repeats`): repeat `r` trains with the seed
+    /// [`crate::plan::repeat_seed`]`(seed, r)`; cells are the mean ± sample standard deviation over the
+    /// repeats when `K > 1`. 1 is the plain reproduction.
+    pub repeats: usize,
     /// Confirms a long run (`--scale paper` refuses to start without it).
     pub yes: bool,
     /// Stop after this many generator training steps in this invocation, checkpointed; a later
@@ -185,7 +189,7 @@ pub struct ReproduceOptions {
 
 impl ReproduceOptions {
     /// The defaults of the command line: every table, synthetic data, default scale, `target/repro`,
-    /// seed 1, with progress.
+    /// seed 1, one repeat, with progress.
     pub fn new(scale: Scale, out: PathBuf) -> ReproduceOptions {
         ReproduceOptions {
             tables: TableId::ALL.to_vec(),
@@ -193,6 +197,7 @@ impl ReproduceOptions {
             scale,
             out,
             seed: 1,
+            repeats: 1,
             yes: false,
             max_steps: None,
             progress: true,

@@ -166,6 +166,10 @@ pub struct RunSpec {
     pub hash: String,
     /// What is trained.
     pub kind: RunKind,
+    /// Which repeat of its row the run is (0 for the first; `--repeats`); the repeat's training seed
+    /// is in the configuration, so the hash tells repeats apart.
+    #[serde(default)]
+    pub repeat: usize,
 }
 
 impl RunSpec {
@@ -183,7 +187,7 @@ impl RunSpec {
         let folder = format!("{slug}-{hash}");
         config.run.name = folder;
         config.run.out_dir = runs_dir.to_path_buf();
-        RunSpec { slug: slug.to_string(), hash, kind: RunKind::Csgn(Box::new(config)) }
+        RunSpec { slug: slug.to_string(), hash, kind: RunKind::Csgn(Box::new(config)), repeat: 0 }
     }
 
     /// A baseline run of `kind` at `preset` size on the CSGN row's data, skeleton and seed.
@@ -210,7 +214,7 @@ impl RunSpec {
         let slug = slugify(kind.paper_name());
         config.run.name = format!("{slug}-{hash}");
         config.run.out_dir = runs_dir.to_path_buf();
-        Ok(RunSpec { slug, hash, kind: RunKind::Baseline(Box::new(config)) })
+        Ok(RunSpec { slug, hash, kind: RunKind::Baseline(Box::new(config)), repeat: 0 })
     }
 
     /// Generator steps the run trains for.
@@ -220,6 +224,28 @@ impl RunSpec {
             RunKind::Baseline(config) => config.training.steps,
         }
     }
+
+    /// The run's training seed (`run.seed` of its configuration).
+    pub fn seed(&self) -> u64 {
+        match &self.kind {
+            RunKind::Csgn(config) => config.run.seed,
+            RunKind::Baseline(config) => config.run.seed,
+        }
+    }
+}
+
+/// Training seeds of successive repeats are this far apart (repeat `r` of master seed `s` trains with
+/// `s + 1000 r`).
+pub const REPEAT_SEED_STRIDE: u64 = 1000;
+
+/// A repeat's sampling seed is its training seed plus this (repeat 0: the master seed + 500, as with a
+/// single repeat).
+pub const SAMPLE_SEED_OFFSET: u64 = 500;
+
+/// The training seed of repeat `repeat` (0-based) under master seed `master`: repeat 0 trains with the
+/// master seed itself, so a single repeat is the plain reproduction and its runs are reused by more.
+pub fn repeat_seed(master: u64, repeat: usize) -> u64 {
+    master.wrapping_add(REPEAT_SEED_STRIDE.wrapping_mul(repeat as u64))
 }
 
 /// A stable 16-hex-digit hash of a value's JSON (64-bit FNV-1a, csgn-metrics' fingerprint function;
@@ -236,17 +262,38 @@ pub fn slugify(name: &str) -> String {
     slug.trim_matches('-').to_string()
 }
 
-/// Where the numbers of a table row come from.
+/// Where the numbers of a table row come from: indices into [`Plan::runs`], one per repeat, repeat 0
+/// first.
 #[derive(Debug, Clone, PartialEq)]
 pub enum RowSource {
-    /// A trained CSGN run, evaluated from its last checkpoint.
-    Trained(usize),
-    /// The same run before training (its step-0 checkpoint): the reference every trained row must beat.
-    Untrained(usize),
-    /// A trained baseline run.
-    Baseline(usize),
+    /// Trained CSGN runs, evaluated from their last checkpoints.
+    Trained(Vec<usize>),
+    /// The same runs before training (their step-0 checkpoints): the reference every trained row must
+    /// beat.
+    Untrained(Vec<usize>),
+    /// Trained baseline runs.
+    Baseline(Vec<usize>),
     /// The row cannot be computed; the reason is shown in its cells.
     Missing(String),
+}
+
+impl RowSource {
+    /// The runs of the row, one per repeat (empty for a missing row).
+    pub fn runs(&self) -> &[usize] {
+        match self {
+            RowSource::Trained(runs) | RowSource::Untrained(runs) | RowSource::Baseline(runs) => runs,
+            RowSource::Missing(_) => &[],
+        }
+    }
+
+    fn push_run(&mut self, idx: usize) {
+        match self {
+            RowSource::Trained(runs) | RowSource::Untrained(runs) | RowSource::Baseline(runs) => {
+                runs.push(idx)
+            }
+            RowSource::Missing(_) => {}
+        }
+    }
 }
 
 /// One planned row of a table.
@@ -371,10 +418,12 @@ pub struct Plan {
     pub tables: Vec<TableId>,
     /// Every row of every table.
     pub rows: Vec<PlannedRow>,
-    /// The distinct training runs, in training order.
+    /// The distinct training runs, in training order (every row's repeat 0, then repeat 1, ...).
     pub runs: Vec<RunSpec>,
     /// The GP base scale of Table 2's CSGN row.
     pub base_scale: f64,
+    /// The training seed of every repeat ([`repeat_seed`]); its length is the number of repeats `K`.
+    pub train_seeds: Vec<u64>,
 }
 
 impl Plan {
@@ -389,21 +438,71 @@ impl Plan {
         base: &TrainConfig,
         runs_dir: &Path,
     ) -> Result<Plan> {
-        let quick = settings.scale == Scale::Quick;
+        Plan::build_repeated(settings, tables, base, runs_dir, 1)
+    }
+
+    /// [`Plan::build`] with every generator row trained `repeats` times: repeat `r` is the plan of
+    /// `base` with the training seed [`repeat_seed`]`(base.run.seed, r)`, so repeat 0's runs are
+    /// exactly those of a single repeat. Panics when `repeats` is 0 (the command line refuses it).
+    pub fn build_repeated(
+        settings: ScaleSettings,
+        tables: &[TableId],
+        base: &TrainConfig,
+        runs_dir: &Path,
+        repeats: usize,
+    ) -> Result<Plan> {
+        assert!(repeats >= 1, "Plan::build_repeated: repeats must be at least 1, got {repeats}");
+        let master = base.run.seed;
         let mut plan = Plan {
             settings,
             tables: tables.to_vec(),
             rows: Vec::new(),
             runs: Vec::new(),
             base_scale: base.training.latent_base_scale,
+            train_seeds: (0..repeats).map(|r| repeat_seed(master, r)).collect(),
         };
+        for repeat in 0..repeats {
+            let mut repeat_base = base.clone();
+            repeat_base.run.seed = plan.train_seeds[repeat];
+            let first_run = plan.runs.len();
+            let rows = plan.plan_rows(tables, &repeat_base, runs_dir)?;
+            for spec in &mut plan.runs[first_run..] {
+                spec.repeat = repeat;
+            }
+            if repeat == 0 {
+                plan.rows = rows;
+                continue;
+            }
+            for (row, repeated) in plan.rows.iter_mut().zip(rows) {
+                assert_eq!(
+                    (&row.table, &row.label),
+                    (&repeated.table, &repeated.label),
+                    "repeats plan the same rows"
+                );
+                for &idx in repeated.source.runs() {
+                    row.source.push_run(idx);
+                }
+            }
+        }
+        Ok(plan)
+    }
+
+    /// The rows of `tables` for one repeat (`base` carries its seed), adding their runs.
+    fn plan_rows(
+        &mut self,
+        tables: &[TableId],
+        base: &TrainConfig,
+        runs_dir: &Path,
+    ) -> Result<Vec<PlannedRow>> {
+        let quick = self.settings.scale == Scale::Quick;
+        let mut rows = Vec::new();
         let base_model = base.model.resolve()?;
         for &table in tables {
             match table {
                 TableId::Table2 => {
                     let slug = format!("csgn-spectrum-{}", base.training.latent_base_scale);
-                    let idx = plan.add_run(RunSpec::csgn(&slug, base.clone(), runs_dir));
-                    plan.push(table, "", "CSGN", RowSource::Trained(idx), None);
+                    let idx = self.add_run(RunSpec::csgn(&slug, base.clone(), runs_dir));
+                    push(&mut rows, table, "", "CSGN", RowSource::Trained(vec![idx]), None);
                     for name in BASELINES {
                         if quick && name != "ERD" {
                             continue;
@@ -411,15 +510,22 @@ impl Plan {
                         let kind = crate::baselines::kind_of(name)?;
                         let spec = RunSpec::baseline(
                             kind,
-                            crate::baselines::preset_for(&plan.settings.preset),
-                            plan.settings.baseline_steps,
+                            crate::baselines::preset_for(&self.settings.preset),
+                            self.settings.baseline_steps,
                             base,
                             runs_dir,
                         )?;
-                        let idx = plan.add_run(spec);
-                        plan.push(table, "", name, RowSource::Baseline(idx), None);
+                        let idx = self.add_run(spec);
+                        push(&mut rows, table, "", name, RowSource::Baseline(vec![idx]), None);
                     }
-                    plan.push(table, "reference", "CSGN, untrained", RowSource::Untrained(idx), None);
+                    push(
+                        &mut rows,
+                        table,
+                        "reference",
+                        "CSGN, untrained",
+                        RowSource::Untrained(vec![idx]),
+                        None,
+                    );
                 }
                 TableId::Table3 => {
                     for (group, label, prior) in Table3Prior::rows() {
@@ -427,9 +533,9 @@ impl Plan {
                             continue;
                         }
                         let config = prior.configure(base);
-                        let source =
-                            RowSource::Trained(plan.add_run(RunSpec::csgn(&prior.slug(), config, runs_dir)));
-                        plan.push(table, group, &label, source, None);
+                        let idx = self.add_run(RunSpec::csgn(&prior.slug(), config, runs_dir));
+                        let source = RowSource::Trained(vec![idx]);
+                        push(&mut rows, table, group, &label, source, None);
                     }
                 }
                 TableId::Table4 => {
@@ -449,30 +555,20 @@ impl Plan {
                         } else {
                             slugify(design.name())
                         };
-                        let idx = plan.add_run(RunSpec::csgn(&slug, config, runs_dir));
-                        plan.push(table, "", design.name(), RowSource::Trained(idx), Some(design));
+                        let idx = self.add_run(RunSpec::csgn(&slug, config, runs_dir));
+                        push(
+                            &mut rows,
+                            table,
+                            "",
+                            design.name(),
+                            RowSource::Trained(vec![idx]),
+                            Some(design),
+                        );
                     }
                 }
             }
         }
-        Ok(plan)
-    }
-
-    fn push(
-        &mut self,
-        table: TableId,
-        group: &str,
-        label: &str,
-        source: RowSource,
-        variant: Option<Table4Variant>,
-    ) {
-        self.rows.push(PlannedRow {
-            table,
-            group: group.to_string(),
-            label: label.to_string(),
-            source,
-            variant,
-        });
+        Ok(rows)
     }
 
     /// Adds a run unless one with the same hash is planned; returns its index.
@@ -494,15 +590,41 @@ impl Plan {
         self.runs.iter().map(RunSpec::steps).sum()
     }
 
-    /// Rows that need an evaluation (everything except missing rows).
+    /// Evaluations the plan needs: one per repeat of every row that is not missing.
     pub fn n_evaluations(&self) -> usize {
-        self.rows.iter().filter(|r| !matches!(r.source, RowSource::Missing(_))).count()
+        self.rows.iter().map(|r| r.source.runs().len()).sum()
+    }
+
+    /// The number of repeats `K`.
+    pub fn repeats(&self) -> usize {
+        self.train_seeds.len()
+    }
+
+    /// The sampling seed of repeat `repeat`: its training seed + [`SAMPLE_SEED_OFFSET`].
+    pub fn sample_seed(&self, repeat: usize) -> u64 {
+        self.train_seeds[repeat].wrapping_add(SAMPLE_SEED_OFFSET)
+    }
+
+    /// The sampling seeds of all repeats.
+    pub fn sample_seeds(&self) -> Vec<u64> {
+        (0..self.repeats()).map(|r| self.sample_seed(r)).collect()
     }
 
     /// The paper's numbers for a row, if the paper has the row.
     pub fn paper_row(row: &PlannedRow, mikudance: bool) -> Option<paper::PaperRow> {
         paper::row(row.table, &row.group, &row.label, mikudance)
     }
+}
+
+fn push(
+    rows: &mut Vec<PlannedRow>,
+    table: TableId,
+    group: &str,
+    label: &str,
+    source: RowSource,
+    variant: Option<Table4Variant>,
+) {
+    rows.push(PlannedRow { table, group: group.to_string(), label: label.to_string(), source, variant });
 }
 
 /// Drops model overrides that equal the preset's values, so that equal models hash equally.

@@ -9,32 +9,141 @@ use serde::Serialize;
 
 use crate::options::TableId;
 
-/// One cell: a measured value, or text saying why it is missing.
+/// The values of one cell over the repeats of a row: their mean, their sample standard deviation and
+/// the values themselves, repeat 0 first.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Spread {
+    /// The mean over the repeats.
+    pub mean: f64,
+    /// The sample standard deviation over the repeats (divisor `n - 1`).
+    pub sd: f64,
+    /// The value of every repeat.
+    pub values: Vec<f64>,
+}
+
+impl Spread {
+    /// The mean and sample standard deviation (`n - 1`) of `values`, which needs at least two.
+    pub fn of(values: &[f64]) -> Option<Spread> {
+        if values.len() < 2 {
+            return None;
+        }
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let sum_sq: f64 = values.iter().map(|v| (v - mean).powi(2)).sum();
+        Some(Spread { mean, sd: (sum_sq / (n - 1.0)).sqrt(), values: values.to_vec() })
+    }
+
+    /// Whether two rows are told apart by their repeats: their means differ by more than the sum of their
+    /// standard deviations, `|mean_a - mean_b| > sd_a + sd_b`.
+    pub fn separated(&self, other: &Spread) -> bool {
+        (self.mean - other.mean).abs() > self.sd + other.sd
+    }
+}
+
+/// One cell: a measured value, the spread of a value over repeats, or text saying why it is missing.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Cell {
-    /// A number.
+    /// A number (a single run, or a value every repeat shares such as a parameter count).
     Value(f64),
+    /// A number measured in every repeat of the row (`--repeats K`, K > 1).
+    Spread(Spread),
     /// `missing: <why>`.
     Missing(String),
 }
 
 impl Cell {
-    /// The value, if any.
+    /// The value, if any (the mean over the repeats for a spread).
     pub fn value(&self) -> Option<f64> {
         match self {
             Cell::Value(v) => Some(*v),
+            Cell::Spread(spread) => Some(spread.mean),
             Cell::Missing(_) => None,
         }
     }
 
-    /// The cell as table text: the value with two decimals, or `missing: <why>`.
-    pub fn text(&self) -> String {
+    /// The spread over the repeats, if the cell has one.
+    pub fn spread(&self) -> Option<&Spread> {
         match self {
-            Cell::Value(v) => format!("{v:.2}"),
+            Cell::Spread(spread) => Some(spread),
+            _ => None,
+        }
+    }
+
+    /// The cell as table text: the value with two decimals (`mean ± sd` for a spread), or
+    /// `missing: <why>`.
+    pub fn text(&self) -> String {
+        self.text_with(2)
+    }
+
+    /// The cell as table text with `decimals` decimals.
+    pub fn text_with(&self, decimals: usize) -> String {
+        match self {
+            Cell::Value(v) => format!("{v:.decimals$}"),
+            Cell::Spread(spread) => format!("{:.decimals$} ± {:.decimals$}", spread.mean, spread.sd),
             Cell::Missing(why) => format!("missing: {why}"),
         }
     }
+
+    /// The cells of one column over the repeats of a row combined: a single cell as it is, the first
+    /// missing cell when any repeat lacks the value, else the [`Spread`] of the values. Panics on an
+    /// empty slice (a row without repeats has nothing to combine).
+    pub fn combine(cells: &[Cell]) -> Cell {
+        assert!(!cells.is_empty(), "Cell::combine: no cells to combine");
+        if cells.len() == 1 {
+            return cells[0].clone();
+        }
+        if let Some(missing) = cells.iter().find(|c| c.value().is_none()) {
+            return missing.clone();
+        }
+        let values: Vec<f64> = cells.iter().filter_map(Cell::value).collect();
+        Cell::Spread(Spread::of(&values).expect("at least two values"))
+    }
+
+    /// The rows of per-repeat cells (`per_repeat[r][column]`) combined column by column with
+    /// [`Cell::combine`]. Panics when the repeats have different numbers of cells.
+    pub fn combine_columns(per_repeat: &[Vec<Cell>]) -> Vec<Cell> {
+        let n_columns = per_repeat.first().map_or(0, Vec::len);
+        assert!(
+            per_repeat.iter().all(|cells| cells.len() == n_columns),
+            "Cell::combine_columns: repeats with different numbers of cells"
+        );
+        (0..n_columns)
+            .map(|col| Cell::combine(&per_repeat.iter().map(|cells| cells[col].clone()).collect::<Vec<_>>()))
+            .collect()
+    }
+}
+
+/// The sample-diagnostics columns under every table.
+pub const DIAGNOSTIC_COLUMNS: [&str; 4] =
+    ["bone-length error", "bone length rel. std", "joint speed / data's", "frames out of range"];
+
+/// Decimals of the diagnostics columns in the report.
+const DIAGNOSTIC_DECIMALS: [usize; 4] = [3, 3, 2, 2];
+
+/// The diagnostics numbers of [`DIAGNOSTIC_COLUMNS`] of one evaluation.
+pub fn diagnostic_cells(d: &SampleDiagnostics) -> Vec<Cell> {
+    [d.bone_length_error_weighted, d.bone_rel_std_mean, d.speed_ratio, d.frac_frames_out_of_range]
+        .into_iter()
+        .map(Cell::Value)
+        .collect()
+}
+
+/// One repeat of an evaluated row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RepeatResult {
+    /// The repeat (0-based).
+    pub repeat: usize,
+    /// Its training seed.
+    pub train_seed: u64,
+    /// Its sampling seed.
+    pub sample_seed: u64,
+    /// Its run folder (relative to the output folder).
+    pub run: String,
+    /// Its evaluation (all protocols, standard deviations).
+    pub evaluation: Report,
+    /// Its sample diagnostics.
+    pub diagnostics: SampleDiagnostics,
 }
 
 /// One row of a reproduced table.
@@ -44,18 +153,23 @@ pub struct RowResult {
     pub group: String,
     /// The row label.
     pub label: String,
-    /// The measured cells, one per column of the table.
+    /// The measured cells, one per column of the table (over the repeats: the mean, the standard
+    /// deviation and the values).
     pub cells: Vec<Cell>,
     /// The paper's values, one per paper column (`None` for the paper's dashes); absent when the
     /// paper has no such row.
     pub paper: Option<Vec<Option<f64>>>,
-    /// The run folder the numbers come from (relative to the output folder).
+    /// The run folder of repeat 0 (relative to the output folder).
     pub run: Option<String>,
-    /// The full evaluation (all protocols, standard deviations), when the row was evaluated.
+    /// The full evaluation of repeat 0 (all protocols, standard deviations), when the row was evaluated.
     pub evaluation: Option<Report>,
-    /// Bone lengths, joint speed and range of the row's generated sequences against held-out real
+    /// Bone lengths, joint speed and range of repeat 0's generated sequences against held-out real
     /// clips, when the row was evaluated.
     pub diagnostics: Option<SampleDiagnostics>,
+    /// The [`DIAGNOSTIC_COLUMNS`] over the repeats (empty when the row was not evaluated).
+    pub diagnostic_cells: Vec<Cell>,
+    /// Every repeat's seeds, run and evaluation (empty when the row was not evaluated).
+    pub repeats: Vec<RepeatResult>,
 }
 
 impl RowResult {
@@ -82,6 +196,109 @@ pub struct TableResult {
     pub rows: Vec<RowResult>,
     /// What differs from the paper, and the checks.
     pub notes: Vec<String>,
+    /// Which rows the repeats tell apart (absent with a single repeat).
+    pub seed_spread: Option<SeedSpread>,
+}
+
+/// The seed-spread analysis of a table: on its main FID column, which pairs of rows are separated by
+/// more than their standard deviations over the repeats.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeedSpread {
+    /// The number of repeats `K`.
+    pub repeats: usize,
+    /// The training seed of every repeat.
+    pub train_seeds: Vec<u64>,
+    /// The sampling seed of every repeat.
+    pub sample_seeds: Vec<u64>,
+    /// The column compared ([`main_fid_column`]).
+    pub column: String,
+    /// Pairs of rows with `|mean_a - mean_b| > sd_a + sd_b`, in table order.
+    pub separated: Vec<(String, String)>,
+    /// Pairs of rows whose means lie within the sum of their standard deviations.
+    pub not_separated: Vec<(String, String)>,
+    /// Rows without a spread in the column (missing there), left out of the comparison.
+    pub left_out: Vec<String>,
+}
+
+/// The column a table's seed spread is judged on: FID^e for Table 3, FID^t (mean-time FID) otherwise.
+pub fn main_fid_column(table: TableId) -> &'static str {
+    match table {
+        TableId::Table2 => "FID Time",
+        TableId::Table3 => "FID^e",
+        TableId::Table4 => "FID^t",
+    }
+}
+
+/// A row's name in the seed-spread paragraph: Table 3's labels with their group (`Spectrum 0 ~ 10`),
+/// other rows by label.
+fn row_name(table: TableId, row: &RowResult) -> String {
+    if table == TableId::Table3 && !row.group.is_empty() {
+        format!("{} {}", row.group, row.label)
+    } else {
+        row.label.clone()
+    }
+}
+
+impl SeedSpread {
+    /// The analysis of `table` (its cells already combined over the repeats) with the repeats' seeds.
+    pub fn of(table: &TableResult, train_seeds: &[u64], sample_seeds: &[u64]) -> SeedSpread {
+        let column = main_fid_column(table.table);
+        let mut with_spread = Vec::new();
+        let mut left_out = Vec::new();
+        for row in &table.rows {
+            match row.cell(&table.columns, column).and_then(Cell::spread) {
+                Some(spread) => with_spread.push((row_name(table.table, row), spread)),
+                None => left_out.push(row_name(table.table, row)),
+            }
+        }
+        let (mut separated, mut not_separated) = (Vec::new(), Vec::new());
+        for (i, (name_a, a)) in with_spread.iter().enumerate() {
+            for (name_b, b) in &with_spread[i + 1..] {
+                let pair = (name_a.clone(), name_b.clone());
+                if a.separated(b) { separated.push(pair) } else { not_separated.push(pair) }
+            }
+        }
+        SeedSpread {
+            repeats: train_seeds.len(),
+            train_seeds: train_seeds.to_vec(),
+            sample_seeds: sample_seeds.to_vec(),
+            column: column.to_string(),
+            separated,
+            not_separated,
+            left_out,
+        }
+    }
+
+    /// The paragraph of the report.
+    pub fn markdown(&self) -> String {
+        let list = |seeds: &[u64]| seeds.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
+        let pairs = |pairs: &[(String, String)]| {
+            if pairs.is_empty() {
+                "none".to_string()
+            } else {
+                pairs.iter().map(|(a, b)| format!("{a} / {b}")).collect::<Vec<_>>().join("; ")
+            }
+        };
+        let n_pairs = self.separated.len() + self.not_separated.len();
+        let mut text = format!(
+            "Seed spread: every row was trained K = {} times (training seeds {}; sampling seeds {}); cells are \
+             mean ± sample standard deviation (n - 1) over the repeats. On {}, a pair of rows counts as \
+             separated when |mean_a - mean_b| > sd_a + sd_b. Separated ({} of {n_pairs} pairs): {}. Not \
+             separated ({} of {n_pairs}): {}.",
+            self.repeats,
+            list(&self.train_seeds),
+            list(&self.sample_seeds),
+            self.column,
+            self.separated.len(),
+            pairs(&self.separated),
+            self.not_separated.len(),
+            pairs(&self.not_separated),
+        );
+        if !self.left_out.is_empty() {
+            text.push_str(&format!(" Rows without {} numbers: {}.", self.column, self.left_out.join(", ")));
+        }
+        text
+    }
 }
 
 impl TableResult {
@@ -205,8 +422,7 @@ pub fn to_markdown(table: &TableResult) -> String {
         }
         let _ = writeln!(out, "| {} |", cells.join(" | "));
     }
-    let diagnosed: Vec<_> =
-        table.rows.iter().filter_map(|r| r.diagnostics.as_ref().map(|d| (r, d))).collect();
+    let diagnosed: Vec<_> = table.rows.iter().filter(|r| !r.diagnostic_cells.is_empty()).collect();
     if !diagnosed.is_empty() {
         let _ = writeln!(
             out,
@@ -221,17 +437,18 @@ pub fn to_markdown(table: &TableResult) -> String {
             "| Row | bone-length error | bone length rel. std | joint speed / data's | frames out of range |"
         );
         let _ = writeln!(out, "|---|---|---|---|---|");
-        for (row, d) in diagnosed {
-            let _ = writeln!(
-                out,
-                "| {} | {:.3} | {:.3} | {:.2} | {:.2} |",
-                row.label,
-                d.bone_length_error_weighted,
-                d.bone_rel_std_mean,
-                d.speed_ratio,
-                d.frac_frames_out_of_range
-            );
+        for row in diagnosed {
+            let cells: Vec<String> = row
+                .diagnostic_cells
+                .iter()
+                .zip(DIAGNOSTIC_DECIMALS)
+                .map(|(cell, decimals)| cell.text_with(decimals))
+                .collect();
+            let _ = writeln!(out, "| {} | {} |", row.label, cells.join(" | "));
         }
+    }
+    if let Some(spread) = &table.seed_spread {
+        let _ = writeln!(out, "\n{}", spread.markdown());
     }
     if !table.notes.is_empty() {
         out.push('\n');
@@ -250,27 +467,268 @@ fn csv_field(text: &str) -> String {
     }
 }
 
-/// The table as CSV: `group,row,<measured columns>,paper <columns>,run`, values with full precision.
+/// The number of repeats of a table's rows (1 for a table of single runs).
+fn n_repeats(table: &TableResult) -> usize {
+    table.seed_spread.as_ref().map_or(1, |s| s.repeats)
+}
+
+/// The CSV columns of one measured column: the value alone with a single repeat; with `K` repeats the
+/// mean, the standard deviation and the value of every repeat.
+fn csv_header_of(column: &str, repeats: usize) -> Vec<String> {
+    if repeats == 1 {
+        return vec![column.to_string()];
+    }
+    let mut header = vec![column.to_string(), format!("{column} sd")];
+    header.extend((1..=repeats).map(|r| format!("{column} repeat {r}")));
+    header
+}
+
+/// The CSV fields of one cell under [`csv_header_of`]'s columns.
+fn csv_fields_of(cell: &Cell, repeats: usize) -> Vec<String> {
+    let mut fields = match cell {
+        Cell::Value(v) => vec![format!("{v}")],
+        Cell::Spread(spread) => {
+            let mut fields = vec![format!("{}", spread.mean), format!("{}", spread.sd)];
+            fields.extend(spread.values.iter().map(|v| format!("{v}")));
+            fields
+        }
+        Cell::Missing(why) => vec![format!("missing: {why}")],
+    };
+    let width = if repeats == 1 { 1 } else { repeats + 2 };
+    fields.resize(width, String::new());
+    fields
+}
+
+/// The table as CSV: `group,row,<measured columns>,paper <columns>,run,<diagnostics columns>`, values
+/// with full precision. With `K` repeats every measured and diagnostics column becomes the mean, `sd`
+/// and `repeat 1` ... `repeat K`.
 pub fn to_csv(table: &TableResult) -> String {
+    let repeats = n_repeats(table);
     let mut header = vec!["group".to_string(), "row".to_string()];
-    header.extend(table.columns.iter().cloned());
+    header.extend(table.columns.iter().flat_map(|c| csv_header_of(c, repeats)));
     header.extend(table.paper_columns.iter().map(|c| format!("paper {c}")));
     header.push("run".to_string());
+    header.extend(DIAGNOSTIC_COLUMNS.iter().flat_map(|c| csv_header_of(c, repeats)));
     let mut out = header.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(",");
     out.push('\n');
     for row in &table.rows {
         let mut fields = vec![row.group.clone(), row.label.clone()];
-        fields.extend(row.cells.iter().map(|c| match c {
-            Cell::Value(v) => format!("{v}"),
-            Cell::Missing(why) => format!("missing: {why}"),
-        }));
+        fields.extend(row.cells.iter().flat_map(|c| csv_fields_of(c, repeats)));
         match &row.paper {
             Some(values) => fields.extend(values.iter().map(|v| v.map_or(String::new(), |v| format!("{v}")))),
             None => fields.extend(table.paper_columns.iter().map(|_| String::new())),
         }
         fields.push(row.run.clone().unwrap_or_default());
+        for col in 0..DIAGNOSTIC_COLUMNS.len() {
+            match row.diagnostic_cells.get(col) {
+                Some(cell) => fields.extend(csv_fields_of(cell, repeats)),
+                None => fields.extend(csv_header_of("", repeats).into_iter().map(|_| String::new())),
+            }
+        }
         out.push_str(&fields.iter().map(|f| csv_field(f)).collect::<Vec<_>>().join(","));
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-12
+    }
+
+    fn spread(mean: f64, sd: f64) -> Cell {
+        // Three values with the given mean and sample standard deviation: mean - sd, mean, mean + sd.
+        Cell::Spread(Spread::of(&[mean - sd, mean, mean + sd]).unwrap())
+    }
+
+    fn row(group: &str, label: &str, cells: Vec<Cell>) -> RowResult {
+        RowResult {
+            group: group.into(),
+            label: label.into(),
+            cells,
+            paper: None,
+            run: None,
+            evaluation: None,
+            diagnostics: None,
+            diagnostic_cells: Vec::new(),
+            repeats: Vec::new(),
+        }
+    }
+
+    fn table3(rows: Vec<RowResult>) -> TableResult {
+        TableResult {
+            table: TableId::Table3,
+            title: title(TableId::Table3).into(),
+            columns: columns(TableId::Table3),
+            paper_columns: paper_columns(TableId::Table3),
+            paper_dataset: "NTU-RGB+D".into(),
+            rows,
+            notes: Vec::new(),
+            seed_spread: None,
+        }
+    }
+
+    #[test]
+    fn spread_is_the_mean_and_the_n_minus_1_standard_deviation() {
+        let s = Spread::of(&[1.0, 2.0, 3.0, 6.0]).unwrap();
+        assert!(close(s.mean, 3.0));
+        // Squared deviations 4 + 1 + 0 + 9 = 14 over n - 1 = 3.
+        assert!(close(s.sd, (14.0f64 / 3.0).sqrt()), "{}", s.sd);
+        assert_eq!(s.values, vec![1.0, 2.0, 3.0, 6.0]);
+        let two = Spread::of(&[10.0, 14.0]).unwrap();
+        assert!(close(two.mean, 12.0) && close(two.sd, 8.0f64.sqrt()));
+        assert!(Spread::of(&[5.0]).is_none(), "one value has no sample standard deviation");
+        assert!(Spread::of(&[]).is_none());
+    }
+
+    #[test]
+    fn cells_combine_over_repeats() {
+        // A single repeat keeps its cell as it is (the plain reproduction).
+        assert_eq!(Cell::combine(&[Cell::Value(4.5)]), Cell::Value(4.5));
+        let combined = Cell::combine(&[Cell::Value(4.0), Cell::Value(6.0), Cell::Value(8.0)]);
+        let s = combined.spread().expect("a spread over three repeats");
+        assert!(close(s.mean, 6.0) && close(s.sd, 2.0));
+        assert_eq!(s.values, vec![4.0, 6.0, 8.0]);
+        assert_eq!(combined.value(), Some(6.0));
+        // A repeat without the value leaves the cell missing with its reason.
+        let missing = Cell::combine(&[Cell::Value(1.0), Cell::Missing("not computed".into())]);
+        assert_eq!(missing, Cell::Missing("not computed".into()));
+        // Column by column.
+        let per_repeat =
+            vec![vec![Cell::Value(1.0), Cell::Value(10.0)], vec![Cell::Value(3.0), Cell::Value(20.0)]];
+        let columns = Cell::combine_columns(&per_repeat);
+        assert_eq!(columns.len(), 2);
+        assert!(close(columns[0].value().unwrap(), 2.0) && close(columns[1].value().unwrap(), 15.0));
+        assert!(close(columns[1].spread().unwrap().sd, 50.0f64.sqrt()));
+        assert_eq!(columns[1].spread().unwrap().values, vec![10.0, 20.0]);
+    }
+
+    #[test]
+    fn rows_are_separated_only_when_the_means_differ_by_more_than_both_sds() {
+        let a = Spread { mean: 10.0, sd: 1.0, values: vec![] };
+        let far = Spread { mean: 12.5, sd: 1.0, values: vec![] };
+        let near = Spread { mean: 11.5, sd: 1.0, values: vec![] };
+        let touching = Spread { mean: 8.0, sd: 1.0, values: vec![] };
+        assert!(a.separated(&far) && far.separated(&a));
+        assert!(!a.separated(&near) && !near.separated(&a));
+        // |10 - 8| = 2 = 1 + 1 is not more than the sum.
+        assert!(!a.separated(&touching));
+        assert!(near.separated(&touching), "|11.5 - 8| = 3.5 > 2");
+    }
+
+    #[test]
+    fn seed_spread_classifies_every_pair_on_the_main_fid_column() {
+        let mut table = table3(vec![
+            row("Singular", "0", vec![spread(20.0, 1.0), spread(99.0, 50.0)]),
+            row("Spectrum", "0 ~ 10", vec![spread(12.0, 2.0), spread(14.0, 0.1)]),
+            row("Spectrum", "0 ~ 100", vec![spread(15.0, 2.0), spread(30.0, 0.1)]),
+            row("Single", "100", vec![Cell::Missing("not computed".into()), spread(1.0, 0.1)]),
+        ]);
+        let s = SeedSpread::of(&table, &[1, 1001, 2001], &[501, 1501, 2501]);
+        assert_eq!(main_fid_column(TableId::Table3), "FID^e");
+        assert_eq!(s.column, "FID^e");
+        assert_eq!(s.repeats, 3);
+        let pair = |a: &str, b: &str| (a.to_string(), b.to_string());
+        // On FID^e: 20 ± 1 against 12 ± 2 and 15 ± 2 (8 > 3, 5 > 3); 12 ± 2 against 15 ± 2 (3 < 4).
+        assert_eq!(
+            s.separated,
+            vec![pair("Singular 0", "Spectrum 0 ~ 10"), pair("Singular 0", "Spectrum 0 ~ 100")]
+        );
+        assert_eq!(s.not_separated, vec![pair("Spectrum 0 ~ 10", "Spectrum 0 ~ 100")]);
+        assert_eq!(s.left_out, vec!["Single 100".to_string()]);
+        table.seed_spread = Some(s);
+        let md = to_markdown(&table);
+        assert!(md.contains("| Spectrum | 0 ~ 10 | 12.00 ± 2.00 | 14.00 ± 0.10 |"), "{md}");
+        assert!(md.contains("| Single | 100 | missing: not computed | 1.00 ± 0.10 |"), "{md}");
+        assert!(
+            md.contains(
+                "Seed spread: every row was trained K = 3 times (training seeds 1, 1001, 2001; sampling seeds \
+                 501, 1501, 2501)"
+            ),
+            "{md}"
+        );
+        assert!(
+            md.contains("On FID^e, a pair of rows counts as separated when |mean_a - mean_b| > sd_a + sd_b")
+        );
+        assert!(
+            md.contains(
+                "Separated (2 of 3 pairs): Singular 0 / Spectrum 0 ~ 10; Singular 0 / Spectrum 0 ~ 100. Not \
+                 separated (1 of 3): Spectrum 0 ~ 10 / Spectrum 0 ~ 100."
+            ),
+            "{md}"
+        );
+        assert!(md.contains("Rows without FID^e numbers: Single 100."), "{md}");
+    }
+
+    #[test]
+    fn the_main_fid_column_is_fid_t_where_there_is_one() {
+        for table in TableId::ALL {
+            let column = main_fid_column(table);
+            assert!(columns(table).iter().any(|c| c == column), "{table}: {column}");
+        }
+        assert_eq!(main_fid_column(TableId::Table2), "FID Time");
+        assert_eq!(main_fid_column(TableId::Table4), "FID^t");
+    }
+
+    #[test]
+    fn repeated_diagnostics_and_csv_carry_mean_sd_and_every_repeat() {
+        let mut r = row("Spectrum", "0 ~ 10", vec![spread(12.0, 2.0), Cell::Missing("not computed".into())]);
+        r.diagnostic_cells = vec![spread(0.5, 0.25), spread(0.1, 0.01), spread(0.9, 0.2), spread(0.05, 0.01)];
+        let mut table = table3(vec![r]);
+        table.seed_spread = Some(SeedSpread::of(&table, &[1, 1001, 2001], &[501, 1501, 2501]));
+        let md = to_markdown(&table);
+        assert!(
+            md.contains("| 0 ~ 10 | 0.500 ± 0.250 | 0.100 ± 0.010 | 0.90 ± 0.20 | 0.05 ± 0.01 |"),
+            "{md}"
+        );
+
+        let csv = to_csv(&table);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 2);
+        let header: Vec<&str> = lines[0].split(',').collect();
+        assert_eq!(
+            &header[..7],
+            ["group", "row", "FID^e", "FID^e sd", "FID^e repeat 1", "FID^e repeat 2", "FID^e repeat 3"]
+        );
+        assert_eq!(header[7], "FID^t");
+        let fields: Vec<&str> = lines[1].split(',').collect();
+        assert_eq!(fields.len(), header.len(), "{csv}");
+        assert_eq!(&fields[..7], ["Spectrum", "0 ~ 10", "12", "2", "10", "12", "14"]);
+        // A missing cell states its reason once and leaves its spread columns empty.
+        assert_eq!(&fields[7..12], ["missing: not computed", "", "", "", ""]);
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("{name}"));
+        assert_eq!(fields[col("bone-length error")], "0.5");
+        assert_eq!(fields[col("bone-length error sd")], "0.25");
+        assert_eq!(fields[col("bone-length error repeat 3")], "0.75");
+
+        let json = serde_json::to_value(&table).unwrap();
+        let cell = &json["rows"][0]["cells"][0];
+        assert_eq!(cell["mean"], 12.0);
+        assert_eq!(cell["sd"], 2.0);
+        assert_eq!(cell["values"], serde_json::json!([10.0, 12.0, 14.0]));
+        assert_eq!(json["seed_spread"]["train_seeds"], serde_json::json!([1, 1001, 2001]));
+    }
+
+    #[test]
+    fn single_runs_keep_plain_cells_and_columns() {
+        let mut r = row("Spectrum", "0 ~ 10", vec![Cell::Value(12.345), Cell::Value(14.0)]);
+        r.diagnostic_cells = vec![Cell::Value(0.5), Cell::Value(0.1), Cell::Value(0.9), Cell::Value(0.05)];
+        let table = table3(vec![r]);
+        let md = to_markdown(&table);
+        assert!(md.contains("| Spectrum | 0 ~ 10 | 12.35 | 14.00 |"), "{md}");
+        assert!(md.contains("| 0 ~ 10 | 0.500 | 0.100 | 0.90 | 0.05 |"), "{md}");
+        assert!(!md.contains('±') && !md.contains("Seed spread"), "{md}");
+        let csv = to_csv(&table);
+        let header = csv.lines().next().unwrap();
+        assert!(
+            header.starts_with("group,row,FID^e,FID^t,paper FID^e,paper FID^t,run,bone-length error,"),
+            "{header}"
+        );
+        assert!(!header.contains(" sd"), "{header}");
+        let json = serde_json::to_value(&table).unwrap();
+        assert_eq!(json["rows"][0]["cells"][0], 12.345);
+    }
 }

@@ -134,6 +134,9 @@ fn output_is_complete_and_consistent() {
                         assert!(report.contains(&format!("{v:.2}")));
                         assert!(csv_lines[row_idx + 1].contains(&format!("{v}")));
                     }
+                    Cell::Spread(spread) => {
+                        panic!("{stem} {}: a single repeat gives plain values, got {spread:?}", row.label)
+                    }
                     Cell::Missing(why) => {
                         // Only baseline rows may be missing at the quick scale, with a reason.
                         assert!(!why.is_empty());
