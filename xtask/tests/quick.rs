@@ -162,6 +162,12 @@ fn output_is_complete_and_consistent() {
     assert!(figures >= f.second.n_runs + 4, "{figures} figure files");
     // The baselines' seed protocol is documented.
     assert!(report.contains("continues 10 real frames of a random generator training clip"), "{report}");
+    // A single repeat says so once and names the option; no table has a seed-spread paragraph.
+    assert!(report.contains("Every row is a single training run (one seed)"), "{report}");
+    assert!(report.contains("`--repeats K`"), "{report}");
+    assert!(!report.contains("Seed spread:"), "{report}");
+    assert!(report.lines().filter(|l| l.starts_with('|')).all(|l| !l.contains('±')), "{report}");
+    assert!(outcome.tables.iter().all(|t| t.seed_spread.is_none()));
     assert!(report.contains("git commit"));
     assert!(report.contains("rustc"));
 }
