@@ -6,7 +6,7 @@ mod common;
 use std::path::Path;
 
 use anyhow::Result;
-use common::TempDir;
+use common::{TempDir, csgn};
 use csgn_nn::nn::Module;
 use csgn_nn::{Tensor, no_grad};
 use csgn_train::TrainError;
@@ -643,10 +643,6 @@ fn two_stage_learns_in_both_stages() -> Result<()> {
     );
     assert!(speed_error(after) < 0.7 * speed_error(before), "sequence speed {before:?} -> {after:?}");
     Ok(())
-}
-
-fn csgn(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_csgn")).args(args).output().expect("run csgn")
 }
 
 /// `csgn train --model KIND --config FILE` and `csgn sample` through the binary for every baseline:

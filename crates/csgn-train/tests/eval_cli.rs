@@ -4,18 +4,12 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::OnceLock;
 
-use common::TempDir;
+use common::{TempDir, csgn};
 use csgn_data::synth::{SynthConfig, SynthGenerator};
 use ndarray::{Array4, Axis, stack};
-
-const CSGN: &str = env!("CARGO_BIN_EXE_csgn");
-
-fn csgn(args: &[&str]) -> Output {
-    Command::new(CSGN).args(args).output().expect("the csgn binary runs")
-}
 
 fn text(output: &Output) -> (String, String) {
     (

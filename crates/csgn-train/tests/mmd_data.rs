@@ -6,10 +6,10 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::sync::OnceLock;
 
-use common::TempDir;
+use common::{TempDir, csgn};
 use csgn_graph::GraphPyramid;
 use csgn_mmd::{DatasetIndex, EvalOptions, Mmd46Rig, PmdModel, VmdMotion};
 use csgn_train::config::TrainConfig;
@@ -22,10 +22,6 @@ use rand::SeedableRng;
 
 const CSGN: &str = env!("CARGO_BIN_EXE_csgn");
 const MEI: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../csgn-mmd/tests/data");
-
-fn csgn(args: &[&str]) -> Output {
-    Command::new(CSGN).args(args).output().expect("the csgn binary runs")
-}
 
 fn model_path() -> PathBuf {
     Path::new(MEI).join("mei.pmd")

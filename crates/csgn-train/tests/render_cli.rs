@@ -4,31 +4,13 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-use common::TempDir;
+use common::{TempDir, csgn_fails as fails, csgn_ok as ok};
 use csgn_train::generate::write_npy;
 use csgn_train::trainer::StepLog;
 use ndarray::{Array3, Array4};
 
 const MEI_PMD: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../csgn-mmd/tests/data/mei.pmd");
-
-fn csgn(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_csgn")).args(args).output().expect("run csgn")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = csgn(args);
-    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "csgn {args:?} failed:\n{stdout}\n{stderr}");
-    stdout.into_owned()
-}
-
-fn fails(args: &[&str]) -> String {
-    let out = csgn(args);
-    assert!(!out.status.success(), "csgn {args:?} should fail");
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 /// (N, 3, T, 25) NTU-like sequences: a standing figure whose joints sway.
 fn ntu_samples(n: usize, n_frames: usize, phase: f32) -> Array4<f32> {

@@ -313,3 +313,17 @@ pub fn run_interpolate(args: &InterpolateArgs) -> Result<()> {
     eprintln!("csgn interpolate: {} sequences written to {}", args.steps, args.out.display());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_range;
+
+    #[test]
+    fn ranges_parse_with_clear_errors() {
+        assert_eq!(parse_range("16:48").unwrap(), 16..48);
+        for bad in ["16", "a:4", "8:4"] {
+            let err = parse_range(bad).unwrap_err().to_string();
+            assert!(err.contains(bad), "{err}");
+        }
+    }
+}

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
+use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use csgn_train::config::TrainConfig;
@@ -39,4 +40,24 @@ pub fn tiny_config(out_dir: &std::path::Path, name: &str) -> TrainConfig {
     config.training.n_critic = 2;
     config.training.diagnostics_every = 0;
     config
+}
+
+/// Runs the `csgn` binary with `args`.
+pub fn csgn(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_csgn")).args(args).output().expect("the csgn binary runs")
+}
+
+/// Runs `csgn` and returns its standard output; panics with both outputs unless it succeeds.
+pub fn csgn_ok(args: &[&str]) -> String {
+    let out = csgn(args);
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "csgn {args:?} failed:\n{stdout}\n{stderr}");
+    stdout.into_owned()
+}
+
+/// Runs `csgn` and returns its standard error; panics unless it fails.
+pub fn csgn_fails(args: &[&str]) -> String {
+    let out = csgn(args);
+    assert!(!out.status.success(), "csgn {args:?} should fail");
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
