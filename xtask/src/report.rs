@@ -273,29 +273,37 @@ impl SeedSpread {
     pub fn markdown(&self) -> String {
         let list = |seeds: &[u64]| seeds.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
         let pairs = |pairs: &[(String, String)]| {
-            if pairs.is_empty() {
-                "none".to_string()
-            } else {
-                pairs.iter().map(|(a, b)| format!("{a} / {b}")).collect::<Vec<_>>().join("; ")
-            }
+            pairs.iter().map(|(a, b)| format!("{a} / {b}")).collect::<Vec<_>>().join("; ")
         };
         let n_pairs = self.separated.len() + self.not_separated.len();
         let mut text = format!(
             "Seed spread: every row was trained K = {} times (training seeds {}; sampling seeds {}); cells are \
              mean ± sample standard deviation (n - 1) over the repeats. On {}, a pair of rows counts as \
-             separated when |mean_a - mean_b| > sd_a + sd_b. Separated ({} of {n_pairs} pairs): {}. Not \
-             separated ({} of {n_pairs}): {}.",
+             separated when |mean_a - mean_b| > sd_a + sd_b. ",
             self.repeats,
             list(&self.train_seeds),
             list(&self.sample_seeds),
             self.column,
-            self.separated.len(),
-            pairs(&self.separated),
-            self.not_separated.len(),
-            pairs(&self.not_separated),
         );
+        if n_pairs == 0 {
+            text.push_str("No two rows have numbers to compare.");
+        } else if self.separated.is_empty() {
+            let _ = write!(text, "No pair is separated (all {n_pairs} pairs lie within their spreads).");
+        } else if self.not_separated.is_empty() {
+            let _ =
+                write!(text, "Every pair is separated ({n_pairs} of {n_pairs}): {}.", pairs(&self.separated));
+        } else {
+            let _ = write!(
+                text,
+                "Separated ({} of {n_pairs} pairs): {}. Not separated ({} of {n_pairs}): {}.",
+                self.separated.len(),
+                pairs(&self.separated),
+                self.not_separated.len(),
+                pairs(&self.not_separated)
+            );
+        }
         if !self.left_out.is_empty() {
-            text.push_str(&format!(" Rows without {} numbers: {}.", self.column, self.left_out.join(", ")));
+            let _ = write!(text, " Rows without {} numbers: {}.", self.column, self.left_out.join(", "));
         }
         text
     }
@@ -661,6 +669,28 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("Rows without FID^e numbers: Single 100."), "{md}");
+    }
+
+    #[test]
+    fn seed_spread_says_plainly_when_no_pair_or_every_pair_is_separated() {
+        let overlapping = table3(vec![
+            row("Spectrum", "0 ~ 10", vec![spread(12.0, 2.0), spread(14.0, 1.0)]),
+            row("Spectrum", "0 ~ 100", vec![spread(13.0, 2.0), spread(30.0, 1.0)]),
+            row("Single", "10", vec![spread(15.0, 2.0), spread(30.0, 1.0)]),
+        ]);
+        let s = SeedSpread::of(&overlapping, &[1, 1001], &[501, 1501]);
+        assert!(s.separated.is_empty() && s.not_separated.len() == 3);
+        let text = s.markdown();
+        assert!(text.ends_with("No pair is separated (all 3 pairs lie within their spreads)."), "{text}");
+        let apart = table3(vec![
+            row("Spectrum", "0 ~ 10", vec![spread(12.0, 0.5), spread(14.0, 1.0)]),
+            row("Spectrum", "0 ~ 100", vec![spread(20.0, 0.5), spread(30.0, 1.0)]),
+        ]);
+        let text = SeedSpread::of(&apart, &[1, 1001], &[501, 1501]).markdown();
+        assert!(
+            text.ends_with("Every pair is separated (1 of 1): Spectrum 0 ~ 10 / Spectrum 0 ~ 100."),
+            "{text}"
+        );
     }
 
     #[test]
