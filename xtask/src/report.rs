@@ -200,8 +200,8 @@ pub struct TableResult {
     pub seed_spread: Option<SeedSpread>,
 }
 
-/// The seed-spread analysis of a table: on its main FID column, which pairs of rows are separated by
-/// more than their standard deviations over the repeats.
+/// The seed-spread analysis of a table: on its main FID column and on the joint-speed diagnostic, which
+/// pairs of rows are separated by more than their standard deviations over the repeats.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SeedSpread {
     /// The number of repeats `K`.
@@ -210,7 +210,17 @@ pub struct SeedSpread {
     pub train_seeds: Vec<u64>,
     /// The sampling seed of every repeat.
     pub sample_seeds: Vec<u64>,
-    /// The column compared ([`main_fid_column`]).
+    /// The pairs on the main FID column ([`main_fid_column`]).
+    pub fid: Separation,
+    /// The pairs on the joint speed against the data's ([`JOINT_SPEED_COLUMN`]), which tells frozen and
+    /// jittering generators apart where the classifier's FID may not.
+    pub joint_speed: Separation,
+}
+
+/// Which pairs of rows one column's repeats tell apart.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Separation {
+    /// The column compared.
     pub column: String,
     /// Pairs of rows with `|mean_a - mean_b| > sd_a + sd_b`, in table order.
     pub separated: Vec<(String, String)>,
@@ -218,6 +228,62 @@ pub struct SeedSpread {
     pub not_separated: Vec<(String, String)>,
     /// Rows without a spread in the column (missing there), left out of the comparison.
     pub left_out: Vec<String>,
+}
+
+/// The diagnostics column the seed spread also judges: the mean joint speed as a multiple of the data's.
+pub const JOINT_SPEED_COLUMN: &str = DIAGNOSTIC_COLUMNS[2];
+
+impl Separation {
+    /// Every pair of `rows` (name and cell, in table order) classified on `column`; rows whose cell has
+    /// no spread are left out.
+    fn of<'a>(column: &str, rows: impl IntoIterator<Item = (String, Option<&'a Cell>)>) -> Separation {
+        let mut with_spread = Vec::new();
+        let mut left_out = Vec::new();
+        for (name, cell) in rows {
+            match cell.and_then(Cell::spread) {
+                Some(spread) => with_spread.push((name, spread)),
+                None => left_out.push(name),
+            }
+        }
+        let (mut separated, mut not_separated) = (Vec::new(), Vec::new());
+        for (i, (name_a, a)) in with_spread.iter().enumerate() {
+            for (name_b, b) in &with_spread[i + 1..] {
+                let pair = (name_a.clone(), name_b.clone());
+                if a.separated(b) { separated.push(pair) } else { not_separated.push(pair) }
+            }
+        }
+        Separation { column: column.to_string(), separated, not_separated, left_out }
+    }
+
+    /// The sentences of the report on this column.
+    fn markdown(&self) -> String {
+        let pairs = |pairs: &[(String, String)]| {
+            pairs.iter().map(|(a, b)| format!("{a} / {b}")).collect::<Vec<_>>().join("; ")
+        };
+        let n_pairs = self.separated.len() + self.not_separated.len();
+        let mut text = String::new();
+        if n_pairs == 0 {
+            text.push_str("No two rows have numbers to compare.");
+        } else if self.separated.is_empty() {
+            let _ = write!(text, "No pair is separated (all {n_pairs} pairs lie within their spreads).");
+        } else if self.not_separated.is_empty() {
+            let _ =
+                write!(text, "Every pair is separated ({n_pairs} of {n_pairs}): {}.", pairs(&self.separated));
+        } else {
+            let _ = write!(
+                text,
+                "Separated ({} of {n_pairs} pairs): {}. Not separated ({} of {n_pairs}): {}.",
+                self.separated.len(),
+                pairs(&self.separated),
+                self.not_separated.len(),
+                pairs(&self.not_separated)
+            );
+        }
+        if !self.left_out.is_empty() {
+            let _ = write!(text, " Rows without {} numbers: {}.", self.column, self.left_out.join(", "));
+        }
+        text
+    }
 }
 
 /// The column a table's seed spread is judged on: FID^e for Table 3, FID^t (mean-time FID) otherwise.
@@ -243,67 +309,46 @@ impl SeedSpread {
     /// The analysis of `table` (its cells already combined over the repeats) with the repeats' seeds.
     pub fn of(table: &TableResult, train_seeds: &[u64], sample_seeds: &[u64]) -> SeedSpread {
         let column = main_fid_column(table.table);
-        let mut with_spread = Vec::new();
-        let mut left_out = Vec::new();
-        for row in &table.rows {
-            match row.cell(&table.columns, column).and_then(Cell::spread) {
-                Some(spread) => with_spread.push((row_name(table.table, row), spread)),
-                None => left_out.push(row_name(table.table, row)),
-            }
-        }
-        let (mut separated, mut not_separated) = (Vec::new(), Vec::new());
-        for (i, (name_a, a)) in with_spread.iter().enumerate() {
-            for (name_b, b) in &with_spread[i + 1..] {
-                let pair = (name_a.clone(), name_b.clone());
-                if a.separated(b) { separated.push(pair) } else { not_separated.push(pair) }
-            }
-        }
+        let fid = Separation::of(
+            column,
+            table.rows.iter().map(|row| (row_name(table.table, row), row.cell(&table.columns, column))),
+        );
+        let speed_idx =
+            DIAGNOSTIC_COLUMNS.iter().position(|c| *c == JOINT_SPEED_COLUMN).expect("a diagnostic");
+        let joint_speed = Separation::of(
+            JOINT_SPEED_COLUMN,
+            table.rows.iter().map(|row| (row_name(table.table, row), row.diagnostic_cells.get(speed_idx))),
+        );
         SeedSpread {
             repeats: train_seeds.len(),
             train_seeds: train_seeds.to_vec(),
             sample_seeds: sample_seeds.to_vec(),
-            column: column.to_string(),
-            separated,
-            not_separated,
-            left_out,
+            fid,
+            joint_speed,
         }
     }
 
     /// The paragraph of the report.
     pub fn markdown(&self) -> String {
         let list = |seeds: &[u64]| seeds.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
-        let pairs = |pairs: &[(String, String)]| {
-            pairs.iter().map(|(a, b)| format!("{a} / {b}")).collect::<Vec<_>>().join("; ")
-        };
-        let n_pairs = self.separated.len() + self.not_separated.len();
         let mut text = format!(
             "Seed spread: every row was trained K = {} times (training seeds {}; sampling seeds {}); cells are \
              mean ± sample standard deviation (n - 1) over the repeats. On {}, a pair of rows counts as \
-             separated when |mean_a - mean_b| > sd_a + sd_b. ",
+             separated when |mean_a - mean_b| > sd_a + sd_b. {}",
             self.repeats,
             list(&self.train_seeds),
             list(&self.sample_seeds),
-            self.column,
+            self.fid.column,
+            self.fid.markdown(),
         );
-        if n_pairs == 0 {
-            text.push_str("No two rows have numbers to compare.");
-        } else if self.separated.is_empty() {
-            let _ = write!(text, "No pair is separated (all {n_pairs} pairs lie within their spreads).");
-        } else if self.not_separated.is_empty() {
-            let _ =
-                write!(text, "Every pair is separated ({n_pairs} of {n_pairs}): {}.", pairs(&self.separated));
-        } else {
+        // Rows without diagnostics (none evaluated) give nothing to say about speed.
+        if self.joint_speed.separated.len() + self.joint_speed.not_separated.len() > 0 {
             let _ = write!(
                 text,
-                "Separated ({} of {n_pairs} pairs): {}. Not separated ({} of {n_pairs}): {}.",
-                self.separated.len(),
-                pairs(&self.separated),
-                self.not_separated.len(),
-                pairs(&self.not_separated)
+                " On the sample diagnostic {}, by the same rule: {}",
+                self.joint_speed.column,
+                self.joint_speed.markdown()
             );
-        }
-        if !self.left_out.is_empty() {
-            let _ = write!(text, " Rows without {} numbers: {}.", self.column, self.left_out.join(", "));
         }
         text
     }
@@ -637,16 +682,18 @@ mod tests {
         ]);
         let s = SeedSpread::of(&table, &[1, 1001, 2001], &[501, 1501, 2501]);
         assert_eq!(main_fid_column(TableId::Table3), "FID^e");
-        assert_eq!(s.column, "FID^e");
+        assert_eq!(s.fid.column, "FID^e");
         assert_eq!(s.repeats, 3);
         let pair = |a: &str, b: &str| (a.to_string(), b.to_string());
         // On FID^e: 20 ± 1 against 12 ± 2 and 15 ± 2 (8 > 3, 5 > 3); 12 ± 2 against 15 ± 2 (3 < 4).
         assert_eq!(
-            s.separated,
+            s.fid.separated,
             vec![pair("Singular 0", "Spectrum 0 ~ 10"), pair("Singular 0", "Spectrum 0 ~ 100")]
         );
-        assert_eq!(s.not_separated, vec![pair("Spectrum 0 ~ 10", "Spectrum 0 ~ 100")]);
-        assert_eq!(s.left_out, vec!["Single 100".to_string()]);
+        assert_eq!(s.fid.not_separated, vec![pair("Spectrum 0 ~ 10", "Spectrum 0 ~ 100")]);
+        assert_eq!(s.fid.left_out, vec!["Single 100".to_string()]);
+        // These rows carry no diagnostics: nothing to compare on joint speed, and nothing said about it.
+        assert_eq!(s.joint_speed.left_out.len(), 4);
         table.seed_spread = Some(s);
         let md = to_markdown(&table);
         assert!(md.contains("| Spectrum | 0 ~ 10 | 12.00 ± 2.00 | 14.00 ± 0.10 |"), "{md}");
@@ -669,6 +716,40 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("Rows without FID^e numbers: Single 100."), "{md}");
+        assert!(!md.contains("joint speed / data's, by the same rule"), "{md}");
+    }
+
+    #[test]
+    fn seed_spread_also_judges_the_joint_speed() {
+        let with_speed = |group: &str, label: &str, fid: Cell, speed: Cell| {
+            let mut r = row(group, label, vec![fid, spread(1.0, 0.1)]);
+            r.diagnostic_cells = vec![spread(0.5, 0.1), spread(0.1, 0.01), speed, spread(0.05, 0.01)];
+            r
+        };
+        // FID cannot tell the rows apart; the joint speed separates the frozen row from the others.
+        let table = table3(vec![
+            with_speed("Singular", "inf", spread(30.0, 20.0), spread(0.01, 0.01)),
+            with_speed("Spectrum", "0 ~ 10", spread(20.0, 10.0), spread(0.82, 0.14)),
+            with_speed("Single", "1", spread(12.0, 7.0), spread(1.0, 0.3)),
+        ]);
+        let s = SeedSpread::of(&table, &[1, 1001, 2001], &[501, 1501, 2501]);
+        assert!(s.fid.separated.is_empty());
+        assert_eq!(s.joint_speed.column, "joint speed / data's");
+        let pair = |a: &str, b: &str| (a.to_string(), b.to_string());
+        assert_eq!(
+            s.joint_speed.separated,
+            vec![pair("Singular inf", "Spectrum 0 ~ 10"), pair("Singular inf", "Single 1")]
+        );
+        assert_eq!(s.joint_speed.not_separated, vec![pair("Spectrum 0 ~ 10", "Single 1")]);
+        let text = s.markdown();
+        assert!(
+            text.contains(
+                "No pair is separated (all 3 pairs lie within their spreads). On the sample diagnostic joint \
+                 speed / data's, by the same rule: Separated (2 of 3 pairs): Singular inf / Spectrum 0 ~ 10; \
+                 Singular inf / Single 1. Not separated (1 of 3): Spectrum 0 ~ 10 / Single 1."
+            ),
+            "{text}"
+        );
     }
 
     #[test]
@@ -679,7 +760,7 @@ mod tests {
             row("Single", "10", vec![spread(15.0, 2.0), spread(30.0, 1.0)]),
         ]);
         let s = SeedSpread::of(&overlapping, &[1, 1001], &[501, 1501]);
-        assert!(s.separated.is_empty() && s.not_separated.len() == 3);
+        assert!(s.fid.separated.is_empty() && s.fid.not_separated.len() == 3);
         let text = s.markdown();
         assert!(text.ends_with("No pair is separated (all 3 pairs lie within their spreads)."), "{text}");
         let apart = table3(vec![
