@@ -108,7 +108,14 @@ impl ScaleSettings {
                 classifier_epochs: 8,
                 classifier_clips: 600,
                 real_clips: 240,
-                baseline_steps: 200,
+                // Five times CSGN's steps: a tiny baseline step costs 0.02-0.05 s (Two-Stage 0.4 s) against
+                // CSGN's 0.5 s, and at 200 steps (3 epochs at batch 8) ERD and acLSTM froze right after
+                // their seed frames. Measured 2026-12-12 by resuming the 200-step acLSTM run: its joint
+                // speed over 256 generated frames was 0.03 of the data's at 200 steps, 0.13 at 1000 (0.37 in
+                // the first 64 frames, 0.03 in the last 64: the motion dies out, as the paper says of
+                // autoregressive models) and 0.29 at 2000; ERD stayed frozen at 2000. 1000 steps see about
+                // 16 epochs, between the clips CSGN's generator and critic see, for about 7 more minutes.
+                baseline_steps: 1000,
                 generator_ema: 0.99,
                 // Measured 2026-12-12 (seed 1, the tiny preset, 200 steps): 1e-3 gives FID 12.7 / 13.3 /
                 // 21.8 and a length-weighted bone error of 0.59 where the paper's 2e-4 gives 12.8 / 25.1
