@@ -478,17 +478,7 @@ fn evaluate_row(
     estimate: &Estimate,
     progress: &Progress,
 ) -> Result<RowResult> {
-    let mut result = RowResult {
-        group: row.group.clone(),
-        label: row.label.clone(),
-        cells: Vec::new(),
-        paper: None,
-        run: None,
-        evaluation: None,
-        diagnostics: None,
-        diagnostic_cells: Vec::new(),
-        repeats: Vec::new(),
-    };
+    let mut result = RowResult::new(&row.group, &row.label);
     if let RowSource::Missing(why) = &row.source {
         result.cells = vec![Cell::Missing(why.clone()); columns.len()];
         return Ok(result);
@@ -652,9 +642,9 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
     }
     if s.scale != Scale::Paper {
         notes.push(format!(
-            "Scale `{}`: {} preset, {} generator steps per run, N = {} and M = {} instead of the paper's \
-             full model, 50 epochs and N = M = 1000.",
-            s.scale, s.preset, s.steps, s.n_sequences, s.n_snippets
+            "Scale `{}`: {} preset, {} generator steps per CSGN run ({} per baseline run), N = {} and M = {} \
+             instead of the paper's full model, 50 epochs and N = M = 1000.",
+            s.scale, s.preset, s.steps, s.baseline_steps, s.n_sequences, s.n_snippets
         ));
     }
     notes

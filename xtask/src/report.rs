@@ -173,6 +173,21 @@ pub struct RowResult {
 }
 
 impl RowResult {
+    /// A row labelled `label` in `group` with nothing measured yet.
+    pub fn new(group: &str, label: &str) -> RowResult {
+        RowResult {
+            group: group.to_string(),
+            label: label.to_string(),
+            cells: Vec::new(),
+            paper: None,
+            run: None,
+            evaluation: None,
+            diagnostics: None,
+            diagnostic_cells: Vec::new(),
+            repeats: Vec::new(),
+        }
+    }
+
     /// The cell under `column`.
     pub fn cell(&self, columns: &[String], column: &str) -> Option<&Cell> {
         columns.iter().position(|c| c == column).and_then(|i| self.cells.get(i))
@@ -598,17 +613,7 @@ mod tests {
     }
 
     fn row(group: &str, label: &str, cells: Vec<Cell>) -> RowResult {
-        RowResult {
-            group: group.into(),
-            label: label.into(),
-            cells,
-            paper: None,
-            run: None,
-            evaluation: None,
-            diagnostics: None,
-            diagnostic_cells: Vec::new(),
-            repeats: Vec::new(),
-        }
+        RowResult { cells, ..RowResult::new(group, label) }
     }
 
     fn table3(rows: Vec<RowResult>) -> TableResult {

@@ -105,7 +105,7 @@ impl Model {
         let skeleton = config.skeleton.build()?;
         let pyramid = GraphPyramid::build(&skeleton);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let mut generator = Generator::new(&model, &pyramid, &mut rng)?;
+        let generator = Generator::new(&model, &pyramid, &mut rng)?;
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut rng)?;
         let mut bundle = NpzBundle::load(&path)?;
         // Sampling uses the moving average of G's weights when the run kept one.
@@ -128,18 +128,7 @@ impl Model {
         for (b, v) in buffers {
             b.set(v);
         }
-        generator.set_training(false);
-        let prior = GpPrior::new(model.latent_channels, config.training.length_scale_rule())?;
-        Ok(Model {
-            config,
-            model,
-            skeleton,
-            generator,
-            inverse,
-            sampler: GpSampler::new(prior),
-            normalizer,
-            edge_margin: DEFAULT_EDGE_MARGIN,
-        })
+        Model::from_parts(config, skeleton, generator, inverse, normalizer)
     }
 
     /// Builds a model from networks in memory (a trainer's), for tests and in-process use.
