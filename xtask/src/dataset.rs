@@ -61,8 +61,13 @@ pub fn prepare(
     }
 }
 
+/// Labelled synthetic clips for the classifier and the real statistics. They are clean (no sensor
+/// jitter or dropouts) like the generators' training clips, so that generators, classifier and real
+/// statistics see one distribution and the speed diagnostics compare like with like (the default
+/// jitter of 4 mm per coordinate and frame alone moves a joint about 9 mm per frame, half the clean
+/// motion's mean of about 17 mm).
 fn synthetic_clips(name: &str, seed: u64, n_clips: usize) -> Result<ClipDataset> {
-    let generator = SynthGenerator::new(SynthConfig::default(), seed);
+    let generator = SynthGenerator::new(SynthConfig::clean(), seed);
     let clips: Vec<_> =
         (0..n_clips as u64).map(|i| generator.clip_with_len(i, CLASSIFIER_CLIP_FRAMES)).collect();
     Ok(ClipDataset::new(

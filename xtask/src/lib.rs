@@ -31,6 +31,7 @@ pub mod plan;
 pub mod progress;
 pub mod report;
 pub mod runs;
+pub mod study;
 pub mod versions;
 
 use std::fmt::Write as _;
@@ -42,7 +43,7 @@ use anyhow::{Context, Result, bail};
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::nn::Module;
 use csgn_train::config::TrainConfig;
-use csgn_train::model::{Generator, ModelConfig, table4_variants};
+use csgn_train::model::{Generator, ModelConfig, OutputHead, table4_variants};
 use csgn_train::trainer::Trainer;
 use rand::SeedableRng;
 use serde::Serialize;
@@ -168,6 +169,11 @@ pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed:
     t.n_critic = settings.n_critic;
     t.generator_ema = settings.generator_ema;
     t.lr = settings.lr;
+    t.edge_margin = settings.edge_margin;
+    // The paper's head is left unset, so that configurations (and run hashes) of the scales that
+    // keep it do not change.
+    config.model.output = (settings.output != OutputHead::Coordinates).then_some(settings.output);
+    let t = &mut config.training;
     // The paper's spectrum 0 ~ 100 at paper size; at the smaller scales the csgn-train example's base
     // scale, chosen for the tiny preset's 16 latent channels.
     if settings.scale == Scale::Paper {

@@ -34,6 +34,59 @@ cargo xtask reproduce --repeats 3   (every row trained with 3 seeds: mean ± sd,
 cargo xtask reproduce --dataset bvh:/data/dances --out target/repro-bvh"
     )]
     Reproduce(ReproduceArgs),
+    /// Learning curves of training recipes at the default scale (FID, bone and speed diagnostics
+    /// and CPU-seconds at milestone steps), written to OUT/LEARNING.md and OUT/learning.json.
+    #[command(
+        long_about = "Learning curves of training recipes at the default scale: each recipe (a change to \
+Table 2's CSGN configuration) is trained once, resumably, and evaluated at every milestone step exactly as \
+`reproduce` evaluates a row (FID and IS in the three protocols, bone-length, speed and edge diagnostics, \
+frozen sequences), beside reference rows (held-out real long sequences, the same frozen at their first frame \
+and shuffled in time). Recipes: default, margin, bones, bones-margin, bones-margin-ttur, ttur, data-4096, \
+bones-margin-small.\n\n\
+Examples:\n\n  cargo xtask learning-curve\n  cargo xtask learning-curve --recipe bones --milestones 200,500,1000"
+    )]
+    LearningCurve(LearningCurveArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct LearningCurveArgs {
+    /// Recipes, comma-separated (default: all).
+    #[arg(long, value_name = "LIST")]
+    recipe: Option<String>,
+    /// Milestone steps, ascending and comma-separated.
+    #[arg(long, default_value = "200,500,1000,2000", value_name = "LIST")]
+    milestones: String,
+    /// The output folder.
+    #[arg(long, default_value = "target/learning", value_name = "DIR")]
+    out: PathBuf,
+    /// The master seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Do not draw progress bars.
+    #[arg(long)]
+    no_progress: bool,
+}
+
+fn learning_curve(args: LearningCurveArgs) -> Result<()> {
+    let recipes = match &args.recipe {
+        Some(list) => list.split(',').map(|n| xtask::study::recipe(n.trim())).collect::<Result<Vec<_>>>()?,
+        None => xtask::study::RECIPES.to_vec(),
+    };
+    let milestones = args
+        .milestones
+        .split(',')
+        .map(|m| m.trim().parse::<u64>().map_err(|e| anyhow::anyhow!("--milestones: `{m}`: {e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let options = xtask::study::StudyOptions {
+        recipes,
+        milestones,
+        out: args.out,
+        seed: args.seed,
+        progress: !args.no_progress,
+    };
+    xtask::study::learning_curve(&options)?;
+    eprintln!("learning-curve: wrote {}", options.out.join("LEARNING.md").display());
+    Ok(())
 }
 
 #[derive(Debug, clap::Args)]
@@ -72,7 +125,10 @@ struct ReproduceArgs {
 }
 
 fn main() -> Result<()> {
-    let Cli { command: Task::Reproduce(args) } = Cli::parse();
+    let args = match Cli::parse().command {
+        Task::Reproduce(args) => args,
+        Task::LearningCurve(args) => return learning_curve(args),
+    };
     let mut options = ReproduceOptions::new(args.scale, args.out);
     options.tables = TableId::parse_list(&args.table)?;
     options.dataset = args.dataset;

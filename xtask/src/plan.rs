@@ -7,7 +7,7 @@ use anyhow::Result;
 use csgn_metrics::cache::fnv1a64;
 use csgn_train::baselines::{BaselineConfig, BaselineKind};
 use csgn_train::config::{LatentRule, TrainConfig};
-use csgn_train::model::{GeneratorVariant, ModelConfig};
+use csgn_train::model::{GeneratorVariant, ModelConfig, OutputHead};
 use serde::{Deserialize, Serialize};
 
 use crate::options::{Scale, TableId};
@@ -55,6 +55,24 @@ pub struct ScaleSettings {
     /// Adam's learning rate of every CSGN run (the paper's 2e-4 except where a short run measured
     /// better with a larger one).
     pub lr: f64,
+    /// G's output head of every CSGN run (csgn-train's `model.output`; the paper's coordinates except
+    /// where the learning-curve study measured the kinematic head to converge faster).
+    pub output: OutputHead,
+    /// Latent steps G generates beyond each end of a training clip (csgn-train's
+    /// `training.edge_margin`; 0 is the paper's training).
+    pub edge_margin: usize,
+}
+
+/// Generator steps of every CSGN run at the default scale.
+pub const DEFAULT_STEPS: u64 = 1000;
+
+/// Clips per batch of the tiny baselines (csgn-train's `BaselineConfig::preset(_, "tiny", ..)`).
+pub const TINY_BASELINE_BATCH: usize = 8;
+
+/// Baseline steps that let a baseline generator see as many training clips as a CSGN generator
+/// trained `steps` steps of `batch` clips: `ceil(steps batch / baseline_batch)`.
+pub const fn equal_clips_steps(steps: u64, batch: usize, baseline_batch: usize) -> u64 {
+    (steps * batch as u64).div_ceil(baseline_batch as u64)
 }
 
 /// Frames per evaluation snippet (paper section 6.1).
@@ -88,14 +106,16 @@ impl ScaleSettings {
                 classifier_epochs: 4,
                 classifier_clips: 360,
                 real_clips: 120,
-                baseline_steps: 100,
+                baseline_steps: equal_clips_steps(100, 16, TINY_BASELINE_BATCH),
                 generator_ema: 0.9,
                 lr: 2e-4,
+                output: OutputHead::Coordinates,
+                edge_margin: 0,
             },
             Scale::Default => ScaleSettings {
                 scale,
                 preset: "tiny".into(),
-                steps: 200,
+                steps: DEFAULT_STEPS,
                 batch_size: 16,
                 n_critic: 5,
                 seq_len: 32,
@@ -108,20 +128,19 @@ impl ScaleSettings {
                 classifier_epochs: 8,
                 classifier_clips: 600,
                 real_clips: 240,
-                // Five times CSGN's steps: a tiny baseline step costs 0.02-0.05 s (Two-Stage 0.4 s) against
-                // CSGN's 0.5 s, and at 200 steps (3 epochs at batch 8) ERD and acLSTM froze right after
-                // their seed frames. Measured 2026-12-12 by resuming the 200-step acLSTM run: its joint
-                // speed over 256 generated frames was 0.03 of the data's at 200 steps, 0.13 at 1000 (0.37 in
-                // the first 64 frames, 0.03 in the last 64: the motion dies out, as the paper says of
-                // autoregressive models) and 0.29 at 2000; ERD stayed frozen at 2000. 1000 steps see about
-                // 16 epochs, between the clips CSGN's generator and critic see, for about 7 more minutes.
-                baseline_steps: 1000,
+                // Equal generator clips seen (the budget rule of Table 2): CSGN's G sees batch 16 per
+                // step, the tiny baselines 8 (`TINY_BASELINE_BATCH`).
+                baseline_steps: equal_clips_steps(DEFAULT_STEPS, 16, TINY_BASELINE_BATCH),
                 generator_ema: 0.99,
                 // Measured 2026-12-12 (seed 1, the tiny preset, 200 steps): 1e-3 gives FID 12.7 / 13.3 /
                 // 21.8 and a length-weighted bone error of 0.59 where the paper's 2e-4 gives 12.8 / 25.1
                 // / 29.3 and 1.18 (the untrained generator: 383 / 392 / 391 and 0.95); the samples'
                 // skeletons hold together visibly better (BENCHMARKS.md, csgn-train, Learning).
                 lr: 1e-3,
+                // The learning-curve study (BENCHMARKS.md, csgn-train, Learning curves; `cargo xtask
+                // learning-curve`): STUDY_NOTE
+                output: OutputHead::Bones,
+                edge_margin: 2,
             },
             Scale::Paper => ScaleSettings {
                 scale,
@@ -145,6 +164,8 @@ impl ScaleSettings {
                 // smooths the last few epochs.
                 generator_ema: 0.999,
                 lr: 2e-4,
+                output: OutputHead::Coordinates,
+                edge_margin: 0,
             },
         }
     }
@@ -646,4 +667,40 @@ fn canonical_model(mut config: TrainConfig, base: &ModelConfig) -> TrainConfig {
         config.model.critic_channels = None;
     }
     config
+}
+
+#[cfg(test)]
+mod budget_tests {
+    use csgn_train::baselines::{BaselineConfig, BaselineKind};
+    use csgn_train::config::SkeletonSection;
+    use csgn_train::data::DataSource;
+
+    use super::{ScaleSettings, TINY_BASELINE_BATCH, equal_clips_steps};
+    use crate::options::Scale;
+
+    #[test]
+    fn the_baselines_see_as_many_clips_as_csgn_at_the_tiny_scales() {
+        for kind in BaselineKind::ALL {
+            let config = BaselineConfig::preset(
+                kind,
+                "tiny",
+                DataSource::Synthetic { n_clips: 8, seed: 1, noise: false },
+                SkeletonSection { name: "ntu25".into() },
+                "runs".into(),
+                "x".into(),
+                1,
+            )
+            .unwrap();
+            assert_eq!(config.training.batch_size, TINY_BASELINE_BATCH, "{kind:?}");
+        }
+        for scale in [Scale::Quick, Scale::Default] {
+            let s = ScaleSettings::of(scale);
+            assert_eq!(
+                s.baseline_steps * TINY_BASELINE_BATCH as u64,
+                s.steps * s.batch_size as u64,
+                "{scale:?}"
+            );
+        }
+        assert_eq!(equal_clips_steps(3, 5, 4), 4, "rounded up");
+    }
 }

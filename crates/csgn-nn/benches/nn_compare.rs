@@ -13,9 +13,7 @@ use csgn_nn::Tensor;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-#[path = "../../../bench/cpu_time.rs"]
-mod cpu_time;
-use cpu_time::process_cpu_seconds;
+use csgn_nn::process_cpu_seconds;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| a != "--bench").collect();

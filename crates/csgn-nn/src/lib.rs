@@ -22,6 +22,7 @@
 
 pub mod autograd;
 pub mod checkpoint;
+pub mod cpu_time;
 pub mod error;
 pub mod gradcheck;
 pub mod io;
@@ -33,6 +34,7 @@ pub mod pool;
 pub mod tensor;
 
 pub use autograd::{BackwardOp, GradModeGuard, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard};
+pub use cpu_time::process_cpu_seconds;
 pub use error::NnError;
 pub use pool::{pooled_bytes, release_pooled_buffers};
 pub use tensor::{Float, Tensor};

@@ -40,9 +40,7 @@ fn bench_config(preset: &str) -> TrainConfig {
     config
 }
 
-#[path = "../../../bench/cpu_time.rs"]
-mod cpu_time;
-use cpu_time::process_cpu_seconds;
+use csgn_nn::process_cpu_seconds;
 
 fn time_presets(presets: &[String]) -> Result<()> {
     for preset in presets {

@@ -8,7 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::DataSource;
 use crate::error::{Result, TrainError};
-use crate::model::{Coarsening, GeneratorVariant, ModelConfig, SpatialConvKind, TemporalUpsampling};
+use crate::model::{
+    Coarsening, GeneratorVariant, ModelConfig, OutputHead, SpatialConvKind, TemporalUpsampling,
+};
 
 /// A commented configuration for the `tiny` preset on the synthetic dataset (a few minutes on 2 cores).
 pub const EXAMPLE_CONFIG: &str = r#"# csgn training configuration. Every field is listed; paths are relative to the working directory.
@@ -28,6 +30,8 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
 # upsampling = "nearest"       # or "linear"
 # critic_conv = "shared"       # or "varying"
 # coarsening = "select"        # or "mean-pool"
+# output = "coordinates"       # G's head: "coordinates" (the paper) or "bones" (forward kinematics
+                               # with the data's bone lengths; exact bones, positions only)
 
 [data]
 source = "synthetic"           # or "npy" with path = "clips.npy" holding float32 (N, C, T, V)
@@ -41,6 +45,7 @@ steps = 300                    # generator steps; each has n_critic critic steps
 batch_size = 16
 n_critic = 5
 lr = 0.0002
+# critic_lr = 0.0004           # the critic's own learning rate (two time-scale rule); default: lr
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
@@ -51,6 +56,8 @@ latent_base_scale = 10.0       # GP prior: sigma_c = (c / C0) * base scale, in l
 latent_rule = "spectrum"       # Table 3: "spectrum" (uses latent_base_scale), "single", "independent"
                                # (sigma = 0), "constant" (sigma = infinity)
 latent_single_scale = 1.0      # the one length scale of latent_rule = "single", in latent steps
+edge_margin = 0                # latent steps generated beyond each end of a training clip and cut off,
+                               # so the critic sees padding-free frames as samples are (0: the paper)
 generator_ema = 0.99           # sample from an exponential moving average of G's weights: short
                                # WGAN-GP runs swing from good to bad samples step to step, the average
                                # does not; 0 samples from G itself as the paper does
@@ -132,6 +139,10 @@ pub struct ModelSection {
     pub critic_conv: Option<SpatialConvKind>,
     /// Critic coarsening.
     pub coarsening: Option<Coarsening>,
+    /// Output head of G (`coordinates`, the paper's, or `bones`). Left out of the serialised
+    /// configuration when unset, so that run hashes of older configurations do not change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<OutputHead>,
 }
 
 impl ModelSection {
@@ -171,6 +182,9 @@ impl ModelSection {
         if let Some(v) = self.coarsening {
             m.coarsening = v;
         }
+        if let Some(v) = self.output {
+            m.output = v;
+        }
         m.validate()?;
         Ok(m)
     }
@@ -201,6 +215,13 @@ pub enum LatentRule {
     Constant,
 }
 
+/// The largest `training.edge_margin` accepted, in latent steps.
+pub const MAX_EDGE_MARGIN: usize = 16;
+
+fn is_zero(value: &usize) -> bool {
+    *value == 0
+}
+
 fn default_single_scale() -> f64 {
     1.0
 }
@@ -227,6 +248,18 @@ pub struct TrainingSection {
     pub n_critic: usize,
     /// Adam learning rate of G, D and H (2e-4).
     pub lr: f64,
+    /// Adam learning rate of the critic D alone, when it differs from `lr` (the two time-scale update
+    /// rule of Heusel et al., NeurIPS 2017); unset: `lr`. Left out of the serialised configuration
+    /// when unset, so that run hashes of older configurations do not change.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub critic_lr: Option<f64>,
+    /// Latent steps generated beyond each end of every training clip and cut off before the critic and
+    /// H see it (0: none, the paper). Sampling generates such a margin against the zero-padded ends
+    /// (`generate.rs`); training with one shows the critic the same padding-free frames that samples
+    /// are made of. Costs `(T0 + 2 margin) / T0` times G's work. Left out of the serialised
+    /// configuration when 0, so that run hashes of older configurations do not change.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub edge_margin: usize,
     /// Adam betas (0.5, 0.999).
     pub betas: (f64, f64),
     /// Gradient-penalty weight (10).
@@ -361,6 +394,23 @@ impl TrainConfig {
             t.lr.is_finite() && t.lr > 0.0,
             "must be finite and positive (the paper uses 0.0002)",
         )?;
+        if t.edge_margin > MAX_EDGE_MARGIN {
+            return Err(TrainError::config(
+                "training.edge_margin",
+                format!(
+                    "{} latent steps is more than {MAX_EDGE_MARGIN}; a margin of 2 already covers the tiny preset's \
+                     receptive field",
+                    t.edge_margin
+                ),
+            ));
+        }
+        if let Some(critic_lr) = t.critic_lr {
+            positive(
+                "critic_lr",
+                critic_lr.is_finite() && critic_lr > 0.0,
+                "must be finite and positive, or left out to use training.lr",
+            )?;
+        }
         let beta_ok = |b: f64| (0.0..1.0).contains(&b);
         positive(
             "betas",

@@ -75,6 +75,10 @@ pub struct StepLog {
     pub cycle_loss: Option<f64>,
     /// Wall-clock seconds of the step.
     pub step_time_s: f64,
+    /// CPU seconds of the step, every thread of the process (`None` where the platform does not
+    /// tell; absent in logs written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_time_s: Option<f64>,
 }
 
 /// Diagnostics of the fixed latent batch at a step (a line of `diagnostics.jsonl`).
@@ -169,6 +173,20 @@ fn update_moving_average(ema: &Generator, generator: &Generator, decay: f32) {
     }
 }
 
+/// Gives a generator with the kinematic head ([`crate::model::OutputHead::Bones`]) the mean bone
+/// lengths of `clips` `(N, C, T, V)` (network units); does nothing for the coordinate head.
+pub fn set_data_bone_lengths(generator: &Generator, clips: ndarray::ArrayView4<'_, f32>) {
+    let Some(parents) = generator.bone_parents() else { return };
+    let bones: Vec<(usize, usize)> =
+        parents.iter().enumerate().filter_map(|(j, p)| p.map(|p| (p, j))).collect();
+    let means = crate::diagnostics::bone_mean_lengths(clips, &bones);
+    let mut lengths = vec![0.0f32; parents.len()];
+    for (&(_, joint), &mean) in bones.iter().zip(&means) {
+        lengths[joint] = mean as f32;
+    }
+    generator.set_bone_lengths(&lengths);
+}
+
 /// The seed of one of the independent random streams derived from the master seed.
 pub(crate) fn stream_seed(seed: u64, stream: u64) -> u64 {
     let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
@@ -246,9 +264,9 @@ pub(crate) fn truncate_log(path: &Path, step: u64) -> Result<()> {
     write_atomic(path, &out)
 }
 
-fn adam(module: &dyn Module<f32>, config: &TrainConfig) -> Adam<f32> {
+fn adam(module: &dyn Module<f32>, config: &TrainConfig, lr: f64) -> Adam<f32> {
     let t = &config.training;
-    Adam::new(module.parameters(), AdamConfig { lr: t.lr, betas: t.betas, ..AdamConfig::default() })
+    Adam::new(module.parameters(), AdamConfig { lr, betas: t.betas, ..AdamConfig::default() })
 }
 
 pub(crate) fn finite(step: u64, loss: &'static str, value: f64, last: &Option<PathBuf>) -> Result<f64> {
@@ -329,6 +347,7 @@ impl Trainer {
         let seed = config.run.seed;
         let mut init_rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 0));
         let generator = Generator::new(&model, &pyramid, &mut init_rng)?;
+        set_data_bone_lengths(&generator, clips);
         let critic = Encoder::new(
             &model,
             &pyramid,
@@ -336,8 +355,9 @@ impl Trainer {
             &mut init_rng,
         )?;
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut init_rng)?;
+        let (lr, critic_lr) = (config.training.lr, config.training.critic_lr.unwrap_or(config.training.lr));
         let (opt_g, opt_d, opt_h) =
-            (adam(&generator, &config), adam(&critic, &config), adam(&inverse, &config));
+            (adam(&generator, &config, lr), adam(&critic, &config, critic_lr), adam(&inverse, &config, lr));
         let prior = GpPrior::new(model.latent_channels, config.training.length_scale_rule())?;
         let generator_ema = if config.training.generator_ema > 0.0 {
             let ema = Generator::new(&model, &pyramid, &mut ChaCha8Rng::seed_from_u64(stream_seed(seed, 4)))?;
@@ -435,11 +455,35 @@ impl Trainer {
         self.config.data.seq_len / self.model.temporal_factor()
     }
 
-    /// A batch of GP latents `(B, C0, T0)`, seeded from the training generator.
+    /// Latent steps of a training draw: the clip's `T0` and `training.edge_margin` beyond each end.
+    fn drawn_latent_len(&self) -> usize {
+        self.latent_len() + 2 * self.config.training.edge_margin
+    }
+
+    /// A batch of GP latents `(B, C0, T0 + 2 margin)`, seeded from the training generator.
     fn latent_batch(&mut self, batch: usize) -> Result<Tensor<f32>> {
         let seed = self.rng.random::<u64>();
-        let z = self.sampler.sample_f32_batch(batch, self.latent_len(), seed)?;
+        let z = self.sampler.sample_f32_batch(batch, self.drawn_latent_len(), seed)?;
         Ok(Tensor::from_array(z.into_dyn()))
+    }
+
+    /// The training clips of `G(z)`: its middle `seq_len` frames, cut out of the margin
+    /// (`training.edge_margin` latent steps beyond each end); all of it without a margin.
+    fn clip_of(&self, generated: Tensor<f32>) -> Tensor<f32> {
+        let margin = self.config.training.edge_margin * self.model.temporal_factor();
+        if margin == 0 {
+            return generated;
+        }
+        generated.slice(2, margin, margin + self.config.data.seq_len, 1)
+    }
+
+    /// The latent steps of `z` that the clip of [`Trainer::clip_of`] shows: the middle `T0`.
+    fn clip_latent(&self, z: &Tensor<f32>) -> Tensor<f32> {
+        let margin = self.config.training.edge_margin;
+        if margin == 0 {
+            return z.clone();
+        }
+        z.slice(2, margin, margin + self.latent_len(), 1)
     }
 
     fn real_batch(&mut self, batch: usize) -> Tensor<f32> {
@@ -452,7 +496,7 @@ impl Trainer {
         let (batch, gp_weight, gp_target) = (t.batch_size, t.gp_weight as f32, t.gp_target as f32);
         let real = self.real_batch(batch);
         let z = self.latent_batch(batch)?;
-        let fake = no_grad(|| self.generator.forward(&z));
+        let fake = no_grad(|| self.clip_of(self.generator.forward(&z)));
         let eps: Vec<f32> = (0..batch).map(|_| self.rng.random::<f32>()).collect();
         let eps = ArrayD::from_shape_vec(IxDyn(&[batch, 1, 1, 1]), eps).expect("eps fills its shape");
         let one_minus = eps.mapv(|e| 1.0 - e);
@@ -480,7 +524,7 @@ impl Trainer {
     fn inverse_update(&mut self, z: &Tensor<f32>, fake: &Tensor<f32>) -> Result<f64> {
         let t = &self.config.training;
         let (w_z, w_x) = (t.cycle_weight as f32, t.data_cycle_weight as f32);
-        let mut loss = self.inverse.forward(fake).sub(z).abs().mean_all().mul_scalar(w_z);
+        let mut loss = self.inverse.forward(fake).sub(&self.clip_latent(z)).abs().mean_all().mul_scalar(w_z);
         if w_x > 0.0 {
             let real = self.real_batch(self.config.training.batch_size);
             let rebuilt = self.generator.forward(&self.inverse.forward(&real));
@@ -496,6 +540,7 @@ impl Trainer {
     /// trained jointly.
     pub fn train_step(&mut self) -> Result<StepLog> {
         let start = Instant::now();
+        let cpu_start = csgn_nn::process_cpu_seconds();
         let n_critic = self.config.training.n_critic;
         let (mut loss_d, mut w, mut gp, mut norm) = (0.0, 0.0, 0.0, 0.0);
         for _ in 0..n_critic {
@@ -507,7 +552,7 @@ impl Trainer {
         }
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
-        let fake = self.generator.forward(&z);
+        let fake = self.clip_of(self.generator.forward(&z));
         let loss_g = self.critic.forward(&fake).mean_all().neg();
         let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
@@ -531,6 +576,7 @@ impl Trainer {
             generator_loss: loss_g_value,
             cycle_loss: cycle,
             step_time_s: start.elapsed().as_secs_f64(),
+            cpu_time_s: cpu_start.zip(csgn_nn::process_cpu_seconds()).map(|(a, b)| b - a),
         })
     }
 
@@ -538,7 +584,7 @@ impl Trainer {
     pub fn inverse_step(&mut self) -> Result<f64> {
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
-        let fake = no_grad(|| self.generator.forward(&z));
+        let fake = no_grad(|| self.clip_of(self.generator.forward(&z)));
         self.inverse_step += 1;
         self.inverse_update(&z, &fake)
     }
@@ -548,8 +594,14 @@ impl Trainer {
     /// network units.
     pub fn diagnostic_samples(&mut self) -> Result<Array4<f32>> {
         let n = self.config.training.diagnostics_batch;
-        let z = self.sampler.sample_f32_batch(n, self.latent_len(), stream_seed(self.config.run.seed, 2))?;
-        Ok(self.generate_eval(z))
+        let z = self.sampler.sample_f32_batch(
+            n,
+            self.drawn_latent_len(),
+            stream_seed(self.config.run.seed, 2),
+        )?;
+        let samples = self.generate_eval(z);
+        let margin = self.config.training.edge_margin * self.model.temporal_factor();
+        Ok(samples.slice_move(ndarray::s![.., .., margin..margin + self.config.data.seq_len, ..]))
     }
 
     /// `G(z)` with batch normalisation in evaluation mode (running statistics), no gradient.
@@ -639,7 +691,24 @@ impl Trainer {
     /// end, and printing a progress bar with ETA when `progress` is true. A NaN or infinite loss stops
     /// training with [`TrainError::NonFiniteLoss`], leaving the last good checkpoint in place.
     pub fn run(&mut self, progress: bool) -> Result<Vec<StepLog>> {
-        let total = self.config.training.steps;
+        let logs = self.run_until(self.config.training.steps, progress)?;
+        if self.config.training.inverse == InverseSchedule::After {
+            for _ in self.inverse_step..self.config.training.inverse_steps {
+                self.inverse_step()?;
+            }
+            if self.run_dir.is_some() {
+                self.save_checkpoint()?;
+            }
+        }
+        Ok(logs)
+    }
+
+    /// Trains generator steps until `target` (at most `training.steps`) are done, logging, writing
+    /// diagnostics and checkpointing as [`Trainer::run`] does, with a checkpoint at `target` too; the
+    /// `inverse = "after"` phase is left to [`Trainer::run`]. Learning-curve studies call it once per
+    /// milestone.
+    pub fn run_until(&mut self, target: u64, progress: bool) -> Result<Vec<StepLog>> {
+        let total = self.config.training.steps.min(target);
         let bar =
             if progress { indicatif::ProgressBar::new(total) } else { indicatif::ProgressBar::hidden() };
         bar.set_style(
@@ -674,14 +743,6 @@ impl Trainer {
                 self.save_checkpoint()?;
             }
             logs.push(log);
-        }
-        if self.config.training.inverse == InverseSchedule::After {
-            for _ in self.inverse_step..self.config.training.inverse_steps {
-                self.inverse_step()?;
-            }
-            if self.run_dir.is_some() {
-                self.save_checkpoint()?;
-            }
         }
         bar.finish();
         Ok(logs)

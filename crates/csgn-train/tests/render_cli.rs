@@ -158,6 +158,7 @@ fn plot_writes_curves_and_pyramids() {
                 generator_loss: 0.3,
                 cycle_loss: (step > 1).then_some(0.05),
                 step_time_s: 0.2,
+                cpu_time_s: Some(0.4),
             })
             .unwrap()
         })

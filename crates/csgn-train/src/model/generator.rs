@@ -5,11 +5,11 @@ use csgn_nn::Tensor;
 use csgn_nn::nn::{
     BatchNorm, Buffer, Module, Parameter, TemporalUpsample, UpsampleMode, VertexMap, prefixed,
 };
-use ndarray::Array2;
+use ndarray::{Array2, ArrayD, IxDyn};
 use rand::Rng;
 
 use super::layers::StConv;
-use super::{GeneratorVariant, ModelConfig, TemporalUpsampling};
+use super::{GeneratorVariant, ModelConfig, OutputHead, TemporalUpsampling};
 use crate::error::{Result, TrainError};
 
 /// What one generator block does before its `Conv_st` (Table 1's operations column).
@@ -140,7 +140,85 @@ pub struct Generator {
     plans: Vec<BlockPlan>,
     blocks: Vec<GeneratorBlock>,
     out: StConv,
+    bones: Option<BoneHead>,
     n_joints: usize,
+}
+
+/// The parent of every joint in the breadth-first spanning tree of `edges` rooted at `root`
+/// (`None` for the root): the kinematic tree of [`OutputHead::Bones`]. On a tree skeleton (NTU-25,
+/// BVH, MMD) these are its bones; on a graph with cycles the edges outside the tree are not bones
+/// of the head.
+pub fn bone_parents(n_joints: usize, edges: &[(usize, usize)], root: usize) -> Vec<Option<usize>> {
+    let mut neighbours = vec![Vec::new(); n_joints];
+    for &(a, b) in edges {
+        neighbours[a].push(b);
+        neighbours[b].push(a);
+    }
+    let mut parents = vec![None; n_joints];
+    let mut seen = vec![false; n_joints];
+    let mut queue = std::collections::VecDeque::from([root]);
+    seen[root] = true;
+    while let Some(joint) = queue.pop_front() {
+        for &next in &neighbours[joint] {
+            if !seen[next] {
+                seen[next] = true;
+                parents[next] = Some(joint);
+                queue.push_back(next);
+            }
+        }
+    }
+    parents
+}
+
+/// The joint whose position the kinematic head outputs directly: joint 0, the normaliser's centre
+/// (SpineBase on NTU).
+pub const BONE_ROOT: usize = 0;
+
+/// Length of every bone (in network units) before [`Generator::set_bone_lengths`] is called.
+const DEFAULT_BONE_LENGTH: f32 = 0.1;
+
+/// The forward-kinematic output head ([`OutputHead::Bones`]): `p_root = tanh(y_root)` and
+/// `p_j = p_parent(j) + L_j y_j / sqrt(|y_j|^2 + eps)`, computed as one fixed vertex map (every joint
+/// sums the root position and the bone vectors on its path from the root).
+#[derive(Debug, Clone)]
+struct BoneHead {
+    /// `(1, 1, 1, V)`: 1 at the root, 0 elsewhere.
+    root_mask: ArrayD<f32>,
+    /// `(1, 1, 1, V)`: the length `L_j` of the bone from joint `j` to its parent (0 at the root).
+    lengths: Buffer<f32>,
+    /// Path sums: `M[j, k] = 1` when `k` lies on the path from the root to `j` (both included).
+    chain: VertexMap<f32>,
+    parents: Vec<Option<usize>>,
+}
+
+/// Keeps the bone direction defined when G's vector for a joint is near zero.
+const BONE_EPS: f32 = 1e-8;
+
+impl BoneHead {
+    fn new(n_joints: usize, edges: &[(usize, usize)]) -> BoneHead {
+        let parents = bone_parents(n_joints, edges, BONE_ROOT);
+        let mut chain = Array2::<f32>::zeros((n_joints, n_joints));
+        for joint in 0..n_joints {
+            let mut k = Some(joint);
+            while let Some(on_path) = k {
+                chain[[joint, on_path]] = 1.0;
+                k = parents[on_path];
+            }
+        }
+        let mut root_mask = ArrayD::zeros(IxDyn(&[1, 1, 1, n_joints]));
+        root_mask[[0, 0, 0, BONE_ROOT]] = 1.0;
+        let lengths = ArrayD::from_shape_fn(IxDyn(&[1, 1, 1, n_joints]), |i| {
+            if i[3] == BONE_ROOT { 0.0 } else { DEFAULT_BONE_LENGTH }
+        });
+        BoneHead { root_mask, lengths: Buffer::new(lengths), chain: VertexMap::new(chain), parents }
+    }
+
+    fn forward(&self, y: &Tensor<f32>) -> Tensor<f32> {
+        let root = y.tanh().mul_constant(self.root_mask.clone());
+        let norm = y.square().sum(&[1], true).add_scalar(BONE_EPS).sqrt();
+        let bones = y.div(&norm).mul_constant(self.lengths.get());
+        self.chain.forward(&root.add(&bones))
+    }
 }
 
 impl Generator {
@@ -201,7 +279,9 @@ impl Generator {
                 rng,
             ),
         };
-        Ok(Generator { config: config.clone(), plans, blocks, out, n_joints })
+        let bones =
+            (config.output == OutputHead::Bones).then(|| BoneHead::new(n_joints, pyramid.level(0).edges()));
+        Ok(Generator { config: config.clone(), plans, blocks, out, bones, n_joints })
     }
 
     /// The configuration.
@@ -217,6 +297,32 @@ impl Generator {
     /// Number of joints of the output.
     pub fn n_joints(&self) -> usize {
         self.n_joints
+    }
+
+    /// The parent of every joint in the kinematic tree of [`OutputHead::Bones`] (`None` for the root);
+    /// `None` altogether for the coordinate head.
+    pub fn bone_parents(&self) -> Option<&[Option<usize>]> {
+        self.bones.as_ref().map(|b| b.parents.as_slice())
+    }
+
+    /// Sets the bone lengths `L_j` of the kinematic head, one per joint in network units (the root's
+    /// entry is ignored). Returns `false`, changing nothing, for the coordinate head.
+    ///
+    /// Panics naming both counts if `lengths` does not have one entry per joint.
+    pub fn set_bone_lengths(&self, lengths: &[f32]) -> bool {
+        let Some(head) = &self.bones else { return false };
+        assert_eq!(
+            lengths.len(),
+            self.n_joints,
+            "Generator::set_bone_lengths: {} lengths for {} joints",
+            lengths.len(),
+            self.n_joints
+        );
+        let value = ArrayD::from_shape_fn(IxDyn(&[1, 1, 1, self.n_joints]), |i| {
+            if i[3] == BONE_ROOT { 0.0 } else { lengths[i[3]] }
+        });
+        head.lengths.set(value);
+        true
     }
 
     /// Maps `z` of shape `(N, C0, T0)` to `(N, C_out, T0 * 2^(B - 1), V)` (eq. 1 block by block, then
@@ -245,14 +351,18 @@ impl Generator {
             }
             x = block.bn.forward(&block.conv.forward(&x)).leaky_relu(slope);
         }
-        let y = self.out.forward(&x).tanh();
-        match self.config.variant {
+        let y = self.out.forward(&x);
+        let y = match self.config.variant {
             GeneratorVariant::TempConv => {
                 let [_, _, t_len, _]: [usize; 4] = y.shape().try_into().expect("4-D");
                 let c = self.config.out_channels;
                 y.reshape(&[n_batch, c, self.n_joints, t_len]).permute(&[0, 1, 3, 2])
             }
             _ => y,
+        };
+        match &self.bones {
+            None => y.tanh(),
+            Some(head) => head.forward(&y),
         }
     }
 
@@ -279,6 +389,9 @@ impl Module<f32> for Generator {
         let mut out = Vec::new();
         for (b, block) in self.blocks.iter().enumerate() {
             out.extend(prefixed(&format!("blocks.{b}.bn"), block.bn.buffers()));
+        }
+        if let Some(head) = &self.bones {
+            out.push(("out.bone_lengths".to_string(), head.lengths.clone()));
         }
         out
     }

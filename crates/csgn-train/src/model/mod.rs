@@ -40,7 +40,7 @@ mod layers;
 use serde::{Deserialize, Serialize};
 
 pub use encoder::{Encoder, EncoderHead};
-pub use generator::{BlockPlan, Generator, GraphUp, plan_blocks};
+pub use generator::{BlockPlan, Generator, GraphUp, bone_parents, plan_blocks};
 pub use layers::{SpatialConv, SpatialConvKind, StConv};
 
 use crate::error::{Result, TrainError};
@@ -122,6 +122,21 @@ pub enum Coarsening {
     MeanPool,
 }
 
+/// How the generator's last layer becomes joint positions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum OutputHead {
+    /// `tanh(Conv_st(.))` gives every joint's coordinates (eq. 1 and Table 1 of the paper).
+    #[default]
+    Coordinates,
+    /// Forward kinematics: the root joint's position is `tanh(y_root)` and every other joint is its
+    /// parent's position plus `L_j y_j / |y_j|`, with `L_j` the training data's mean length of the bone
+    /// to its parent (a generator buffer set from the data). Bone lengths are then exact by
+    /// construction; G learns the bone directions and the root trajectory. Positions only
+    /// (`out_channels = 3`). Not in the paper (BENCHMARKS.md, csgn-train, Learning curves, says why).
+    Bones,
+}
+
 /// Every architectural choice of G, D and H.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -152,6 +167,9 @@ pub struct ModelConfig {
     /// Graph coarsening of the critic and the inverse mapping.
     #[serde(default)]
     pub coarsening: Coarsening,
+    /// How G's last layer becomes joint positions.
+    #[serde(default)]
+    pub output: OutputHead,
 }
 
 /// The names accepted by [`ModelConfig::preset`].
@@ -182,6 +200,7 @@ impl ModelConfig {
             critic_channels: vec![32, 64, 128, 256, 512],
             critic_conv: SpatialConvKind::Shared,
             coarsening: Coarsening::Select,
+            output: OutputHead::Coordinates,
         };
         Ok(match name {
             "paper-ntu" => paper(3),
@@ -272,6 +291,15 @@ impl ModelConfig {
             return Err(TrainError::config(
                 field("temporal_kernel"),
                 format!("must be odd (so that padding keeps T), got {}", self.temporal_kernel),
+            ));
+        }
+        if self.output == OutputHead::Bones && self.out_channels != 3 {
+            return Err(TrainError::config(
+                field("output"),
+                format!(
+                    "\"bones\" builds joint positions and needs out_channels = 3, got {}; use \"coordinates\"",
+                    self.out_channels
+                ),
             ));
         }
         if !(self.leaky_slope.is_finite() && (0.0..1.0).contains(&self.leaky_slope)) {

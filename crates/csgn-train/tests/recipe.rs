@@ -1,0 +1,134 @@
+//! The training recipe's pieces: the kinematic output head, the training edge margin, the critic's
+//! own learning rate and training to a milestone.
+
+mod common;
+
+use anyhow::Result;
+use common::{TempDir, tiny_config};
+use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::Tensor;
+use csgn_nn::nn::Module;
+use csgn_train::diagnostics::bone_mean_lengths;
+use csgn_train::model::{Generator, ModelConfig, OutputHead, bone_parents};
+use csgn_train::trainer::{Trainer, files, latest_checkpoint};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn bone_pairs(parents: &[Option<usize>]) -> Vec<(usize, usize)> {
+    parents.iter().enumerate().filter_map(|(j, p)| p.map(|p| (p, j))).collect()
+}
+
+#[test]
+fn bone_parents_is_the_breadth_first_tree_of_the_skeleton() {
+    let skeleton = Skeleton::ntu25();
+    let parents = bone_parents(25, skeleton.edges(), 0);
+    assert_eq!(parents[0], None);
+    assert_eq!(parents.iter().filter(|p| p.is_none()).count(), 1, "one root");
+    // NTU-25 is a tree: its 24 bones are exactly the spanning tree's edges.
+    let mut tree: Vec<(usize, usize)> =
+        bone_pairs(&parents).iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
+    let mut edges: Vec<(usize, usize)> =
+        skeleton.edges().iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
+    tree.sort();
+    edges.sort();
+    assert_eq!(tree, edges);
+    // On a cycle the tree leaves one edge out and every vertex still has a path to the root.
+    let cycle = bone_parents(4, &[(0, 1), (1, 2), (2, 3), (3, 0)], 0);
+    assert_eq!(cycle, vec![None, Some(0), Some(1), Some(0)]);
+}
+
+#[test]
+fn the_kinematic_head_gives_every_bone_its_length_in_every_frame() {
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let config = ModelConfig { output: OutputHead::Bones, ..ModelConfig::preset("tiny").unwrap() };
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let generator = Generator::new(&config, &pyramid, &mut rng).unwrap();
+    let parents = generator.bone_parents().expect("the kinematic head has a tree").to_vec();
+    let lengths: Vec<f32> = (0..25).map(|j| 0.02 + 0.01 * j as f32).collect();
+    assert!(generator.set_bone_lengths(&lengths));
+    let z = Tensor::<f32>::randn(&[3, 16, 2], &mut rng);
+    let x = generator.forward(&z).to_array();
+    assert_eq!(x.shape(), &[3, 3, 32, 25]);
+    for (parent, joint) in bone_pairs(&parents) {
+        for n in 0..3 {
+            for t in 0..32 {
+                let length: f32 =
+                    (0..3).map(|c| (x[[n, c, t, joint]] - x[[n, c, t, parent]]).powi(2)).sum::<f32>().sqrt();
+                assert!(
+                    (length - lengths[joint]).abs() < 1e-5,
+                    "bone {parent}-{joint} at ({n}, {t}) is {length}, not {}",
+                    lengths[joint]
+                );
+            }
+        }
+    }
+    // The root moves freely inside tanh's range.
+    assert!(x.iter().all(|v| v.is_finite()));
+    let coordinates = Generator::new(&ModelConfig::preset("tiny").unwrap(), &pyramid, &mut rng).unwrap();
+    assert!(coordinates.bone_parents().is_none() && !coordinates.set_bone_lengths(&lengths));
+}
+
+#[test]
+fn the_kinematic_head_needs_positions() {
+    let config =
+        ModelConfig { output: OutputHead::Bones, out_channels: 4, ..ModelConfig::preset("tiny").unwrap() };
+    let error = config.validate().unwrap_err().to_string();
+    assert!(error.contains("model.output") && error.contains("out_channels = 3"), "{error}");
+}
+
+#[test]
+fn a_bones_run_takes_the_data_bone_lengths_and_trains_with_a_margin_to_a_milestone() -> Result<()> {
+    let tmp = TempDir::new("recipe");
+    let mut config = tiny_config(&tmp.0, "bones-margin");
+    config.model.output = Some(OutputHead::Bones);
+    config.training.edge_margin = 2;
+    config.training.critic_lr = Some(5e-4);
+    config.training.steps = 6;
+    config.training.checkpoint_every = 100;
+    config.training.diagnostics_every = 2;
+    config.training.diagnostics_batch = 4;
+    let dir = tmp.0.join("bones-margin");
+    let mut trainer = Trainer::new(config, Some(dir.clone()), &[])?;
+    // The head's lengths are the training clips' mean bone lengths (network units).
+    let parents = trainer.generator().bone_parents().expect("bones").to_vec();
+    let pairs = bone_pairs(&parents);
+    let means = bone_mean_lengths(trainer.pool().clips(), &pairs);
+    let buffers = trainer.generator().buffers();
+    let (_, stored) = buffers.iter().find(|(name, _)| name == "out.bone_lengths").expect("a lengths buffer");
+    let stored = stored.get();
+    for (&(_, joint), &mean) in pairs.iter().zip(&means) {
+        assert!((f64::from(stored[[0, 0, 0, joint]]) - mean).abs() < 1e-6);
+    }
+    // Training to a milestone stops there and checkpoints it.
+    let logs = trainer.run_until(3, false)?;
+    assert_eq!((logs.len(), trainer.step()), (3, 3));
+    assert!(latest_checkpoint(&dir)?.ends_with("step-00000003.npz"));
+    assert!(logs.iter().all(|l| l.critic_loss.is_finite() && l.cpu_time_s.is_none_or(|c| c >= 0.0)));
+    // The diagnostics clips are the run's clip length, cut out of the margin, with exact bones.
+    let samples = trainer.diagnostic_samples()?;
+    assert_eq!(samples.shape(), &[4, 3, 32, 25]);
+    let diagnostics = trainer.diagnostics()?;
+    assert!(diagnostics.bone_rel_std_mean < 1e-4, "{diagnostics:?}");
+    // The rest of the run resumes from the milestone to its end.
+    drop(trainer);
+    let mut resumed = Trainer::resume(&dir)?;
+    assert_eq!(resumed.step(), 3);
+    resumed.run(false)?;
+    assert_eq!(resumed.step(), 6);
+    let log = std::fs::read_to_string(dir.join(files::LOG))?;
+    assert_eq!(log.lines().count(), 6);
+    Ok(())
+}
+
+#[test]
+fn bad_recipe_fields_are_named() {
+    let tmp = TempDir::new("recipe-errors");
+    let mut config = tiny_config(&tmp.0, "x");
+    config.training.edge_margin = 1000;
+    let error = config.validate().unwrap_err().to_string();
+    assert!(error.contains("training.edge_margin"), "{error}");
+    let mut config = tiny_config(&tmp.0, "x");
+    config.training.critic_lr = Some(f64::NAN);
+    let error = config.validate().unwrap_err().to_string();
+    assert!(error.contains("critic_lr"), "{error}");
+}

@@ -1,0 +1,542 @@
+//! `cargo xtask learning-curve`: how fast each training recipe learns clean motion per CPU-second.
+//!
+//! Every recipe is a change to the default scale's CSGN configuration (Table 2's CSGN row). Each is
+//! trained once with csgn-train's `Trainer` in its own run folder (named by the hash of its
+//! configuration, resumable like every run of `reproduce`), and at every milestone step its generator
+//! is checkpointed and evaluated exactly as `reproduce` evaluates a row: `N` sequences of `32 M`
+//! frames (with the edge margin), FID and IS in the short, mean-ensemble and mean-time protocols with
+//! the default scale's evaluation classifier, and the sample diagnostics against the held-out real
+//! clips, plus the number of frozen sequences and the diagnostics of the first, middle and last 32
+//! frames. Reference points computed with the same classifier and protocol (held-out real long
+//! sequences, the same with the first frame frozen, and with the frames shuffled in time) say what a
+//! number means. The results go to `learning.json`, `LEARNING.md` and `learning.svg` in the output
+//! folder.
+
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use csgn_data::synth::{SynthConfig, SynthGenerator};
+use csgn_metrics::{EvalConfig, Protocol, Report, evaluate};
+use csgn_train::config::TrainConfig;
+use csgn_train::diagnostics::SampleDiagnostics;
+use csgn_train::generate::Model;
+use csgn_train::model::OutputHead;
+use csgn_train::trainer::{StepLog, Trainer, files};
+use ndarray::{Array3, Array4, Axis, s, stack};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::classifier::{self, Evaluator};
+use crate::dataset;
+use crate::options::{DatasetArg, Scale};
+use crate::plan::{RunSpec, SNIPPET_LEN, ScaleSettings};
+use crate::progress::Progress;
+use crate::runs::{read_log, root_centred, write_atomic};
+
+/// A training recipe: a named change to the default scale's CSGN configuration as it was before this
+/// study ([`before_study`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Recipe {
+    /// The name given to `--recipe`.
+    pub name: &'static str,
+    /// What it changes, for the report.
+    pub description: &'static str,
+    /// The change.
+    pub apply: fn(&mut TrainConfig),
+}
+
+/// The default scale's recipe before this study (session 4, 2026-12-12), set field by field so that
+/// every recipe starts from it whatever the default scale becomes.
+fn before_study(config: &mut TrainConfig) {
+    config.model.preset = Some("tiny".into());
+    config.model.output = None;
+    set_clips(config, 512);
+    config.data.seq_len = 32;
+    let t = &mut config.training;
+    t.batch_size = 16;
+    t.n_critic = 5;
+    t.lr = 1e-3;
+    t.critic_lr = None;
+    t.generator_ema = 0.99;
+    t.edge_margin = 0;
+}
+
+fn bones(config: &mut TrainConfig) {
+    config.model.output = Some(OutputHead::Bones);
+}
+
+/// The recipes of the study, today's default first.
+pub const RECIPES: [Recipe; 8] = [
+    Recipe {
+        name: "default",
+        description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
+                      G, D and H, 5 critic steps, moving average 0.99, coordinate head, no training margin",
+        apply: |_| {},
+    },
+    Recipe {
+        name: "margin",
+        description: "G generates 2 latent steps (32 frames) beyond each end of every training clip and the \
+                      critic sees the middle 32 frames, as sampling does",
+        apply: margin,
+    },
+    Recipe {
+        name: "bones",
+        description: "the kinematic output head (positions from the data's bone lengths and G's bone directions)",
+        apply: bones,
+    },
+    Recipe {
+        name: "bones-margin",
+        description: "the kinematic head and the training margin",
+        apply: |c| {
+            bones(c);
+            margin(c);
+        },
+    },
+    Recipe {
+        name: "bones-margin-ttur",
+        description: "the kinematic head, the training margin and two time scales (critic Adam 1e-3, G and H \
+                      3e-4, 2 critic steps per G step)",
+        apply: |c| {
+            bones(c);
+            margin(c);
+            ttur(c);
+        },
+    },
+    Recipe {
+        name: "ttur",
+        description: "two time scales: critic Adam 1e-3, G and H 3e-4, 2 critic steps per G step",
+        apply: ttur,
+    },
+    Recipe {
+        name: "data-4096",
+        description: "8 times the training data: 4096 synthetic clips instead of 512",
+        apply: |c| set_clips(c, 4096),
+    },
+    Recipe {
+        name: "bones-margin-small",
+        description: "the kinematic head and the training margin on the small preset (403k parameters in G \
+                      instead of 43k)",
+        apply: |c| {
+            bones(c);
+            margin(c);
+            c.model.preset = Some("small".into());
+        },
+    },
+];
+
+fn ttur(config: &mut TrainConfig) {
+    config.training.lr = 3e-4;
+    config.training.critic_lr = Some(1e-3);
+    config.training.n_critic = 2;
+}
+
+fn margin(config: &mut TrainConfig) {
+    config.training.edge_margin = 2;
+}
+
+fn set_clips(config: &mut TrainConfig, n: usize) {
+    if let csgn_train::data::DataSource::Synthetic { n_clips, .. } = &mut config.data.source {
+        *n_clips = n;
+    }
+}
+
+/// The recipe called `name`.
+pub fn recipe(name: &str) -> Result<Recipe> {
+    RECIPES.iter().copied().find(|r| r.name == name).with_context(|| {
+        let names: Vec<&str> = RECIPES.iter().map(|r| r.name).collect();
+        format!("--recipe: unknown recipe `{name}`; choose from {}", names.join(", "))
+    })
+}
+
+/// What `cargo xtask learning-curve` is asked to do.
+#[derive(Debug, Clone)]
+pub struct StudyOptions {
+    /// The recipes, in order.
+    pub recipes: Vec<Recipe>,
+    /// Generator steps at which each recipe is evaluated (ascending).
+    pub milestones: Vec<u64>,
+    /// The output folder.
+    pub out: PathBuf,
+    /// The master seed (data, classifier, initialisation).
+    pub seed: u64,
+    /// Draw the progress display.
+    pub progress: bool,
+}
+
+/// Diagnostics of one 32-frame part of the generated sequences.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartDiagnostics {
+    /// Length-weighted bone-length error.
+    pub bone_error: f64,
+    /// Joint speed against the data's.
+    pub speed_ratio: f64,
+}
+
+/// One evaluated milestone of one recipe (or a reference row with `step = 0`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// The recipe (or the reference's name).
+    pub recipe: String,
+    /// Generator steps trained.
+    pub step: u64,
+    /// Real clips the critic has seen (`step n_critic batch`).
+    pub critic_clips_seen: u64,
+    /// CPU seconds of training up to `step` (every thread; from the run's log).
+    pub train_cpu_s: f64,
+    /// Wall-clock seconds of training up to `step`.
+    pub train_wall_s: f64,
+    /// FID and IS.
+    pub report: Report,
+    /// Sample diagnostics of every generated sequence against the held-out real clips.
+    pub diagnostics: SampleDiagnostics,
+    /// Sequences whose joint speed is below a tenth of the data's.
+    pub frozen_sequences: usize,
+    /// The first, the middle and the last 32 frames.
+    pub parts: [PartDiagnostics; 3],
+}
+
+impl Point {
+    /// The FID of `protocol`.
+    pub fn fid(&self, protocol: Protocol) -> f64 {
+        self.report.score(protocol).map_or(f64::NAN, |s| s.fid)
+    }
+}
+
+/// A sequence counts as frozen below this fraction of the data's joint speed (as `reproduce`).
+const FROZEN_SPEED_RATIO: f64 = 0.1;
+
+/// Seed offset of the held-out real long sequences of the reference rows (distinct from the
+/// generator's +7, the classifier's +100 and the held-out clips' +200 of `dataset`).
+const REFERENCE_SEED_OFFSET: u64 = 400;
+
+fn diagnostics_of(
+    samples: &Array4<f32>,
+    evaluator: &Evaluator,
+) -> (SampleDiagnostics, usize, [PartDiagnostics; 3]) {
+    let centred = root_centred(samples.clone());
+    let all = SampleDiagnostics::of(centred.view(), &evaluator.bones, &evaluator.reference);
+    let frozen = centred
+        .outer_iter()
+        .filter(|seq| {
+            let one = seq.clone().insert_axis(Axis(0));
+            let d = SampleDiagnostics::of(one, &evaluator.bones, &evaluator.reference);
+            d.speed_ratio < FROZEN_SPEED_RATIO
+        })
+        .count();
+    let t = centred.shape()[2];
+    let part = |start: usize| {
+        let slice = root_centred(centred.slice(s![.., .., start..start + SNIPPET_LEN, ..]).to_owned());
+        let d = SampleDiagnostics::of(slice.view(), &evaluator.bones, &evaluator.reference);
+        PartDiagnostics { bone_error: d.bone_length_error_weighted, speed_ratio: d.speed_ratio }
+    };
+    let middle = (t / 2).saturating_sub(SNIPPET_LEN / 2);
+    (all, frozen, [part(0), part(middle), part(t - SNIPPET_LEN)])
+}
+
+fn point_of(
+    recipe: &str,
+    step: u64,
+    samples: &Array4<f32>,
+    evaluator: &Evaluator,
+    budget: (u64, f64, f64),
+) -> Result<Point> {
+    let report = evaluate(&evaluator.classifier, &evaluator.real, samples.view(), &EvalConfig::default())?;
+    let (diagnostics, frozen_sequences, parts) = diagnostics_of(samples, evaluator);
+    Ok(Point {
+        recipe: recipe.to_string(),
+        step,
+        critic_clips_seen: budget.0,
+        train_cpu_s: budget.1,
+        train_wall_s: budget.2,
+        report,
+        diagnostics,
+        frozen_sequences,
+        parts,
+    })
+}
+
+/// `n` held-out real long sequences of `n_frames` frames (clean synthetic choreographies in which
+/// actions change), `(N, 3, T, 25)` in metres.
+pub fn real_long_sequences(seed: u64, n: usize, n_frames: usize) -> Array4<f32> {
+    let generator = SynthGenerator::new(SynthConfig::clean(), seed.wrapping_add(REFERENCE_SEED_OFFSET));
+    let sequences: Vec<Array3<f32>> = (0..n as u64).map(|i| generator.sequence(i, n_frames).data).collect();
+    let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
+    stack(Axis(0), &views).expect("synthetic sequences share one shape")
+}
+
+/// Every sequence of `x` with its first frame held for all frames.
+pub fn frozen_first_frame(x: &Array4<f32>) -> Array4<f32> {
+    let mut out = x.clone();
+    for mut seq in out.outer_iter_mut() {
+        let first = seq.slice(s![.., 0..1, ..]).to_owned();
+        for t in 1..seq.shape()[1] {
+            seq.slice_mut(s![.., t..t + 1, ..]).assign(&first);
+        }
+    }
+    out
+}
+
+/// Every sequence of `x` with its frames in a random order (seeded per sequence).
+pub fn shuffled_in_time(x: &Array4<f32>, seed: u64) -> Array4<f32> {
+    let mut out = x.clone();
+    for (i, mut seq) in out.outer_iter_mut().enumerate() {
+        let mut order: Vec<usize> = (0..seq.shape()[1]).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ (i as u64).wrapping_mul(0x9E37_79B9)));
+        let source = seq.to_owned();
+        for (t, &from) in order.iter().enumerate() {
+            seq.slice_mut(s![.., t, ..]).assign(&source.slice(s![.., from, ..]));
+        }
+    }
+    out
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
+    serde_json::from_str(&fs::read_to_string(path).ok()?).ok()
+}
+
+/// The training cost up to `step` from the run's log: (critic clips seen, CPU seconds, wall seconds).
+/// Steps logged without a CPU time count their wall time.
+fn budget_at(logs: &[StepLog], step: u64, config: &TrainConfig) -> (u64, f64, f64) {
+    let upto = logs.iter().filter(|l| l.step <= step);
+    let (cpu, wall) =
+        upto.fold((0.0, 0.0), |(c, w), l| (c + l.cpu_time_s.unwrap_or(l.step_time_s), w + l.step_time_s));
+    let t = &config.training;
+    (step * (t.n_critic * t.batch_size) as u64, cpu, wall)
+}
+
+/// The step target of every recipe's run: milestones stop training before it, so that the run (and
+/// its folder, named by the hash of the configuration) does not depend on the milestones asked for and
+/// a longer study resumes a shorter one.
+pub const STUDY_STEPS: u64 = 10_000;
+
+/// The configuration a recipe trains: the default scale's CSGN configuration as before the study,
+/// changed by the recipe, checkpointed every 100 steps, with [`STUDY_STEPS`] steps.
+pub fn recipe_config(
+    recipe: &Recipe,
+    settings: &ScaleSettings,
+    data: &dataset::PreparedData,
+    seed: u64,
+) -> TrainConfig {
+    let mut config = crate::base_config(settings, data, seed);
+    before_study(&mut config);
+    (recipe.apply)(&mut config);
+    config.training.checkpoint_every = 100;
+    config.training.steps = STUDY_STEPS;
+    config
+}
+
+/// The reference row of held-out real long sequences.
+pub const REAL_REFERENCE: &str = "real (held out)";
+/// The reference row of real sequences with their first frame held.
+pub const FROZEN_REFERENCE: &str = "real, first frame frozen";
+/// The reference row of real sequences with their frames shuffled in time.
+pub const SHUFFLED_REFERENCE: &str = "real, frames shuffled in time";
+
+/// Runs the study.
+pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
+    if options.milestones.is_empty() || options.milestones.windows(2).any(|w| w[0] >= w[1]) {
+        bail!("--milestones: give ascending step counts, e.g. 200,500,1000,2000");
+    }
+    let progress = Progress::new(0.0, options.progress, false);
+    let settings = ScaleSettings::of(Scale::Default);
+    let out = &options.out;
+    fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let data = dataset::prepare(&DatasetArg::Synthetic, &settings, options.seed, &out.join("data"))?;
+    let spec = classifier::spec(&data, &settings, options.seed)?;
+    let evaluator = classifier::prepare(&data, &spec, out, 30.0, &progress)?;
+    let n_frames = settings.n_frames();
+    let mut points = Vec::new();
+
+    // Reference rows with the same classifier, protocol, N and M.
+    let reference_path = out.join(format!("references-{}.json", evaluator.info.fingerprint));
+    let references: Vec<Point> = match read_json(&reference_path) {
+        Some(r) => r,
+        None => {
+            let real = real_long_sequences(options.seed, settings.n_sequences, n_frames);
+            let rows = [
+                (REAL_REFERENCE, real.clone()),
+                (FROZEN_REFERENCE, frozen_first_frame(&real)),
+                (SHUFFLED_REFERENCE, shuffled_in_time(&real, options.seed)),
+            ];
+            let mut refs = Vec::new();
+            for (name, x) in rows {
+                refs.push(point_of(name, 0, &x, &evaluator, (0, 0.0, 0.0))?);
+            }
+            write_atomic(&reference_path, &serde_json::to_string_pretty(&refs)?)?;
+            refs
+        }
+    };
+    points.extend(references);
+
+    let last = *options.milestones.last().expect("checked non-empty");
+    for recipe in &options.recipes {
+        let config = recipe_config(recipe, &settings, &data, options.seed);
+        anyhow::ensure!(
+            last <= STUDY_STEPS,
+            "--milestones: the study trains at most {STUDY_STEPS} steps per recipe, got {last}"
+        );
+        let spec = RunSpec::csgn(&format!("study-{}", recipe.name), config, &out.join("runs"));
+        let config = crate::runs::csgn_config(&spec).expect("a CSGN run").clone();
+        let dir = config.run_dir();
+        let milestone_dir = dir.join("milestones");
+        let mut trainer: Option<Trainer> = None;
+        for &milestone in &options.milestones {
+            let point_path =
+                milestone_dir.join(format!("point-{milestone:08}-{}.json", evaluator.info.fingerprint));
+            if let Some(point) = read_json::<Point>(&point_path) {
+                points.push(point);
+                continue;
+            }
+            let checkpoint = milestone_dir.join(format!("step-{milestone:08}.npz"));
+            if !checkpoint.exists() {
+                let t = match trainer.take() {
+                    Some(t) => t,
+                    None if dir.join(files::CONFIG).exists() && dir.join(files::LATEST).exists() => {
+                        Trainer::resume(&dir).with_context(|| format!("cannot resume {}", dir.display()))?
+                    }
+                    None => {
+                        if dir.exists() {
+                            fs::remove_dir_all(&dir)?;
+                        }
+                        Trainer::new(config.clone(), Some(dir.clone()), &[])?
+                    }
+                };
+                let mut t = t;
+                anyhow::ensure!(
+                    t.step() <= milestone,
+                    "{} is at step {} beyond milestone {milestone} without its checkpoint; remove the folder",
+                    dir.display(),
+                    t.step()
+                );
+                progress.println(&format!(
+                    "[learning-curve] {}: training steps {}..{milestone}",
+                    recipe.name,
+                    t.step()
+                ));
+                let started = Instant::now();
+                t.run_until(milestone, options.progress)?;
+                fs::create_dir_all(&milestone_dir)?;
+                t.save_checkpoint_to(&checkpoint)?;
+                progress.println(&format!(
+                    "[learning-curve] {}: step {milestone} after {:.0} s",
+                    recipe.name,
+                    started.elapsed().as_secs_f64()
+                ));
+                trainer = Some(t);
+            }
+            let model = Model::load(&dir, Some(&checkpoint))?;
+            let sample_seed = options.seed + 500;
+            let sequences: Vec<Array3<f32>> = (0..settings.n_sequences as u64)
+                .map(|i| model.sample_one(sample_seed, i, n_frames))
+                .collect::<std::result::Result<_, _>>()?;
+            let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
+            let samples = stack(Axis(0), &views)?;
+            let logs = read_log(&dir)?;
+            let point =
+                point_of(recipe.name, milestone, &samples, &evaluator, budget_at(&logs, milestone, &config))?;
+            write_atomic(&point_path, &serde_json::to_string_pretty(&point)?)?;
+            progress.println(&format!(
+                "[learning-curve] {} step {milestone}: FID {:.2} / {:.2} / {:.2}, bone error {:.3}, bone std {:.3}, speed {:.2}",
+                recipe.name,
+                point.fid(Protocol::Short),
+                point.fid(Protocol::Ensemble),
+                point.fid(Protocol::Time),
+                point.diagnostics.bone_length_error_weighted,
+                point.diagnostics.bone_rel_std_mean,
+                point.diagnostics.speed_ratio
+            ));
+            points.push(point);
+        }
+    }
+    write_atomic(&out.join("learning.json"), &serde_json::to_string_pretty(&points)?)?;
+    write_atomic(&out.join("LEARNING.md"), &markdown(&points, options))?;
+    Ok(points)
+}
+
+/// The study as Markdown: the reference rows, then one row per recipe and milestone.
+pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
+    let mut md = String::from("# Learning curves (`cargo xtask learning-curve`)\n\n");
+    let _ = writeln!(
+        md,
+        "Default scale, synthetic data, seed {}. FID and IS with the default scale's evaluation classifier on \
+         N sequences of 32 M frames; diagnostics against the held-out real clips (bone error: length-weighted; \
+         bone std: relative std of bone lengths over time, mean over bones; speed: joint speed over the \
+         data's). CPU: training CPU-seconds, every thread. Edges: speed ratio of the first / middle / last \
+         32 frames.\n",
+        options.seed
+    );
+    for recipe in &options.recipes {
+        let _ = writeln!(md, "- `{}`: {}", recipe.name, recipe.description);
+    }
+    md.push_str(
+        "\n| recipe | step | CPU s | FID Short | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
+    );
+    for p in points {
+        let is = p.report.score(Protocol::Short).map_or(f64::NAN, |s| s.inception);
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} |",
+            p.recipe,
+            p.step,
+            p.train_cpu_s,
+            p.fid(Protocol::Short),
+            p.fid(Protocol::Ensemble),
+            p.fid(Protocol::Time),
+            is,
+            p.diagnostics.bone_length_error_weighted,
+            p.diagnostics.bone_rel_std_mean,
+            p.diagnostics.speed_ratio,
+            p.frozen_sequences,
+            p.parts[0].speed_ratio,
+            p.parts[1].speed_ratio,
+            p.parts[2].speed_ratio,
+        );
+    }
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use ndarray::Array4;
+
+    #[test]
+    fn frozen_and_shuffled_references_keep_the_frames_they_should() {
+        let x = Array4::from_shape_fn((2, 3, 6, 4), |(n, c, t, v)| (1000 * n + 100 * c + 10 * t + v) as f32);
+        let frozen = super::frozen_first_frame(&x);
+        for t in 0..6 {
+            assert_eq!(frozen.slice(ndarray::s![.., .., t, ..]), x.slice(ndarray::s![.., .., 0, ..]));
+        }
+        let shuffled = super::shuffled_in_time(&x, 3);
+        assert_ne!(shuffled, x, "six frames stay in order with probability 1/720 per sequence");
+        for n in 0..2 {
+            let mut seen: Vec<f32> = (0..6).map(|t| shuffled[[n, 0, t, 0]]).collect();
+            seen.sort_by(f32::total_cmp);
+            let expected: Vec<f32> = (0..6).map(|t| x[[n, 0, t, 0]]).collect();
+            assert_eq!(seen, expected, "a permutation of the frames");
+            // Every frame moves as a whole: joints and channels stay together.
+            for t in 0..6 {
+                let from = ((shuffled[[n, 0, t, 0]] - x[[n, 0, 0, 0]]) / 10.0) as usize;
+                assert_eq!(shuffled.slice(ndarray::s![n, .., t, ..]), x.slice(ndarray::s![n, .., from, ..]));
+            }
+        }
+        let again = super::shuffled_in_time(&x, 3);
+        assert_eq!(again, shuffled, "seeded");
+    }
+
+    #[test]
+    fn recipes_have_unique_names_and_unknown_ones_are_refused() {
+        let mut names: Vec<&str> = super::RECIPES.iter().map(|r| r.name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), super::RECIPES.len());
+        assert!(super::recipe("bones").is_ok());
+        let error = super::recipe("nope").unwrap_err().to_string();
+        assert!(error.contains("unknown recipe `nope`") && error.contains("bones"), "{error}");
+    }
+}
