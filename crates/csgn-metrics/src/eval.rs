@@ -238,21 +238,33 @@ impl Report {
     }
 }
 
-/// Evaluates generated sequences `(N, C, T, V)` with `model` against the real statistics `real`:
-/// cuts every sequence into `M` snippets, runs them through the model in batches, and scores the
-/// chosen protocols (paper eqs. (6) to (8)). Short only needs the first snippets, so only those are
-/// computed when it is the sole protocol.
+/// The classifier's view of `N` generated sequences cut into `M` snippets: per-snippet features
+/// `(N, M, D)` and class probabilities `(N, M, K)`, in `f32` (N M (D + K) values, what every protocol,
+/// the bootstrap and FID_inf of [`crate::bootstrap`] read, so the classifier runs once per evaluation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SnippetFeatures {
+    /// Features `(N, M, D)`.
+    pub features: Array3<f32>,
+    /// Class probabilities `(N, M, K)`.
+    pub probabilities: Array3<f32>,
+    /// Snippets per sequence that fit into the sequences (`M`; `features` holds only the first when
+    /// short is the sole protocol).
+    pub n_snippets: usize,
+    /// The model fingerprint.
+    pub classifier: String,
+}
+
+/// Cuts generated sequences `(N, C, T, V)` into snippets and runs them through `model` in batches
+/// (the first half of [`evaluate`]). Only the first snippet of every sequence is classified when short
+/// is the sole protocol of `config`.
 ///
-/// Errors: sequences whose channels or joints do not fit the model, a snippet length other than the
-/// model's, sequences shorter than a snippet, too few sequences or snippets for a covariance, or
-/// non-finite values.
-pub fn evaluate<M: SnippetModel + ?Sized>(
+/// Errors: as [`evaluate`].
+pub fn snippet_features<M: SnippetModel + ?Sized>(
     model: &M,
-    real: &FeatureStats,
     samples: ArrayView4<'_, f32>,
     config: &EvalConfig,
-) -> Result<Report> {
-    const OP: &str = "evaluate";
+) -> Result<SnippetFeatures> {
+    const OP: &str = "snippet_features";
     let (n_sequences, c, n_frames, v) = samples.dim();
     for (what, expected, got) in [
         ("channels", model.in_channels(), c),
@@ -295,21 +307,57 @@ pub fn evaluate<M: SnippetModel + ?Sized>(
     let (Some(features), Some(probabilities)) = (features, probabilities) else {
         return Err(MetricsError::TooFewSamples { op: OP, needed: 2, got: 0 });
     };
+    Ok(SnippetFeatures { features, probabilities, n_snippets, classifier: model.fingerprint() })
+}
+
+/// Scores the protocols of `config` on snippet features against the real statistics `real` (the
+/// second half of [`evaluate`]).
+///
+/// Errors: too few sequences or snippets for a covariance, a feature dimension other than the real
+/// statistics', or non-finite values.
+pub fn score_features(
+    snippets: &SnippetFeatures,
+    real: &FeatureStats,
+    config: &EvalConfig,
+) -> Result<Report> {
     let mut protocols = config.protocols.clone();
     protocols.sort();
     protocols.dedup();
     let scores = protocols
         .iter()
         .map(|&protocol| {
-            score_protocol(protocol, features.view(), probabilities.view(), real, config.is_splits)
+            score_protocol(
+                protocol,
+                snippets.features.view(),
+                snippets.probabilities.view(),
+                real,
+                config.is_splits,
+            )
         })
         .collect::<Result<Vec<_>>>()?;
     Ok(Report {
-        n_sequences,
-        n_snippets,
+        n_sequences: snippets.features.shape()[0],
+        n_snippets: snippets.n_snippets,
         snippets: config.snippets,
-        classifier: model.fingerprint(),
+        classifier: snippets.classifier.clone(),
         real_samples: real.n_samples,
         scores,
     })
+}
+
+/// Evaluates generated sequences `(N, C, T, V)` with `model` against the real statistics `real`:
+/// cuts every sequence into `M` snippets, runs them through the model in batches, and scores the
+/// chosen protocols (paper eqs. (6) to (8)): [`snippet_features`], then [`score_features`]. Short only
+/// needs the first snippets, so only those are computed when it is the sole protocol.
+///
+/// Errors: sequences whose channels or joints do not fit the model, a snippet length other than the
+/// model's, sequences shorter than a snippet, too few sequences or snippets for a covariance, or
+/// non-finite values.
+pub fn evaluate<M: SnippetModel + ?Sized>(
+    model: &M,
+    real: &FeatureStats,
+    samples: ArrayView4<'_, f32>,
+    config: &EvalConfig,
+) -> Result<Report> {
+    score_features(&snippet_features(model, samples, config)?, real, config)
 }

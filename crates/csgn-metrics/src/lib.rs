@@ -8,7 +8,10 @@
 //!   configuration and small ones; batched no-grad inference.
 //! - [`train`]: training with the reference recipe (SGD momentum 0.9, lr 0.1 step decay, weight decay
 //!   1e-4, random 32-frame crops) and top-1/top-5 accuracy.
-//! - [`eval`]: [`evaluate`] generated sequences into a [`Report`] (Markdown like Table 2, JSON).
+//! - [`eval`]: [`evaluate`] generated sequences into a [`Report`] (Markdown like Table 2, JSON), in two
+//!   halves: [`snippet_features`] (the classifier) and [`score_features`] (the protocols).
+//! - [`bootstrap`]: percentile bootstrap intervals of every protocol's FID and IS over the generated
+//!   sequences, and the bias-corrected FID_inf of Chong and Forsyth (CVPR 2020).
 //! - [`cache`]: real-data statistics cached in a file keyed by dataset and classifier;
 //!   [`checkpoint`]: classifier checkpoints and fingerprints.
 //!
@@ -42,6 +45,7 @@
 //! # Ok::<(), csgn_metrics::MetricsError>(())
 //! ```
 
+pub mod bootstrap;
 pub mod cache;
 pub mod checkpoint;
 pub mod error;
@@ -52,9 +56,17 @@ pub mod stats;
 pub mod stgcn;
 pub mod train;
 
+pub use bootstrap::{
+    Bootstrap, BootstrapConfig, FidInfinity, FidInfinityConfig, Interval, bootstrap, fid_infinity,
+};
 pub use error::{MetricsError, Result};
-pub use eval::{EvalConfig, RandomProjection, Report, SnippetModel, evaluate, infer_batched, real_stats};
+pub use eval::{
+    EvalConfig, RandomProjection, Report, SnippetFeatures, SnippetModel, evaluate, infer_batched, real_stats,
+    score_features, snippet_features,
+};
 pub use protocol::{Protocol, ProtocolScores, SnippetConfig, cut_snippets, score_protocol};
-pub use stats::{FeatureStats, InceptionScore, fid_from_features, frechet_distance, inception_score};
+pub use stats::{
+    FeatureStats, FrechetReference, InceptionScore, fid_from_features, frechet_distance, inception_score,
+};
 pub use stgcn::{BlockSpec, Inference, StgcnClassifier, StgcnConfig};
 pub use train::{Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, accuracy, train_classifier};

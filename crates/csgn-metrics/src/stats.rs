@@ -148,6 +148,57 @@ pub fn frechet_distance(a: &FeatureStats, b: &FeatureStats) -> Result<f64> {
     Ok((mean_term + trace_term - 2.0 * cross).max(0.0))
 }
 
+/// One side of many Fréchet distances, prepared once: the statistics of the real data with the
+/// symmetric square root of their covariance, so that the distance of each generated group costs one
+/// symmetric eigenvalue problem (`Tr (S1 S2)^(1/2) = Tr (sqrt(S2) S1 sqrt(S2))^(1/2)`, the trace is
+/// symmetric in the two covariances). [`FrechetReference::distance`] equals [`frechet_distance`] up to
+/// rounding; the bootstrap of [`crate::bootstrap`] scores hundreds of resampled groups with it.
+#[derive(Debug, Clone)]
+pub struct FrechetReference {
+    stats: FeatureStats,
+    root: Array2<f64>,
+}
+
+impl FrechetReference {
+    /// Prepares `stats` (validated) as the fixed side of [`FrechetReference::distance`].
+    pub fn new(stats: &FeatureStats) -> Result<FrechetReference> {
+        const OP: &str = "FrechetReference::new";
+        stats.validate(OP)?;
+        let root = symmetric_sqrt(stats.sigma.view(), OP)?;
+        Ok(FrechetReference { stats: stats.clone(), root })
+    }
+
+    /// The statistics this reference was prepared from.
+    pub fn stats(&self) -> &FeatureStats {
+        &self.stats
+    }
+
+    /// The Fréchet distance of `other` to the reference (clamped at 0 as [`frechet_distance`]).
+    pub fn distance(&self, other: &FeatureStats) -> Result<f64> {
+        const OP: &str = "FrechetReference::distance";
+        if other.dim() != self.stats.dim() {
+            return Err(MetricsError::DimensionMismatch {
+                op: OP,
+                what: "feature dimension",
+                expected: self.stats.dim(),
+                got: other.dim(),
+            });
+        }
+        other.validate(OP)?;
+        let mean_term: f64 = other.mu.iter().zip(self.stats.mu.iter()).map(|(x, y)| (x - y) * (x - y)).sum();
+        let trace_term = other.sigma.diag().sum() + self.stats.sigma.diag().sum();
+        let mut middle = csgn_linalg::matmul(
+            csgn_linalg::matmul(self.root.view(), other.sigma.view()).view(),
+            self.root.view(),
+        );
+        symmetrize(&mut middle);
+        let eigenvalues =
+            csgn_linalg::eigvalsh(middle.view()).map_err(|source| MetricsError::Linalg { op: OP, source })?;
+        let cross: f64 = eigenvalues.iter().map(|&lambda| lambda.max(0.0).sqrt()).sum();
+        Ok((mean_term + trace_term - 2.0 * cross).max(0.0))
+    }
+}
+
 /// FID between two feature sets (rows are samples): [`frechet_distance`] of their [`FeatureStats`].
 pub fn fid_from_features(a: ArrayView2<'_, f64>, b: ArrayView2<'_, f64>) -> Result<f64> {
     frechet_distance(&FeatureStats::from_features(a)?, &FeatureStats::from_features(b)?)
