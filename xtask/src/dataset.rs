@@ -45,6 +45,20 @@ pub struct PreparedData {
     pub held_out: ClipDataset,
     /// Notes on how the data differs from the paper's.
     pub notes: Vec<String>,
+    /// Where the calibration rows' long real sequences come from ([`crate::calibration`]).
+    pub calibration: CalibrationSource,
+}
+
+/// Where the calibration rows' held-out real long sequences come from.
+#[derive(Debug, Clone)]
+pub enum CalibrationSource {
+    /// csgn-data's long synthetic choreographies from this seed (a split of its own).
+    Synthetic {
+        /// The generator seed.
+        seed: u64,
+    },
+    /// The held-out sequences of a dataset (their longest are used).
+    HeldOut(Vec<Array3<f32>>),
 }
 
 /// Prepares the data of `dataset` for `settings`, writing `.npy` files of real data into `data_dir`.
@@ -107,6 +121,9 @@ fn synthetic(settings: &ScaleSettings, seed: u64) -> Result<PreparedData> {
              numbers are comparable between rows of a table, not with the paper's values."
                 .into(),
         ],
+        calibration: CalibrationSource::Synthetic {
+            seed: seed.wrapping_add(crate::calibration::SEQUENCE_SEED_OFFSET),
+        },
     })
 }
 
@@ -188,6 +205,7 @@ fn from_sequences(
         skeleton_section,
         generator_source: DataSource::Npy { path },
         classifier_train: ClipDataset::new(format!("{key}-classifier"), train, train_labels, n_classes)?,
+        calibration: CalibrationSource::HeldOut(held.clone()),
         held_out: ClipDataset::new(format!("{key}-held-out"), held, held_labels, n_classes)?,
         notes,
     })

@@ -22,6 +22,7 @@
 //! ```
 
 pub mod baselines;
+pub mod calibration;
 pub mod classifier;
 pub mod dataset;
 pub mod figures;
@@ -31,6 +32,7 @@ pub mod plan;
 pub mod progress;
 pub mod report;
 pub mod runs;
+pub mod verdict;
 pub mod versions;
 
 use std::fmt::Write as _;
@@ -424,15 +426,20 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
         }
         statuses.push(status);
     }
+    let calibrations =
+        calibration::evaluate_all(&data, &evaluator, &plan.settings, options.seed, &out, &progress)?;
     let mikudance = options.dataset.compares_with_mikudance();
     let mut tables = Vec::new();
     for &table in &plan.tables {
         let columns = report::columns(table);
         let mut rows = Vec::new();
         for row in plan.rows_of(table) {
-            let mut result = evaluate_row(&plan, row, &columns, &evaluator, &estimate, &progress)?;
+            let mut result = evaluate_row(&plan, row, &columns, &evaluator, &estimate, &statuses, &progress)?;
             result.paper = Plan::paper_row(row, mikudance).map(|p| p.values);
             rows.push(result);
+        }
+        for row in &calibrations.rows {
+            rows.push(calibration_row(table, row, &columns, &evaluator));
         }
         tables.push(TableResult {
             table,
@@ -447,15 +454,23 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     }
     progress.skip(estimate.params_seconds);
     let figures = figures::write_figures(&plan, &out)?;
-    for table in &mut tables {
-        table.notes = notes_for(table, &plan);
+    for (i, table) in tables.iter_mut().enumerate() {
+        let fid_inf_note = report::add_fid_inf_columns(table, &csgn_label(table.table, &plan));
+        let mut notes = Vec::new();
+        if i == 0 {
+            notes.push(calibration::note(&calibrations, &plan.settings));
+        }
+        notes.extend(fid_inf_note);
+        notes.extend(notes_for(table, &plan));
+        table.notes = notes;
         if plan.repeats() > 1 {
             table.seed_spread = Some(SeedSpread::of(table, &plan.train_seeds, &plan.sample_seeds()));
         }
     }
+    let verdict = verdict::Verdict::of(&tables);
     progress.finish();
     outcome.seconds = started.elapsed().as_secs_f64();
-    write_outputs(options, &plan, &data, &evaluator, &tables, &figures, &statuses, &outcome)?;
+    write_outputs(options, &plan, &data, &evaluator, &tables, &verdict, &figures, &statuses, &outcome)?;
     outcome.tables = tables;
     outcome.complete = true;
     if !quiet {
@@ -468,6 +483,91 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     Ok(outcome)
 }
 
+/// The label of the row of `table` that is Table 2's CSGN run (Table 3: the spectrum of the base
+/// scale).
+fn csgn_label(table: TableId, plan: &Plan) -> String {
+    match table {
+        TableId::Table3 => format!("0 ~ {}", plan.base_scale),
+        TableId::Table2 | TableId::Table4 => "CSGN".to_string(),
+    }
+}
+
+/// The FID_inf cells of one evaluation for `table`'s FID columns ([`report::fid_columns`]), next to its
+/// score cells `scores` (the columns after the fixed ones).
+fn fid_inf_cells(
+    table: TableId,
+    scores: &[Cell],
+    columns: &[String],
+    fits: &[csgn_metrics::FidInfinity],
+) -> Vec<Cell> {
+    let first_score = columns.len() - scores.len();
+    report::fid_columns(table)
+        .into_iter()
+        .map(|(protocol, column)| {
+            let idx = columns.iter().position(|c| c == column).expect("an FID column of the table");
+            report::fid_inf_cell(runs::fid_inf_of(fits, protocol), &scores[idx - first_score])
+        })
+        .collect()
+}
+
+/// A calibration row of `table`: its score cells with intervals and FID_inf, diagnostics and evaluation,
+/// or its cells missing with the reason.
+fn calibration_row(
+    table: TableId,
+    row: &calibration::CalibrationRow,
+    columns: &[String],
+    evaluator: &classifier::Evaluator,
+) -> RowResult {
+    let mut result = RowResult::new(calibration::GROUP, row.kind.label());
+    let n_fixed = if table == TableId::Table4 { 3 } else { 0 };
+    let evaluation = match &row.evaluation {
+        Ok(evaluation) => evaluation,
+        Err(why) => {
+            result.cells = vec![Cell::Missing(why.clone()); columns.len()];
+            return result;
+        }
+    };
+    result.cells = vec![Cell::Missing("real data, no generator".into()); n_fixed];
+    let scores = match &evaluator.degenerate {
+        Some(why) => vec![Cell::Missing(why.clone()); columns.len() - n_fixed],
+        None => report::score_cells(table, &evaluation.report, &evaluation.bootstrap),
+    };
+    result.fid_inf_cells = fid_inf_cells(table, &scores, columns, &evaluation.fid_inf);
+    result.cells.extend(scores);
+    result.diagnostic_cells = report::diagnostic_cells(&evaluation.diagnostics);
+    result.evaluation = Some(evaluation.report.clone());
+    result.diagnostics = Some(evaluation.diagnostics.clone());
+    result
+}
+
+/// The budget of run `idx` of the plan (`untrained`: its step-0 state, nothing trained).
+fn run_budget(plan: &Plan, idx: usize, statuses: &[TrainStatus], untrained: bool) -> report::Budget {
+    let spec = &plan.runs[idx];
+    let (steps, batch, n_critic) = match &spec.kind {
+        plan::RunKind::Csgn(config) => {
+            (config.training.steps, config.training.batch_size, Some(config.training.n_critic))
+        }
+        plan::RunKind::Baseline(config) => {
+            use csgn_train::baselines::ModelSpec;
+            let n_critic = match &config.model {
+                ModelSpec::HpGan(m) => Some(m.n_critic),
+                ModelSpec::TwoStage(m) => Some(m.n_critic),
+                ModelSpec::Erd(_) | ModelSpec::AcLstm(_) => None,
+            };
+            (config.training.steps, config.training.batch_size, n_critic)
+        }
+    };
+    if untrained {
+        return report::Budget::new(0, batch, n_critic);
+    }
+    let mut budget = report::Budget::new(steps, batch, n_critic);
+    if let Some(TrainStatus::Done { info, .. }) = statuses.get(idx) {
+        budget.cpu_seconds = info.cpu_seconds;
+        budget.wall_seconds = Some(info.train_seconds);
+    }
+    budget
+}
+
 /// Evaluates every repeat of `row` and combines the cells over the repeats ([`Cell::combine`]); the
 /// paper's values are left for the caller.
 fn evaluate_row(
@@ -476,6 +576,7 @@ fn evaluate_row(
     columns: &[String],
     evaluator: &classifier::Evaluator,
     estimate: &Estimate,
+    statuses: &[TrainStatus],
     progress: &Progress,
 ) -> Result<RowResult> {
     let mut result = RowResult::new(&row.group, &row.label);
@@ -484,6 +585,7 @@ fn evaluate_row(
         return Ok(result);
     }
     let which = if matches!(row.source, RowSource::Untrained(_)) { Which::Untrained } else { Which::Trained };
+    result.budget = Some(run_budget(plan, row.source.runs()[0], statuses, which == Which::Untrained));
     let table = row.table;
     // Parameter counts depend on the design only, not on the repeat.
     let mut fixed_cells = Vec::new();
@@ -498,6 +600,7 @@ fn evaluate_row(
     }
     let n_scores = columns.len() - fixed_cells.len();
     let mut score_cells = Vec::new();
+    let mut fid_inf_per_repeat = Vec::new();
     let mut diagnostic_cells = Vec::new();
     for (repeat, &idx) in row.source.runs().iter().enumerate() {
         let spec = &plan.runs[idx];
@@ -516,10 +619,12 @@ fn evaluate_row(
             estimate.eval_seconds,
             progress,
         )?;
-        score_cells.push(match &evaluator.degenerate {
+        let scores = match &evaluator.degenerate {
             Some(why) => vec![Cell::Missing(why.clone()); n_scores],
-            None => report::score_cells(table, &evaluation.report),
-        });
+            None => report::score_cells(table, &evaluation.report, &evaluation.bootstrap),
+        };
+        fid_inf_per_repeat.push(fid_inf_cells(table, &scores, columns, &evaluation.fid_inf));
+        score_cells.push(scores);
         diagnostic_cells.push(report::diagnostic_cells(&evaluation.diagnostics));
         let run = format!("runs/{}", spec.folder_name());
         if repeat == 0 {
@@ -534,10 +639,12 @@ fn evaluate_row(
             run,
             evaluation: evaluation.report,
             diagnostics: evaluation.diagnostics,
+            fid_inf: evaluation.fid_inf,
         });
     }
     result.cells = fixed_cells;
     result.cells.extend(Cell::combine_columns(&score_cells));
+    result.fid_inf_cells = Cell::combine_columns(&fid_inf_per_repeat);
     result.diagnostic_cells = Cell::combine_columns(&diagnostic_cells);
     Ok(result)
 }
@@ -660,6 +767,7 @@ fn write_outputs(
     data: &dataset::PreparedData,
     evaluator: &classifier::Evaluator,
     tables: &[TableResult],
+    verdict: &verdict::Verdict,
     figures: &figures::Figures,
     statuses: &[TrainStatus],
     outcome: &Outcome,
@@ -676,6 +784,8 @@ fn write_outputs(
         s.scale,
         duration_text(outcome.seconds)
     );
+    md.push_str(&verdict.markdown());
+    md.push('\n');
     let _ = writeln!(md, "## Data and protocol\n");
     let _ = writeln!(md, "- Data: {}.", data.description);
     for note in &data.notes {
@@ -703,6 +813,17 @@ fn write_outputs(
         s.n_frames(),
         s.n_snippets,
         join_seeds(&plan.sample_seeds())
+    );
+    let _ = writeln!(
+        md,
+        "- Intervals: every FID and IS cell carries its {:.0} % percentile bootstrap interval `[low, high]` over \
+         the generated sequences ({} resamples of the N sequences with replacement, the protocol's score \
+         recomputed from the classifier's features of the resampled sequences, the real statistics held \
+         fixed; resampling seed = the row's sampling seed). FID's resamples repeat sequences, so its interval \
+         sits a little above the estimate; it measures how much the score moves with the sequences drawn. \
+         The CSV files give the interval as `<column> low` and `<column> high`, the JSON files as `interval`.",
+        report::INTERVAL_LEVEL * 100.0,
+        runs::BOOTSTRAP_RESAMPLES
     );
     if plan.repeats() > 1 {
         let _ = writeln!(
@@ -776,9 +897,10 @@ fn write_outputs(
     let _ = writeln!(md, "- evaluation classifier: {} of training", duration_text(info.train_seconds));
     for (spec, status) in plan.runs.iter().zip(statuses) {
         if let TrainStatus::Done { info, .. } = status {
+            let cpu = info.cpu_seconds.map_or(String::new(), |c| format!(", {c:.0} CPU-seconds"));
             let _ = writeln!(
                 md,
-                "- `{}`: {} steps in {} ({:.2} s/step)",
+                "- `{}`: {} steps in {} ({:.2} s/step{cpu})",
                 spec.folder_name(),
                 info.steps,
                 duration_text(info.train_seconds),
@@ -840,6 +962,8 @@ fn write_outputs(
         "classifier": info,
         "runs": plan.runs.iter().map(|r| r.folder_name()).collect::<Vec<_>>(),
         "tables": tables,
+        "verdict": verdict,
+        "bootstrap_resamples": runs::BOOTSTRAP_RESAMPLES,
         "seconds": outcome.seconds,
     });
     runs::write_atomic(&out.join("results.json"), &serde_json::to_string_pretty(&results)?)?;

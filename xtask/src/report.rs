@@ -3,7 +3,8 @@
 
 use std::fmt::Write as _;
 
-use csgn_metrics::{Protocol, Report};
+use csgn_metrics::bootstrap::percentile_interval;
+use csgn_metrics::{Bootstrap, FidInfinity, Interval, Protocol, Report};
 use csgn_train::diagnostics::SampleDiagnostics;
 use serde::Serialize;
 
@@ -40,12 +41,48 @@ impl Spread {
     }
 }
 
-/// One cell: a measured value, the spread of a value over repeats, or text saying why it is missing.
+/// Coverage of every bootstrap interval of the report.
+pub const INTERVAL_LEVEL: f64 = 0.95;
+
+/// A score with its percentile bootstrap interval over the generated sequences (csgn-metrics'
+/// `bootstrap`) and, with `--repeats`, its spread over the repeats.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Estimate {
+    /// The score (the mean over the repeats with `--repeats`).
+    pub value: f64,
+    /// The 95 % percentile bootstrap interval ([`INTERVAL_LEVEL`]); over the repeats, the interval of
+    /// the mean of the repeats' bootstrap replicates.
+    pub interval: Interval,
+    /// The spread over the repeats (absent for a single run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spread: Option<Spread>,
+    /// The bootstrap replicates (replicate `b` of every score of one evaluation uses the same resample,
+    /// so differences within a row can be bootstrapped); not written to the tables' files.
+    #[serde(skip)]
+    pub replicates: Vec<f64>,
+}
+
+impl Estimate {
+    /// A single run's score with its bootstrap replicates; the interval is their percentile interval.
+    pub fn from_replicates(value: f64, replicates: Vec<f64>) -> Estimate {
+        Estimate {
+            value,
+            interval: percentile_interval(&replicates, INTERVAL_LEVEL),
+            spread: None,
+            replicates,
+        }
+    }
+}
+
+/// One cell: a measured value, a score with its bootstrap interval, the spread of a value over repeats,
+/// or text saying why it is missing.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum Cell {
     /// A number (a single run, or a value every repeat shares such as a parameter count).
     Value(f64),
+    /// A score with its bootstrap interval (and, over repeats, its spread).
+    Estimate(Estimate),
     /// A number measured in every repeat of the row (`--repeats K`, K > 1).
     Spread(Spread),
     /// `missing: <why>`.
@@ -57,6 +94,7 @@ impl Cell {
     pub fn value(&self) -> Option<f64> {
         match self {
             Cell::Value(v) => Some(*v),
+            Cell::Estimate(estimate) => Some(estimate.value),
             Cell::Spread(spread) => Some(spread.mean),
             Cell::Missing(_) => None,
         }
@@ -66,6 +104,23 @@ impl Cell {
     pub fn spread(&self) -> Option<&Spread> {
         match self {
             Cell::Spread(spread) => Some(spread),
+            Cell::Estimate(estimate) => estimate.spread.as_ref(),
+            _ => None,
+        }
+    }
+
+    /// The bootstrap interval, if the cell has one.
+    pub fn interval(&self) -> Option<&Interval> {
+        match self {
+            Cell::Estimate(estimate) => Some(&estimate.interval),
+            _ => None,
+        }
+    }
+
+    /// The bootstrap replicates, if the cell has them.
+    pub fn replicates(&self) -> Option<&[f64]> {
+        match self {
+            Cell::Estimate(estimate) if !estimate.replicates.is_empty() => Some(&estimate.replicates),
             _ => None,
         }
     }
@@ -80,6 +135,16 @@ impl Cell {
     pub fn text_with(&self, decimals: usize) -> String {
         match self {
             Cell::Value(v) => format!("{v:.decimals$}"),
+            Cell::Estimate(estimate) => {
+                let interval =
+                    format!("[{:.decimals$}, {:.decimals$}]", estimate.interval.low, estimate.interval.high);
+                match &estimate.spread {
+                    Some(spread) => {
+                        format!("{:.decimals$} ± {:.decimals$} {interval}", spread.mean, spread.sd)
+                    }
+                    None => format!("{:.decimals$} {interval}", estimate.value),
+                }
+            }
             Cell::Spread(spread) => format!("{:.decimals$} ± {:.decimals$}", spread.mean, spread.sd),
             Cell::Missing(why) => format!("missing: {why}"),
         }
@@ -97,7 +162,20 @@ impl Cell {
             return missing.clone();
         }
         let values: Vec<f64> = cells.iter().filter_map(Cell::value).collect();
-        Cell::Spread(Spread::of(&values).expect("at least two values"))
+        let spread = Spread::of(&values).expect("at least two values");
+        let replicates: Vec<&[f64]> = cells.iter().filter_map(Cell::replicates).collect();
+        let n_replicates = replicates.first().map_or(0, |r| r.len());
+        if replicates.len() == cells.len() && replicates.iter().all(|r| r.len() == n_replicates) {
+            // The repeats are independent evaluations: replicate b of the mean is the mean of their
+            // replicates b, whose percentile interval is the mean's bootstrap interval.
+            let mean: Vec<f64> = (0..n_replicates)
+                .map(|b| replicates.iter().map(|r| r[b]).sum::<f64>() / replicates.len() as f64)
+                .collect();
+            let mut estimate = Estimate::from_replicates(spread.mean, mean);
+            estimate.spread = Some(spread);
+            return Cell::Estimate(estimate);
+        }
+        Cell::Spread(spread)
     }
 
     /// The rows of per-repeat cells (`per_repeat[r][column]`) combined column by column with
@@ -144,6 +222,8 @@ pub struct RepeatResult {
     pub evaluation: Report,
     /// Its sample diagnostics.
     pub diagnostics: SampleDiagnostics,
+    /// The bias-corrected FID_inf of every protocol where it could be fitted, with the fit's points.
+    pub fid_inf: Vec<FidInfinity>,
 }
 
 /// One row of a reproduced table.
@@ -170,6 +250,47 @@ pub struct RowResult {
     pub diagnostic_cells: Vec<Cell>,
     /// Every repeat's seeds, run and evaluation (empty when the row was not evaluated).
     pub repeats: Vec<RepeatResult>,
+    /// The training budget of repeat 0's run (absent for rows that are not trained generators).
+    pub budget: Option<Budget>,
+    /// FID_inf of every FID column of the table ([`fid_columns`]), combined over the repeats; the
+    /// report shows them as columns where the calibration calls for it ([`add_fid_inf_columns`]).
+    #[serde(skip)]
+    pub fid_inf_cells: Vec<Cell>,
+}
+
+/// What a generator row's training cost: steps, clips seen and CPU time.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Budget {
+    /// Generator steps.
+    pub steps: u64,
+    /// Clips per batch.
+    pub batch_size: usize,
+    /// Critic steps per generator step (absent for the autoregressive baselines, which have no critic).
+    pub n_critic: Option<usize>,
+    /// Clips the generator saw: `steps * batch`.
+    pub generator_clips: u64,
+    /// Clips the critic saw: `steps * batch * n_critic`.
+    pub critic_clips: Option<u64>,
+    /// CPU-seconds of training (user + system, all threads), when recorded for the whole run.
+    pub cpu_seconds: Option<f64>,
+    /// Wall-clock seconds of training.
+    pub wall_seconds: Option<f64>,
+}
+
+impl Budget {
+    /// The budget of `steps` generator steps at `batch_size` clips with `n_critic` critic steps each.
+    pub fn new(steps: u64, batch_size: usize, n_critic: Option<usize>) -> Budget {
+        let generator_clips = steps * batch_size as u64;
+        Budget {
+            steps,
+            batch_size,
+            n_critic,
+            generator_clips,
+            critic_clips: n_critic.map(|k| generator_clips * k as u64),
+            cpu_seconds: None,
+            wall_seconds: None,
+        }
+    }
 }
 
 impl RowResult {
@@ -185,6 +306,8 @@ impl RowResult {
             diagnostics: None,
             diagnostic_cells: Vec::new(),
             repeats: Vec::new(),
+            budget: None,
+            fid_inf_cells: Vec::new(),
         }
     }
 
@@ -413,10 +536,21 @@ pub fn title(table: TableId) -> &'static str {
     }
 }
 
-/// The FID and IS cells of an evaluation for `table`'s score columns (`FID Short` ...).
-pub fn score_cells(table: TableId, report: &Report) -> Vec<Cell> {
-    let fid = |p| report.score(p).map_or(Cell::Missing("not computed".into()), |s| Cell::Value(s.fid));
-    let is = |p| report.score(p).map_or(Cell::Missing("not computed".into()), |s| Cell::Value(s.inception));
+/// The FID and IS cells of an evaluation for `table`'s score columns (`FID Short` ...), each with its
+/// bootstrap interval from `bootstrap`.
+pub fn score_cells(table: TableId, report: &Report, bootstrap: &Bootstrap) -> Vec<Cell> {
+    let cell = |p: Protocol, fid: bool| match (report.score(p), bootstrap.of(p)) {
+        (Some(s), Some(b)) if fid => {
+            Cell::Estimate(Estimate::from_replicates(s.fid, b.fid_replicates.clone()))
+        }
+        (Some(s), Some(b)) => {
+            Cell::Estimate(Estimate::from_replicates(s.inception, b.inception_replicates.clone()))
+        }
+        (Some(s), None) => Cell::Value(if fid { s.fid } else { s.inception }),
+        (None, _) => Cell::Missing("not computed".into()),
+    };
+    let fid = |p| cell(p, true);
+    let is = |p| cell(p, false);
     match table {
         TableId::Table2 => vec![
             fid(Protocol::Short),
@@ -432,6 +566,101 @@ pub fn score_cells(table: TableId, report: &Report) -> Vec<Cell> {
 
 /// The FID columns of Table 2.
 pub const FID_COLUMNS: [&str; 3] = ["FID Short", "FID Ensemble", "FID Time"];
+
+/// The FID columns of `table` with their protocols.
+pub fn fid_columns(table: TableId) -> Vec<(Protocol, &'static str)> {
+    match table {
+        TableId::Table2 => vec![
+            (Protocol::Short, FID_COLUMNS[0]),
+            (Protocol::Ensemble, FID_COLUMNS[1]),
+            (Protocol::Time, FID_COLUMNS[2]),
+        ],
+        TableId::Table3 | TableId::Table4 => vec![(Protocol::Ensemble, "FID^e"), (Protocol::Time, "FID^t")],
+    }
+}
+
+/// The name of the FID_inf column beside an FID column: `FID_inf Time` for `FID Time`, `FID_inf^e` for
+/// `FID^e`.
+pub fn fid_inf_column(column: &str) -> String {
+    match column.strip_prefix("FID") {
+        Some(rest) => format!("FID_inf{rest}"),
+        None => format!("FID_inf {column}"),
+    }
+}
+
+/// The column a claim about `column` is judged on: its FID_inf column where the table shows one, else
+/// the column itself.
+pub fn verdict_column(table: &TableResult, column: &str) -> String {
+    let inf = fid_inf_column(column);
+    if table.columns.contains(&inf) { inf } else { column.to_string() }
+}
+
+/// An FID_inf cell from one evaluation's fit and the column's bootstrap: the fitted value, with the
+/// column's interval and replicates moved by the correction `FID_inf - FID` (the bias correction
+/// shifts the estimate; its spread over resampled sequences is taken to be the column's).
+pub fn fid_inf_cell(fit: Option<&FidInfinity>, column: &Cell) -> Cell {
+    let Some(fit) = fit else {
+        return Cell::Missing("FID_inf not fitted (too few sequences or snippets)".into());
+    };
+    match column {
+        Cell::Estimate(estimate) => {
+            let shift = fit.fid_inf - estimate.value;
+            Cell::Estimate(Estimate {
+                value: fit.fid_inf,
+                interval: estimate.interval.shifted(shift),
+                spread: None,
+                replicates: estimate.replicates.iter().map(|r| r + shift).collect(),
+            })
+        }
+        Cell::Missing(why) => Cell::Missing(why.clone()),
+        _ => Cell::Value(fit.fid_inf),
+    }
+}
+
+/// The share of the CSGN row's FID above which the held-out real row's FID counts as too large a bias
+/// (issue 16: the held-out real sequences should score at most 20 % of CSGN).
+pub const BIAS_SHARE: f64 = 0.2;
+
+/// The calibration row of held-out real sequences.
+pub const HELD_OUT_LABEL: &str = "real, held out";
+
+/// Appends an FID_inf column after the table's columns for every FID column in which the held-out real
+/// row scores more than [`BIAS_SHARE`] of the row `csgn_label`; returns the sentence saying which and
+/// why (`None` when no column needs one or either row lacks numbers).
+pub fn add_fid_inf_columns(table: &mut TableResult, csgn_label: &str) -> Option<String> {
+    let mut added = Vec::new();
+    for (idx, (_, column)) in fid_columns(table.table).into_iter().enumerate() {
+        let value =
+            |label: &str| table.row(label).and_then(|r| r.cell(&table.columns, column)).and_then(Cell::value);
+        let (Some(real), Some(csgn)) = (value(HELD_OUT_LABEL), value(csgn_label)) else { continue };
+        if real <= BIAS_SHARE * csgn {
+            continue;
+        }
+        let name = fid_inf_column(column);
+        table.columns.push(name.clone());
+        for row in &mut table.rows {
+            let cell = row.fid_inf_cells.get(idx).cloned().unwrap_or_else(|| match row.cells.first() {
+                Some(Cell::Missing(why)) => Cell::Missing(why.clone()),
+                _ => Cell::Missing("not a scored row".into()),
+            });
+            row.cells.push(cell);
+        }
+        added.push(format!("{column} (held-out real {real:.2} against {csgn_label} {csgn:.2})"));
+    }
+    (!added.is_empty()).then(|| {
+        format!(
+            "The held-out real sequences score more than {:.0} % of {csgn_label} in {}: the estimator's \
+             small-sample bias is not small next to the differences between rows there, so the table also \
+             gives the bias-corrected FID_inf (Chong and Forsyth, \"Effectively Unbiased FID and Inception Score \
+             and where to find them\", CVPR 2020: the protocol's FID on random subsets of 1/2 to all of each \
+             group, a line fitted against 1 / group size, its value at 0). An FID_inf cell's interval is the \
+             bootstrap interval of its column moved by the correction. The verdict judges these columns on \
+             FID_inf.",
+            BIAS_SHARE * 100.0,
+            added.join(", ")
+        )
+    })
+}
 
 /// Whether trained CSGN has a lower FID than the untrained generator in every FID column of Table 2:
 /// `(column, trained, untrained)` for every column, or `None` when either row lacks numbers.
@@ -515,6 +744,37 @@ pub fn to_markdown(table: &TableResult) -> String {
             let _ = writeln!(out, "| {} | {} |", row.label, cells.join(" | "));
         }
     }
+    let budgeted: Vec<_> = table.rows.iter().filter_map(|r| r.budget.as_ref().map(|b| (r, b))).collect();
+    if !budgeted.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nBudgets of the generator rows (repeat 0's run): generator steps, clips per batch, critic steps per \
+             generator step, clips the generator saw (steps x batch), clips the critic saw (steps x batch x \
+             critic steps; the autoregressive baselines have no critic), and the CPU-seconds (all threads) and \
+             wall-clock seconds of training where the run recorded them.\n"
+        );
+        let _ = writeln!(
+            out,
+            "| Row | steps | batch | critic steps | clips seen by G | clips seen by the critic | CPU-s | wall-s |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+        let dash = || "—".to_string();
+        let seconds = |s: Option<f64>| s.map_or("not recorded".to_string(), |s| format!("{s:.0}"));
+        for (row, b) in budgeted {
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                row.label,
+                b.steps,
+                b.batch_size,
+                b.n_critic.map_or_else(dash, |k| k.to_string()),
+                b.generator_clips,
+                b.critic_clips.map_or_else(dash, |c| c.to_string()),
+                if b.steps == 0 { dash() } else { seconds(b.cpu_seconds) },
+                if b.steps == 0 { dash() } else { seconds(b.wall_seconds) },
+            );
+        }
+    }
     if let Some(spread) = &table.seed_spread {
         let _ = writeln!(out, "\n{}", spread.markdown());
     }
@@ -541,30 +801,54 @@ fn n_repeats(table: &TableResult) -> usize {
 }
 
 /// The CSV columns of one measured column: the value alone with a single repeat; with `K` repeats the
-/// mean, the standard deviation and the value of every repeat.
-fn csv_header_of(column: &str, repeats: usize) -> Vec<String> {
-    if repeats == 1 {
-        return vec![column.to_string()];
+/// mean, the standard deviation and the value of every repeat; with `interval`, the bootstrap interval's
+/// `low` and `high` after the value.
+fn csv_header_of(column: &str, repeats: usize, interval: bool) -> Vec<String> {
+    let mut header = vec![column.to_string()];
+    if interval {
+        header.extend([format!("{column} low"), format!("{column} high")]);
     }
-    let mut header = vec![column.to_string(), format!("{column} sd")];
-    header.extend((1..=repeats).map(|r| format!("{column} repeat {r}")));
+    if repeats > 1 {
+        header.push(format!("{column} sd"));
+        header.extend((1..=repeats).map(|r| format!("{column} repeat {r}")));
+    }
     header
 }
 
 /// The CSV fields of one cell under [`csv_header_of`]'s columns.
-fn csv_fields_of(cell: &Cell, repeats: usize) -> Vec<String> {
-    let mut fields = match cell {
-        Cell::Value(v) => vec![format!("{v}")],
-        Cell::Spread(spread) => {
-            let mut fields = vec![format!("{}", spread.mean), format!("{}", spread.sd)];
-            fields.extend(spread.values.iter().map(|v| format!("{v}")));
-            fields
+fn csv_fields_of(cell: &Cell, repeats: usize, interval: bool) -> Vec<String> {
+    let spread_fields = |spread: Option<&Spread>| -> Vec<String> {
+        if repeats == 1 {
+            return Vec::new();
         }
-        Cell::Missing(why) => vec![format!("missing: {why}")],
+        let mut fields = vec![spread.map_or(String::new(), |s| format!("{}", s.sd))];
+        fields.extend(
+            (0..repeats)
+                .map(|r| spread.and_then(|s| s.values.get(r)).map_or(String::new(), |v| format!("{v}"))),
+        );
+        fields
     };
-    let width = if repeats == 1 { 1 } else { repeats + 2 };
-    fields.resize(width, String::new());
+    let interval_fields = |i: Option<&Interval>| -> Vec<String> {
+        if !interval {
+            return Vec::new();
+        }
+        match i {
+            Some(i) => vec![format!("{}", i.low), format!("{}", i.high)],
+            None => vec![String::new(), String::new()],
+        }
+    };
+    let mut fields = match cell {
+        Cell::Missing(why) => vec![format!("missing: {why}")],
+        _ => vec![format!("{}", cell.value().expect("not missing"))],
+    };
+    fields.extend(interval_fields(cell.interval()));
+    fields.extend(spread_fields(cell.spread()));
     fields
+}
+
+/// Whether any row's cell in measured column `col` has a bootstrap interval.
+fn column_has_interval(table: &TableResult, col: usize) -> bool {
+    table.rows.iter().any(|r| r.cells.get(col).and_then(Cell::interval).is_some())
 }
 
 /// The table as CSV: `group,row,<measured columns>,paper <columns>,run,<diagnostics columns>`, values
@@ -572,16 +856,17 @@ fn csv_fields_of(cell: &Cell, repeats: usize) -> Vec<String> {
 /// and `repeat 1` ... `repeat K`.
 pub fn to_csv(table: &TableResult) -> String {
     let repeats = n_repeats(table);
+    let intervals: Vec<bool> = (0..table.columns.len()).map(|col| column_has_interval(table, col)).collect();
     let mut header = vec!["group".to_string(), "row".to_string()];
-    header.extend(table.columns.iter().flat_map(|c| csv_header_of(c, repeats)));
+    header.extend(table.columns.iter().zip(&intervals).flat_map(|(c, &i)| csv_header_of(c, repeats, i)));
     header.extend(table.paper_columns.iter().map(|c| format!("paper {c}")));
     header.push("run".to_string());
-    header.extend(DIAGNOSTIC_COLUMNS.iter().flat_map(|c| csv_header_of(c, repeats)));
+    header.extend(DIAGNOSTIC_COLUMNS.iter().flat_map(|c| csv_header_of(c, repeats, false)));
     let mut out = header.iter().map(|h| csv_field(h)).collect::<Vec<_>>().join(",");
     out.push('\n');
     for row in &table.rows {
         let mut fields = vec![row.group.clone(), row.label.clone()];
-        fields.extend(row.cells.iter().flat_map(|c| csv_fields_of(c, repeats)));
+        fields.extend(row.cells.iter().zip(&intervals).flat_map(|(c, &i)| csv_fields_of(c, repeats, i)));
         match &row.paper {
             Some(values) => fields.extend(values.iter().map(|v| v.map_or(String::new(), |v| format!("{v}")))),
             None => fields.extend(table.paper_columns.iter().map(|_| String::new())),
@@ -589,8 +874,8 @@ pub fn to_csv(table: &TableResult) -> String {
         fields.push(row.run.clone().unwrap_or_default());
         for col in 0..DIAGNOSTIC_COLUMNS.len() {
             match row.diagnostic_cells.get(col) {
-                Some(cell) => fields.extend(csv_fields_of(cell, repeats)),
-                None => fields.extend(csv_header_of("", repeats).into_iter().map(|_| String::new())),
+                Some(cell) => fields.extend(csv_fields_of(cell, repeats, false)),
+                None => fields.extend(csv_header_of("", repeats, false).into_iter().map(|_| String::new())),
             }
         }
         out.push_str(&fields.iter().map(|f| csv_field(f)).collect::<Vec<_>>().join(","));

@@ -12,7 +12,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use csgn_metrics::{EvalConfig, Report, evaluate};
+use csgn_metrics::{
+    Bootstrap, BootstrapConfig, EvalConfig, FidInfinity, FidInfinityConfig, Protocol, Report, bootstrap,
+    fid_infinity, score_features, snippet_features,
+};
 use csgn_train::baselines::{BaselineConfig, BaselineModel, BaselineTrainer};
 use csgn_train::config::{InverseSchedule, TrainConfig};
 use csgn_train::diagnostics::SampleDiagnostics;
@@ -22,6 +25,10 @@ use ndarray::{Array4, Axis, s, stack};
 use serde::{Deserialize, Serialize};
 
 use crate::classifier::Evaluator;
+
+/// The process CPU time helper shared with the Rust bench commands.
+#[path = "../../bench/cpu_time.rs"]
+mod cpu_time;
 use crate::plan::{RunKind, RunSpec, ScaleSettings, config_hash};
 use crate::progress::Progress;
 
@@ -39,6 +46,46 @@ pub struct DoneInfo {
     pub train_seconds: f64,
     /// Mean seconds per step.
     pub seconds_per_step: f64,
+    /// CPU-seconds (user + system, all threads) of training over all invocations, when every
+    /// invocation that trained the run recorded them (absent for runs finished before they were
+    /// recorded, and off Linux).
+    #[serde(default)]
+    pub cpu_seconds: Option<f64>,
+}
+
+/// The file in a run folder that adds up the CPU-seconds of training over invocations.
+pub const CPU_SECONDS: &str = "cpu-seconds.json";
+
+/// The CPU time a run has used so far, summed over the invocations that trained it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct CpuRecord {
+    /// CPU-seconds so far.
+    seconds: f64,
+    /// Whether every invocation since step 0 was recorded.
+    complete: bool,
+}
+
+/// Adds `seconds` of CPU time to the run folder's record (a fresh run starts a complete record; a
+/// resumed run without one starts an incomplete record) and returns the total when it is complete.
+fn add_cpu_seconds(dir: &Path, seconds: Option<f64>, fresh: bool) -> Result<Option<f64>> {
+    let path = dir.join(CPU_SECONDS);
+    let previous = fs::read_to_string(&path).ok().and_then(|t| serde_json::from_str::<CpuRecord>(&t).ok());
+    let mut record = match (previous, fresh) {
+        (Some(record), false) => record,
+        (_, true) => CpuRecord { seconds: 0.0, complete: true },
+        (None, false) => CpuRecord { seconds: 0.0, complete: false },
+    };
+    match seconds {
+        Some(s) => record.seconds += s,
+        None => record.complete = false,
+    }
+    write_atomic(&path, &serde_json::to_string_pretty(&record)?)?;
+    Ok(record.complete.then_some(record.seconds))
+}
+
+/// CPU-seconds of this process since `start` (both from [`cpu_time::process_cpu_seconds`]).
+fn cpu_since(start: Option<f64>) -> Option<f64> {
+    Some(cpu_time::process_cpu_seconds()? - start?)
 }
 
 /// How `ensure_trained` left a run.
@@ -167,10 +214,12 @@ fn ensure_baseline_trained(
     progress.skip(trainer.step() as f64 * step_seconds);
     let mut trained_now = 0;
     let started = Instant::now();
+    let cpu_start = cpu_time::process_cpu_seconds();
     while trainer.step() < total {
         let chunk = budget.map_or(10, |b| b.min(10));
         if chunk == 0 {
             // `run_steps` checkpoints when it stops, so the run resumes from here.
+            add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
             return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
         }
         let before = trainer.step();
@@ -183,8 +232,13 @@ fn ensure_baseline_trained(
         progress.advance(done, done as f64 * step_seconds);
     }
     let train_seconds = started.elapsed().as_secs_f64();
-    let info =
-        DoneInfo { steps: total, train_seconds, seconds_per_step: train_seconds / trained_now.max(1) as f64 };
+    let cpu_seconds = add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
+    let info = DoneInfo {
+        steps: total,
+        train_seconds,
+        seconds_per_step: train_seconds / trained_now.max(1) as f64,
+        cpu_seconds,
+    };
     write_atomic(&dir.join(DONE), &serde_json::to_string_pretty(&info)?)?;
     Ok(TrainStatus::Done { info, trained_now, resumed_from })
 }
@@ -244,11 +298,13 @@ pub fn ensure_trained(
     let diagnostics_path = dir.join(files::DIAGNOSTICS);
     let mut trained_now = 0;
     let mut last_saved = trainer.step();
+    let cpu_start = cpu_time::process_cpu_seconds();
     while trainer.step() < total {
         if budget.is_some_and(|b| b == 0) {
             if last_saved != trainer.step() {
                 trainer.save_checkpoint()?;
             }
+            add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
             return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
         }
         let log = trainer.train_step()?;
@@ -273,10 +329,15 @@ pub fn ensure_trained(
         ));
         progress.advance(1, step_seconds);
     }
+    let cpu_seconds = add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
     let logs = read_log(&dir)?;
     let train_seconds: f64 = logs.iter().map(|l| l.step_time_s).sum();
-    let info =
-        DoneInfo { steps: total, train_seconds, seconds_per_step: train_seconds / total.max(1) as f64 };
+    let info = DoneInfo {
+        steps: total,
+        train_seconds,
+        seconds_per_step: train_seconds / total.max(1) as f64,
+        cpu_seconds,
+    };
     write_atomic(&dir.join(DONE), &serde_json::to_string_pretty(&info)?)?;
     Ok(TrainStatus::Done { info, trained_now, resumed_from })
 }
@@ -315,6 +376,94 @@ pub struct Evaluation {
     /// Bone lengths, joint speed and value range of all generated sequences against the held-out real
     /// clips ([`crate::classifier::Evaluator::reference`]), in data units.
     pub diagnostics: SampleDiagnostics,
+    /// Percentile bootstrap intervals of every protocol's FID and IS over the sequences.
+    pub bootstrap: Bootstrap,
+    /// FID_inf of every protocol whose groups are large enough to fit it.
+    pub fid_inf: Vec<FidInfinity>,
+}
+
+/// Bootstrap resamples of every evaluation.
+pub const BOOTSTRAP_RESAMPLES: usize = 200;
+
+/// The bootstrap settings of an evaluation sampled with `seed`.
+pub fn bootstrap_config(seed: u64) -> BootstrapConfig {
+    BootstrapConfig { resamples: BOOTSTRAP_RESAMPLES, level: crate::report::INTERVAL_LEVEL, seed }
+}
+
+/// The FID_inf settings of an evaluation sampled with `seed`.
+pub fn fid_inf_config(seed: u64) -> FidInfinityConfig {
+    FidInfinityConfig { seed, ..FidInfinityConfig::default() }
+}
+
+/// The scores of sequences `(N, C, T, V)`: the protocols, their bootstrap, FID_inf and the sample
+/// diagnostics, with the bootstrap and the FID_inf subsets drawn from `seed`.
+pub struct Scored {
+    /// FID and IS in the protocols of the evaluation settings.
+    pub report: Report,
+    /// Their bootstrap intervals.
+    pub bootstrap: Bootstrap,
+    /// FID_inf where it can be fitted.
+    pub fid_inf: Vec<FidInfinity>,
+    /// The sample diagnostics.
+    pub diagnostics: SampleDiagnostics,
+}
+
+/// Scores `samples` with the evaluation classifier: the classifier runs once, the protocols, the
+/// bootstrap and FID_inf read its features.
+pub fn score_samples(
+    samples: Array4<f32>,
+    evaluator: &Evaluator,
+    eval_config: &EvalConfig,
+    seed: u64,
+) -> Result<Scored> {
+    let features = snippet_features(&evaluator.classifier, samples.view(), eval_config)?;
+    let report = score_features(&features, &evaluator.real, eval_config)?;
+    let (f, p) = (features.features.view(), features.probabilities.view());
+    let bootstrap = bootstrap(
+        f,
+        p,
+        &evaluator.real,
+        &eval_config.protocols,
+        eval_config.is_splits,
+        &bootstrap_config(seed),
+    )?;
+    let fid_inf = eval_config
+        .protocols
+        .iter()
+        .filter_map(|&protocol| fid_infinity(f, &evaluator.real, protocol, &fid_inf_config(seed)).ok())
+        .collect();
+    let diagnostics =
+        SampleDiagnostics::of(root_centred(samples).view(), &evaluator.bones, &evaluator.reference);
+    Ok(Scored { report, bootstrap, fid_inf, diagnostics })
+}
+
+/// The cache key of an evaluation: [`EVALUATION_VERSION`], the classifier, the real statistics'
+/// size, the sequences' count and length, the seed, the evaluation settings and the bootstrap and
+/// FID_inf settings, and `extra` (what identifies the scored sequences beyond those).
+pub fn evaluation_key<T: Serialize>(
+    evaluator: &Evaluator,
+    settings: &ScaleSettings,
+    seed: u64,
+    eval_config: &EvalConfig,
+    extra: &T,
+) -> String {
+    config_hash(&(
+        EVALUATION_VERSION,
+        evaluator.classifier.fingerprint(),
+        evaluator.real.n_samples,
+        settings.n_sequences,
+        settings.n_frames(),
+        seed,
+        eval_config,
+        bootstrap_config(seed),
+        fid_inf_config(seed),
+        extra,
+    ))
+}
+
+/// Which protocols an FID_inf list covers, for tests and the report.
+pub fn fid_inf_of(fits: &[FidInfinity], protocol: Protocol) -> Option<&FidInfinity> {
+    fits.iter().find(|f| f.protocol == protocol)
 }
 
 /// `x` `(N, C, T, V)` with every sequence translated so that its first frame's root joint (joint 0)
@@ -331,8 +480,8 @@ pub fn root_centred(mut x: Array4<f32>) -> Array4<f32> {
 }
 
 /// Bumped when an evaluation's contents change, so that cached evaluations are recomputed (4: CSGN
-/// samples carry the generator's edge margin).
-const EVALUATION_VERSION: u32 = 4;
+/// samples carry the generator's edge margin; 5: bootstrap intervals and FID_inf).
+pub const EVALUATION_VERSION: u32 = 5;
 
 /// The file holding the first generated sequence of an evaluation, `(1, C, T, V)` in data units.
 pub fn sample_path(spec: &RunSpec, which: Which) -> PathBuf {
@@ -354,15 +503,7 @@ pub fn evaluate_run(
 ) -> Result<Evaluation> {
     let dir = run_dir(spec);
     let eval_config = EvalConfig::default();
-    let key = config_hash(&(
-        EVALUATION_VERSION,
-        evaluator.classifier.fingerprint(),
-        evaluator.real.n_samples,
-        settings.n_sequences,
-        settings.n_frames(),
-        sample_seed,
-        &eval_config,
-    ));
+    let key = evaluation_key(evaluator, settings, sample_seed, &eval_config, &());
     let cache = dir.join(format!("eval-{}-{key}.json", which.name()));
     if let Ok(text) = fs::read_to_string(&cache)
         && let Ok(evaluation) = serde_json::from_str::<Evaluation>(&text)
@@ -396,7 +537,7 @@ pub fn evaluate_run(
             let n_frames = match model.fixed_length() {
                 Some(fixed) => {
                     // Two-Stage: one clip of its fixed length; Short only, as the paper.
-                    eval_config.protocols = vec![csgn_metrics::Protocol::Short];
+                    eval_config.protocols = vec![Protocol::Short];
                     let snippet = crate::plan::SNIPPET_LEN;
                     anyhow::ensure!(
                         fixed >= snippet,
@@ -416,9 +557,8 @@ pub fn evaluate_run(
     let sample_path = sample_path(spec, which);
     write_npy(&sample_path, &samples.slice(s![0..1, .., .., ..]).to_owned())?;
     let started = Instant::now();
-    let report = evaluate(&evaluator.classifier, &evaluator.real, samples.view(), &eval_config)?;
-    let diagnostics =
-        SampleDiagnostics::of(root_centred(samples).view(), &evaluator.bones, &evaluator.reference);
+    let Scored { report, bootstrap, fid_inf, diagnostics } =
+        score_samples(samples, evaluator, &eval_config, sample_seed)?;
     progress.advance(1, per_unit);
     let evaluation = Evaluation {
         report,
@@ -427,6 +567,8 @@ pub fn evaluate_run(
         score_seconds: started.elapsed().as_secs_f64(),
         sample_path,
         diagnostics,
+        bootstrap,
+        fid_inf,
     };
     write_atomic(&cache, &serde_json::to_string_pretty(&evaluation)?)?;
     Ok(evaluation)

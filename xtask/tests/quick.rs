@@ -124,6 +124,24 @@ fn output_is_complete_and_consistent() {
             for (col, cell) in row.cells.iter().enumerate() {
                 let json_cell = &json_rows[row_idx]["cells"][col];
                 match cell {
+                    Cell::Estimate(e) => {
+                        let v = e.value;
+                        assert!(v.is_finite(), "{stem} {} {}: {v}", row.label, table.columns[col]);
+                        assert!(e.interval.low <= e.interval.high, "{stem} {}: {:?}", row.label, e.interval);
+                        assert!(e.spread.is_none(), "{stem} {}: a single repeat has no spread", row.label);
+                        assert!(
+                            close(json_cell["value"].as_f64().unwrap(), v),
+                            "{stem} {}: {json_cell}",
+                            row.label
+                        );
+                        assert!(close(json_cell["interval"]["low"].as_f64().unwrap(), e.interval.low));
+                        assert!(
+                            report
+                                .contains(&format!("{v:.2} [{:.2}, {:.2}]", e.interval.low, e.interval.high))
+                        );
+                        assert!(csv_lines[row_idx + 1].contains(&format!("{v}")));
+                        assert!(csv_lines[row_idx + 1].contains(&format!("{}", e.interval.high)));
+                    }
                     Cell::Value(v) => {
                         assert!(v.is_finite(), "{stem} {} {}: {v}", row.label, table.columns[col]);
                         assert!(
@@ -138,15 +156,26 @@ fn output_is_complete_and_consistent() {
                         panic!("{stem} {}: a single repeat gives plain values, got {spread:?}", row.label)
                     }
                     Cell::Missing(why) => {
-                        // Only baseline rows may be missing at the quick scale, with a reason.
+                        // Only baseline rows and the parameter columns of calibration rows may be missing
+                        // at the quick scale, with a reason.
                         assert!(!why.is_empty());
-                        assert_eq!(table.table, TableId::Table2, "{} {}", stem, row.label);
-                        assert!(xtask::plan::BASELINES.contains(&row.label.as_str()));
+                        let calibration_params = row.group == xtask::calibration::GROUP && col < 3;
+                        assert!(
+                            calibration_params || table.table == TableId::Table2,
+                            "{} {} {}: {why}",
+                            stem,
+                            row.label,
+                            table.columns[col]
+                        );
+                        assert!(calibration_params || xtask::plan::BASELINES.contains(&row.label.as_str()));
                         assert!(report.contains(&format!("missing: {why}")));
                     }
                 }
             }
-            if row.label.starts_with("CSGN") || table.table != TableId::Table2 {
+            if row.group == xtask::calibration::GROUP {
+                let scores = if table.table == TableId::Table4 { &row.cells[3..] } else { &row.cells[..] };
+                assert!(scores.iter().all(|c| c.value().is_some()), "{stem} {} must be scored", row.label);
+            } else if row.label.starts_with("CSGN") || table.table != TableId::Table2 {
                 assert!(row.cells.iter().all(|c| c.value().is_some()), "{stem} {} must be filled", row.label);
             }
         }
@@ -249,4 +278,64 @@ fn every_evaluated_row_has_sample_diagnostics_in_the_report() {
     // near-point output lies inside the data's range.
     let untrained = t2.row("CSGN, untrained").and_then(|r| r.diagnostics.as_ref()).expect("diagnostics");
     assert!(untrained.frac_frames_out_of_range < 0.5, "{untrained:?}");
+}
+
+/// Issue 16: calibration rows in every table, a bootstrap interval on every score, budgets, and the
+/// verdict on the paper's claims at the top of the report.
+#[test]
+fn calibration_rows_intervals_budgets_and_the_verdict_are_written() {
+    let f = fixture();
+    let report = read(&f.out.join("REPORT.md"));
+    let labels: Vec<&str> = xtask::calibration::Calibration::ALL.iter().map(|c| c.label()).collect();
+    for table in &f.third.tables {
+        let calibration: Vec<&str> = table
+            .rows
+            .iter()
+            .filter(|r| r.group == xtask::calibration::GROUP)
+            .map(|r| r.label.as_str())
+            .collect();
+        assert_eq!(calibration, labels, "{}", table.table);
+        // Every FID and IS cell of the CSGN row and the calibration rows carries an interval.
+        for row in table.rows.iter().filter(|r| r.group == xtask::calibration::GROUP || r.label == "CSGN") {
+            for (protocol, column) in xtask::report::fid_columns(table.table) {
+                let cell = row.cell(&table.columns, column).unwrap();
+                let interval =
+                    cell.interval().unwrap_or_else(|| panic!("{} {} {column}", table.table, row.label));
+                assert!(interval.low.is_finite() && interval.low <= interval.high, "{protocol:?}");
+            }
+        }
+        let csv = read(&f.out.join(format!("{}.csv", table.table.stem())));
+        let column = xtask::report::fid_columns(table.table)[0].1;
+        assert!(csv.lines().next().unwrap().contains(&format!("{column} low,{column} high")), "{csv}");
+        // The held-out real sequences score better than their frozen and shuffled copies in FID.
+        let fid =
+            |label: &str| table.row(label).unwrap().cell(&table.columns, column).unwrap().value().unwrap();
+        assert!(fid("real, held out") < fid("real, first frame frozen"), "{}", table.table);
+        // Budgets of the trained rows: steps, clips seen and (on Linux) CPU-seconds.
+        let csgn = table.row("CSGN").or_else(|| table.row("0 ~ 10")).expect("a CSGN row");
+        let budget = csgn.budget.as_ref().expect("a budget");
+        assert_eq!(budget.steps, quick_steps());
+        assert_eq!(budget.generator_clips, quick_steps() * budget.batch_size as u64);
+        assert_eq!(budget.critic_clips, Some(budget.generator_clips * budget.n_critic.unwrap() as u64));
+        if cfg!(target_os = "linux") {
+            assert!(budget.cpu_seconds.is_some_and(|s| s > 0.0), "{budget:?}");
+        }
+    }
+    assert!(report.contains("Calibration rows (group `calibration`)"), "{report}");
+    assert!(report.contains("200 resamples"), "{report}");
+    assert!(report.contains("Budgets of the generator rows"), "{report}");
+    let t2 = table(&f.third, TableId::Table2);
+    assert_eq!(t2.row("CSGN, untrained").and_then(|r| r.budget.as_ref()).map(|b| b.steps), Some(0));
+    // The verdict comes first, with its one-line count.
+    let claims = report.find("## The paper's claims").expect("a verdict section");
+    assert!(claims < report.find("## Data and protocol").unwrap());
+    assert!(claims < report.find("## Tables").unwrap());
+    let results: serde_json::Value = serde_json::from_str(&read(&f.out.join("results.json"))).unwrap();
+    let n_claims = results["verdict"]["claims"].as_array().unwrap().len();
+    assert!(n_claims >= 18, "{n_claims} claims");
+    assert!(report.contains(&format!(" of {n_claims} hold, ")), "{report}");
+    // The quick scale has Table 2's CSGN and ERD: the CSGN-beats-the-baselines claims are judged.
+    let first = &results["verdict"]["claims"][0];
+    assert_ne!(first["outcome"], "not_measured", "{first}");
+    assert!(first["evidence"].as_str().unwrap().contains("CSGN"), "{first}");
 }

@@ -1,0 +1,820 @@
+//! The paper's claims as checkable statements: every claim of sections 6.2 and 6.3 about Tables 2, 3
+//! and 4, judged on our numbers as *holds* (separated in the paper's direction), *contradicted*
+//! (separated the other way), *not separated*, or *not measured* (the rows are not in this run).
+//!
+//! Two rows are separated on a column when, with `--repeats`, their means differ by more than the sum
+//! of their standard deviations over the seeds ([`crate::report::Spread::separated`]), and otherwise
+//! when their 95 % bootstrap intervals do not overlap. A quantity derived within rows (one row's
+//! ensemble against its time FID, a difference of gaps) is separated from 0 when its spread over the
+//! seeds is smaller than its mean, or else when its bootstrap interval (the replicates of one
+//! evaluation share their resample, so they pair) excludes 0. FID columns are judged on FID_inf where a
+//! table shows it ([`crate::report::verdict_column`]). The same tests run on the paper's own numbers,
+//! as exact values.
+
+use std::fmt::Write as _;
+
+use csgn_metrics::Interval;
+use csgn_metrics::bootstrap::percentile_interval;
+use serde::Serialize;
+
+use crate::options::TableId;
+use crate::plan::BASELINES;
+use crate::report::{Cell, INTERVAL_LEVEL, Spread, TableResult, verdict_column};
+
+/// How a claim fares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Separated in the paper's direction.
+    Holds,
+    /// Separated against the paper's direction.
+    Contradicted,
+    /// Measured, but the numbers do not tell the two sides apart.
+    NotSeparated,
+    /// Not measured: the rows are not in this run or have no numbers.
+    NotMeasured,
+}
+
+impl Outcome {
+    /// The word of the report.
+    pub fn text(self) -> &'static str {
+        match self {
+            Outcome::Holds => "holds",
+            Outcome::Contradicted => "contradicted",
+            Outcome::NotSeparated => "not separated",
+            Outcome::NotMeasured => "not measured",
+        }
+    }
+
+    /// All parts must hold: contradicted when any part is, holds when every measured part does, not
+    /// measured when none is.
+    pub fn all(parts: &[Outcome]) -> Outcome {
+        let measured: Vec<Outcome> = parts.iter().copied().filter(|&o| o != Outcome::NotMeasured).collect();
+        if measured.is_empty() {
+            Outcome::NotMeasured
+        } else if measured.contains(&Outcome::Contradicted) {
+            Outcome::Contradicted
+        } else if measured.iter().all(|&o| o == Outcome::Holds) {
+            Outcome::Holds
+        } else {
+            Outcome::NotSeparated
+        }
+    }
+
+    /// One part must hold: holds when any part does, contradicted when every measured part is.
+    pub fn any(parts: &[Outcome]) -> Outcome {
+        let measured: Vec<Outcome> = parts.iter().copied().filter(|&o| o != Outcome::NotMeasured).collect();
+        if measured.is_empty() {
+            Outcome::NotMeasured
+        } else if measured.contains(&Outcome::Holds) {
+            Outcome::Holds
+        } else if measured.iter().all(|&o| o == Outcome::Contradicted) {
+            Outcome::Contradicted
+        } else {
+            Outcome::NotSeparated
+        }
+    }
+}
+
+/// One claim of the paper with its outcome on our numbers and on the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Claim {
+    /// The table the claim is about.
+    pub table: TableId,
+    /// The paper's section.
+    pub section: &'static str,
+    /// The claim as a checkable statement.
+    pub statement: String,
+    /// Our numbers behind the outcome.
+    pub evidence: String,
+    /// The outcome on our numbers.
+    pub outcome: Outcome,
+    /// The outcome of the same test on the paper's numbers (exact values).
+    pub paper: Outcome,
+}
+
+/// The verdict: every claim, and the rule that was applied.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    /// The claims in the paper's order.
+    pub claims: Vec<Claim>,
+    /// What "separated" meant.
+    pub rule: String,
+}
+
+/// Where a claim's numbers come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    /// Our cells (intervals, spreads).
+    Ours,
+    /// The paper's numbers, exact.
+    Paper,
+}
+
+/// A claim's share of the short FID within which CSGN's ensemble FID counts as close to it (the paper:
+/// 5.86 against 6.03 and 23.49 against 22.60, 3 % and 4 %).
+pub const CLOSE_SHARE: f64 = 0.1;
+
+struct Ctx<'a> {
+    tables: &'a [TableResult],
+}
+
+impl Ctx<'_> {
+    fn table(&self, id: TableId) -> Option<&TableResult> {
+        self.tables.iter().find(|t| t.table == id)
+    }
+
+    /// The cell of row `label` in `column` of table `id` (ours: the verdict column, FID_inf where shown),
+    /// when it has a value.
+    fn cell(&self, source: Source, id: TableId, label: &str, column: &str) -> Option<Cell> {
+        let table = self.table(id)?;
+        let row = table.row(label)?;
+        let cell = match source {
+            Source::Ours => row.cell(&table.columns, &verdict_column(table, column))?.clone(),
+            Source::Paper => {
+                let idx = table.paper_columns.iter().position(|c| c == column)?;
+                Cell::Value((*row.paper.as_ref()?.get(idx)?)?)
+            }
+        };
+        cell.value().is_some().then_some(cell)
+    }
+
+    /// The labels of Table 2's baseline rows in this run.
+    fn baselines(&self) -> Vec<&'static str> {
+        let Some(table) = self.table(TableId::Table2) else { return Vec::new() };
+        BASELINES.iter().copied().filter(|b| table.row(b).is_some()).collect()
+    }
+}
+
+/// Whether `a` is better than `b` (lower when `lower_is_better`), by the rule of the module.
+fn compare(a: &Cell, b: &Cell, lower_is_better: bool, source: Source) -> Outcome {
+    let (Some(va), Some(vb)) = (a.value(), b.value()) else { return Outcome::NotMeasured };
+    let separated = match source {
+        Source::Paper => va != vb,
+        Source::Ours => match (a.spread(), b.spread(), a.interval(), b.interval()) {
+            (Some(sa), Some(sb), _, _) => sa.separated(sb),
+            (_, _, Some(ia), Some(ib)) => !ia.overlaps(ib),
+            _ => false,
+        },
+    };
+    let a_better = if lower_is_better { va < vb } else { va > vb };
+    match (separated, a_better) {
+        (false, _) => Outcome::NotSeparated,
+        (true, true) => Outcome::Holds,
+        (true, false) => Outcome::Contradicted,
+    }
+}
+
+/// A linear combination of cells: its value, and its bootstrap interval (from paired replicates) and
+/// spread over the repeats where every cell has them.
+#[derive(Debug, Clone, PartialEq)]
+struct Derived {
+    value: f64,
+    interval: Option<Interval>,
+    spread: Option<Spread>,
+}
+
+impl Derived {
+    fn of(terms: &[(f64, &Cell)]) -> Option<Derived> {
+        let value = terms.iter().map(|(c, cell)| cell.value().map(|v| c * v)).sum::<Option<f64>>()?;
+        let replicates: Option<Vec<&[f64]>> = terms.iter().map(|(_, cell)| cell.replicates()).collect();
+        let interval = replicates.and_then(|reps| {
+            let n = reps[0].len();
+            reps.iter().all(|r| r.len() == n).then(|| {
+                let combined: Vec<f64> =
+                    (0..n).map(|b| terms.iter().zip(&reps).map(|((c, _), r)| c * r[b]).sum()).collect();
+                percentile_interval(&combined, INTERVAL_LEVEL)
+            })
+        });
+        let spreads: Option<Vec<&Spread>> = terms.iter().map(|(_, cell)| cell.spread()).collect();
+        let spread = spreads.and_then(|spreads| {
+            let k = spreads[0].values.len();
+            if !spreads.iter().all(|s| s.values.len() == k) {
+                return None;
+            }
+            let values: Vec<f64> =
+                (0..k).map(|r| terms.iter().zip(&spreads).map(|((c, _), s)| c * s.values[r]).sum()).collect();
+            Spread::of(&values)
+        });
+        Some(Derived { value, interval, spread })
+    }
+
+    /// Whether the quantity is positive, by the rule of the module.
+    fn positive(&self, source: Source) -> Outcome {
+        let separated = match (source, &self.spread, &self.interval) {
+            (Source::Paper, _, _) => self.value != 0.0,
+            (Source::Ours, Some(spread), _) => spread.mean.abs() > spread.sd,
+            (Source::Ours, None, Some(interval)) => !interval.contains(0.0),
+            (Source::Ours, None, None) => false,
+        };
+        match (separated, self.value > 0.0) {
+            (false, _) => Outcome::NotSeparated,
+            (true, true) => Outcome::Holds,
+            (true, false) => Outcome::Contradicted,
+        }
+    }
+
+    /// Whether `|value| <= tolerance`, by the rule of the module: holds when the whole interval (or
+    /// `mean ± sd`) lies within the tolerance, contradicted when it lies wholly outside.
+    fn within(&self, tolerance: f64, source: Source) -> Outcome {
+        let (low, high) = match (source, &self.spread, &self.interval) {
+            (Source::Paper, _, _) => (self.value, self.value),
+            (Source::Ours, Some(s), _) => (s.mean - s.sd, s.mean + s.sd),
+            (Source::Ours, None, Some(i)) => (i.low, i.high),
+            (Source::Ours, None, None) => return Outcome::NotSeparated,
+        };
+        if low >= -tolerance && high <= tolerance {
+            Outcome::Holds
+        } else if low > tolerance || high < -tolerance {
+            Outcome::Contradicted
+        } else {
+            Outcome::NotSeparated
+        }
+    }
+
+    fn text(&self) -> String {
+        let mut text = format!("{:.2}", self.value);
+        if let Some(s) = &self.spread {
+            let _ = write!(text, " ± {:.2}", s.sd);
+        }
+        if let Some(i) = &self.interval {
+            let _ = write!(text, " [{:.2}, {:.2}]", i.low, i.high);
+        }
+        text
+    }
+}
+
+/// A judged part of a claim and its sentence.
+struct Part {
+    outcome: Outcome,
+    text: String,
+}
+
+/// `a` (row `la`) better than `b` (row `lb`) on `column`.
+fn pairwise(
+    ctx: &Ctx<'_>,
+    source: Source,
+    (ta, la): (TableId, &str),
+    (tb, lb): (TableId, &str),
+    column: &str,
+    column_b: &str,
+    lower_is_better: bool,
+) -> Part {
+    match (ctx.cell(source, ta, la, column), ctx.cell(source, tb, lb, column_b)) {
+        (Some(a), Some(b)) => {
+            let outcome = compare(&a, &b, lower_is_better, source);
+            let text = if column == column_b {
+                format!("{column}: {la} {} vs {lb} {} ({})", a.text(), b.text(), outcome.text())
+            } else {
+                format!("{la} {column} {} vs {lb} {column_b} {} ({})", a.text(), b.text(), outcome.text())
+            };
+            Part { outcome, text }
+        }
+        _ => Part { outcome: Outcome::NotMeasured, text: String::new() },
+    }
+}
+
+fn summarise(parts: Vec<Part>, combine: fn(&[Outcome]) -> Outcome) -> (Outcome, String) {
+    let outcome = combine(&parts.iter().map(|p| p.outcome).collect::<Vec<_>>());
+    let texts: Vec<String> = parts.into_iter().filter(|p| !p.text.is_empty()).map(|p| p.text).collect();
+    let evidence = if texts.is_empty() { "rows not in this run".to_string() } else { texts.join("; ") };
+    (outcome, evidence)
+}
+
+type Judge = Box<dyn Fn(&[TableResult], Source) -> (Outcome, String)>;
+
+/// The claims: table, section, statement and the test.
+fn claims(tables: &[TableResult]) -> Vec<(TableId, &'static str, String, Judge)> {
+    let mut out: Vec<(TableId, &'static str, String, Judge)> = Vec::new();
+    let t2 = TableId::Table2;
+    let ctx = Ctx { tables };
+    let baselines = ctx.baselines();
+    // Table 2: CSGN beats every baseline, column by column.
+    for (column, lower, what) in [
+        ("FID Short", true, "FID Short is lower"),
+        ("FID Ensemble", true, "FID Ensemble is lower"),
+        ("FID Time", true, "FID Time is lower"),
+        ("IS Short", false, "IS Short is higher"),
+        ("IS Ensemble", false, "IS Ensemble is higher"),
+        ("IS Time", false, "IS Time is higher"),
+    ] {
+        let bs = baselines.clone();
+        out.push((
+            t2,
+            "6.2",
+            format!("CSGN's {what} than every baseline's"),
+            Box::new(move |tables: &[TableResult], source: Source| {
+                let ctx = &Ctx { tables };
+                let parts = bs
+                    .iter()
+                    .map(|b| pairwise(ctx, source, (t2, "CSGN"), (t2, *b), column, column, lower))
+                    .collect();
+                summarise(parts, Outcome::all)
+            }),
+        ));
+    }
+    // The autoregressive baselines' gap to CSGN grows from the ensemble to the time column.
+    for baseline in ["ERD", "acLSTM"] {
+        out.push((
+            t2,
+            "6.2",
+            format!(
+                "The FID gap between {baseline} and CSGN is larger in the time column than in the ensemble column"
+            ),
+            Box::new(move |tables: &[TableResult], source: Source| {
+                let ctx = &Ctx { tables };
+                let get = |label, column| ctx.cell(source, t2, label, column);
+                let (Some(bt), Some(ct), Some(be), Some(ce)) = (
+                    get(baseline, "FID Time"),
+                    get("CSGN", "FID Time"),
+                    get(baseline, "FID Ensemble"),
+                    get("CSGN", "FID Ensemble"),
+                ) else {
+                    return (Outcome::NotMeasured, "rows not in this run".into());
+                };
+                let gap_t = Derived::of(&[(1.0, &bt), (-1.0, &ct)]).expect("values");
+                let gap_e = Derived::of(&[(1.0, &be), (-1.0, &ce)]).expect("values");
+                let d = Derived::of(&[(1.0, &bt), (-1.0, &ct), (-1.0, &be), (1.0, &ce)]).expect("values");
+                let outcome = d.positive(source);
+                (
+                    outcome,
+                    format!(
+                        "gap in time {}, in ensemble {}; difference {} ({})",
+                        gap_t.text(),
+                        gap_e.text(),
+                        d.text(),
+                        outcome.text()
+                    ),
+                )
+            }),
+        ));
+    }
+    out.push((
+        t2,
+        "6.2",
+        format!(
+            "CSGN's FID Ensemble is close to its FID Short (within {:.0} % of FID Short)",
+            CLOSE_SHARE * 100.0
+        ),
+        Box::new(move |tables: &[TableResult], source: Source| {
+            let ctx = &Ctx { tables };
+            let (Some(e), Some(s)) =
+                (ctx.cell(source, t2, "CSGN", "FID Ensemble"), ctx.cell(source, t2, "CSGN", "FID Short"))
+            else {
+                return (Outcome::NotMeasured, "rows not in this run".into());
+            };
+            let d = Derived::of(&[(1.0, &e), (-1.0, &s)]).expect("values");
+            let tolerance = CLOSE_SHARE * s.value().expect("a value").abs();
+            let outcome = d.within(tolerance, source);
+            (
+                outcome,
+                format!(
+                    "FID Ensemble {} - FID Short {} = {} against ± {tolerance:.2} ({})",
+                    e.text(),
+                    s.text(),
+                    d.text(),
+                    outcome.text()
+                ),
+            )
+        }),
+    ));
+    let methods: Vec<&'static str> = std::iter::once("CSGN").chain(baselines.iter().copied()).collect();
+    out.push((
+        t2,
+        "6.2",
+        "Every method's FID Ensemble is lower than its FID Time".into(),
+        Box::new(move |tables: &[TableResult], source: Source| {
+            let ctx = &Ctx { tables };
+            let parts = methods
+                .iter()
+                .map(|m| {
+                    match (ctx.cell(source, t2, m, "FID Time"), ctx.cell(source, t2, m, "FID Ensemble")) {
+                        (Some(t), Some(e)) => {
+                            let d = Derived::of(&[(1.0, &t), (-1.0, &e)]).expect("values");
+                            let outcome = d.positive(source);
+                            Part {
+                                outcome,
+                                text: format!("{m}: time - ensemble = {} ({})", d.text(), outcome.text()),
+                            }
+                        }
+                        _ => Part { outcome: Outcome::NotMeasured, text: String::new() },
+                    }
+                })
+                .collect();
+            summarise(parts, Outcome::all)
+        }),
+    ));
+    // Table 3.
+    let t3 = TableId::Table3;
+    let fid_columns = ["FID^e", "FID^t"];
+    let singles = ["1", "10", "100", "1000"];
+    for (label, name) in [("0", "sigma = 0"), ("inf", "sigma = inf")] {
+        out.push((
+            t3,
+            "6.3",
+            format!("{name} is worse than the best single length scale (FID^e and FID^t)"),
+            Box::new(move |tables: &[TableResult], source: Source| {
+                let ctx = &Ctx { tables };
+                let parts = fid_columns
+                    .iter()
+                    .map(|column| {
+                        let best = singles
+                            .iter()
+                            .filter_map(|s| ctx.cell(source, t3, s, column).map(|c| (*s, c)))
+                            .min_by(|a, b| {
+                                a.1.value().expect("a value").total_cmp(&b.1.value().expect("a value"))
+                            });
+                        match best {
+                            Some((single, _)) => {
+                                pairwise(ctx, source, (t3, single), (t3, label), column, column, true)
+                            }
+                            None => Part { outcome: Outcome::NotMeasured, text: String::new() },
+                        }
+                    })
+                    .collect();
+                summarise(parts, Outcome::all)
+            }),
+        ));
+    }
+    for large in ["100", "1000"] {
+        out.push((
+            t3,
+            "6.3",
+            format!("A single length scale of {large} fails: worse than the single scales 1 and 10 (FID^e and FID^t)"),
+            Box::new(move |tables: &[TableResult], source: Source| {
+                let ctx = &Ctx { tables };
+                let parts = fid_columns
+                    .iter()
+                    .flat_map(|column| {
+                        ["1", "10"].map(|small| pairwise(ctx, source, (t3, small), (t3, large), column, column, true))
+                    })
+                    .collect();
+                summarise(parts, Outcome::all)
+            }),
+        ));
+    }
+    out.push((
+        t3,
+        "6.3",
+        "The spectrum 0 ~ 10 or 0 ~ 100 beats every single length scale (FID^e and FID^t)".into(),
+        Box::new(move |tables: &[TableResult], source: Source| {
+            let ctx = &Ctx { tables };
+            let per_spectrum: Vec<(Outcome, String)> = ["0 ~ 10", "0 ~ 100"]
+                .iter()
+                .map(|spectrum| {
+                    let parts = fid_columns
+                        .iter()
+                        .flat_map(|column| {
+                            singles.map(|single| {
+                                pairwise(ctx, source, (t3, spectrum), (t3, single), column, column, true)
+                            })
+                        })
+                        .collect();
+                    let (outcome, text) = summarise(parts, Outcome::all);
+                    (outcome, format!("{spectrum}: {} [{text}]", outcome.text()))
+                })
+                .collect();
+            let outcome = Outcome::any(&per_spectrum.iter().map(|p| p.0).collect::<Vec<_>>());
+            (outcome, per_spectrum.into_iter().map(|p| p.1).collect::<Vec<_>>().join("; "))
+        }),
+    ));
+    let mikudance = ctx.table(t3).is_some_and(|t| t.paper_dataset == "MikuDance");
+    let (winner, loser, dataset) =
+        if mikudance { ("10", "1", "MikuDance") } else { ("1", "10", "NTU-RGB+D") };
+    out.push((
+        t3,
+        "6.3",
+        format!("On {dataset} the single length scale {winner} beats {loser} (FID^e and FID^t)"),
+        Box::new(move |tables: &[TableResult], source: Source| {
+            let ctx = &Ctx { tables };
+            let parts = fid_columns
+                .iter()
+                .map(|column| pairwise(ctx, source, (t3, winner), (t3, loser), column, column, true))
+                .collect();
+            summarise(parts, Outcome::all)
+        }),
+    ));
+    // Table 4.
+    let t4 = TableId::Table4;
+    let graph_designs = ["ST-GCN", "ST-SGCN", "CSGN-GC", "CSGN", "CSGN-Narrow"];
+    out.push((
+        t4,
+        "6.3",
+        "Temp-Conv is worse than every graph design (FID^e and FID^t)".into(),
+        Box::new(move |tables: &[TableResult], source: Source| {
+            let ctx = &Ctx { tables };
+            let parts = fid_columns
+                .iter()
+                .flat_map(|column| {
+                    graph_designs.map(|design| {
+                        pairwise(ctx, source, (t4, design), (t4, "Temp-Conv"), column, column, true)
+                    })
+                })
+                .collect();
+            summarise(parts, Outcome::all)
+        }),
+    ));
+    for (better, worse, statement) in [
+        (
+            "ST-GCN",
+            "ST-SGCN",
+            "Spatially varying convolution without upsampling hurts: ST-SGCN is worse than ST-GCN",
+        ),
+        (
+            "CSGN",
+            "CSGN-GC",
+            "Spatially varying convolution with upsampling helps: CSGN is better than CSGN-GC",
+        ),
+    ] {
+        out.push((
+            t4,
+            "6.3",
+            format!("{statement} (FID^e and FID^t)"),
+            Box::new(move |tables: &[TableResult], source: Source| {
+                let ctx = &Ctx { tables };
+                let parts = fid_columns
+                    .iter()
+                    .map(|column| pairwise(ctx, source, (t4, better), (t4, worse), column, column, true))
+                    .collect();
+                summarise(parts, Outcome::all)
+            }),
+        ));
+    }
+    let bs = baselines.clone();
+    out.push((
+        t4,
+        "6.3",
+        "CSGN-Narrow still beats every baseline of Table 2 (its FID^e against their FID Ensemble, FID^t against \
+         FID Time)"
+            .into(),
+        Box::new(move |tables: &[TableResult], source: Source| {
+                let ctx = &Ctx { tables };
+            let parts = bs
+                .iter()
+                .flat_map(|b| {
+                    [("FID^e", "FID Ensemble"), ("FID^t", "FID Time")].map(|(ours, theirs)| {
+                        pairwise(ctx, source, (t4, "CSGN-Narrow"), (t2, *b), ours, theirs, true)
+                    })
+                })
+                .collect();
+            summarise(parts, Outcome::all)
+        }),
+    ));
+    out
+}
+
+impl Verdict {
+    /// Every claim judged on `tables` (their cells final: combined over the repeats, FID_inf columns
+    /// added).
+    pub fn of(tables: &[TableResult]) -> Verdict {
+        let claims = claims(tables)
+            .into_iter()
+            .map(|(table, section, statement, judge)| {
+                let (outcome, evidence) = judge(tables, Source::Ours);
+                let (paper, _) = judge(tables, Source::Paper);
+                Claim { table, section, statement, evidence, outcome, paper }
+            })
+            .collect();
+        let repeats = tables.iter().any(|t| t.seed_spread.is_some());
+        let rule = if repeats {
+            "with --repeats, two rows are separated when their means over the seeds differ by more than the sum \
+             of their standard deviations (the Seed spread rule), and a difference within rows is separated \
+             from 0 when its mean exceeds its standard deviation over the seeds"
+        } else {
+            "two rows are separated when their 95 % bootstrap intervals do not overlap, and a difference within \
+             rows (one row's two columns, a difference of gaps) is separated from 0 when its own bootstrap \
+             interval, from paired resamples, excludes 0"
+        };
+        Verdict { claims, rule: rule.to_string() }
+    }
+
+    /// How many claims have `outcome`.
+    pub fn count(&self, outcome: Outcome) -> usize {
+        self.claims.iter().filter(|c| c.outcome == outcome).count()
+    }
+
+    /// The one-line count: `7 of 20 hold, 2 contradicted, 5 not separated, 6 not measured`.
+    pub fn count_line(&self) -> String {
+        let mut line = format!(
+            "{} of {} hold, {} contradicted, {} not separated",
+            self.count(Outcome::Holds),
+            self.claims.len(),
+            self.count(Outcome::Contradicted),
+            self.count(Outcome::NotSeparated)
+        );
+        let missing = self.count(Outcome::NotMeasured);
+        if missing > 0 {
+            let _ = write!(line, ", {missing} not measured (rows not in this run)");
+        }
+        line
+    }
+
+    /// The section "The paper's claims" of REPORT.md.
+    pub fn markdown(&self) -> String {
+        let mut md = String::from("## The paper's claims\n\n");
+        let _ = writeln!(md, "**{}.**\n", self.count_line());
+        let _ = writeln!(
+            md,
+            "Every claim of the paper's sections 6.2 and 6.3 about Tables 2 to 4 as a checkable statement, judged \
+             on our numbers: *holds* (separated in the paper's direction), *contradicted* (separated the other \
+             way), *not separated*, or *not measured*. Separated: {}. A claim made of several comparisons holds \
+             when every measured comparison holds and is contradicted when any is. FID columns are judged on \
+             FID_inf where the table shows an FID_inf column (see the note under the table). The last column \
+             applies the same test to the paper's own numbers, taken as exact.\n",
+            self.rule
+        );
+        let _ = writeln!(md, "| # | Section | Claim | Our numbers | Ours | Paper's numbers |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|");
+        for (i, c) in self.claims.iter().enumerate() {
+            let _ = writeln!(
+                md,
+                "| {} | {} ({}) | {} | {} | **{}** | {} |",
+                i + 1,
+                c.section,
+                c.table,
+                c.statement,
+                c.evidence,
+                c.outcome.text(),
+                c.paper.text()
+            );
+        }
+        md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::{Estimate, RowResult, columns, paper_columns, title};
+
+    /// An estimate of `value` whose 200 replicates spread evenly over `value ± half_width`.
+    fn est(value: f64, half_width: f64) -> Cell {
+        let replicates: Vec<f64> =
+            (0..200).map(|b| value - half_width + 2.0 * half_width * b as f64 / 199.0).collect();
+        Cell::Estimate(Estimate::from_replicates(value, replicates))
+    }
+
+    fn table2(rows: Vec<(&str, Vec<Cell>)>) -> TableResult {
+        TableResult {
+            table: TableId::Table2,
+            title: title(TableId::Table2).into(),
+            columns: columns(TableId::Table2),
+            paper_columns: paper_columns(TableId::Table2),
+            paper_dataset: "NTU-RGB+D".into(),
+            rows: rows
+                .into_iter()
+                .map(|(label, cells)| RowResult { cells, ..RowResult::new("", label) })
+                .collect(),
+            notes: Vec::new(),
+            seed_spread: None,
+        }
+    }
+
+    fn claim<'a>(v: &'a Verdict, starts: &str) -> &'a Claim {
+        v.claims.iter().find(|c| c.statement.starts_with(starts)).unwrap_or_else(|| panic!("{starts}"))
+    }
+
+    #[test]
+    fn claims_hold_are_contradicted_or_not_separated_by_the_intervals() {
+        // CSGN: short 10 ± 1, ensemble 10.8 ± 0.5, time 20 ± 1; IS 5 ± 1 everywhere (the percentile
+        // interval of replicates evenly spread over value ± w is value ± 0.95 w).
+        // ERD: short 30 ± 2 (CSGN holds), ensemble 11 ± 2 (overlaps: not separated), time 60 ± 2;
+        // IS short 9 ± 1 (CSGN contradicted).
+        let t = table2(vec![
+            (
+                "CSGN",
+                vec![
+                    est(10.0, 1.0),
+                    est(10.8, 0.5),
+                    est(20.0, 1.0),
+                    est(5.0, 1.0),
+                    est(5.0, 1.0),
+                    est(5.0, 1.0),
+                ],
+            ),
+            (
+                "ERD",
+                vec![
+                    est(30.0, 2.0),
+                    est(11.0, 2.0),
+                    est(60.0, 2.0),
+                    est(9.0, 1.0),
+                    est(5.0, 1.0),
+                    est(1.0, 0.2),
+                ],
+            ),
+            ("CSGN, untrained", vec![est(99.0, 1.0); 6]),
+        ]);
+        let v = Verdict::of(&[t]);
+        assert_eq!(claim(&v, "CSGN's FID Short").outcome, Outcome::Holds);
+        assert_eq!(claim(&v, "CSGN's FID Ensemble").outcome, Outcome::NotSeparated);
+        assert_eq!(claim(&v, "CSGN's FID Time").outcome, Outcome::Holds);
+        assert_eq!(claim(&v, "CSGN's IS Short").outcome, Outcome::Contradicted);
+        assert_eq!(claim(&v, "CSGN's IS Time").outcome, Outcome::Holds);
+        // ERD's gap: 40 in time against 0.2 in ensemble: the difference's interval excludes 0.
+        let gap = claim(&v, "The FID gap between ERD");
+        assert_eq!(gap.outcome, Outcome::Holds, "{}", gap.evidence);
+        assert_eq!(claim(&v, "The FID gap between acLSTM").outcome, Outcome::NotMeasured);
+        // 10.8 against 10: the paired replicates of ensemble minus short run from 1.3 down to 0.3, an
+        // interval neither within ± 1 nor wholly outside it.
+        let close = claim(&v, "CSGN's FID Ensemble is close");
+        assert_eq!(close.outcome, Outcome::NotSeparated, "{}", close.evidence);
+        assert_eq!(claim(&v, "Every method's FID Ensemble").outcome, Outcome::Holds);
+        // Tables 3 and 4 are not in this run.
+        assert_eq!(claim(&v, "sigma = 0").outcome, Outcome::NotMeasured);
+        assert_eq!(claim(&v, "CSGN-Narrow").outcome, Outcome::NotMeasured);
+        assert_eq!(
+            v.count_line(),
+            format!(
+                "5 of {} hold, 1 contradicted, 3 not separated, {} not measured (rows not in this run)",
+                v.claims.len(),
+                v.claims.len() - 9
+            )
+        );
+        let md = v.markdown();
+        assert!(md.starts_with("## The paper's claims\n\n**5 of "), "{md}");
+        assert!(
+            md.contains("FID Short: CSGN 10.00 [9.05, 10.95] vs ERD 30.00 [28.10, 31.90] (holds)"),
+            "{md}"
+        );
+        assert!(md.contains("their 95 % bootstrap intervals do not overlap"), "{md}");
+    }
+
+    #[test]
+    fn a_row_whose_time_fid_beats_its_ensemble_fid_contradicts_the_claim() {
+        let t = table2(vec![
+            (
+                "CSGN",
+                vec![
+                    est(10.0, 0.5),
+                    est(10.0, 0.5),
+                    est(30.0, 0.5),
+                    est(5.0, 1.0),
+                    est(5.0, 1.0),
+                    est(5.0, 1.0),
+                ],
+            ),
+            (
+                "ERD",
+                vec![
+                    est(30.0, 2.0),
+                    est(40.0, 1.0),
+                    est(20.0, 1.0),
+                    est(9.0, 1.0),
+                    est(5.0, 1.0),
+                    est(1.0, 0.2),
+                ],
+            ),
+        ]);
+        let v = Verdict::of(&[t]);
+        let c = claim(&v, "Every method's FID Ensemble");
+        assert_eq!(c.outcome, Outcome::Contradicted, "{}", c.evidence);
+        assert!(c.evidence.contains("ERD: time - ensemble = -20.00"), "{}", c.evidence);
+        // ERD's gap shrinks from ensemble (30) to time (-10): contradicted.
+        assert_eq!(claim(&v, "The FID gap between ERD").outcome, Outcome::Contradicted);
+        // CSGN's ensemble equals its short FID: the paired difference is exactly 0, within ± 1.
+        assert_eq!(claim(&v, "CSGN's FID Ensemble is close").outcome, Outcome::Holds);
+    }
+
+    #[test]
+    fn with_repeats_the_seed_spread_rule_decides() {
+        let spread = |mean: f64, sd: f64| {
+            let mut e = Estimate::from_replicates(mean, vec![mean - 0.1, mean, mean + 0.1]);
+            e.spread = Spread::of(&[mean - sd, mean, mean + sd]);
+            Cell::Estimate(e)
+        };
+        // Intervals far apart, but the seed spread overlaps: not separated.
+        let mut t = table2(vec![("CSGN", vec![spread(10.0, 3.0); 6]), ("ERD", vec![spread(14.0, 3.0); 6])]);
+        t.seed_spread = Some(crate::report::SeedSpread::of(&t, &[1, 1001, 2001], &[501, 1501, 2501]));
+        let v = Verdict::of(&[t]);
+        assert_eq!(claim(&v, "CSGN's FID Short").outcome, Outcome::NotSeparated);
+        assert!(v.rule.contains("Seed spread rule"), "{}", v.rule);
+    }
+
+    #[test]
+    fn the_paper_numbers_are_judged_as_exact_values() {
+        let mut t = table2(vec![("CSGN", vec![est(1.0, 0.1); 6]), ("ERD", vec![est(2.0, 0.1); 6])]);
+        t.rows[0].paper = Some([6.03, 5.86, 8.80, 15.40, 15.39, 12.71].map(Some).to_vec());
+        t.rows[1].paper = Some([46.24, 41.60, 94.90, 5.11, 5.48, 1.18].map(Some).to_vec());
+        let v = Verdict::of(&[t]);
+        for c in &v.claims[..6] {
+            assert_eq!(c.paper, Outcome::Holds, "{}", c.statement);
+        }
+        // 5.86 vs 6.03: within 10 %.
+        assert_eq!(claim(&v, "CSGN's FID Ensemble is close").paper, Outcome::Holds);
+        assert_eq!(claim(&v, "The FID gap between ERD").paper, Outcome::Holds);
+    }
+
+    #[test]
+    fn outcomes_combine_all_and_any() {
+        use Outcome::*;
+        assert_eq!(Outcome::all(&[Holds, Holds, NotMeasured]), Holds);
+        assert_eq!(Outcome::all(&[Holds, NotSeparated]), NotSeparated);
+        assert_eq!(Outcome::all(&[Holds, Contradicted, NotSeparated]), Contradicted);
+        assert_eq!(Outcome::all(&[NotMeasured]), NotMeasured);
+        assert_eq!(Outcome::any(&[Contradicted, Holds]), Holds);
+        assert_eq!(Outcome::any(&[Contradicted, Contradicted]), Contradicted);
+        assert_eq!(Outcome::any(&[Contradicted, NotSeparated]), NotSeparated);
+        assert_eq!(Outcome::any(&[]), NotMeasured);
+    }
+}
