@@ -65,6 +65,9 @@ struct LearningCurveArgs {
     /// Do not draw progress bars.
     #[arg(long)]
     no_progress: bool,
+    /// Train nothing: report the milestones already evaluated or checkpointed.
+    #[arg(long)]
+    report_only: bool,
 }
 
 fn learning_curve(args: LearningCurveArgs) -> Result<()> {
@@ -83,6 +86,7 @@ fn learning_curve(args: LearningCurveArgs) -> Result<()> {
         out: args.out,
         seed: args.seed,
         progress: !args.no_progress,
+        train: !args.report_only,
     };
     xtask::study::learning_curve(&options)?;
     eprintln!("learning-curve: wrote {}", options.out.join("LEARNING.md").display());

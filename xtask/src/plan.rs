@@ -61,6 +61,9 @@ pub struct ScaleSettings {
     /// Latent steps G generates beyond each end of a training clip (csgn-train's
     /// `training.edge_margin`; 0 is the paper's training).
     pub edge_margin: usize,
+    /// The critic's own Adam learning rate (csgn-train's `training.critic_lr`; `None`: `lr`, as the
+    /// paper).
+    pub critic_lr: Option<f64>,
 }
 
 /// Generator steps of every CSGN run at the default scale.
@@ -111,19 +114,24 @@ impl ScaleSettings {
                 lr: 2e-4,
                 output: OutputHead::Coordinates,
                 edge_margin: 0,
+                critic_lr: None,
             },
             Scale::Default => ScaleSettings {
                 scale,
                 preset: "tiny".into(),
                 steps: DEFAULT_STEPS,
                 batch_size: 16,
-                n_critic: 5,
+                // Two time scales (see `critic_lr` below).
+                n_critic: 2,
                 seq_len: 32,
                 generator_clips: 512,
                 checkpoint_every: 50,
                 diagnostics_every: 50,
                 n_sequences: 64,
-                n_snippets: 8,
+                // 32 snippets (1024 frames) per sequence: with M = 8 the held-out real sequences scored a
+                // mean-time FID of 11.0 against CSGN's 11.1 (the time protocol's estimator bias, which
+                // falls about as 1 / M); generation and scoring stay a few seconds per row.
+                n_snippets: 32,
                 classifier: "tiny".into(),
                 classifier_epochs: 8,
                 classifier_clips: 600,
@@ -132,13 +140,14 @@ impl ScaleSettings {
                 // step, the tiny baselines 8 (`TINY_BASELINE_BATCH`).
                 baseline_steps: equal_clips_steps(DEFAULT_STEPS, 16, TINY_BASELINE_BATCH),
                 generator_ema: 0.99,
-                // Measured 2026-12-12 (seed 1, the tiny preset, 200 steps): 1e-3 gives FID 12.7 / 13.3 /
-                // 21.8 and a length-weighted bone error of 0.59 where the paper's 2e-4 gives 12.8 / 25.1
-                // / 29.3 and 1.18 (the untrained generator: 383 / 392 / 391 and 0.95); the samples'
-                // skeletons hold together visibly better (BENCHMARKS.md, csgn-train, Learning).
-                lr: 1e-3,
-                // The learning-curve study (BENCHMARKS.md, csgn-train, Learning curves; `cargo xtask
-                // learning-curve`): STUDY_NOTE
+                // The learning-curve study of 2026-12-17 (BENCHMARKS.md, csgn-train, Learning curves;
+                // `cargo xtask learning-curve`): of six recipes, the kinematic head with the training
+                // margin and two time scales (critic 1e-3, G and H 3e-4, 2 critic steps) learned fastest
+                // per CPU-second: FID short 6.6 / ensemble 6.5 / time 11.1 at 1000 steps (418
+                // CPU-seconds) with exact bones, where the recipe before the study (coordinates, Adam
+                // 1e-3 everywhere, 5 critic steps) had a length-weighted bone error of about 0.4.
+                lr: 3e-4,
+                critic_lr: Some(1e-3),
                 output: OutputHead::Bones,
                 edge_margin: 2,
             },
@@ -166,6 +175,7 @@ impl ScaleSettings {
                 lr: 2e-4,
                 output: OutputHead::Coordinates,
                 edge_margin: 0,
+                critic_lr: None,
             },
         }
     }

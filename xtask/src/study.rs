@@ -7,10 +7,10 @@
 //! frames (with the edge margin), FID and IS in the short, mean-ensemble and mean-time protocols with
 //! the default scale's evaluation classifier, and the sample diagnostics against the held-out real
 //! clips, plus the number of frozen sequences and the diagnostics of the first, middle and last 32
-//! frames. Reference points computed with the same classifier and protocol (held-out real long
-//! sequences, the same with the first frame frozen, and with the frames shuffled in time) say what a
-//! number means. The results go to `learning.json`, `LEARNING.md` and `learning.svg` in the output
-//! folder.
+//! frames. The calibration rows of `reproduce` (held-out real long sequences, with jitter, at half
+//! speed, frozen at their first frame, shuffled in time), scored with the same classifier and
+//! protocol, say what a number means. The results go to `learning.json`, `LEARNING.md` and
+//! `learning.svg` (FID short, bone error and speed against training CPU-seconds) in the output folder.
 
 use std::fmt::Write as _;
 use std::fs;
@@ -18,25 +18,23 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use csgn_data::synth::{SynthConfig, SynthGenerator};
-use csgn_metrics::{EvalConfig, Protocol, Report, evaluate};
+use csgn_metrics::{EvalConfig, Protocol, Report};
 use csgn_train::config::TrainConfig;
 use csgn_train::diagnostics::SampleDiagnostics;
 use csgn_train::generate::Model;
 use csgn_train::model::OutputHead;
 use csgn_train::trainer::{StepLog, Trainer, files};
+use csgn_viz::curves::{CurveOptions, Series, write_curves_svg};
 use ndarray::{Array3, Array4, Axis, s, stack};
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::calibration::{self, Calibration};
 use crate::classifier::{self, Evaluator};
 use crate::dataset;
 use crate::options::{DatasetArg, Scale};
 use crate::plan::{RunSpec, SNIPPET_LEN, ScaleSettings};
 use crate::progress::Progress;
-use crate::runs::{read_log, root_centred, write_atomic};
+use crate::runs::{read_log, root_centred, score_samples, write_atomic};
 
 /// A training recipe: a named change to the default scale's CSGN configuration as it was before this
 /// study ([`before_study`]).
@@ -166,6 +164,8 @@ pub struct StudyOptions {
     pub seed: u64,
     /// Draw the progress display.
     pub progress: bool,
+    /// Train missing milestones (`false`: report the milestones evaluated or checkpointed already).
+    pub train: bool,
 }
 
 /// Diagnostics of one 32-frame part of the generated sequences.
@@ -192,6 +192,9 @@ pub struct Point {
     pub train_wall_s: f64,
     /// FID and IS.
     pub report: Report,
+    /// The 95 % bootstrap interval `[low, high]` of the FID of every protocol of `report`, in its
+    /// order (the generated sequences resampled, the real statistics fixed).
+    pub fid_interval: Vec<[f64; 2]>,
     /// Sample diagnostics of every generated sequence against the held-out real clips.
     pub diagnostics: SampleDiagnostics,
     /// Sequences whose joint speed is below a tenth of the data's.
@@ -209,10 +212,6 @@ impl Point {
 
 /// A sequence counts as frozen below this fraction of the data's joint speed (as `reproduce`).
 const FROZEN_SPEED_RATIO: f64 = 0.1;
-
-/// Seed offset of the held-out real long sequences of the reference rows (distinct from the
-/// generator's +7, the classifier's +100 and the held-out clips' +200 of `dataset`).
-const REFERENCE_SEED_OFFSET: u64 = 400;
 
 fn diagnostics_of(
     samples: &Array4<f32>,
@@ -244,8 +243,15 @@ fn point_of(
     samples: &Array4<f32>,
     evaluator: &Evaluator,
     budget: (u64, f64, f64),
+    seed: u64,
 ) -> Result<Point> {
-    let report = evaluate(&evaluator.classifier, &evaluator.real, samples.view(), &EvalConfig::default())?;
+    let scored = score_samples(samples.clone(), evaluator, &EvalConfig::default(), seed)?;
+    let fid_interval = scored
+        .report
+        .scores
+        .iter()
+        .map(|score| scored.bootstrap.of(score.protocol).map_or([f64::NAN; 2], |b| [b.fid.low, b.fid.high]))
+        .collect();
     let (diagnostics, frozen_sequences, parts) = diagnostics_of(samples, evaluator);
     Ok(Point {
         recipe: recipe.to_string(),
@@ -253,46 +259,12 @@ fn point_of(
         critic_clips_seen: budget.0,
         train_cpu_s: budget.1,
         train_wall_s: budget.2,
-        report,
+        report: scored.report,
+        fid_interval,
         diagnostics,
         frozen_sequences,
         parts,
     })
-}
-
-/// `n` held-out real long sequences of `n_frames` frames (clean synthetic choreographies in which
-/// actions change), `(N, 3, T, 25)` in metres.
-pub fn real_long_sequences(seed: u64, n: usize, n_frames: usize) -> Array4<f32> {
-    let generator = SynthGenerator::new(SynthConfig::clean(), seed.wrapping_add(REFERENCE_SEED_OFFSET));
-    let sequences: Vec<Array3<f32>> = (0..n as u64).map(|i| generator.sequence(i, n_frames).data).collect();
-    let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
-    stack(Axis(0), &views).expect("synthetic sequences share one shape")
-}
-
-/// Every sequence of `x` with its first frame held for all frames.
-pub fn frozen_first_frame(x: &Array4<f32>) -> Array4<f32> {
-    let mut out = x.clone();
-    for mut seq in out.outer_iter_mut() {
-        let first = seq.slice(s![.., 0..1, ..]).to_owned();
-        for t in 1..seq.shape()[1] {
-            seq.slice_mut(s![.., t..t + 1, ..]).assign(&first);
-        }
-    }
-    out
-}
-
-/// Every sequence of `x` with its frames in a random order (seeded per sequence).
-pub fn shuffled_in_time(x: &Array4<f32>, seed: u64) -> Array4<f32> {
-    let mut out = x.clone();
-    for (i, mut seq) in out.outer_iter_mut().enumerate() {
-        let mut order: Vec<usize> = (0..seq.shape()[1]).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ (i as u64).wrapping_mul(0x9E37_79B9)));
-        let source = seq.to_owned();
-        for (t, &from) in order.iter().enumerate() {
-            seq.slice_mut(s![.., t, ..]).assign(&source.slice(s![.., from, ..]));
-        }
-    }
-    out
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
@@ -330,12 +302,15 @@ pub fn recipe_config(
     config
 }
 
-/// The reference row of held-out real long sequences.
-pub const REAL_REFERENCE: &str = "real (held out)";
-/// The reference row of real sequences with their first frame held.
-pub const FROZEN_REFERENCE: &str = "real, first frame frozen";
-/// The reference row of real sequences with their frames shuffled in time.
-pub const SHUFFLED_REFERENCE: &str = "real, frames shuffled in time";
+/// Snippets per generated sequence in the study's evaluations (M; 256 frames per sequence).
+pub const STUDY_SNIPPETS: usize = 8;
+
+/// The default scale's settings with the study's protocol ([`STUDY_SNIPPETS`]): the study was measured
+/// with it, and FID short and the diagnostics it is judged on do not depend on M beyond the frames the
+/// diagnostics average over.
+pub fn study_settings() -> ScaleSettings {
+    ScaleSettings { n_snippets: STUDY_SNIPPETS, ..ScaleSettings::of(Scale::Default) }
+}
 
 /// Runs the study.
 pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
@@ -343,7 +318,7 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
         bail!("--milestones: give ascending step counts, e.g. 200,500,1000,2000");
     }
     let progress = Progress::new(0.0, options.progress, false);
-    let settings = ScaleSettings::of(Scale::Default);
+    let settings = study_settings();
     let out = &options.out;
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let data = dataset::prepare(&DatasetArg::Synthetic, &settings, options.seed, &out.join("data"))?;
@@ -352,20 +327,19 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
     let n_frames = settings.n_frames();
     let mut points = Vec::new();
 
-    // Reference rows with the same classifier, protocol, N and M.
-    let reference_path = out.join(format!("references-{}.json", evaluator.info.fingerprint));
+    // The calibration rows of `reproduce` as reference points: the same real sequences, classifier,
+    // protocols, N and M.
+    let reference_path = out.join(format!("references-v2-{}.json", evaluator.info.fingerprint));
     let references: Vec<Point> = match read_json(&reference_path) {
         Some(r) => r,
         None => {
-            let real = real_long_sequences(options.seed, settings.n_sequences, n_frames);
-            let rows = [
-                (REAL_REFERENCE, real.clone()),
-                (FROZEN_REFERENCE, frozen_first_frame(&real)),
-                (SHUFFLED_REFERENCE, shuffled_in_time(&real, options.seed)),
-            ];
+            let (real, _) = calibration::real_sequences(&data, &settings).map_err(anyhow::Error::msg)?;
+            let seed = options.seed.wrapping_add(calibration::PERTURBATION_SEED_OFFSET);
             let mut refs = Vec::new();
-            for (name, x) in rows {
-                refs.push(point_of(name, 0, &x, &evaluator, (0, 0.0, 0.0))?);
+            for (i, kind) in Calibration::ALL.into_iter().enumerate() {
+                let row_seed = seed.wrapping_add(i as u64);
+                let spoiled = kind.apply(&real, row_seed);
+                refs.push(point_of(kind.label(), 0, &spoiled, &evaluator, (0, 0.0, 0.0), row_seed)?);
             }
             write_atomic(&reference_path, &serde_json::to_string_pretty(&refs)?)?;
             refs
@@ -387,12 +361,15 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
         let mut trainer: Option<Trainer> = None;
         for &milestone in &options.milestones {
             let point_path =
-                milestone_dir.join(format!("point-{milestone:08}-{}.json", evaluator.info.fingerprint));
+                milestone_dir.join(format!("point-v2-{milestone:08}-{}.json", evaluator.info.fingerprint));
             if let Some(point) = read_json::<Point>(&point_path) {
                 points.push(point);
                 continue;
             }
             let checkpoint = milestone_dir.join(format!("step-{milestone:08}.npz"));
+            if !checkpoint.exists() && !options.train {
+                continue;
+            }
             if !checkpoint.exists() {
                 let t = match trainer.take() {
                     Some(t) => t,
@@ -437,8 +414,8 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
             let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
             let samples = stack(Axis(0), &views)?;
             let logs = read_log(&dir)?;
-            let point =
-                point_of(recipe.name, milestone, &samples, &evaluator, budget_at(&logs, milestone, &config))?;
+            let budget = budget_at(&logs, milestone, &config);
+            let point = point_of(recipe.name, milestone, &samples, &evaluator, budget, sample_seed)?;
             write_atomic(&point_path, &serde_json::to_string_pretty(&point)?)?;
             progress.println(&format!(
                 "[learning-curve] {} step {milestone}: FID {:.2} / {:.2} / {:.2}, bone error {:.3}, bone std {:.3}, speed {:.2}",
@@ -455,7 +432,50 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
     }
     write_atomic(&out.join("learning.json"), &serde_json::to_string_pretty(&points)?)?;
     write_atomic(&out.join("LEARNING.md"), &markdown(&points, options))?;
+    write_curves(&points, options, &out.join("learning.svg"))?;
     Ok(points)
+}
+
+/// Three panels against training CPU-seconds, one curve per recipe: FID short, the length-weighted
+/// bone error and the joint speed against the data's.
+fn write_curves(points: &[Point], options: &StudyOptions, path: &Path) -> Result<()> {
+    let metrics: [(&str, fn(&Point) -> f64); 3] = [
+        ("FID short", |p| p.fid(Protocol::Short)),
+        ("bone error", |p| p.diagnostics.bone_length_error_weighted),
+        ("speed / data", |p| p.diagnostics.speed_ratio),
+    ];
+    let mut series = Vec::new();
+    let mut groups = Vec::new();
+    for (metric, value) in metrics {
+        let mut group = Vec::new();
+        for recipe in &options.recipes {
+            let name = format!("{metric}: {}", recipe.name);
+            let mut curve: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| p.recipe == recipe.name)
+                .map(|p| (p.train_cpu_s, value(p)))
+                .collect();
+            curve.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if !curve.is_empty() {
+                series.push(Series { name: name.clone(), points: curve });
+                group.push(name);
+            }
+        }
+        groups.push(group);
+    }
+    if series.is_empty() {
+        return Ok(());
+    }
+    let options = CurveOptions {
+        title: "learning curves (default scale, synthetic data)".into(),
+        groups,
+        columns: 3,
+        panel_width: 420,
+        panel_height: 300,
+        x_label: "training CPU-seconds".into(),
+    };
+    write_curves_svg(path, &series, &options)?;
+    Ok(())
 }
 
 /// The study as Markdown: the reference rows, then one row per recipe and milestone.
@@ -474,18 +494,20 @@ pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
         let _ = writeln!(md, "- `{}`: {}", recipe.name, recipe.description);
     }
     md.push_str(
-        "\n| recipe | step | CPU s | FID Short | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) |\n\
+        "\n| recipe | step | CPU s | FID Short (95 % CI) | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) |\n\
          |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
     );
     for p in points {
         let is = p.report.score(Protocol::Short).map_or(f64::NAN, |s| s.inception);
         let _ = writeln!(
             md,
-            "| {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} |",
+            "| {} | {} | {:.0} | {:.2} ({:.2}-{:.2}) | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} |",
             p.recipe,
             p.step,
             p.train_cpu_s,
             p.fid(Protocol::Short),
+            p.fid_interval.first().map_or(f64::NAN, |i| i[0]),
+            p.fid_interval.first().map_or(f64::NAN, |i| i[1]),
             p.fid(Protocol::Ensemble),
             p.fid(Protocol::Time),
             is,
@@ -503,32 +525,6 @@ pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
 
 #[cfg(test)]
 mod tests {
-    use ndarray::Array4;
-
-    #[test]
-    fn frozen_and_shuffled_references_keep_the_frames_they_should() {
-        let x = Array4::from_shape_fn((2, 3, 6, 4), |(n, c, t, v)| (1000 * n + 100 * c + 10 * t + v) as f32);
-        let frozen = super::frozen_first_frame(&x);
-        for t in 0..6 {
-            assert_eq!(frozen.slice(ndarray::s![.., .., t, ..]), x.slice(ndarray::s![.., .., 0, ..]));
-        }
-        let shuffled = super::shuffled_in_time(&x, 3);
-        assert_ne!(shuffled, x, "six frames stay in order with probability 1/720 per sequence");
-        for n in 0..2 {
-            let mut seen: Vec<f32> = (0..6).map(|t| shuffled[[n, 0, t, 0]]).collect();
-            seen.sort_by(f32::total_cmp);
-            let expected: Vec<f32> = (0..6).map(|t| x[[n, 0, t, 0]]).collect();
-            assert_eq!(seen, expected, "a permutation of the frames");
-            // Every frame moves as a whole: joints and channels stay together.
-            for t in 0..6 {
-                let from = ((shuffled[[n, 0, t, 0]] - x[[n, 0, 0, 0]]) / 10.0) as usize;
-                assert_eq!(shuffled.slice(ndarray::s![n, .., t, ..]), x.slice(ndarray::s![n, .., from, ..]));
-            }
-        }
-        let again = super::shuffled_in_time(&x, 3);
-        assert_eq!(again, shuffled, "seeded");
-    }
-
     #[test]
     fn recipes_have_unique_names_and_unknown_ones_are_refused() {
         let mut names: Vec<&str> = super::RECIPES.iter().map(|r| r.name).collect();

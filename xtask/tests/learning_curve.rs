@@ -5,12 +5,13 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use csgn_metrics::Protocol;
+use xtask::calibration::Calibration;
 use xtask::options::{DatasetArg, Scale};
 use xtask::plan::ScaleSettings;
 use xtask::study::{self, Point, StudyOptions};
 
 /// The study's recipe that the default scale trains.
-const DEFAULT_RECIPE: &str = "bones-margin";
+const DEFAULT_RECIPE: &str = "bones-margin-ttur";
 
 #[test]
 fn the_default_scale_trains_the_chosen_recipe() -> Result<()> {
@@ -47,11 +48,12 @@ fn the_default_recipe_learns_clean_motion_within_the_default_budget() -> Result<
         out,
         seed: 1,
         progress: false,
+        train: true,
     };
     let points = study::learning_curve(&options)?;
     let trained = points.iter().find(|p| p.recipe == DEFAULT_RECIPE).expect("the recipe's point");
-    let frozen = reference(&points, study::FROZEN_REFERENCE);
-    let shuffled = reference(&points, study::SHUFFLED_REFERENCE);
+    let frozen = reference(&points, Calibration::Frozen.label());
+    let shuffled = reference(&points, Calibration::Shuffled.label());
     let fid = trained.fid(Protocol::Short);
     assert!(
         fid < frozen.fid(Protocol::Short) && fid < shuffled.fid(Protocol::Short),
