@@ -12,12 +12,13 @@
 //! the order listed (degrees; `Zrotation Xrotation Yrotation` is `Rz * Rx * Ry`). Global transforms
 //! compose from the root down; positions are in the file's units.
 
+use std::collections::HashSet;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array2, Array3};
 
-use crate::error::{DataError, Result};
+use crate::error::{DataError, Result, excerpt};
 use crate::geom::{self, Axis, IDENTITY, Mat3, Quat, Vec3};
 
 /// One channel of a BVH joint.
@@ -81,25 +82,76 @@ pub struct Bvh {
     pub motion: Array2<f64>,
 }
 
-/// A whitespace tokeniser that remembers 1-based line numbers.
+/// The deepest `JOINT` nesting read; real skeletons are below 30 levels (fingers included), and the
+/// cap keeps the recursive reader far from the stack's end.
+pub const MAX_DEPTH: usize = 256;
+
+/// The fewest bytes one frame of `n` channels takes in the motion table: each value is at least one
+/// character and one separator (the file's last value may lack its separator). A frame of a file
+/// without channels still counts one byte (a line end).
+fn min_frame_bytes(n_channels: usize) -> usize {
+    n_channels.saturating_mul(2).max(1)
+}
+
+/// The most joint (and end-site) positions per byte of file that forward kinematics may produce:
+/// `frames x (joints + end sites)` is capped at this many times the file's length, so that a small
+/// file with many channel-less joints cannot make [`Bvh::positions`] allocate gigabytes. Real files
+/// have one position per 6 or more bytes of motion text.
+pub const MAX_POSITIONS_PER_BYTE: usize = 4;
+
+/// A token: its 1-based line, its byte offset in the file and its text.
+#[derive(Clone, Copy)]
+struct Token<'a> {
+    line: usize,
+    offset: usize,
+    text: &'a str,
+}
+
+/// A whitespace tokeniser that remembers 1-based line numbers and byte offsets.
 struct Tokens<'a> {
-    tokens: Vec<(usize, &'a str)>,
+    tokens: Vec<Token<'a>>,
     pos: usize,
     path: &'a Path,
+    len: usize,
 }
 
 impl<'a> Tokens<'a> {
-    fn new(text: &'a str, path: &'a Path) -> Self {
-        let tokens = text
-            .lines()
-            .enumerate()
-            .flat_map(|(line_idx, line)| line.split_whitespace().map(move |t| (line_idx + 1, t)))
-            .collect();
-        Tokens { tokens, pos: 0, path }
+    /// Tokenises `bytes` line by line; a line that is not UTF-8 is an error naming it.
+    fn new(bytes: &'a [u8], path: &'a Path) -> Result<Self> {
+        let mut tokens = Vec::new();
+        let mut offset = 0usize;
+        for (line_idx, raw) in bytes.split(|&b| b == b'\n').enumerate() {
+            let line = std::str::from_utf8(raw).map_err(|e| DataError::Parse {
+                path: path.to_path_buf(),
+                line: line_idx + 1,
+                field: "text".into(),
+                message: format!(
+                    "byte {} (0x{:02x}, column {}) is not UTF-8",
+                    offset + e.valid_up_to(),
+                    raw[e.valid_up_to()],
+                    e.valid_up_to() + 1
+                ),
+            })?;
+            let base = line.as_ptr() as usize;
+            for text in line.split_whitespace() {
+                tokens.push(Token {
+                    line: line_idx + 1,
+                    offset: offset + (text.as_ptr() as usize - base),
+                    text,
+                });
+            }
+            offset += raw.len() + 1;
+        }
+        Ok(Tokens { tokens, pos: 0, path, len: bytes.len() })
     }
 
     fn line(&self) -> usize {
-        self.tokens.get(self.pos).or(self.tokens.last()).map_or(1, |t| t.0)
+        self.tokens.get(self.pos).or(self.tokens.last()).map_or(1, |t| t.line)
+    }
+
+    /// The number of bytes of the file from the current token on.
+    fn remaining_bytes(&self) -> usize {
+        self.tokens.get(self.pos).map_or(0, |t| self.len - t.offset)
     }
 
     fn error(&self, line: usize, field: &str, message: impl Into<String>) -> DataError {
@@ -111,14 +163,14 @@ impl<'a> Tokens<'a> {
         match token {
             Some(t) => {
                 self.pos += 1;
-                Ok(t)
+                Ok((t.line, t.text))
             }
             None => Err(self.error(self.line(), field, "unexpected end of file")),
         }
     }
 
     fn peek(&self) -> Option<&'a str> {
-        self.tokens.get(self.pos).map(|t| t.1)
+        self.tokens.get(self.pos).map(|t| t.text)
     }
 
     fn expect(&mut self, keyword: &str) -> Result<usize> {
@@ -126,32 +178,36 @@ impl<'a> Tokens<'a> {
         if token.eq_ignore_ascii_case(keyword) {
             Ok(line)
         } else {
-            Err(self.error(line, keyword, format!("expected `{keyword}`, found `{token}`")))
+            Err(self.error(line, keyword, format!("expected `{keyword}`, found `{}`", excerpt(token))))
         }
     }
 
     fn number(&mut self, field: &str) -> Result<f64> {
         let (line, token) = self.next(field)?;
-        parse_f64(token).ok_or_else(|| self.error(line, field, format!("`{token}` is not a number")))
+        parse_f64(token)
+            .ok_or_else(|| self.error(line, field, format!("`{}` is not a finite number", excerpt(token))))
     }
 
-    fn count(&mut self, field: &str) -> Result<usize> {
+    fn count(&mut self, field: &str) -> Result<(usize, usize)> {
         let (line, token) = self.next(field)?;
-        let value: i64 =
-            token.parse().map_err(|_| self.error(line, field, format!("`{token}` is not an integer")))?;
-        usize::try_from(value).map_err(|_| self.error(line, field, format!("count {value} is negative")))
+        let value: i64 = token
+            .parse()
+            .map_err(|_| self.error(line, field, format!("`{}` is not an integer", excerpt(token))))?;
+        let count = usize::try_from(value)
+            .map_err(|_| self.error(line, field, format!("count {value} is negative")))?;
+        Ok((line, count))
     }
 
     /// The remaining tokens of the current line, joined by single spaces (joint names with spaces).
     fn rest_of_line(&mut self, field: &str) -> Result<String> {
         let (line, first) = self.next(field)?;
         let mut name = first.to_string();
-        while let Some(&(l, t)) = self.tokens.get(self.pos) {
-            if l != line || t == "{" {
+        while let Some(&t) = self.tokens.get(self.pos) {
+            if t.line != line || t.text == "{" {
                 break;
             }
             name.push(' ');
-            name.push_str(t);
+            name.push_str(t.text);
             self.pos += 1;
         }
         Ok(name)
@@ -166,21 +222,43 @@ impl Bvh {
     /// Reads and parses the BVH file at `path`.
     pub fn read(path: impl AsRef<Path>) -> Result<Bvh> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, "read", e))?;
-        Bvh::parse(&text, path)
+        let bytes = std::fs::read(path).map_err(|e| DataError::io(path, "read", e))?;
+        Bvh::parse_bytes(&bytes, path)
     }
 
     /// Parses BVH text; `path` only names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Bvh> {
-        let mut tokens = Tokens::new(text, path);
+        Bvh::parse_bytes(text.as_bytes(), path)
+    }
+
+    /// Parses the bytes of a BVH file; `path` only names the source in errors. A line that is not
+    /// UTF-8 is an error naming that line.
+    ///
+    /// Resources are bounded by the input: the frame count is checked against the bytes left after
+    /// `Frame Time` (a frame of `n` channels needs at least `2 n` bytes) before the motion table is
+    /// allocated, `frames x (joints + end sites)` may not exceed [`MAX_POSITIONS_PER_BYTE`] times
+    /// the file's length, `JOINT` blocks nest at most [`MAX_DEPTH`] deep, and the duplicate-name
+    /// check is a hash-set lookup.
+    pub fn parse_bytes(bytes: &[u8], path: &Path) -> Result<Bvh> {
+        let mut tokens = Tokens::new(bytes, path)?;
         tokens.expect("HIERARCHY")?;
         let mut joints: Vec<BvhJoint> = Vec::new();
         let mut n_channels = 0usize;
         let (root_line, root_kw) = tokens.next("ROOT")?;
         if !root_kw.eq_ignore_ascii_case("ROOT") {
-            return Err(tokens.error(root_line, "ROOT", format!("expected `ROOT`, found `{root_kw}`")));
+            return Err(tokens.error(
+                root_line,
+                "ROOT",
+                format!("expected `ROOT`, found `{}`", excerpt(root_kw)),
+            ));
         }
-        parse_joint(&mut tokens, &mut joints, None, &mut n_channels)?;
+        let mut names = HashSet::new();
+        parse_joint(
+            &mut tokens,
+            &mut JointSink { joints: &mut joints, names: &mut names, n_channels: &mut n_channels },
+            None,
+            1,
+        )?;
         if let Some(t) = tokens.peek().filter(|t| t.eq_ignore_ascii_case("ROOT")) {
             return Err(tokens.error(
                 tokens.line(),
@@ -190,12 +268,39 @@ impl Bvh {
         }
         tokens.expect("MOTION")?;
         tokens.expect("Frames:")?;
-        let n_frames = tokens.count("Frames")?;
+        let (frames_line, n_frames) = tokens.count("Frames")?;
         tokens.expect("Frame")?;
         tokens.expect("Time:")?;
         let frame_time = tokens.number("Frame Time")?;
         if frame_time <= 0.0 {
             return Err(tokens.error(tokens.line(), "Frame Time", format!("{frame_time} is not positive")));
+        }
+        let remaining = tokens.remaining_bytes();
+        let frame_bytes = min_frame_bytes(n_channels);
+        // The last value may end the file without a separator, hence the one spare byte.
+        if n_frames > (remaining + 1) / frame_bytes {
+            return Err(tokens.error(
+                frames_line,
+                "Frames",
+                format!(
+                    "truncated motion: {n_frames} frames of {n_channels} channels need at least {frame_bytes} \
+                     bytes each, but only {remaining} bytes follow `Frame Time`"
+                ),
+            ));
+        }
+        let n_sites: usize = joints.iter().map(|j| j.end_sites.len()).sum();
+        let positions = n_frames.saturating_mul(joints.len() + n_sites);
+        if positions > MAX_POSITIONS_PER_BYTE.saturating_mul(bytes.len().max(1)) {
+            return Err(tokens.error(
+                frames_line,
+                "Frames",
+                format!(
+                    "{n_frames} frames of {} joints and {n_sites} end sites are {positions} positions, more \
+                     than {MAX_POSITIONS_PER_BYTE} per byte of this {}-byte file",
+                    joints.len(),
+                    bytes.len()
+                ),
+            ));
         }
         let mut motion = Array2::zeros((n_frames, n_channels));
         for frame_idx in 0..n_frames {
@@ -210,12 +315,17 @@ impl Bvh {
                     },
                     other => other,
                 })?;
-                motion[[frame_idx, channel_idx]] = parse_f64(token)
-                    .ok_or_else(|| tokens.error(line, &field(), format!("`{token}` is not a number")))?;
+                motion[[frame_idx, channel_idx]] = parse_f64(token).ok_or_else(|| {
+                    tokens.error(line, &field(), format!("`{}` is not a finite number", excerpt(token)))
+                })?;
             }
         }
-        if let Some(&(line, token)) = tokens.tokens.get(tokens.pos) {
-            return Err(tokens.error(line, "MOTION", format!("unexpected `{token}` after the last frame")));
+        if let Some(t) = tokens.tokens.get(tokens.pos) {
+            return Err(tokens.error(
+                t.line,
+                "MOTION",
+                format!("unexpected `{}` after the last frame", excerpt(t.text)),
+            ));
         }
         Ok(Bvh { joints, frame_time, motion })
     }
@@ -235,7 +345,7 @@ impl Bvh {
         self.motion.ncols()
     }
 
-    /// The index of the joint named `name`.
+    /// The index of the joint named `name` (a linear search).
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
     }
@@ -402,9 +512,13 @@ impl Bvh {
     /// The BVH text of this motion (tab indentation, LF line ends, 6 decimals).
     pub fn to_bvh_string(&self) -> String {
         let mut out = String::from("HIERARCHY\n");
-        let children: Vec<Vec<usize>> = (0..self.joints.len())
-            .map(|p| (0..self.joints.len()).filter(|&c| self.joints[c].parent == Some(p)).collect())
-            .collect();
+        // Children lists in one pass (parents come before children, so file order is kept).
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); self.joints.len()];
+        for (c, joint) in self.joints.iter().enumerate() {
+            if let Some(p) = joint.parent.filter(|&p| p < c) {
+                children[p].push(c);
+            }
+        }
         fn write_joint(bvh: &Bvh, children: &[Vec<usize>], joint_idx: usize, depth: usize, out: &mut String) {
             let joint = &bvh.joints[joint_idx];
             let indent = "\t".repeat(depth);
@@ -475,16 +589,27 @@ impl Bvh {
     }
 }
 
+/// Where [`parse_joint`] puts what it reads.
+struct JointSink<'s> {
+    joints: &'s mut Vec<BvhJoint>,
+    names: &'s mut HashSet<String>,
+    n_channels: &'s mut usize,
+}
+
 fn parse_joint(
     tokens: &mut Tokens<'_>,
-    joints: &mut Vec<BvhJoint>,
+    sink: &mut JointSink<'_>,
     parent: Option<usize>,
-    n_channels: &mut usize,
+    depth: usize,
 ) -> Result<()> {
     let name_line = tokens.line();
+    if depth > MAX_DEPTH {
+        return Err(tokens.error(name_line, "JOINT", format!("joints nest deeper than {MAX_DEPTH} levels")));
+    }
     let name = tokens.rest_of_line("joint name")?;
-    if joints.iter().any(|j| j.name == name) {
-        return Err(tokens.error(name_line, "joint name", format!("joint `{name}` appears twice")));
+    let quoted = excerpt(&name);
+    if !sink.names.insert(name.clone()) {
+        return Err(tokens.error(name_line, "joint name", format!("joint `{quoted}` appears twice")));
     }
     tokens.expect("{")?;
     tokens.expect("OFFSET")?;
@@ -492,31 +617,27 @@ fn parse_joint(
     let mut channels = Vec::new();
     if tokens.peek().is_some_and(|t| t.eq_ignore_ascii_case("CHANNELS")) {
         tokens.next("CHANNELS")?;
-        let count = tokens.count("CHANNELS count")?;
+        let (_, count) = tokens.count("CHANNELS count")?;
         for k in 0..count {
-            let field = format!("channel {k} of `{name}`");
+            let field = format!("channel {k} of `{quoted}`");
             let (line, token) = tokens.next(&field)?;
-            let channel = Channel::parse(token)
-                .ok_or_else(|| tokens.error(line, &field, format!("`{token}` is not a BVH channel")))?;
+            let channel = Channel::parse(token).ok_or_else(|| {
+                tokens.error(line, &field, format!("`{}` is not a BVH channel", excerpt(token)))
+            })?;
             channels.push(channel);
         }
     }
-    let joint_idx = joints.len();
-    joints.push(BvhJoint {
-        name: name.clone(),
-        parent,
-        offset,
-        first_channel: *n_channels,
-        channels,
-        end_sites: Vec::new(),
-    });
-    *n_channels += joints[joint_idx].channels.len();
+    let joint_idx = sink.joints.len();
+    let first_channel = *sink.n_channels;
+    *sink.n_channels += channels.len();
+    sink.joints.push(BvhJoint { name, parent, offset, first_channel, channels, end_sites: Vec::new() });
+    let body = format!("body of `{quoted}`");
     loop {
-        let (line, token) = tokens.next(&format!("body of `{name}`"))?;
+        let (line, token) = tokens.next(&body)?;
         if token == "}" {
             return Ok(());
         } else if token.eq_ignore_ascii_case("JOINT") {
-            parse_joint(tokens, joints, Some(joint_idx), n_channels)?;
+            parse_joint(tokens, sink, Some(joint_idx), depth + 1)?;
         } else if token.eq_ignore_ascii_case("End") {
             tokens.expect("Site")?;
             tokens.expect("{")?;
@@ -524,9 +645,9 @@ fn parse_joint(
             let site =
                 [tokens.number("End Site x")?, tokens.number("End Site y")?, tokens.number("End Site z")?];
             tokens.expect("}")?;
-            joints[joint_idx].end_sites.push(site);
+            sink.joints[joint_idx].end_sites.push(site);
         } else {
-            return Err(tokens.error(line, &format!("body of `{name}`"), format!("unexpected `{token}`")));
+            return Err(tokens.error(line, &body, format!("unexpected `{}`", excerpt(token))));
         }
     }
 }

@@ -75,5 +75,28 @@ impl DataError {
     }
 }
 
+/// The most characters of a file's token that an error message quotes.
+pub const MAX_QUOTED_CHARS: usize = 80;
+
+/// `token` as error messages quote it: whole when it has at most [`MAX_QUOTED_CHARS`] characters,
+/// otherwise its first [`MAX_QUOTED_CHARS`] characters followed by `...` and its length in bytes, so
+/// that a corrupt file cannot put a megabyte token into a one-line message. Control characters are
+/// escaped so that the message stays on one line.
+pub fn excerpt(token: &str) -> String {
+    let mut out = String::new();
+    let mut chars = token.chars();
+    for c in chars.by_ref().take(MAX_QUOTED_CHARS) {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    if chars.next().is_some() {
+        out.push_str(&format!("... ({} bytes)", token.len()));
+    }
+    out
+}
+
 /// The result type of csgn-data.
 pub type Result<T> = std::result::Result<T, DataError>;

@@ -8,7 +8,7 @@ use std::fs::File;
 use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-use crate::error::{DataError, Result};
+use crate::error::{DataError, Result, excerpt};
 
 const MAGIC: &[u8] = b"\x93NUMPY";
 
@@ -30,6 +30,17 @@ impl NpyDtype {
     }
 }
 
+/// The largest header an `.npy` file may declare, in bytes. NumPy's own `np.load` refuses headers
+/// over 10,000 bytes by default (`max_header_size`); real skeleton arrays have headers of 128 bytes.
+pub const MAX_HEADER_LEN: usize = 10_000;
+
+/// The largest number of dimensions read (NumPy 1's `NPY_MAXDIMS`); a larger rank is an error.
+pub const MAX_RANK: usize = 32;
+
+/// The deepest nesting of brackets allowed in a header (a shape is depth 2, a structured dtype a few
+/// more): npyz's recursive parser would otherwise overflow the stack on `[[[[...`.
+const MAX_HEADER_DEPTH: usize = 16;
+
 /// The parsed header of an `.npy` file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NpyHeader {
@@ -42,63 +53,177 @@ pub struct NpyHeader {
 }
 
 impl NpyHeader {
-    /// The number of elements.
+    /// The number of elements (saturating at `usize::MAX`; a header from [`parse_header`] always
+    /// has an exact count).
     pub fn n_elements(&self) -> usize {
-        self.shape.iter().product()
+        checked_product(&self.shape).unwrap_or(usize::MAX)
+    }
+
+    /// The number of data bytes the shape needs, or `None` when that overflows `usize`.
+    pub fn n_bytes(&self) -> Option<usize> {
+        checked_product(&self.shape)?.checked_mul(self.dtype.size())
+    }
+
+    /// The number of bytes a file holding this header and its data needs, or `None` on overflow.
+    pub fn file_len(&self) -> Option<usize> {
+        self.data_offset.checked_add(self.n_bytes()?)
     }
 }
 
-/// Parses the header at the start of `bytes` (at least the first few hundred bytes of the file).
+/// The product of `values`, or `None` when it overflows `usize`.
+fn checked_product(values: &[usize]) -> Option<usize> {
+    values.iter().try_fold(1usize, |acc, &v| acc.checked_mul(v))
+}
+
+/// Parses the header at the start of `bytes` (the whole file, or at least its header) with npyz.
+///
+/// Before npyz sees the header, its declared length is checked against [`MAX_HEADER_LEN`] and
+/// against `bytes` (npyz 0.9 allocates the declared length before reading it), its bracket depth
+/// is capped, and the product of the non-zero integers it holds must fit in 64 bits (npyz 0.9
+/// multiplies the shape and its strides without overflow checks). After parsing, the dtype must be
+/// `<f4` or `<f8`, the order C, the rank at most [`MAX_RANK`], and the data size must fit in
+/// `usize` (whether the file holds that many bytes is for the caller, who knows its length).
 pub fn parse_header(bytes: &[u8], path: &Path) -> Result<NpyHeader> {
     let bad = |m: &str| DataError::format(path, format!("not a supported .npy file: {m}"));
     if bytes.len() < 10 || &bytes[..6] != MAGIC {
-        return Err(bad("missing the \\x93NUMPY magic"));
+        return Err(bad("missing the \\x93NUMPY magic at byte 0"));
     }
     let major = bytes[6];
     let (header_len, start) = match major {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         2 | 3 => {
             if bytes.len() < 12 {
-                return Err(bad("truncated header"));
+                return Err(bad("truncated header length at byte 8"));
             }
             (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
         }
-        v => return Err(bad(&format!("format version {v}"))),
+        v => return Err(bad(&format!("format version {v} at byte 6 (versions 1, 2 and 3 are read)"))),
     };
+    if header_len > MAX_HEADER_LEN {
+        return Err(bad(&format!(
+            "header length {header_len} at byte 8 exceeds the limit of {MAX_HEADER_LEN} bytes"
+        )));
+    }
     let end = start + header_len;
     if bytes.len() < end {
-        return Err(bad("truncated header"));
-    }
-    let dict = std::str::from_utf8(&bytes[start..end]).map_err(|_| bad("header is not text"))?;
-    let value_of = |key: &str| -> Option<&str> {
-        let at = dict.find(&format!("'{key}'"))? + key.len() + 2;
-        let rest = dict[at..].trim_start().strip_prefix(':')?.trim_start();
-        Some(rest)
-    };
-    let descr = value_of("descr").ok_or_else(|| bad("no 'descr'"))?;
-    let dtype = if descr.starts_with("'<f4'") {
-        NpyDtype::F32
-    } else if descr.starts_with("'<f8'") {
-        NpyDtype::F64
-    } else {
         return Err(bad(&format!(
-            "dtype {} (only '<f4' and '<f8' are read)",
-            descr.split(',').next().unwrap_or("")
+            "truncated header: it declares {header_len} bytes from byte {start}, the file has {}",
+            bytes.len()
         )));
-    };
-    let fortran = value_of("fortran_order").ok_or_else(|| bad("no 'fortran_order'"))?;
-    if fortran.starts_with("True") {
-        return Err(bad("Fortran order"));
     }
-    let shape_text = value_of("shape").ok_or_else(|| bad("no 'shape'"))?;
-    let close = shape_text.find(')').ok_or_else(|| bad("unterminated shape"))?;
-    let shape = shape_text[1..close]
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|_| bad(&format!("shape entry `{s}`"))))
-        .collect::<Result<Vec<usize>>>()?;
-    Ok(NpyHeader { dtype, shape, data_offset: end })
+    screen_header_text(&bytes[start..end], start).map_err(|m| bad(&m))?;
+    let mut reader = &bytes[..end];
+    let parsed = npyz::NpyHeader::from_reader(&mut reader)
+        .map_err(|e| bad(&format!("header at byte {start}: {}", excerpt(&e.to_string()))))?;
+    let descr = parsed.dtype().descr();
+    let dtype = match descr.as_str() {
+        "'<f4'" => NpyDtype::F32,
+        "'<f8'" => NpyDtype::F64,
+        other => {
+            return Err(bad(&format!(
+                "header field 'descr': dtype {} (only '<f4' and '<f8' are read)",
+                excerpt(other)
+            )));
+        }
+    };
+    if parsed.order() == npyz::Order::Fortran {
+        return Err(bad("header field 'fortran_order': Fortran order is not read"));
+    }
+    if parsed.shape().len() > MAX_RANK {
+        return Err(bad(&format!(
+            "header field 'shape': {} dimensions (at most {MAX_RANK} are read)",
+            parsed.shape().len()
+        )));
+    }
+    let shape = parsed
+        .shape()
+        .iter()
+        .map(|&d| usize::try_from(d))
+        .collect::<std::result::Result<Vec<usize>, _>>()
+        .map_err(|_| bad("header field 'shape': a dimension does not fit in usize"))?;
+    let header = NpyHeader { dtype, shape, data_offset: end };
+    if header.n_bytes().is_none() || header.file_len().is_none() {
+        return Err(bad(&format!(
+            "header field 'shape': {:?} of {} would need more than {} bytes",
+            header.shape,
+            descr.trim_matches('\''),
+            usize::MAX
+        )));
+    }
+    // Rows of a zero-length array still have a length: it must fit too.
+    let non_zero: Vec<usize> = header.shape.iter().copied().filter(|&d| d != 0).collect();
+    if checked_product(&non_zero).and_then(|n| n.checked_mul(header.dtype.size())).is_none() {
+        return Err(bad(&format!("header field 'shape': the row size of {:?} overflows", header.shape)));
+    }
+    Ok(header)
+}
+
+/// Checks the header text before npyz parses it: bracket depth, identifiers (only `True`, `False`
+/// and `None` outside strings) and the product of its non-zero integers (at most `u64::MAX`).
+/// `offset` is the byte offset of the text in the file, for the message.
+fn screen_header_text(text: &[u8], offset: usize) -> std::result::Result<(), String> {
+    let mut depth = 0usize;
+    let mut quote: Option<u8> = None;
+    let mut product: u64 = 1;
+    let mut i = 0;
+    while i < text.len() {
+        let b = text[i];
+        if let Some(q) = quote {
+            if b == b'\\' {
+                i += 1;
+            } else if b == q {
+                quote = None;
+            }
+            i += 1;
+            continue;
+        }
+        match b {
+            b'\'' | b'"' => quote = Some(b),
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > MAX_HEADER_DEPTH {
+                    return Err(format!(
+                        "header nests brackets deeper than {MAX_HEADER_DEPTH} at byte {}",
+                        offset + i
+                    ));
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            b'0'..=b'9' => {
+                let first = i;
+                while i < text.len() && text[i].is_ascii_digit() {
+                    i += 1;
+                }
+                let digits = std::str::from_utf8(&text[first..i]).unwrap_or_default();
+                let value: u64 = digits.parse().map_err(|_| {
+                    format!("header integer {} at byte {} exceeds 64 bits", excerpt(digits), offset + first)
+                })?;
+                if value != 0 {
+                    product = product.checked_mul(value).ok_or_else(|| {
+                        format!(
+                            "header field 'shape': the dimensions up to {value} at byte {} multiply past 64 bits",
+                            offset + first
+                        )
+                    })?;
+                }
+                continue;
+            }
+            b'A'..=b'Z' | b'a'..=b'z' | b'_' => {
+                let first = i;
+                while i < text.len() && (text[i].is_ascii_alphanumeric() || text[i] == b'_') {
+                    i += 1;
+                }
+                let word = std::str::from_utf8(&text[first..i]).unwrap_or_default();
+                if !matches!(word, "True" | "False" | "None") {
+                    return Err(format!("header holds `{}` at byte {}", excerpt(word), offset + first));
+                }
+                continue;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    Ok(())
 }
 
 /// The header bytes of a C-order `<f4` array of `shape` (format version 1, padded to 64 bytes).
@@ -203,18 +328,36 @@ pub fn read_npy(path: impl AsRef<Path>) -> Result<(Vec<usize>, Vec<f32>)> {
     File::open(path)
         .and_then(|mut f| f.read_to_end(&mut bytes))
         .map_err(|e| DataError::io(path, "read", e))?;
-    let header = parse_header(&bytes, path)?;
-    let need = header.n_elements() * header.dtype.size();
+    parse_npy(&bytes, path)
+}
+
+/// Parses the bytes of a whole `.npy` file into its shape and values (as `f32`); `path` names the
+/// source in errors. The values are allocated only after the header's size has been checked against
+/// `bytes`, so the allocation never exceeds the input's length.
+pub fn parse_npy(bytes: &[u8], path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
+    let header = parse_header(bytes, path)?;
+    let need = checked_need(&header, bytes.len(), path)?;
     let data = &bytes[header.data_offset..];
-    if data.len() < need {
-        return Err(DataError::format(
-            path,
-            format!("truncated: {} data bytes, the shape needs {need}", data.len()),
-        ));
-    }
     let mut values = vec![0f32; header.n_elements()];
     decode(&data[..need], header.dtype, &mut values);
     Ok((header.shape, values))
+}
+
+/// The number of data bytes `header` needs, after checking that a file of `file_len` bytes holds them.
+fn checked_need(header: &NpyHeader, file_len: usize, path: &Path) -> Result<usize> {
+    match (header.n_bytes(), header.file_len()) {
+        (Some(need), Some(total)) if total <= file_len => Ok(need),
+        (need, _) => Err(DataError::format(
+            path,
+            format!(
+                "truncated: {} data bytes after the header at byte {}, the shape {:?} needs {}",
+                file_len.saturating_sub(header.data_offset),
+                header.data_offset,
+                header.shape,
+                need.map_or_else(|| "more than usize::MAX".to_string(), |n| n.to_string())
+            ),
+        )),
+    }
 }
 
 /// A memory-mapped `.npy` file, read one row (first-axis entry) at a time.
@@ -231,17 +374,11 @@ impl MmapNpy {
         let path = path.as_ref().to_path_buf();
         let file = File::open(&path).map_err(|e| DataError::io(&path, "open", e))?;
         let map = map_read_only(&file).map_err(|e| DataError::io(&path, "memory-map", e))?;
-        let header = parse_header(&map[..map.len().min(1 << 16)], &path)?;
+        let header = parse_header(&map, &path)?;
         if header.shape.is_empty() {
             return Err(DataError::format(&path, "a 0-dimensional array has no rows"));
         }
-        let need = header.data_offset + header.n_elements() * header.dtype.size();
-        if map.len() < need {
-            return Err(DataError::format(
-                &path,
-                format!("truncated: {} bytes, the header needs {need}", map.len()),
-            ));
-        }
+        checked_need(&header, map.len(), &path)?;
         Ok(MmapNpy { map, header, path })
     }
 
@@ -255,9 +392,10 @@ impl MmapNpy {
         self.header.shape[0]
     }
 
-    /// The number of values in one row.
+    /// The number of values in one row (the header check in [`MmapNpy::open`] guarantees that it
+    /// fits in `usize`, even for an array with no rows).
     pub fn row_len(&self) -> usize {
-        self.header.shape[1..].iter().product()
+        checked_product(&self.header.shape[1..]).unwrap_or(usize::MAX)
     }
 
     /// The file.
@@ -304,12 +442,18 @@ fn map_read_only(file: &File) -> std::io::Result<memmap2::Mmap> {
 /// Reads ST-GCN's `{train,val}_label.pkl`: a pickled 2-tuple (list of sample names, list of integer
 /// labels), from Python 2 (byte strings) or Python 3.
 pub fn read_stgcn_labels(path: impl AsRef<Path>) -> Result<(Vec<String>, Vec<i64>)> {
-    use serde_pickle::Value;
     let path = path.as_ref();
-    let file = File::open(path).map_err(|e| DataError::io(path, "open", e))?;
-    let value =
-        serde_pickle::value_from_reader(std::io::BufReader::new(file), serde_pickle::DeOptions::new())
-            .map_err(|e| DataError::format(path, format!("not a readable pickle: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, "read", e))?;
+    parse_stgcn_labels(&bytes, path)
+}
+
+/// Parses the bytes of a `(names, labels)` pickle (see [`read_stgcn_labels`]); `path` names the
+/// source in errors.
+pub fn parse_stgcn_labels(bytes: &[u8], path: &Path) -> Result<(Vec<String>, Vec<i64>)> {
+    use serde_pickle::Value;
+    let value = serde_pickle::value_from_slice(bytes, serde_pickle::DeOptions::new()).map_err(|e| {
+        DataError::format(path, format!("not a readable pickle: {}", excerpt(&e.to_string())))
+    })?;
     let bad = |m: &str| DataError::format(path, format!("expected a (names, labels) pair: {m}"));
     let parts = match value {
         Value::Tuple(items) | Value::List(items) => items,
@@ -331,7 +475,7 @@ pub fn read_stgcn_labels(path: impl AsRef<Path>) -> Result<(Vec<String>, Vec<i64
         .map(|(i, v)| match v {
             Value::String(s) => Ok(s),
             Value::Bytes(b) => Ok(String::from_utf8_lossy(&b).into_owned()),
-            other => Err(bad(&format!("name {i} is {other:?}"))),
+            other => Err(bad(&format!("name {i} is {}", excerpt(&format!("{other:?}"))))),
         })
         .collect::<Result<Vec<String>>>()?;
     let labels = as_list(&parts[1])
@@ -340,7 +484,7 @@ pub fn read_stgcn_labels(path: impl AsRef<Path>) -> Result<(Vec<String>, Vec<i64
         .enumerate()
         .map(|(i, v)| match v {
             Value::I64(l) => Ok(l),
-            other => Err(bad(&format!("label {i} is {other:?}"))),
+            other => Err(bad(&format!("label {i} is {}", excerpt(&format!("{other:?}"))))),
         })
         .collect::<Result<Vec<i64>>>()?;
     if names.len() != labels.len() {

@@ -8,14 +8,14 @@
 //! (x y z in camera space in metres, depthX depthY, colorX colorY, orientation W X Y Z,
 //! trackingState: 0 not tracked, 1 inferred, 2 tracked).
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{HashMap, HashSet};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use ndarray::{Array2, Array3, Array4, s};
 
-use crate::error::{DataError, Result};
+use crate::error::{DataError, Result, excerpt};
 use crate::ntu25::N_JOINTS;
 
 /// One joint of one body in one frame, every field of the file.
@@ -72,7 +72,8 @@ pub struct NtuSkeleton {
     pub frames: Vec<NtuFrame>,
 }
 
-/// The frames of one body (one Kinect body id) across a file.
+/// The frames of one body (one Kinect body id) across a file, dense in time (see
+/// [`BodyFrames`] for the compact form).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BodyTrack {
     /// The Kinect body id.
@@ -119,51 +120,97 @@ pub enum BodyOrder {
     Motion,
 }
 
-/// Line cursor that names the file, line and field of every error.
+/// The fewest bytes a body takes in a `.skeleton` file: a body-info line of 10 fields (20 bytes), a
+/// joint count line (3 bytes) and 25 joint lines of 12 fields (24 bytes each).
+const MIN_BODY_BYTES: usize = 20 + 3 + N_JOINTS * 24;
+
+/// The fewest bytes a frame takes: its body count and a line end.
+const MIN_FRAME_BYTES: usize = 2;
+
+/// Lazy line cursor over the non-blank lines that names the file, line and field of every error.
 struct Lines<'a> {
-    lines: Vec<(usize, &'a str)>,
-    pos: usize,
+    rest: &'a str,
+    /// The 1-based number of the last raw line taken from `rest`.
+    line: usize,
+    peeked: Option<(usize, &'a str)>,
     path: &'a Path,
 }
 
 impl<'a> Lines<'a> {
+    fn new(text: &'a str, path: &'a Path) -> Self {
+        Lines { rest: text, line: 0, peeked: None, path }
+    }
+
     fn error(&self, line: usize, field: impl Into<String>, message: impl Into<String>) -> DataError {
         DataError::Parse { path: self.path.to_path_buf(), line, field: field.into(), message: message.into() }
     }
 
+    /// The next non-blank line and its 1-based number, without consuming it.
+    fn peek(&mut self) -> Option<(usize, &'a str)> {
+        while self.peeked.is_none() && !self.rest.is_empty() {
+            let (text, rest) = self.rest.split_once('\n').unwrap_or((self.rest, ""));
+            self.rest = rest;
+            self.line += 1;
+            if !text.trim().is_empty() {
+                self.peeked = Some((self.line, text));
+            }
+        }
+        self.peeked
+    }
+
+    /// The number of bytes from the next non-blank line to the end of the text (one more than
+    /// stored when the last line has no line end, which only loosens the bound).
+    fn remaining_bytes(&mut self) -> usize {
+        let peeked = self.peek().map_or(0, |(_, text)| text.len() + 1);
+        peeked + self.rest.len()
+    }
+
     fn next_fields(&mut self, what: &str, expected: usize) -> Result<(usize, Vec<&'a str>)> {
-        let Some(&(line, text)) = self.lines.get(self.pos) else {
-            let last = self.lines.last().map_or(1, |l| l.0 + 1);
-            return Err(self.error(last, what, "truncated file: unexpected end"));
+        let Some((line, text)) = self.peek() else {
+            return Err(self.error(self.line + 1, what, "truncated file: unexpected end"));
         };
-        self.pos += 1;
-        let fields: Vec<&str> = text.split_whitespace().collect();
+        self.peeked = None;
+        let mut fields: Vec<&str> = text.split_whitespace().take(expected + 1).collect();
         if fields.len() != expected {
+            if fields.len() > expected {
+                let n = text.split_whitespace().count();
+                return Err(self.error(line, what, format!("expected {expected} fields, found {n}")));
+            }
             return Err(self.error(
                 line,
                 what,
                 format!("expected {expected} fields, found {}", fields.len()),
             ));
         }
+        fields.truncate(expected);
         Ok((line, fields))
     }
 
-    fn count(&mut self, what: &str) -> Result<usize> {
+    /// A count on a line of its own and that line's number.
+    fn count(&mut self, what: &str) -> Result<(usize, usize)> {
         let (line, fields) = self.next_fields(what, 1)?;
         let value: i64 = fields[0]
             .parse()
-            .map_err(|_| self.error(line, what, format!("`{}` is not an integer", fields[0])))?;
-        usize::try_from(value).map_err(|_| self.error(line, what, format!("count {value} is negative")))
+            .map_err(|_| self.error(line, what, format!("`{}` is not an integer", excerpt(fields[0]))))?;
+        let count = usize::try_from(value)
+            .map_err(|_| self.error(line, what, format!("count {value} is negative")))?;
+        Ok((line, count))
     }
 }
 
 fn parse_field<T: std::str::FromStr>(lines: &Lines<'_>, line: usize, field: &str, token: &str) -> Result<T> {
-    token.parse::<T>().map_err(|_| lines.error(line, field, format!("`{token}` is not a valid value")))
+    token
+        .parse::<T>()
+        .map_err(|_| lines.error(line, field, format!("`{}` is not a valid value", excerpt(token))))
 }
 
 fn parse_f32(lines: &Lines<'_>, line: usize, field: &str, token: &str) -> Result<f32> {
     let v: f32 = parse_field(lines, line, field, token)?;
-    if v.is_finite() { Ok(v) } else { Err(lines.error(line, field, format!("`{token}` is not finite"))) }
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(lines.error(line, field, format!("`{}` is not finite", excerpt(token))))
+    }
 }
 
 const BODY_FIELDS: [&str; 10] = [
@@ -199,20 +246,30 @@ impl NtuSkeleton {
     pub fn read(path: impl AsRef<Path>) -> Result<NtuSkeleton> {
         let path = path.as_ref();
         let bytes = std::fs::read(path).map_err(|e| DataError::io(path, "read", e))?;
-        let text = String::from_utf8_lossy(&bytes);
-        NtuSkeleton::parse(&text, path)
+        NtuSkeleton::parse_bytes(&bytes, path)
+    }
+
+    /// Parses the bytes of a `.skeleton` file (bytes that are not UTF-8 become U+FFFD, so the line
+    /// holding them fails with its line number); `path` names the source in errors.
+    pub fn parse_bytes(bytes: &[u8], path: &Path) -> Result<NtuSkeleton> {
+        NtuSkeleton::parse(&String::from_utf8_lossy(bytes), path)
     }
 
     /// Parses `.skeleton` text (CRLF or LF; blank lines are ignored); `path` names the source in errors.
+    ///
+    /// Memory is bounded by the input: the reservation for the frames is capped by the bytes that
+    /// remain (a frame needs at least 2), and that for each frame's bodies by the bytes after its
+    /// count (a body needs at least 623: 27 lines); every frame and body then consumes lines, so a
+    /// count larger than the file holds fails at the file's end, naming that line.
     pub fn parse(text: &str, path: &Path) -> Result<NtuSkeleton> {
-        let lines: Vec<(usize, &str)> =
-            text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| (i + 1, l)).collect();
-        let mut cur = Lines { lines, pos: 0, path };
-        let n_frames = cur.count("frame count")?;
-        let mut frames = Vec::with_capacity(n_frames.min(100_000));
+        let mut cur = Lines::new(text, path);
+        let (_, n_frames) = cur.count("frame count")?;
+        // Every frame takes a line, so a count larger than the file can hold fails at its end; the
+        // reservation is capped by what the remaining bytes can hold.
+        let mut frames = Vec::with_capacity(n_frames.min((cur.remaining_bytes() + 1) / MIN_FRAME_BYTES));
         for frame_idx in 0..n_frames {
-            let n_bodies = cur.count(&format!("frame {frame_idx}: body count"))?;
-            let mut bodies = Vec::with_capacity(n_bodies.min(16));
+            let (_, n_bodies) = cur.count(&format!("frame {frame_idx}: body count"))?;
+            let mut bodies = Vec::with_capacity(n_bodies.min((cur.remaining_bytes() + 1) / MIN_BODY_BYTES));
             for body_idx in 0..n_bodies {
                 let what = format!("frame {frame_idx} body {body_idx}: body info");
                 let (line, f) = cur.next_fields(&what, 10)?;
@@ -230,8 +287,7 @@ impl NtuSkeleton {
                     joints: Vec::with_capacity(N_JOINTS),
                 };
                 let count_what = format!("frame {frame_idx} body {body_idx}: joint count");
-                let count_line = cur.lines.get(cur.pos).map_or(0, |l| l.0);
-                let n_joints = cur.count(&count_what)?;
+                let (count_line, n_joints) = cur.count(&count_what)?;
                 if n_joints != N_JOINTS {
                     return Err(cur.error(
                         count_line,
@@ -267,11 +323,11 @@ impl NtuSkeleton {
             }
             frames.push(NtuFrame { bodies });
         }
-        if let Some(&(line, text)) = cur.lines.get(cur.pos) {
+        if let Some((line, text)) = cur.peek() {
             return Err(cur.error(
                 line,
                 "end of file",
-                format!("unexpected content after the last frame: `{}`", text.trim()),
+                format!("unexpected content after the last frame: `{}`", excerpt(text.trim())),
             ));
         }
         Ok(NtuSkeleton { frames })
@@ -287,48 +343,55 @@ impl NtuSkeleton {
         self.frames.iter().map(|f| f.bodies.len()).max().unwrap_or(0)
     }
 
-    /// The frames of each body id, in order of first appearance.
-    pub fn body_tracks(&self) -> Vec<BodyTrack> {
+    /// The frames of each body id, in order of first appearance. Each [`BodyFrames`] holds only the
+    /// frames its body appears in, so memory grows with the bodies in the file, not with frames x
+    /// distinct ids. A body id listed twice in one frame keeps its first entry.
+    pub fn body_tracks(&self) -> Vec<BodyFrames> {
         let n_frames = self.n_frames();
-        let mut order: Vec<u64> = Vec::new();
-        let mut tracks: BTreeMap<u64, BodyTrack> = BTreeMap::new();
+        let mut index: HashMap<u64, usize> = HashMap::new();
+        let mut builders: Vec<(u64, Vec<usize>, Vec<f32>, Vec<u8>)> = Vec::new();
         for (t, frame) in self.frames.iter().enumerate() {
             for body in &frame.bodies {
-                let track = tracks.entry(body.body_id).or_insert_with(|| {
-                    order.push(body.body_id);
-                    BodyTrack {
-                        body_id: body.body_id,
-                        data: Array3::zeros((3, n_frames, N_JOINTS)),
-                        tracking: Array2::zeros((n_frames, N_JOINTS)),
-                        present: vec![false; n_frames],
-                    }
+                let slot = *index.entry(body.body_id).or_insert_with(|| {
+                    builders.push((body.body_id, Vec::new(), Vec::new(), Vec::new()));
+                    builders.len() - 1
                 });
-                if track.present[t] {
-                    continue; // A duplicated id within one frame: keep the first.
+                let (_, frames, positions, tracking) = &mut builders[slot];
+                if frames.last() == Some(&t) {
+                    continue;
                 }
-                track.present[t] = true;
-                for (v, joint) in body.joints.iter().enumerate() {
-                    for c in 0..3 {
-                        track.data[[c, t, v]] = joint.position[c];
-                    }
-                    track.tracking[[t, v]] = joint.tracking_state;
-                }
+                frames.push(t);
+                positions.extend(body.joints.iter().flat_map(|j| j.position));
+                tracking.extend(body.joints.iter().map(|j| j.tracking_state));
             }
         }
-        order.into_iter().filter_map(|id| tracks.remove(&id)).collect()
+        builders
+            .into_iter()
+            .map(|(body_id, frames, positions, tracking)| {
+                let n_seen = frames.len();
+                // Stored (T', 25, 3) as read; the track keeps (3, T', 25).
+                let data = Array3::from_shape_vec((n_seen, N_JOINTS, 3), positions)
+                    .map(|a| a.permuted_axes([2, 0, 1]).as_standard_layout().to_owned())
+                    .unwrap_or_else(|_| Array3::zeros((3, n_seen, N_JOINTS)));
+                let tracking = Array2::from_shape_vec((n_seen, N_JOINTS), tracking)
+                    .unwrap_or_else(|_| Array2::zeros((n_seen, N_JOINTS)));
+                BodyFrames { body_id, n_frames, frames, data, tracking }
+            })
+            .collect()
     }
 
-    /// The body tracks sorted by decreasing [`BodyTrack::motion_score`] (ties: first appearance).
-    pub fn tracks_by_motion(&self) -> Vec<BodyTrack> {
-        let mut tracks: Vec<(f64, BodyTrack)> =
+    /// The body tracks sorted by decreasing [`BodyFrames::motion_score`] (ties: first appearance).
+    pub fn tracks_by_motion(&self) -> Vec<BodyFrames> {
+        let mut tracks: Vec<(f64, BodyFrames)> =
             self.body_tracks().into_iter().map(|t| (t.motion_score(), t)).collect();
         tracks.sort_by(|a, b| b.0.total_cmp(&a.0));
         tracks.into_iter().map(|(_, t)| t).collect()
     }
 
-    /// The main body: the track with the highest motion score (`None` if no frame has a body).
+    /// The main body over every frame of the file: the track with the highest motion score (`None`
+    /// if no frame has a body).
     pub fn main_body(&self) -> Option<BodyTrack> {
-        self.tracks_by_motion().into_iter().next()
+        self.tracks_by_motion().first().map(BodyFrames::to_track)
     }
 
     /// Positions as an `(3, max_frames, 25, max_bodies)` array, zero-padded (and truncated) in time
@@ -350,11 +413,66 @@ impl NtuSkeleton {
             }
             BodyOrder::Motion => {
                 for (m, track) in self.tracks_by_motion().into_iter().take(max_bodies).enumerate() {
-                    out.slice_mut(s![.., ..n, .., m]).assign(&track.data.slice(s![.., ..n, ..]));
+                    for (k, &t) in track.frames.iter().enumerate().take_while(|&(_, &t)| t < n) {
+                        out.slice_mut(s![.., t, .., m]).assign(&track.data.slice(s![.., k, ..]));
+                    }
                 }
             }
         }
         out
+    }
+}
+
+/// The frames in which one body id appears, stored compactly: memory proportional to those frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyFrames {
+    /// The Kinect body id.
+    pub body_id: u64,
+    /// The number of frames of the whole file.
+    pub n_frames: usize,
+    /// The indices of the frames the body appears in, increasing.
+    pub frames: Vec<usize>,
+    /// Positions in those frames, shape `(3, frames.len(), 25)`.
+    pub data: Array3<f32>,
+    /// Tracking states in those frames, shape `(frames.len(), 25)`.
+    pub tracking: Array2<u8>,
+}
+
+impl BodyFrames {
+    /// The number of frames the body appears in.
+    pub fn n_present(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// The motion score of [`BodyTrack::motion_score`], computed on the stored frames (the same
+    /// value as the dense track's).
+    pub fn motion_score(&self) -> f64 {
+        let n_seen = self.frames.len();
+        if n_seen < 2 {
+            return 0.0;
+        }
+        let n = n_seen as f64;
+        let mut total = 0.0;
+        for c in 0..3 {
+            for v in 0..N_JOINTS {
+                let mean = (0..n_seen).map(|k| self.data[[c, k, v]] as f64).sum::<f64>() / n;
+                total += (0..n_seen).map(|k| (self.data[[c, k, v]] as f64 - mean).powi(2)).sum::<f64>() / n;
+            }
+        }
+        total * n / self.n_frames as f64
+    }
+
+    /// The dense track over all `n_frames` frames of the file, zero where the body is absent.
+    pub fn to_track(&self) -> BodyTrack {
+        let mut data = Array3::zeros((3, self.n_frames, N_JOINTS));
+        let mut tracking = Array2::zeros((self.n_frames, N_JOINTS));
+        let mut present = vec![false; self.n_frames];
+        for (k, &t) in self.frames.iter().enumerate() {
+            data.slice_mut(s![.., t, ..]).assign(&self.data.slice(s![.., k, ..]));
+            tracking.row_mut(t).assign(&self.tracking.row(k));
+            present[t] = true;
+        }
+        BodyTrack { body_id: self.body_id, data, tracking, present }
     }
 }
 

@@ -147,7 +147,17 @@ fn hand_made_file_with_crlf_tabs_and_spaces_in_names_gives_exact_positions() {
 
 #[test]
 fn malformed_files_give_errors_naming_line_and_field() {
-    let truncated = HAND_MADE.replace("0 0 0 0 0 0 0 0 0\r\n", "0 0 0 0\r\n");
+    // Too few bytes for the declared frames: refused at the `Frames` line before allocating.
+    let short = HAND_MADE.replace("0 0 0 0 0 0 0 0 0\r\n", "0 0 0 0\r\n");
+    match Bvh::parse(&short, Path::new("s.bvh")) {
+        Err(DataError::Parse { line, field, message, .. }) => {
+            assert_eq!((line, field.as_str()), (17, "Frames"));
+            assert!(message.contains("truncated"), "{message}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Enough bytes but one value missing: the frame and channel are named.
+    let truncated = HAND_MADE.replace("0 0 0 0 0 0 0 0 0\r\n", "0 0 0 0 0 0 0 00\r\n");
     match Bvh::parse(&truncated, Path::new("t.bvh")) {
         Err(DataError::Parse { path, line, field, message }) => {
             assert_eq!(path, Path::new("t.bvh"));
@@ -159,7 +169,7 @@ fn malformed_files_give_errors_naming_line_and_field() {
     }
     let bad_number = HAND_MADE.replace("1 2 3 90", "1 2 x 90");
     let err = Bvh::parse(&bad_number, Path::new("n.bvh")).unwrap_err().to_string();
-    assert!(err.contains("n.bvh:19") && err.contains("`x` is not a number"), "{err}");
+    assert!(err.contains("n.bvh:19") && err.contains("`x` is not a finite number"), "{err}");
     let negative = HAND_MADE.replace("Frames: 2", "Frames: -2");
     let err = Bvh::parse(&negative, Path::new("m.bvh")).unwrap_err().to_string();
     assert!(err.contains("m.bvh:17") && err.contains("negative"), "{err}");

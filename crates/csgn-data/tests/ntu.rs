@@ -71,7 +71,7 @@ fn zero_two_and_three_bodies_and_main_body_selection() {
     assert_eq!(two.frames[5].bodies.len(), 2);
     let tracks = two.body_tracks();
     assert_eq!(tracks.len(), 2);
-    assert_eq!(tracks[0].present.iter().filter(|&&p| p).count(), 25);
+    assert_eq!(tracks[0].n_present(), 25);
     // The static body is listed first; the waving one is the main body.
     let main = two.main_body().unwrap();
     assert_eq!(main.body_id, 72057594037931202);

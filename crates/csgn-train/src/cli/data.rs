@@ -358,7 +358,7 @@ fn inspect_skeleton(path: &Path) -> Result<String> {
     let tracks = skeleton.tracks_by_motion();
     out += &format!("distinct bodies: {}\n", tracks.len());
     for (rank, track) in tracks.iter().enumerate() {
-        let present = track.present.iter().filter(|&&p| p).count();
+        let present = track.n_present();
         out += &format!(
             "  body {}: in {present} frames, motion score {:.4}{}\n",
             track.body_id,
