@@ -13,7 +13,7 @@ use crate::curve::bezier_ease;
 use crate::error::MmdError;
 use crate::math::{Quat, Transform, Vec3, add, cross, dot, mirror_z, norm, scale, sub};
 use crate::name::MmdName;
-use crate::pmd::{BoneType, PmdModel};
+use crate::pmd::{BoneType, MAX_IK_ITERATIONS, MIN_IK_STEP, PmdModel, bone_depths};
 use crate::vmd::{VMD_BONE_NAME_LEN, VmdMotion};
 
 /// Squared distance below which a chain counts as converged (0.01 units).
@@ -24,6 +24,12 @@ const IK_MIN_ANGLE: f64 = 1e-8;
 const KNEE_MIN_ANGLE: f64 = 0.002;
 /// Squared rotation-axis lengths below this count as no axis.
 const IK_MIN_AXIS_SQUARED: f64 = 1e-18;
+
+/// The most bone updates the IK chains of one model may need per frame (an upper bound computed
+/// from the chains, their links, the effector depths and [`MAX_IK_ITERATIONS`]). Real models need a
+/// few thousand (Mei: 4 chains); a model over this bound (about 0.1 s per frame) is refused by
+/// [`ModelEvaluator::new`] rather than evaluated for hours.
+pub const MAX_IK_WORK: usize = 1 << 22;
 
 /// Options of [`ModelEvaluator::pose`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -250,23 +256,11 @@ impl ModelEvaluator {
                 _ => {}
             }
         }
-        // Depth of each bone; a walk longer than the bone count means a cycle.
-        let mut depth = vec![0usize; n_bones];
-        for bone_idx in 0..n_bones {
-            let mut current = bone_idx;
-            while let Some(parent) = model.bones[current].parent {
-                depth[bone_idx] += 1;
-                current = parent;
-                if depth[bone_idx] > n_bones {
-                    return Err(invalid(
-                        "bones",
-                        bone_idx,
-                        "parent",
-                        "the parent chain forms a cycle".to_string(),
-                    ));
-                }
-            }
-        }
+        // Depth of each bone, in linear time; a cycle is an error.
+        let parents: Vec<Option<usize>> = model.bones.iter().map(|bone| bone.parent).collect();
+        let depth = bone_depths(&parents).map_err(|bone_idx| {
+            invalid("bones", bone_idx, "parent", "the parent chain forms a cycle".to_string())
+        })?;
         let mut order: Vec<usize> = (0..n_bones).collect();
         order.sort_by_key(|&bone_idx| depth[bone_idx]);
 
@@ -280,11 +274,32 @@ impl ModelEvaluator {
             .collect();
 
         let mut chains = Vec::with_capacity(model.ik_chains.len());
+        let mut work = 0usize;
         for (chain_idx, chain) in model.ik_chains.iter().enumerate() {
             for &bone in [chain.ik_bone, chain.effector].iter().chain(&chain.links) {
                 if bone >= n_bones {
                     return Err(invalid("IK chains", chain_idx, "bone", format!("{bone} is not a bone")));
                 }
+            }
+            // An upper bound on this chain's bone updates per frame: the forward kinematics after it,
+            // and per iteration (plus the set-up) each link's refresh path, at most the effector's depth.
+            let iterations = chain.iterations.min(MAX_IK_ITERATIONS) as usize;
+            let per_pass = chain.links.len().saturating_mul(depth[chain.effector] + 2);
+            work = work.saturating_add(n_bones).saturating_add(per_pass.saturating_mul(iterations + 1));
+            if work > MAX_IK_WORK {
+                return Err(invalid(
+                    "IK chains",
+                    chain_idx,
+                    "links",
+                    format!(
+                        "the first {} of {} chains would need over {MAX_IK_WORK} bone updates per frame \
+                         ({n_bones} bones, effector depth {}, {} links, {iterations} iterations)",
+                        chain_idx + 1,
+                        model.ik_chains.len(),
+                        depth[chain.effector],
+                        chain.links.len()
+                    ),
+                ));
             }
             // The effector and its ancestors, effector first.
             let mut ancestors = vec![chain.effector];
@@ -307,7 +322,7 @@ impl ModelEvaluator {
                 ik_bone: chain.ik_bone,
                 effector: chain.effector,
                 links,
-                iterations: chain.iterations as usize,
+                iterations: chain.iterations.min(MAX_IK_ITERATIONS) as usize,
                 raw_limit: chain.limit as f64,
             });
         }
@@ -494,7 +509,8 @@ impl ModelEvaluator {
         let chain = &self.chains[chain_idx];
         let goal = world[chain.ik_bone].translation;
         let saved_effector_rotation = state.rotations[chain.effector];
-        let step_limit = chain.raw_limit * limit_scale;
+        // A limit at or below MIN_IK_STEP (or NaN, for a hand-built model) would stall the chain.
+        let step_limit = (chain.raw_limit * limit_scale).max(MIN_IK_STEP);
         'iterations: for iteration in 0..chain.iterations {
             for (link, is_knee, path) in &chain.links {
                 let link = *link;

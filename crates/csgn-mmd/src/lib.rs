@@ -71,14 +71,14 @@ pub use convert::{
 };
 pub use curve::bezier_ease;
 pub use error::MmdError;
-pub use eval::{BoneState, BoundMotion, EvalOptions, ModelEvaluator, Pose};
+pub use eval::{BoneState, BoundMotion, EvalOptions, MAX_IK_WORK, ModelEvaluator, Pose};
 pub use export::{BvhOptions, euler_zxy_degrees, mmd46_to_bvh, mmd46_to_vmd};
 pub use mmd46::{
     MMD46_CENTRE, MMD46_JOINTS, MMD46_N_JOINTS, Mmd46Joint, Mmd46Motion, Mmd46Rig, QUAT_CHANNELS,
     mmd46_pyramid, mmd46_skeleton,
 };
 pub use name::MmdName;
-pub use pmd::{BoneType, PmdBone, PmdIkChain, PmdModel};
+pub use pmd::{BoneType, MAX_IK_ITERATIONS, MIN_IK_STEP, PmdBone, PmdIkChain, PmdModel, bone_depths};
 pub use vmd::{
     LINEAR_INTERPOLATION, VMD_BONE_NAME_LEN, VMD_FPS, VMD_IK_NAME_LEN, VMD_MAGIC, VMD_MODEL_NAME_LEN,
     VmdBoneKey, VmdCameraKey, VmdIkKey, VmdLightKey, VmdMorphKey, VmdMotion, VmdShadowKey,

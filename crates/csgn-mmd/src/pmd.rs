@@ -15,6 +15,50 @@ const BONE_SIZE: usize = 39;
 /// Size of an IK chain record without its links.
 const IK_HEAD_SIZE: usize = 11;
 
+/// The most CCD iterations [`crate::ModelEvaluator`] runs for one IK chain, whatever the file says.
+/// Real models ask for 3 (toes) to 40 (legs) and CCD converges or stalls well within that; a corrupt
+/// or hostile count of 65,535 made every frame take over 100 ms. 256 keeps every real chain as
+/// written and bounds the rest.
+pub const MAX_IK_ITERATIONS: u16 = 256;
+
+/// The smallest per-step angle (radians) the evaluator uses as a chain's limit. A limit at or below
+/// zero, or as tiny as 1e-30, would never let the chain move; real limits are 0.5 to 2 raw units
+/// (times pi: 1.5 to 6 rad per step), thousands of times above this floor.
+pub const MIN_IK_STEP: f64 = 1e-4;
+
+/// The depth of every bone below its root (0 for a root), in one pass over the bones: memory and
+/// time linear in the bone count however deep the hierarchy. A parent index that is not a bone
+/// counts as no parent. Fails with the index of the first bone whose parent chain forms a cycle.
+pub fn bone_depths(parents: &[Option<usize>]) -> Result<Vec<usize>, usize> {
+    const UNSEEN: usize = usize::MAX;
+    const ON_PATH: usize = usize::MAX - 1;
+    let n = parents.len();
+    let mut depth = vec![UNSEEN; n];
+    let mut path = Vec::new();
+    for start in 0..n {
+        let mut current = start;
+        let known = loop {
+            match depth[current] {
+                UNSEEN => {}
+                ON_PATH => return Err(start),
+                d => break Some(d),
+            }
+            depth[current] = ON_PATH;
+            path.push(current);
+            match parents[current] {
+                Some(parent) if parent < n => current = parent,
+                _ => break None,
+            }
+        };
+        let mut next = known.map_or(0, |d| d + 1);
+        while let Some(bone) = path.pop() {
+            depth[bone] = next;
+            next += 1;
+        }
+    }
+    Ok(depth)
+}
+
 /// The type byte of a PMD bone (MMD.md "Bone types").
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BoneType {
@@ -88,9 +132,10 @@ pub struct PmdIkChain {
     pub effector: usize,
     /// The links, ordered from the effector's parent towards the root.
     pub links: Vec<usize>,
-    /// The number of CCD iterations.
+    /// The number of CCD iterations as stored (the evaluator runs at most [`MAX_IK_ITERATIONS`]).
     pub iterations: u16,
-    /// The raw per-step angle limit (MMDAgent multiplies it by pi to get radians).
+    /// The raw per-step angle limit as stored (MMDAgent multiplies it by pi to get radians; the
+    /// evaluator uses at least [`MIN_IK_STEP`] radians).
     pub limit: f32,
 }
 
@@ -189,18 +234,11 @@ impl PmdModel {
             }
             bones.push(PmdBone { name, parent, child, bone_type, target, position });
         }
-        // The parents must form a forest: walking up from any bone ends at a root within n_bones steps.
-        for (bone_idx, _) in bones.iter().enumerate() {
-            let mut current = bone_idx;
-            let mut steps = 0;
-            while let Some(parent) = bones[current].parent {
-                current = parent;
-                steps += 1;
-                if steps > n_bones {
-                    r.record(RecordRef::Index(bone_idx));
-                    return Err(r.invalid("parent", "the parent chain forms a cycle".to_string()));
-                }
-            }
+        // The parents must form a forest (checked in linear time).
+        let parents: Vec<Option<usize>> = bones.iter().map(|bone| bone.parent).collect();
+        if let Err(bone_idx) = bone_depths(&parents) {
+            r.record(RecordRef::Index(bone_idx));
+            return Err(r.invalid("parent", "the parent chain forms a cycle".to_string()));
         }
 
         r.section("IK chains");
@@ -248,21 +286,11 @@ impl PmdModel {
     }
 
     /// Bone indices ordered parents first (a topological order; file order among independent bones).
+    /// A hand-built model whose parents form a cycle gets file order.
     pub fn bone_order(&self) -> Vec<usize> {
-        let n_bones = self.bones.len();
-        let mut depth = vec![0usize; n_bones];
-        for bone_idx in 0..n_bones {
-            let mut current = bone_idx;
-            // The reader rejects cycles; the bound keeps a hand-built cyclic model from looping.
-            while let Some(parent) = self.bones[current].parent {
-                depth[bone_idx] += 1;
-                current = parent;
-                if depth[bone_idx] > n_bones {
-                    break;
-                }
-            }
-        }
-        let mut order: Vec<usize> = (0..n_bones).collect();
+        let parents: Vec<Option<usize>> = self.bones.iter().map(|bone| bone.parent).collect();
+        let depth = bone_depths(&parents).unwrap_or_else(|_| vec![0; parents.len()]);
+        let mut order: Vec<usize> = (0..parents.len()).collect();
         order.sort_by_key(|&bone_idx| depth[bone_idx]);
         order
     }
