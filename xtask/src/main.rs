@@ -6,6 +6,13 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use xtask::options::{DatasetArg, ReproduceOptions, Scale, TableId};
 
+mod fuzz;
+
+/// Counts the heap of the fuzzing thread during `cargo xtask fuzz` (one thread-local read per
+/// allocation otherwise).
+#[global_allocator]
+static ALLOCATOR: fuzz::CountingAlloc = fuzz::CountingAlloc;
+
 /// Project tasks of csgn-rs.
 #[derive(Debug, Parser)]
 #[command(name = "cargo xtask", version)]
@@ -34,6 +41,57 @@ cargo xtask reproduce --repeats 3   (every row trained with 3 seeds: mean ± sd,
 cargo xtask reproduce --dataset bvh:/data/dances --out target/repro-bvh"
     )]
     Reproduce(ReproduceArgs),
+    /// Fuzz the file parsers in process: structure-aware mutations of the committed seed files,
+    /// with per-input time and memory bounds; failing inputs go to target/fuzz/<target>/.
+    #[command(
+        long_about = "Fuzz the file parsers in process: each input is a committed seed file (or a small \
+seed derived from one) with one to four structure-aware mutations (bit flips, truncations, huge, negative, \
+NaN and infinite numbers in count fields, duplicated lines, nested joints, rewritten .npy shapes), run \
+through the library parser and what consumes its output under catch_unwind, a wall-time bound and a \
+live-heap bound. Any panic, slow input, allocation over the bound or malformed error message is saved \
+to target/fuzz/<target>/ and makes the command fail.\n\n\
+Targets: npy, bvh, ntu, vmd, pmd, pkl.\n\n\
+Examples:\n\n  cargo xtask fuzz --inputs 20000\n  nice -n 19 cargo xtask fuzz --target bvh --inputs 1000000 --seed 7"
+    )]
+    Fuzz(FuzzArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct FuzzArgs {
+    /// The target (default: all of npy, bvh, ntu, vmd, pmd, pkl), or a comma-separated list.
+    #[arg(long, value_name = "TARGET")]
+    target: Option<String>,
+    /// Inputs per target.
+    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    inputs: u64,
+    /// The campaign seed (input i is a pure function of seed, target and i).
+    #[arg(long, default_value_t = 1, value_name = "S")]
+    seed: u64,
+    /// The wall-time bound of one input, milliseconds.
+    #[arg(long, default_value_t = 2000, value_name = "MS")]
+    timeout_ms: u64,
+    /// The fixed part of the live-heap bound of one input, MiB (plus 64 bytes per input byte).
+    #[arg(long, default_value_t = 256, value_name = "MIB")]
+    max_mib: usize,
+}
+
+fn fuzz(args: FuzzArgs) -> Result<()> {
+    let targets = match &args.target {
+        Some(list) => list.split(',').map(|t| t.trim().to_string()).filter(|t| !t.is_empty()).collect(),
+        None => fuzz::TARGETS.iter().map(|t| t.to_string()).collect(),
+    };
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let options = fuzz::FuzzOptions {
+        targets,
+        inputs: args.inputs,
+        seed: args.seed,
+        timeout: std::time::Duration::from_millis(args.timeout_ms),
+        max_heap: args.max_mib << 20,
+        root,
+        progress_every: (args.inputs / 10).max(1),
+    };
+    fuzz::run(&options)?;
+    Ok(())
 }
 
 #[derive(Debug, clap::Args)]
@@ -72,7 +130,10 @@ struct ReproduceArgs {
 }
 
 fn main() -> Result<()> {
-    let Cli { command: Task::Reproduce(args) } = Cli::parse();
+    let args = match Cli::parse().command {
+        Task::Reproduce(args) => args,
+        Task::Fuzz(args) => return fuzz(args),
+    };
     let mut options = ReproduceOptions::new(args.scale, args.out);
     options.tables = TableId::parse_list(&args.table)?;
     options.dataset = args.dataset;

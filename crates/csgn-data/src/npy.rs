@@ -37,9 +37,10 @@ pub const MAX_HEADER_LEN: usize = 10_000;
 /// The largest number of dimensions read (NumPy 1's `NPY_MAXDIMS`); a larger rank is an error.
 pub const MAX_RANK: usize = 32;
 
-/// The deepest nesting of brackets allowed in a header (a shape is depth 2, a structured dtype a few
-/// more): npyz's recursive parser would otherwise overflow the stack on `[[[[...`.
-const MAX_HEADER_DEPTH: usize = 16;
+/// The deepest nesting of brackets allowed in a header. A supported header (a dict holding a shape
+/// tuple) has depth 2; npyz's parser (py_literal, a backtracking PEG) overflows the stack on
+/// `[[[[...` and takes seconds to minutes on 15 nested `{` (found by `cargo xtask fuzz`).
+const MAX_HEADER_DEPTH: usize = 4;
 
 /// The parsed header of an `.npy` file.
 #[derive(Debug, Clone, PartialEq, Eq)]

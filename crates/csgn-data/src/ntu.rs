@@ -349,7 +349,9 @@ impl NtuSkeleton {
     pub fn body_tracks(&self) -> Vec<BodyFrames> {
         let n_frames = self.n_frames();
         let mut index: HashMap<u64, usize> = HashMap::new();
-        let mut builders: Vec<(u64, Vec<usize>, Vec<f32>, Vec<u8>)> = Vec::new();
+        // Per body id: the id, its frames, their positions (x y z per joint) and tracking states.
+        type Builder = (u64, Vec<usize>, Vec<f32>, Vec<u8>);
+        let mut builders: Vec<Builder> = Vec::new();
         for (t, frame) in self.frames.iter().enumerate() {
             for body in &frame.bodies {
                 let slot = *index.entry(body.body_id).or_insert_with(|| {

@@ -70,6 +70,14 @@ fn npy_headers_are_bounded_before_npyz_sees_them() {
     // 2,000 nested brackets would overflow the stack of npyz's recursive parser.
     let message = npy_error("npy_nested_brackets.npy");
     assert!(message.contains("nests brackets deeper"), "{message}");
+    // 15 nested `{` (found by `cargo xtask fuzz`, input 975,175 of seed 1): npyz's backtracking
+    // parser ran for minutes.
+    let start = Instant::now();
+    let message = npy_error("npy_nested_braces_hang.npy");
+    assert!(
+        message.contains("nests brackets deeper") && start.elapsed() < Duration::from_secs(1),
+        "{message}"
+    );
     // More dimensions than NumPy 1 supports.
     let message = npy_error("npy_rank_40.npy");
     assert!(message.contains("40 dimensions"), "{message}");

@@ -1,0 +1,951 @@
+//! `cargo xtask fuzz`: a structure-aware mutation campaign against the library parsers, in process.
+//!
+//! Each target takes committed seed files (the crates' test fixtures, plus small seeds derived from
+//! them), applies one to four mutations per input (bit flips, interesting bytes, truncations, huge,
+//! negative, NaN and infinite numbers written into numeric tokens or binary count fields, duplicated,
+//! deleted and repeated lines or chunks, non-UTF-8 bytes, format-specific rewrites such as `.npy`
+//! shapes and nested BVH joints) and runs the result through the parser and what consumes its
+//! output (forward kinematics, body tracks, IK evaluation), under three bounds:
+//!
+//! - a panic, caught with [`std::panic::catch_unwind`];
+//! - a wall-time bound per input (`--timeout-ms`), enforced by a watchdog thread that saves the input
+//!   and ends the process when it is exceeded (a hang never returns);
+//! - an allocation bound per input (`--max-mib` plus 64 bytes per input byte of live heap on the
+//!   fuzzing thread), enforced by the counting global allocator of the xtask binary: a request that
+//!   would cross it saves the input and fails, which aborts the process.
+//!
+//! Every failing input is written to `target/fuzz/<target>/` with a text file saying why. Input `i`
+//! of a campaign is a pure function of `(seed, target, i)`, so a failure can be reproduced with the
+//! same command.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+/// The fuzz targets, each a library parser and what consumes its output.
+pub const TARGETS: [&str; 6] = ["npy", "bvh", "ntu", "vmd", "pmd", "pkl"];
+
+/// The live-heap bytes allowed per byte of input, on top of the fixed `--max-mib`.
+const HEAP_PER_INPUT_BYTE: usize = 64;
+
+/// What a campaign is asked to do.
+#[derive(Debug, Clone)]
+pub struct FuzzOptions {
+    /// The targets to run, in order.
+    pub targets: Vec<String>,
+    /// Inputs per target.
+    pub inputs: u64,
+    /// The campaign seed.
+    pub seed: u64,
+    /// The wall-time bound of one input.
+    pub timeout: Duration,
+    /// The fixed part of the allocation bound, bytes.
+    pub max_heap: usize,
+    /// The workspace root (seeds are read from it, failures written under its `target/fuzz`).
+    pub root: PathBuf,
+    /// Print a progress line every this many inputs (0: never).
+    pub progress_every: u64,
+}
+
+/// The outcome of one target's campaign.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TargetReport {
+    /// The target.
+    pub target: String,
+    /// Inputs run.
+    pub inputs: u64,
+    /// Inputs the parser accepted.
+    pub accepted: u64,
+    /// Inputs rejected with an error.
+    pub rejected: u64,
+    /// Inputs that panicked (each saved).
+    pub panics: u64,
+    /// Inputs over the time bound that still returned (each saved).
+    pub slow: u64,
+    /// Error messages longer than one line or quoting a token over 80 characters (each saved).
+    pub bad_messages: u64,
+    /// The largest live heap of one input above its starting point, bytes.
+    pub peak_heap: usize,
+    /// The slowest input, microseconds.
+    pub slowest_us: u64,
+    /// The campaign's wall time, seconds.
+    pub seconds: f64,
+}
+
+// ---------------------------------------------------------------------------------------------
+// The counting allocator.
+
+thread_local! {
+    static TRACKING: Cell<bool> = const { Cell::new(false) };
+    static LIVE: Cell<usize> = const { Cell::new(0) };
+    static PEAK: Cell<usize> = const { Cell::new(0) };
+    static LIMIT: Cell<usize> = const { Cell::new(usize::MAX) };
+}
+
+/// The input being run, for the watchdog and the allocator to save when it breaks a bound.
+struct Current {
+    target: String,
+    index: u64,
+    input: Arc<Vec<u8>>,
+    started: Instant,
+}
+
+static CURRENT: Mutex<Option<Current>> = Mutex::new(None);
+static IN_HANDLER: AtomicBool = AtomicBool::new(false);
+static SEQUENCE: AtomicU64 = AtomicU64::new(0);
+
+/// The global allocator of the xtask binary: the system allocator, counting the live bytes of a
+/// thread while [`run_one`] tracks it and refusing (after saving the input) a request that would
+/// take them over the thread's limit. Untracked threads pay one thread-local read per call.
+pub struct CountingAlloc;
+
+impl CountingAlloc {
+    fn admit(size: usize) -> bool {
+        let Ok(tracking) = TRACKING.try_with(Cell::get) else { return true };
+        if !tracking {
+            return true;
+        }
+        let live = LIVE.get().saturating_add(size);
+        if live > LIMIT.get() {
+            TRACKING.set(false);
+            save_current(
+                "allocation",
+                &format!("a request of {size} bytes would make the live heap {live} bytes"),
+            );
+            return false;
+        }
+        LIVE.set(live);
+        if live > PEAK.get() {
+            PEAK.set(live);
+        }
+        true
+    }
+
+    fn release(size: usize) {
+        if TRACKING.try_with(Cell::get).unwrap_or(false) {
+            LIVE.set(LIVE.get().saturating_sub(size));
+        }
+    }
+}
+
+// SAFETY: every call is forwarded to `System` with the same layout; the bookkeeping only reads and
+// writes thread-local cells and never unwinds.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if !Self::admit(layout.size()) {
+            return std::ptr::null_mut();
+        }
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        if !Self::admit(layout.size()) {
+            return std::ptr::null_mut();
+        }
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        Self::release(layout.size());
+        // SAFETY: `ptr` came from `System` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if new_size > layout.size() {
+            if !Self::admit(new_size - layout.size()) {
+                return std::ptr::null_mut();
+            }
+        } else {
+            Self::release(layout.size() - new_size);
+        }
+        // SAFETY: `ptr` came from `System` with `layout`.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// Writes the current input to `target/fuzz/<target>/<kind>-<index>.bin` with a `.txt` saying why.
+/// Called from the allocator and the watchdog, so it never blocks on the lock.
+fn save_current(kind: &str, why: &str) {
+    if IN_HANDLER.swap(true, Ordering::SeqCst) {
+        return;
+    }
+    if let Ok(guard) = CURRENT.try_lock()
+        && let Some(current) = guard.as_ref()
+    {
+        let dir = fuzz_dir(&current.target);
+        let _ = save_failure(&dir, kind, current.index, &current.input, why);
+        eprintln!(
+            "fuzz {}: input {} broke the {kind} bound: {why}; saved under {}",
+            current.target,
+            current.index,
+            dir.display()
+        );
+    }
+    IN_HANDLER.store(false, Ordering::SeqCst);
+}
+
+static FUZZ_ROOT: Mutex<Option<PathBuf>> = Mutex::new(None);
+
+fn fuzz_dir(target: &str) -> PathBuf {
+    let root = FUZZ_ROOT.try_lock().ok().and_then(|r| r.clone()).unwrap_or_else(|| PathBuf::from("."));
+    root.join("target").join("fuzz").join(target)
+}
+
+fn save_failure(dir: &Path, kind: &str, index: u64, input: &[u8], why: &str) -> std::io::Result<PathBuf> {
+    std::fs::create_dir_all(dir)?;
+    let path = dir.join(format!("{kind}-{index}.bin"));
+    std::fs::write(&path, input)?;
+    std::fs::write(dir.join(format!("{kind}-{index}.txt")), format!("{why}\n"))?;
+    Ok(path)
+}
+
+// ---------------------------------------------------------------------------------------------
+// The random stream and the mutations.
+
+/// SplitMix64: a tiny, fast, seedable stream (quality is ample for choosing mutations).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// The stream of `seed`.
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// A uniform value in `0..n` (`n > 0`).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n.max(1) as u64) as usize
+    }
+
+    fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
+        &items[self.below(items.len())]
+    }
+}
+
+/// Numbers written into numeric text tokens: huge counts, overflows, negatives, NaN and infinities.
+const TEXT_NUMBERS: [&str; 20] = [
+    "9223372036854775807",
+    "9223372036854775808",
+    "18446744073709551616",
+    "4611686018427387904",
+    "100000000",
+    "4294967295",
+    "65536",
+    "-1",
+    "0",
+    "1",
+    "1e308",
+    "-1e308",
+    "1e-30",
+    "NaN",
+    "nan",
+    "inf",
+    "-inf",
+    "Infinity",
+    "0x10",
+    "1.5",
+];
+
+/// 32-bit values written into binary fields.
+const BINARY_U32: [u32; 10] =
+    [u32::MAX, 0x7fff_ffff, 0x8000_0000, 0x0001_0000, 0xffff, 0, 1, 0x7fc0_0000, 0x7f80_0000, 0xff80_0000];
+
+/// Whether a target's files are text (line mutations apply) or binary.
+fn is_text(target: &str) -> bool {
+    matches!(target, "bvh" | "ntu")
+}
+
+/// The spans of the numeric tokens of `bytes` (ASCII digits with an optional sign, point, exponent).
+fn numeric_tokens(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let mut spans = Vec::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        let c = bytes[i];
+        let starts = c.is_ascii_digit()
+            || ((c == b'-' || c == b'.') && bytes.get(i + 1).is_some_and(u8::is_ascii_digit));
+        if starts && (i == 0 || !bytes[i - 1].is_ascii_alphanumeric()) {
+            let first = i;
+            i += 1;
+            while i < bytes.len()
+                && (bytes[i].is_ascii_digit() || matches!(bytes[i], b'.' | b'e' | b'E' | b'-' | b'+'))
+            {
+                i += 1;
+            }
+            spans.push((first, i));
+        } else {
+            i += 1;
+        }
+    }
+    spans
+}
+
+/// The byte spans of the lines of `bytes` (each including its line end).
+fn line_spans(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let mut spans = Vec::new();
+    let mut start = 0;
+    for (i, &b) in bytes.iter().enumerate() {
+        if b == b'\n' {
+            spans.push((start, i + 1));
+            start = i + 1;
+        }
+    }
+    if start < bytes.len() {
+        spans.push((start, bytes.len()));
+    }
+    spans
+}
+
+/// The largest input a mutation may produce (larger results are cut back).
+const MAX_INPUT: usize = 4 << 20;
+
+/// Applies one random mutation to `data`.
+pub fn mutate_once(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
+    if data.is_empty() {
+        data.push(b'0');
+    }
+    let text = is_text(target);
+    let choice = rng.below(if text { 12 } else { 9 });
+    match choice {
+        // Bit flips.
+        0 => {
+            for _ in 0..1 + rng.below(8) {
+                let at = rng.below(data.len());
+                data[at] ^= 1 << rng.below(8);
+            }
+        }
+        // Interesting bytes, including non-UTF-8 ones.
+        1 => {
+            let at = rng.below(data.len());
+            data[at] =
+                *rng.pick(&[0u8, 0xff, 0x7f, 0x80, 0xc3, 0xfe, b'\n', b' ', b'{', b'}', b'(', b')', b'\'']);
+        }
+        // Truncation.
+        2 => {
+            let at = rng.below(data.len());
+            data.truncate(at);
+        }
+        // A numeric text token replaced by a huge, negative, NaN or infinite number.
+        3 => {
+            let spans = numeric_tokens(data);
+            if spans.is_empty() {
+                return;
+            }
+            // Early tokens are counts and header fields more often: favour them.
+            let idx = if rng.below(2) == 0 { rng.below(spans.len().min(64)) } else { rng.below(spans.len()) };
+            let (a, b) = spans[idx];
+            let number = rng.pick(&TEXT_NUMBERS).as_bytes().to_vec();
+            data.splice(a..b, number);
+        }
+        // A 32-bit or 16-bit binary field overwritten with an extreme value.
+        4 => {
+            let value = *rng.pick(&BINARY_U32);
+            let width = if rng.below(3) == 0 { 2 } else { 4 };
+            // Count fields sit early: favour the first 4 KiB.
+            let span = if rng.below(2) == 0 { data.len().min(4096) } else { data.len() };
+            let at = rng.below(span);
+            for (k, byte) in value.to_le_bytes().iter().take(width).enumerate() {
+                if let Some(slot) = data.get_mut(at + k) {
+                    *slot = *byte;
+                }
+            }
+        }
+        // A chunk repeated.
+        5 => {
+            let a = rng.below(data.len());
+            let len = 1 + rng.below((data.len() - a).min(4096));
+            let chunk = data[a..a + len].to_vec();
+            for _ in 0..1 + rng.below(16) {
+                data.splice(a..a, chunk.iter().copied());
+            }
+        }
+        // A chunk deleted.
+        6 => {
+            let a = rng.below(data.len());
+            let len = 1 + rng.below((data.len() - a).min(4096));
+            data.drain(a..a + len);
+        }
+        // Random bytes inserted.
+        7 => {
+            let at = rng.below(data.len() + 1);
+            let bytes: Vec<u8> = (0..1 + rng.below(16)).map(|_| rng.next_u64() as u8).collect();
+            data.splice(at..at, bytes);
+        }
+        // The format's own structure.
+        8 => mutate_structure(target, data, rng),
+        // Text: a line duplicated many times.
+        9 => {
+            let lines = line_spans(data);
+            let (a, b) = lines[rng.below(lines.len())];
+            let line = data[a..b].to_vec();
+            let copies = *rng.pick(&[1usize, 2, 10, 100, 1000]);
+            for _ in 0..copies {
+                data.splice(b..b, line.iter().copied());
+            }
+        }
+        // Text: a line deleted.
+        10 => {
+            let lines = line_spans(data);
+            let (a, b) = lines[rng.below(lines.len())];
+            data.drain(a..b);
+        }
+        // Text: NaN or infinity text in place of a whitespace-separated token.
+        _ => {
+            let spans = numeric_tokens(data);
+            if let Some(&(a, b)) = spans.get(rng.below(spans.len().max(1))) {
+                const WORDS: [&[u8]; 6] = [b"NaN", b"inf", b"-inf", b"1e999", b"", b"--1"];
+                let word: &[u8] = *rng.pick(&WORDS);
+                data.splice(a..b, word.iter().copied());
+            }
+        }
+    }
+    data.truncate(MAX_INPUT);
+}
+
+/// Format-specific mutations.
+fn mutate_structure(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
+    match target {
+        "npy" => {
+            // Rewrite the shape tuple with random dimensions.
+            let Some(open) = find(data, b"'shape': (") else { return };
+            let start = open + b"'shape': (".len();
+            let Some(close) = data[start..].iter().position(|&b| b == b')') else { return };
+            let rank = rng.below(7);
+            let dims: Vec<String> = (0..rank)
+                .map(|_| match rng.below(6) {
+                    0 => "0".to_string(),
+                    1 => rng.pick(&TEXT_NUMBERS[..7]).to_string(),
+                    _ => (1 + rng.below(40)).to_string(),
+                })
+                .collect();
+            let text = if rank == 1 { format!("{},", dims[0]) } else { dims.join(", ") };
+            data.splice(start..start + close, text.into_bytes());
+        }
+        "bvh" => {
+            // Nested or repeated joints.
+            let Some(at) = find(data, b"JOINT") else { return };
+            let depth = *rng.pick(&[2usize, 50, 300, 2000]);
+            let mut block = Vec::new();
+            for k in 0..depth {
+                block.extend_from_slice(format!("JOINT fz{k}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n").as_bytes());
+            }
+            block.extend_from_slice(b"End Site\n{\nOFFSET 0 1 0\n}\n");
+            block.extend(std::iter::repeat_n(b"}\n".as_slice(), depth).flatten());
+            data.splice(at..at, block);
+        }
+        "ntu" => {
+            // A body block repeated with fresh ids, or a frame count replaced.
+            let lines = line_spans(data);
+            if lines.len() < 30 || rng.below(2) == 0 {
+                let (a, b) = lines[0];
+                let number = rng.pick(&TEXT_NUMBERS[..9]).as_bytes().to_vec();
+                data.splice(a..b, number.into_iter().chain(*b"\r\n"));
+                return;
+            }
+            let first = 1 + rng.below(lines.len() - 28);
+            let (a, b) = (lines[first].0, lines[first + 27].0);
+            let block = data[a..b].to_vec();
+            for _ in 0..1 + rng.below(8) {
+                data.splice(a..a, block.iter().copied());
+            }
+        }
+        _ => {
+            // Binary formats: a u32 count at a 4-byte boundary set to an extreme.
+            if data.len() < 4 {
+                return;
+            }
+            let at = rng.below(data.len() / 4) * 4;
+            let value = *rng.pick(&BINARY_U32);
+            data[at..at + 4].copy_from_slice(&value.to_le_bytes());
+        }
+    }
+}
+
+fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
+    haystack.windows(needle.len()).position(|w| w == needle)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Seeds.
+
+/// The seed inputs of `target`, read from the committed fixtures under `root`, plus small seeds
+/// derived from them (short motions, a PMD without its mesh) so that most inputs run in microseconds.
+pub fn seeds(target: &str, root: &Path) -> Result<Vec<Vec<u8>>> {
+    let read = |rel: &str| -> Result<Vec<u8>> {
+        std::fs::read(root.join(rel)).with_context(|| format!("fuzz: cannot read the seed {rel}"))
+    };
+    let data = "crates/csgn-data/tests";
+    let mmd = "crates/csgn-mmd/tests/data";
+    let mut out = Vec::new();
+    match target {
+        "npy" => {
+            for name in ["float64.npy", "xsub_val_data.npy", "xsub_train_data.npy"] {
+                out.push(read(&format!("{data}/fixtures/stgcn_reference/{name}"))?);
+            }
+            for shape in [vec![2usize, 3, 4, 5, 1], vec![3, 2], vec![4], vec![]] {
+                let n: usize = shape.iter().product();
+                let mut bytes = csgn_data::npy::header_bytes(&shape);
+                for v in 0..n {
+                    bytes.extend_from_slice(&(v as f32).to_le_bytes());
+                }
+                out.push(bytes);
+            }
+        }
+        "pkl" => {
+            for name in ["protocol2_label.pkl", "xsub_train_label.pkl", "xsub_val_label.pkl"] {
+                out.push(read(&format!("{data}/fixtures/stgcn_reference/{name}"))?);
+            }
+        }
+        "bvh" => {
+            for name in ["cmu_jumping_jacks.bvh", "fair1_dab.bvh"] {
+                let full = read(&format!("{data}/data/{name}"))?;
+                out.push(short_bvh(&full, 3));
+                out.push(short_bvh(&full, 12));
+                out.push(full);
+            }
+        }
+        "ntu" => {
+            out.push(read(&format!("{data}/data/ntu-bad/good.skeleton"))?);
+            out.push(read(&format!("{data}/data/ntu/S001C002P005R002A008.skeleton"))?);
+            let two = read(&format!("{data}/data/ntu/S001C002P002R001A023.skeleton"))?;
+            out.push(short_ntu(&two, 8));
+        }
+        "vmd" => {
+            for name in ["mei_idle_boredom.vmd", "mei_greeting.vmd", "mei_bye.vmd"] {
+                out.push(read(&format!("{mmd}/{name}"))?);
+            }
+        }
+        "pmd" => {
+            let full = read(&format!("{mmd}/mei.pmd"))?;
+            out.push(pmd_without_mesh(&full).context("fuzz: mei.pmd has an unexpected layout")?);
+            out.push(full);
+        }
+        other => bail!("fuzz: unknown target `{other}`; the targets are {}", TARGETS.join(", ")),
+    }
+    Ok(out)
+}
+
+/// A BVH file cut to its first `frames` frames (the `Frames:` line rewritten).
+fn short_bvh(full: &[u8], frames: usize) -> Vec<u8> {
+    let text = String::from_utf8_lossy(full);
+    let mut out = String::new();
+    let mut motion_lines = None;
+    for line in text.lines() {
+        match motion_lines {
+            None if line.trim_start().starts_with("Frames:") => {
+                out.push_str(&format!("Frames: {frames}\n"));
+                motion_lines = Some(0usize);
+                continue;
+            }
+            Some(n) if !line.trim_start().starts_with("Frame Time") => {
+                if n >= frames {
+                    break;
+                }
+                motion_lines = Some(n + 1);
+            }
+            _ => {}
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    out.into_bytes()
+}
+
+/// An NTU `.skeleton` file cut to its first `frames` frames.
+fn short_ntu(full: &[u8], frames: usize) -> Vec<u8> {
+    let text = String::from_utf8_lossy(full);
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = vec![format!("{frames}")];
+    let mut at = 1;
+    for _ in 0..frames {
+        let Some(n_bodies) = lines.get(at).and_then(|l| l.trim().parse::<usize>().ok()) else { break };
+        let end = (at + 1 + n_bodies * 27).min(lines.len());
+        out.extend(lines[at..end].iter().map(|l| l.to_string()));
+        at = end;
+    }
+    (out.join("\r\n") + "\r\n").into_bytes()
+}
+
+/// A PMD file with its vertex, index and material sections emptied (bones and IK kept).
+fn pmd_without_mesh(full: &[u8]) -> Option<Vec<u8>> {
+    let mut at = 283;
+    let mut out = full.get(..at)?.to_vec();
+    for size in [38usize, 2, 70] {
+        let count = u32::from_le_bytes(full.get(at..at + 4)?.try_into().ok()?) as usize;
+        out.extend_from_slice(&0u32.to_le_bytes());
+        at = at.checked_add(4 + count.checked_mul(size)?)?;
+    }
+    out.extend_from_slice(full.get(at..)?);
+    Some(out)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Running inputs.
+
+/// What one input did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    /// The parser accepted it (and its consumers ran).
+    Accepted,
+    /// The parser rejected it with this message.
+    Rejected(String),
+    /// It panicked with this message.
+    Panicked(String),
+}
+
+/// A fixed model and motion the `vmd` and `pmd` targets evaluate against.
+struct MmdContext {
+    model: csgn_mmd::PmdModel,
+    motion: csgn_mmd::VmdMotion,
+}
+
+fn mmd_context(root: &Path) -> Result<MmdContext> {
+    let dir = root.join("crates/csgn-mmd/tests/data");
+    Ok(MmdContext {
+        model: csgn_mmd::PmdModel::read_file(dir.join("mei.pmd"))?,
+        motion: csgn_mmd::VmdMotion::read_file(dir.join("mei_bye.vmd"))?,
+    })
+}
+
+/// Runs the parser of `target` and its consumers on `input`; `Err` is the parser's message.
+fn exercise(target: &str, input: &[u8], mmd: &MmdContext) -> std::result::Result<(), String> {
+    let path = Path::new("fuzz-input");
+    match target {
+        "npy" => {
+            let (shape, values) = csgn_data::npy::parse_npy(input, path).map_err(|e| e.to_string())?;
+            let n = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+            assert_eq!(n, Some(values.len()), "the value count matches the shape");
+        }
+        "pkl" => {
+            let (names, labels) =
+                csgn_data::npy::parse_stgcn_labels(input, path).map_err(|e| e.to_string())?;
+            assert_eq!(names.len(), labels.len());
+        }
+        "bvh" => {
+            let bvh = csgn_data::bvh::Bvh::parse_bytes(input, path).map_err(|e| e.to_string())?;
+            let positions = bvh.positions();
+            let _ = bvh.end_site_positions();
+            let _ = bvh.local_quaternions();
+            let _ = bvh.to_bvh_string();
+            assert_eq!(positions.shape(), &[bvh.n_frames(), bvh.n_joints(), 3]);
+            let _ = bvh.skeleton("fuzz", None);
+        }
+        "ntu" => {
+            let skeleton =
+                csgn_data::ntu::NtuSkeleton::parse_bytes(input, path).map_err(|e| e.to_string())?;
+            let tracks = skeleton.tracks_by_motion();
+            let _ = skeleton.main_body();
+            let _ = skeleton.to_array(300, 2, csgn_data::ntu::BodyOrder::Motion);
+            let _ = skeleton.to_array(300, 2, csgn_data::ntu::BodyOrder::FileOrder);
+            assert!(tracks.iter().all(|t| t.n_present() <= skeleton.n_frames()));
+        }
+        "vmd" => {
+            let motion = csgn_mmd::VmdMotion::from_bytes(input, "fuzz-input").map_err(|e| e.to_string())?;
+            let _ = motion.to_bytes();
+            let evaluator = csgn_mmd::ModelEvaluator::new(&mmd.model).map_err(|e| e.to_string())?;
+            let bound = evaluator.bind(&motion);
+            let last = bound.last_frame() as f64;
+            for frame in [0.0, last / 2.0, last] {
+                let _ = evaluator.pose(&bound, frame, &csgn_mmd::EvalOptions::default());
+            }
+        }
+        "pmd" => {
+            let model = csgn_mmd::PmdModel::from_bytes(input, "fuzz-input").map_err(|e| e.to_string())?;
+            let _ = model.bone_order();
+            let evaluator = csgn_mmd::ModelEvaluator::new(&model).map_err(|e| e.to_string())?;
+            let bound = evaluator.bind(&mmd.motion);
+            for frame in [0.0, 30.0, 60.0] {
+                let _ = evaluator.pose(&bound, frame, &csgn_mmd::EvalOptions::default());
+            }
+            let _ = csgn_mmd::Mmd46Rig::new(&model);
+        }
+        other => return Err(format!("unknown target {other}")),
+    }
+    Ok(())
+}
+
+/// Runs one input under the panic and allocation bounds; returns the outcome, the peak live heap
+/// above the starting point, and the wall time.
+fn run_one(target: &str, input: &[u8], mmd: &MmdContext, max_heap: usize) -> (Outcome, usize, Duration) {
+    let limit = max_heap.saturating_add(HEAP_PER_INPUT_BYTE.saturating_mul(input.len()));
+    LIVE.set(0);
+    PEAK.set(0);
+    LIMIT.set(limit);
+    let started = Instant::now();
+    TRACKING.set(true);
+    let result = catch_unwind(AssertUnwindSafe(|| exercise(target, input, mmd)));
+    TRACKING.set(false);
+    let elapsed = started.elapsed();
+    let outcome = match result {
+        Ok(Ok(())) => Outcome::Accepted,
+        Ok(Err(message)) => Outcome::Rejected(message),
+        Err(payload) => Outcome::Panicked(
+            payload
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "a panic without a message".to_string()),
+        ),
+    };
+    (outcome, PEAK.get(), elapsed)
+}
+
+/// Whether an error message keeps the rules: one line, no quoted token over 80 characters, no
+/// repeated chain.
+pub fn message_problem(message: &str) -> Option<String> {
+    if message.contains('\n') {
+        return Some("the message spans several lines".into());
+    }
+    for quoted in message.split('`').skip(1).step_by(2) {
+        if quoted.chars().count() > csgn_data::error::MAX_QUOTED_CHARS + 32 {
+            return Some(format!("the message quotes a token of {} characters", quoted.chars().count()));
+        }
+    }
+    if message.len() > 2000 {
+        return Some(format!("the message is {} bytes long", message.len()));
+    }
+    None
+}
+
+/// The input of campaign `seed`, target `target`, index `index`.
+pub fn make_input(target: &str, seeds: &[Vec<u8>], seed: u64, index: u64) -> Vec<u8> {
+    let salt =
+        target.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x1000_0000_01b3));
+    let mut rng = Rng::new(seed ^ salt ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+    // The first seeds are the small ones: favour them three to one.
+    let choice = if rng.below(4) == 0 { rng.below(seeds.len()) } else { rng.below(seeds.len().min(2)) };
+    let mut data = seeds[choice].clone();
+    for _ in 0..1 + rng.below(4) {
+        mutate_once(target, &mut data, &mut rng);
+    }
+    data
+}
+
+/// Runs the campaign of one target.
+pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
+    if let Ok(mut root) = FUZZ_ROOT.lock() {
+        *root = Some(options.root.clone());
+    }
+    let seeds = seeds(target, &options.root)?;
+    let mmd = mmd_context(&options.root)?;
+    let dir = fuzz_dir(target);
+    let mut report = TargetReport { target: target.to_string(), ..TargetReport::default() };
+    let started = Instant::now();
+    let quiet_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let watchdog = Watchdog::start(options.timeout);
+    for index in 0..options.inputs {
+        let input = Arc::new(make_input(target, &seeds, options.seed, index));
+        if let Ok(mut current) = CURRENT.lock() {
+            *current = Some(Current {
+                target: target.to_string(),
+                index,
+                input: Arc::clone(&input),
+                started: Instant::now(),
+            });
+        }
+        SEQUENCE.fetch_add(1, Ordering::SeqCst);
+        let (outcome, peak, elapsed) = run_one(target, &input, &mmd, options.max_heap);
+        report.inputs += 1;
+        report.peak_heap = report.peak_heap.max(peak);
+        report.slowest_us = report.slowest_us.max(elapsed.as_micros() as u64);
+        match &outcome {
+            Outcome::Accepted => report.accepted += 1,
+            Outcome::Rejected(message) => {
+                report.rejected += 1;
+                if let Some(problem) = message_problem(message) {
+                    report.bad_messages += 1;
+                    save_failure(
+                        &dir,
+                        "message",
+                        index,
+                        &input,
+                        &format!("{problem}: {}", &message[..message.len().min(400)]),
+                    )?;
+                }
+            }
+            Outcome::Panicked(message) => {
+                report.panics += 1;
+                let saved = save_failure(&dir, "panic", index, &input, message)?;
+                eprintln!("fuzz {target}: input {index} panicked: {message}; saved as {}", saved.display());
+            }
+        }
+        if elapsed > options.timeout {
+            report.slow += 1;
+            save_failure(&dir, "slow", index, &input, &format!("took {:.3} s", elapsed.as_secs_f64()))?;
+        }
+        if options.progress_every > 0 && (index + 1) % options.progress_every == 0 {
+            eprintln!(
+                "fuzz {target}: {} of {} inputs, {} accepted, {} rejected, {} panics, {:.0} inputs/s",
+                index + 1,
+                options.inputs,
+                report.accepted,
+                report.rejected,
+                report.panics,
+                (index + 1) as f64 / started.elapsed().as_secs_f64()
+            );
+        }
+    }
+    watchdog.stop();
+    std::panic::set_hook(quiet_hook);
+    if let Ok(mut current) = CURRENT.lock() {
+        *current = None;
+    }
+    report.seconds = started.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// A thread that ends the process when one input runs past the time bound (after saving it).
+struct Watchdog {
+    stop: Arc<AtomicBool>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Watchdog {
+    fn start(timeout: Duration) -> Watchdog {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        // A hang is several times the bound: slower inputs that return are reported as `slow`.
+        let hard = timeout.saturating_mul(5).max(Duration::from_secs(5));
+        let handle = std::thread::spawn(move || {
+            let mut seen = (u64::MAX, Instant::now());
+            while !flag.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(50));
+                let sequence = SEQUENCE.load(Ordering::SeqCst);
+                if sequence != seen.0 {
+                    seen = (sequence, Instant::now());
+                    continue;
+                }
+                let started =
+                    CURRENT.try_lock().ok().and_then(|c| c.as_ref().map(|c| c.started)).unwrap_or(seen.1);
+                if started.elapsed() > hard {
+                    save_current(
+                        "hang",
+                        &format!("still running after {:.1} s", started.elapsed().as_secs_f64()),
+                    );
+                    eprintln!("fuzz: an input hung; stopping the campaign");
+                    std::process::exit(3);
+                }
+            }
+        });
+        Watchdog { stop, handle: Some(handle) }
+    }
+
+    fn stop(mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(handle) = self.handle.take() {
+            let _ = handle.join();
+        }
+    }
+}
+
+/// Runs every target of `options` and returns their reports; fails when any target had a panic, a
+/// slow input or a bad message.
+pub fn run(options: &FuzzOptions) -> Result<Vec<TargetReport>> {
+    let mut reports = Vec::new();
+    for target in &options.targets {
+        if !TARGETS.contains(&target.as_str()) {
+            bail!("fuzz: unknown target `{target}`; the targets are {}", TARGETS.join(", "));
+        }
+        let report = run_target(target, options)?;
+        eprintln!("{}", describe(&report));
+        reports.push(report);
+    }
+    let failures: u64 = reports.iter().map(|r| r.panics + r.slow + r.bad_messages).sum();
+    if failures > 0 {
+        bail!("fuzz: {failures} failing inputs, saved under {}", options.root.join("target/fuzz").display());
+    }
+    Ok(reports)
+}
+
+/// One line describing a target's campaign.
+pub fn describe(report: &TargetReport) -> String {
+    format!(
+        "fuzz {}: {} inputs in {:.1} s ({:.0}/s): {} accepted, {} rejected, {} panics, {} over the time \
+         bound, {} bad messages; peak heap {:.1} MiB, slowest input {:.1} ms",
+        report.target,
+        report.inputs,
+        report.seconds,
+        report.inputs as f64 / report.seconds.max(1e-9),
+        report.accepted,
+        report.rejected,
+        report.panics,
+        report.slow,
+        report.bad_messages,
+        report.peak_heap as f64 / (1 << 20) as f64,
+        report.slowest_us as f64 / 1000.0
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options(target: &str, inputs: u64) -> FuzzOptions {
+        FuzzOptions {
+            targets: vec![target.to_string()],
+            inputs,
+            seed: 20,
+            timeout: Duration::from_secs(2),
+            max_heap: 256 << 20,
+            root: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".."),
+            progress_every: 0,
+        }
+    }
+
+    #[test]
+    fn inputs_are_a_pure_function_of_seed_target_and_index() {
+        let seeds = vec![b"HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\n}\n".to_vec(), b"0\n".to_vec()];
+        assert_eq!(make_input("bvh", &seeds, 1, 7), make_input("bvh", &seeds, 1, 7));
+        let distinct: std::collections::HashSet<Vec<u8>> =
+            (0..50).map(|i| make_input("bvh", &seeds, 1, i)).collect();
+        assert!(distinct.len() > 25, "mutations vary: {} distinct of 50", distinct.len());
+    }
+
+    #[test]
+    fn seeds_parse_before_mutation() {
+        let root = options("npy", 0).root;
+        let mmd = mmd_context(&root).unwrap();
+        for target in TARGETS {
+            for (k, seed) in seeds(target, &root).unwrap().iter().enumerate() {
+                assert_eq!(exercise(target, seed, &mmd), Ok(()), "{target} seed {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn message_rules_catch_long_tokens_and_lines() {
+        assert!(message_problem("a.bvh:3: OFFSET x: `abc` is not a number").is_none());
+        assert!(message_problem(&format!("`{}`", "x".repeat(500))).is_some());
+        assert!(message_problem("one\ntwo").is_some());
+    }
+
+    #[test]
+    fn a_short_campaign_per_target_has_no_failures() {
+        // 2,000 inputs per target: seconds in CI; `cargo xtask fuzz` runs the long campaigns.
+        for target in TARGETS {
+            let report = run_target(target, &options(target, 2000)).unwrap();
+            assert_eq!(report.inputs, 2000);
+            assert_eq!((report.panics, report.slow, report.bad_messages), (0, 0, 0), "{}", describe(&report));
+            assert!(report.accepted > 0 && report.rejected > 0, "{}", describe(&report));
+        }
+    }
+}
