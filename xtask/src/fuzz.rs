@@ -904,7 +904,9 @@ mod tests {
             targets: vec![target.to_string()],
             inputs,
             seed: 20,
-            timeout: Duration::from_secs(2),
+            // Generous for the unoptimised test build on a loaded CI machine (the slowest of these
+            // inputs takes milliseconds when the machine is idle); a hang still trips the watchdog.
+            timeout: Duration::from_secs(20),
             max_heap: 256 << 20,
             root: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".."),
             progress_every: 0,

@@ -111,7 +111,10 @@ impl ScaleSettings {
                 real_clips: 120,
                 baseline_steps: equal_clips_steps(100, 16, TINY_BASELINE_BATCH),
                 generator_ema: 0.9,
-                lr: 2e-4,
+                // Adam 1e-3 as at the default scale: with the clean classifier clips of 2026-12-17 the
+                // paper's 2e-4 left the 100-step generator behind the untrained one (FID short 44.3
+                // against 33.2).
+                lr: 1e-3,
                 output: OutputHead::Coordinates,
                 edge_margin: 0,
                 critic_lr: None,
@@ -121,8 +124,7 @@ impl ScaleSettings {
                 preset: "tiny".into(),
                 steps: DEFAULT_STEPS,
                 batch_size: 16,
-                // Two time scales (see `critic_lr` below).
-                n_critic: 2,
+                n_critic: 5,
                 seq_len: 32,
                 generator_clips: 512,
                 checkpoint_every: 50,
@@ -140,16 +142,19 @@ impl ScaleSettings {
                 // step, the tiny baselines 8 (`TINY_BASELINE_BATCH`).
                 baseline_steps: equal_clips_steps(DEFAULT_STEPS, 16, TINY_BASELINE_BATCH),
                 generator_ema: 0.99,
+                // Measured 2026-12-12 (seed 1, the tiny preset, 200 steps): 1e-3 gives FID 12.7 / 13.3 /
+                // 21.8 and a length-weighted bone error of 0.59 where the paper's 2e-4 gives 12.8 / 25.1
+                // / 29.3 and 1.18 (BENCHMARKS.md, csgn-train, Learning).
+                lr: 1e-3,
+                critic_lr: None,
                 // The learning-curve study of 2026-12-17 (BENCHMARKS.md, csgn-train, Learning curves;
-                // `cargo xtask learning-curve`): of six recipes, the kinematic head with the training
-                // margin and two time scales (critic 1e-3, G and H 3e-4, 2 critic steps) learned fastest
-                // per CPU-second: FID short 6.6 / ensemble 6.5 / time 11.1 at 1000 steps (418
-                // CPU-seconds) with exact bones, where the recipe before the study (coordinates, Adam
-                // 1e-3 everywhere, 5 critic steps) had a length-weighted bone error of about 0.4.
-                lr: 3e-4,
-                critic_lr: Some(1e-3),
+                // `cargo xtask learning-curve`): with the kinematic head, bone lengths are exact and at
+                // 1000 steps (678 CPU-seconds) FID short is 5.48 [4.44, 7.10] with the joints at 0.82 of
+                // the data's speed. The coordinate head kept a length-weighted bone error of 0.39-0.61;
+                // the training margin slowed motion to 0.47 of the data's speed; two time scales were
+                // cheaper per step but plateaued at FID short 6.6-7.0 (1000-2000 steps).
                 output: OutputHead::Bones,
-                edge_margin: 2,
+                edge_margin: 0,
             },
             Scale::Paper => ScaleSettings {
                 scale,

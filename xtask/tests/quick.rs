@@ -35,11 +35,18 @@ fn fixture() -> &'static Fixture {
     })
 }
 
-/// Generator steps of every quick-scale run (CSGN and baselines train the same number).
+/// Generator steps of every quick-scale CSGN run.
 fn quick_steps() -> u64 {
+    xtask::plan::ScaleSettings::of(Scale::Quick).steps
+}
+
+/// Generator steps of every quick-scale baseline run: as many generator clips as a CSGN run sees.
+fn quick_baseline_steps() -> u64 {
     let settings = xtask::plan::ScaleSettings::of(Scale::Quick);
-    assert_eq!(settings.steps, settings.baseline_steps);
-    settings.steps
+    let steps =
+        xtask::plan::equal_clips_steps(settings.steps, settings.batch_size, xtask::plan::TINY_BASELINE_BATCH);
+    assert_eq!(settings.baseline_steps, steps);
+    steps
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -64,7 +71,12 @@ fn interruption_resumes_and_finished_work_is_skipped() {
 
     assert!(f.second.complete);
     assert_eq!(f.second.resumed_runs, 1, "the interrupted run resumes from its checkpoint");
-    let total_steps: u64 = quick_steps() * f.second.n_runs as u64;
+    let n_csgn = std::fs::read_dir(f.out.join("runs"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with("csgn"))
+        .count() as u64;
+    let n_baselines = f.second.n_runs as u64 - n_csgn;
+    let total_steps: u64 = quick_steps() * n_csgn + quick_baseline_steps() * n_baselines;
     assert_eq!(f.first.trained_steps + f.second.trained_steps, total_steps, "no step is trained twice");
 
     assert!(f.third.complete);

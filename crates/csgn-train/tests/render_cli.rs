@@ -166,10 +166,10 @@ fn plot_writes_curves_and_pyramids() {
     std::fs::write(run.join("log.jsonl"), lines.join("\n") + "\n").unwrap();
     let svg = tmp.0.join("curves.svg");
     let stdout = ok(&["plot", "curves", run.to_str().unwrap(), "--out", svg.to_str().unwrap()]);
-    // critic + generator loss share a panel; the other five fields get one each.
-    assert!(stdout.contains("6 panels, 7 curves"), "{stdout}");
+    // critic + generator loss share a panel; the other six fields (CPU time included) get one each.
+    assert!(stdout.contains("7 panels, 8 curves"), "{stdout}");
     let text = std::fs::read_to_string(&svg).unwrap();
-    assert_eq!(text.matches("<polyline").count(), 7);
+    assert_eq!(text.matches("<polyline").count(), 8);
 
     let pyr = tmp.0.join("pyr.svg");
     let stdout = ok(&["plot", "pyramid", "--skeleton", "ntu25", "--out", pyr.to_str().unwrap()]);
