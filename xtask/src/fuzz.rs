@@ -412,7 +412,7 @@ pub fn mutate_once(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
             let spans = numeric_tokens(data);
             if let Some(&(a, b)) = spans.get(rng.below(spans.len().max(1))) {
                 const WORDS: [&[u8]; 6] = [b"NaN", b"inf", b"-inf", b"1e999", b"", b"--1"];
-                let word: &[u8] = *rng.pick(&WORDS);
+                let word = *rng.pick(&WORDS);
                 data.splice(a..b, word.iter().copied());
             }
         }

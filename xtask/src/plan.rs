@@ -105,10 +105,13 @@ impl ScaleSettings {
                 diagnostics_every: 50,
                 n_sequences: 32,
                 n_snippets: 4,
+                // The default scale's classifier (about 10 s more than 4 epochs on 360 clips): on the clean
+                // clips of 2026-12-17 the smaller one scored the collapsed untrained generator at FID 33,
+                // below a trained one.
                 classifier: "tiny".into(),
-                classifier_epochs: 4,
-                classifier_clips: 360,
-                real_clips: 120,
+                classifier_epochs: 8,
+                classifier_clips: 600,
+                real_clips: 240,
                 baseline_steps: equal_clips_steps(100, 16, TINY_BASELINE_BATCH),
                 generator_ema: 0.9,
                 // Adam 1e-3 as at the default scale: with the clean classifier clips of 2026-12-17 the

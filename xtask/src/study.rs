@@ -222,7 +222,7 @@ fn diagnostics_of(
     let frozen = centred
         .outer_iter()
         .filter(|seq| {
-            let one = seq.clone().insert_axis(Axis(0));
+            let one = seq.insert_axis(Axis(0));
             let d = SampleDiagnostics::of(one, &evaluator.bones, &evaluator.reference);
             d.speed_ratio < FROZEN_SPEED_RATIO
         })
@@ -436,10 +436,13 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
     Ok(points)
 }
 
+/// One number of a point, drawn as a curve.
+type Metric = fn(&Point) -> f64;
+
 /// Three panels against training CPU-seconds, one curve per recipe: FID short, the length-weighted
 /// bone error and the joint speed against the data's.
 fn write_curves(points: &[Point], options: &StudyOptions, path: &Path) -> Result<()> {
-    let metrics: [(&str, fn(&Point) -> f64); 3] = [
+    let metrics: [(&str, Metric); 3] = [
         ("FID short", |p| p.fid(Protocol::Short)),
         ("bone error", |p| p.diagnostics.bone_length_error_weighted),
         ("speed / data", |p| p.diagnostics.speed_ratio),

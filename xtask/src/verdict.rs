@@ -369,7 +369,7 @@ fn claims(tables: &[TableResult]) -> Vec<(TableId, &'static str, String, Judge)>
             (
                 outcome,
                 format!(
-                    "FID Ensemble {} - FID Short {} = {} against ± {tolerance:.2} ({})",
+                    "FID Ensemble {} - FID Short {} = {} against a tolerance of {tolerance:.2} ({})",
                     e.text(),
                     s.text(),
                     d.text(),
