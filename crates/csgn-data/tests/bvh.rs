@@ -196,11 +196,11 @@ fn skeleton_from_the_hierarchy() {
 }
 
 #[test]
-fn every_shared_real_bvh_file_round_trips_when_present() {
-    // The project's shared data (beside the repository) holds more files, e.g. a 2752-frame CMU
-    // recording; CI has it. The test data copied into the crate are covered above either way.
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/bvh");
-    let Ok(entries) = std::fs::read_dir(&dir) else { return };
+fn every_bvh_file_of_an_extra_folder_round_trips_when_given() {
+    // More real recordings (for example the CMU motion-capture BVH conversions) can be checked by
+    // pointing CSGN_EXTRA_BVH_DIR at a folder of them; the test data in the crate are covered above.
+    let Some(dir) = std::env::var_os("CSGN_EXTRA_BVH_DIR") else { return };
+    let Ok(entries) = std::fs::read_dir(Path::new(&dir)) else { return };
     for entry in entries {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "bvh") {

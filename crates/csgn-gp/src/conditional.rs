@@ -1,5 +1,6 @@
 //! Exact conditioning of the GP prior on observed latent values (paper section 4: prediction and
-//! completion), by Matheron's rule (FACTS.md section 6).
+//! completion), by Matheron's rule (Wilson et al., "Efficiently Sampling Functions from Gaussian Process
+//! Posteriors", ICML 2020, section 3).
 
 use std::ops::Range;
 use std::sync::Arc;
@@ -295,7 +296,7 @@ impl Conditional {
         self.sample_batch(1, seed).index_axis_move(Axis(0), 0)
     }
 
-    /// `batch` exact conditional samples `(batch, C0, n_steps)` by Matheron's rule (FACTS.md section 6):
+    /// `batch` exact conditional samples `(batch, C0, n_steps)` by Matheron's rule (Wilson et al., ICML 2020):
     /// a joint prior sample `f` from the fast sampler, then
     /// `z_U = f_U + K_UK (K_KK + delta I)^-1 (z_K - f_K - eps)` with `eps ~ N(0, delta' I)`, where
     /// `delta'` is `delta` minus the jitter the prior sampler already adds. Only the factor of the

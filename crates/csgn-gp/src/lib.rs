@@ -1,4 +1,5 @@
-//! Gaussian-process latent sequences for CSGN (paper section 3.1, Table 3; FACTS.md sections 5 and 6).
+//! Gaussian-process latent sequences for CSGN (paper sections 3.1 and 4, Table 3; conditioning by Matheron's rule as in Wilson et al.,
+//! "Efficiently Sampling Functions from Gaussian Process Posteriors", ICML 2020).
 //!
 //! The generator's input is a latent sequence of `C0` channels and `T0` steps; channel `c` is an
 //! independent zero-mean GP with the RBF kernel of eq. (2), `exp(-|t - t'|^2 / (2 sigma_c^2))`, on the

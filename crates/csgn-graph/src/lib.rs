@@ -4,7 +4,7 @@
 //! - [`Skeleton`]: named joints, undirected bones, an optional parent list and a centre joint. Built in:
 //!   [`Skeleton::ntu25`] (official Kinect parents) and [`Skeleton::ntu25_stgcn_hands`] (the ST-GCN hand
 //!   wiring); user skeletons from parents, from edges, or from a JSON/TOML [`SkeletonSpec`].
-//! - [`GraphPyramid`]: the leaf-first greedy coarsening of FACTS.md section 2, 25 -> 11 -> 5 -> 1 on NTU,
+//! - [`GraphPyramid`]: the leaf-first greedy coarsening of the paper's section 3.2 (Figure 4), 25 -> 11 -> 5 -> 1 on NTU,
 //!   with upsampling ([`GraphPyramid::upsample_matrix`]) and downsampling
 //!   ([`GraphPyramid::downsample_matrix`]) matrices between consecutive levels and the neighbourhood
 //!   lists that spatially-varying convolutions index by.
