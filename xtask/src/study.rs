@@ -213,12 +213,10 @@ impl Point {
 /// A sequence counts as frozen below this fraction of the data's joint speed (as `reproduce`).
 const FROZEN_SPEED_RATIO: f64 = 0.1;
 
-fn diagnostics_of(
-    samples: &Array4<f32>,
-    evaluator: &Evaluator,
-) -> (SampleDiagnostics, usize, [PartDiagnostics; 3]) {
+/// The frozen sequences of `samples` and the diagnostics of their first, middle and last 32 frames
+/// (the diagnostics of all frames come with the scores, `runs::score_samples`).
+fn frozen_and_parts(samples: &Array4<f32>, evaluator: &Evaluator) -> (usize, [PartDiagnostics; 3]) {
     let centred = root_centred(samples.clone());
-    let all = SampleDiagnostics::of(centred.view(), &evaluator.bones, &evaluator.reference);
     let frozen = centred
         .outer_iter()
         .filter(|seq| {
@@ -234,7 +232,7 @@ fn diagnostics_of(
         PartDiagnostics { bone_error: d.bone_length_error_weighted, speed_ratio: d.speed_ratio }
     };
     let middle = (t / 2).saturating_sub(SNIPPET_LEN / 2);
-    (all, frozen, [part(0), part(middle), part(t - SNIPPET_LEN)])
+    (frozen, [part(0), part(middle), part(t - SNIPPET_LEN)])
 }
 
 fn point_of(
@@ -252,7 +250,7 @@ fn point_of(
         .iter()
         .map(|score| scored.bootstrap.of(score.protocol).map_or([f64::NAN; 2], |b| [b.fid.low, b.fid.high]))
         .collect();
-    let (diagnostics, frozen_sequences, parts) = diagnostics_of(samples, evaluator);
+    let (frozen_sequences, parts) = frozen_and_parts(samples, evaluator);
     Ok(Point {
         recipe: recipe.to_string(),
         step,
@@ -261,7 +259,7 @@ fn point_of(
         train_wall_s: budget.2,
         report: scored.report,
         fid_interval,
-        diagnostics,
+        diagnostics: scored.diagnostics,
         frozen_sequences,
         parts,
     })
