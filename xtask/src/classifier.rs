@@ -162,7 +162,8 @@ pub fn prepare(
     ));
     let cache_dir = out.join("cache");
     fs::create_dir_all(&cache_dir).with_context(|| format!("cannot create {}", cache_dir.display()))?;
-    let views: Vec<_> = data.held_out.clips.iter().map(|c| c.view()).collect();
+    let statistics = data.statistics_clips.as_ref().unwrap_or(&data.held_out.clips);
+    let views: Vec<_> = statistics.iter().map(|c| c.view()).collect();
     let crops = centre_crops(&views, crate::plan::SNIPPET_LEN)?;
     let (real, _) = cached_real_stats(&cache_dir, &data.key, &classifier.fingerprint(), || {
         real_stats(&classifier, crops.view(), 256)

@@ -23,7 +23,7 @@ use csgn_train::generate::write_npy;
 use ndarray::{Array2, Array3, Array4, ArrayView3, Axis, s, stack};
 
 use crate::options::DatasetArg;
-use crate::plan::{ScaleSettings, config_hash};
+use crate::plan::{CHOREOGRAPHY_FRAMES, ScaleSettings, config_hash};
 
 /// Frames of every synthetic classifier clip (random 32-frame crops are taken in training).
 pub const CLASSIFIER_CLIP_FRAMES: usize = 44;
@@ -103,8 +103,12 @@ pub struct PreparedData {
     pub generator_source: DataSource,
     /// The classifier's training clips (never seen by a generator).
     pub classifier_train: ClipDataset,
-    /// The held-out clips: classifier accuracy and the real statistics.
+    /// The held-out clips: classifier accuracy, and the real statistics unless
+    /// `statistics_clips` is set.
     pub held_out: ClipDataset,
+    /// Real clips whose centre snippets give the real statistics of FID, where they are not the
+    /// held-out clips (the synthetic choreographies).
+    pub statistics_clips: Option<Vec<Array3<f32>>>,
     /// Notes on how the data differs from the paper's.
     pub notes: Vec<String>,
     /// Where the calibration rows' long real sequences come from ([`crate::calibration`]).
@@ -168,32 +172,78 @@ fn synthetic(settings: &ScaleSettings, seed: u64) -> Result<PreparedData> {
     let classifier_train =
         synthetic_clips("synth-classifier-train", classifier_seed, settings.classifier_clips)?;
     let held_out = synthetic_clips("synth-held-out", held_out_seed, settings.real_clips)?;
+    let long = settings.long_choreographies;
+    let (generator_source, statistics_clips) = if long {
+        let source = DataSource::SyntheticLong {
+            n_clips: settings.generator_clips,
+            seed: generator_seed,
+            noise: false,
+            choreography_frames: CHOREOGRAPHY_FRAMES,
+        };
+        // The real statistics: as many held-out choreography windows as held-out clips, from the
+        // held-out seed, so that no generator window is among them.
+        let windows = csgn_train::data::synthetic_choreography_windows(
+            settings.real_clips,
+            held_out_seed,
+            false,
+            CHOREOGRAPHY_FRAMES,
+            CLASSIFIER_CLIP_FRAMES,
+        )?;
+        (source, Some(windows.outer_iter().map(|w| w.to_owned()).collect()))
+    } else {
+        (
+            DataSource::Synthetic { n_clips: settings.generator_clips, seed: generator_seed, noise: false },
+            None,
+        )
+    };
+    let generator_data = if long {
+        format!(
+            "{} generator windows of {} frames cut from choreographies of {CHOREOGRAPHY_FRAMES} frames in which \
+             the action changes every 2.5 to 6 s (seed {generator_seed}; the real statistics come from held-out \
+             choreographies too)",
+            settings.generator_clips, settings.seq_len
+        )
+    } else {
+        format!(
+            "{} generator clips of {} frames (seed {generator_seed})",
+            settings.generator_clips, settings.seq_len
+        )
+    };
     Ok(PreparedData {
-        key: format!("synthetic-s{seed}-n{}", settings.real_clips),
+        key: format!("synthetic-s{seed}-n{}{}", settings.real_clips, if long { "-long" } else { "" }),
         description: format!(
-            "the embedded synthetic NTU-25 action data of csgn-data ({} actions): {} generator clips of {} \
-             frames (seed {generator_seed}), {} classifier clips and {} held-out clips of {CLASSIFIER_CLIP_FRAMES} \
-             frames (seeds {classifier_seed} and {held_out_seed})",
+            "the embedded synthetic NTU-25 action data of csgn-data ({} actions): {generator_data}, {} \
+             classifier clips and {} held-out clips of {CLASSIFIER_CLIP_FRAMES} frames (seeds {classifier_seed} \
+             and {held_out_seed})",
             SynthAction::COUNT,
-            settings.generator_clips,
-            settings.seq_len,
             settings.classifier_clips,
             settings.real_clips
         ),
         skeleton: Skeleton::ntu25(),
         skeleton_section: SkeletonSection { name: "ntu25".into() },
-        generator_source: DataSource::Synthetic {
-            n_clips: settings.generator_clips,
-            seed: generator_seed,
-            noise: false,
-        },
+        generator_source,
         classifier_train,
         held_out,
-        notes: vec![
-            "Synthetic NTU-25 actions (procedural motion, no sensor noise) stand in for NTU-RGB+D: the \
-             numbers are comparable between rows of a table, not with the paper's values."
-                .into(),
-        ],
+        statistics_clips,
+        notes: {
+            let mut notes = vec![
+                "Synthetic NTU-25 actions (procedural motion, no sensor noise) stand in for NTU-RGB+D: the \
+                 numbers are comparable between rows of a table, not with the paper's values."
+                    .to_string(),
+            ];
+            if long {
+                notes.push(
+                    "Every generator trains on windows of long choreographies in which the action changes every \
+                     2.5 to 6 s through a 0.5 s blend, the real statistics come from held-out choreographies and \
+                     the calibration rows are choreographies too: a generator that freezes or repeats one action \
+                     over a long sequence is not doing what the data does, which the ensemble and time columns \
+                     measure (the paper's long-sequence claim). The paper trains on NTU-RGB+D's single-action \
+                     clips."
+                        .to_string(),
+                );
+            }
+            notes
+        },
         calibration: CalibrationSource::Synthetic {
             seed: seed.wrapping_add(crate::calibration::SEQUENCE_SEED_OFFSET),
         },
@@ -286,6 +336,7 @@ fn from_sequences(
         notes,
         space,
         table_note: None,
+        statistics_clips: None,
     })
 }
 

@@ -67,7 +67,16 @@ pub struct ScaleSettings {
     /// The temporal kernel of every CSGN run's `Conv_st` (csgn-train's `model.temporal_kernel`; `None`:
     /// the preset's).
     pub temporal_kernel: Option<usize>,
+    /// On the synthetic data: the generators train on windows of long choreographies in which the
+    /// action changes (csgn-train's `synthetic-long` source) and the real statistics come from
+    /// snippets of held-out choreographies, so that a generator that repeats one action is seen
+    /// (the paper's long-sequence claim); `false`: single-action clips, as the learning-curve study.
+    pub long_choreographies: bool,
 }
+
+/// Frames of every synthetic choreography that the generators' training windows are cut from (8
+/// windows of 32 frames; 2 to 4 actions each).
+pub const CHOREOGRAPHY_FRAMES: usize = 256;
 
 /// Generator steps of every CSGN run at the default scale.
 pub const DEFAULT_STEPS: u64 = 1000;
@@ -125,6 +134,7 @@ impl ScaleSettings {
                 edge_margin: 0,
                 critic_lr: None,
                 temporal_kernel: None,
+                long_choreographies: true,
             },
             Scale::Default => ScaleSettings {
                 scale,
@@ -167,6 +177,7 @@ impl ScaleSettings {
                 // 3.69 [3.15, 5.01] at 500 steps (the plain kinematic head: 9.39) and 5.24 [4.54, 6.70]
                 // at 1000 (5.48); no recipe up to 3000 steps beat the frozen reference (2.17).
                 temporal_kernel: Some(9),
+                long_choreographies: true,
             },
             Scale::Paper => ScaleSettings {
                 scale,
@@ -194,6 +205,7 @@ impl ScaleSettings {
                 edge_margin: 0,
                 critic_lr: None,
                 temporal_kernel: None,
+                long_choreographies: true,
             },
         }
     }

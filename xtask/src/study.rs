@@ -54,6 +54,9 @@ fn before_study(config: &mut TrainConfig) {
     config.model.preset = Some("tiny".into());
     config.model.output = None;
     config.model.temporal_kernel = None;
+    config.model.latent_channels = None;
+    config.model.channels = None;
+    config.model.critic_channels = None;
     set_clips(config, 512);
     config.data.seq_len = 32;
     let t = &mut config.training;
@@ -64,6 +67,7 @@ fn before_study(config: &mut TrainConfig) {
     t.generator_ema = 0.99;
     t.edge_margin = 0;
     t.lr_halflife = None;
+    t.pack = 1;
 }
 
 fn bones(config: &mut TrainConfig) {
@@ -71,7 +75,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 14] = [
+pub const RECIPES: [Recipe; 20] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -167,6 +171,61 @@ pub const RECIPES: [Recipe; 14] = [
         },
     },
     Recipe {
+        name: "bones-kernel-9-ema-999",
+        description: "the kinematic head, the temporal kernel of 9 and a moving average of G's weights over \
+                      about 1000 steps (decay 0.999) instead of 100",
+        apply: |c| {
+            kernel_9(c);
+            c.training.generator_ema = 0.999;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-wide",
+        description: "the kinematic head, the temporal kernel of 9 and twice the tiny preset's widths in G \
+                      (32 latent, 32, 32, 24, 16, 16) and in the critic and H (32, 32, 48, 64, 64)",
+        apply: |c| {
+            kernel_9(c);
+            c.model.latent_channels = Some(32);
+            c.model.channels = Some(vec![32, 32, 24, 16, 16]);
+            c.model.critic_channels = Some(vec![32, 32, 48, 64, 64]);
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-wide-critic",
+        description: "the kinematic head, the temporal kernel of 9 and twice the tiny preset's critic and H \
+                      widths (32, 32, 48, 64, 64), G unchanged",
+        apply: |c| {
+            kernel_9(c);
+            c.model.critic_channels = Some(vec![32, 32, 48, 64, 64]);
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-batch-32",
+        description: "the kinematic head, the temporal kernel of 9 and batches of 32 clips instead of 16",
+        apply: |c| {
+            kernel_9(c);
+            c.training.batch_size = 32;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-pack-2",
+        description: "the kinematic head, the temporal kernel of 9 and a critic that judges 2 clips at a \
+                      time (PacGAN, Lin et al. 2018): 8 packs of 2 per batch of 16",
+        apply: |c| {
+            kernel_9(c);
+            c.training.pack = 2;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-pack-4",
+        description: "the kinematic head, the temporal kernel of 9 and a critic that judges 4 clips at a \
+                      time (PacGAN): 4 packs of 4 per batch of 16",
+        apply: |c| {
+            kernel_9(c);
+            c.training.pack = 4;
+        },
+    },
+    Recipe {
         name: "bones-margin-small",
         description: "the kinematic head and the training margin on the small preset (403k parameters in G \
                       instead of 43k)",
@@ -177,6 +236,11 @@ pub const RECIPES: [Recipe; 14] = [
         },
     },
 ];
+
+fn kernel_9(config: &mut TrainConfig) {
+    bones(config);
+    config.model.temporal_kernel = Some(9);
+}
 
 fn ttur(config: &mut TrainConfig) {
     config.training.lr = 3e-4;
@@ -354,11 +418,15 @@ pub fn recipe_config(
 /// Snippets per generated sequence in the study's evaluations (M; 256 frames per sequence).
 pub const STUDY_SNIPPETS: usize = 8;
 
-/// The default scale's settings with the study's protocol ([`STUDY_SNIPPETS`]): the study was measured
-/// with it, and FID short and the diagnostics it is judged on do not depend on M beyond the frames the
-/// diagnostics average over.
+/// The default scale's settings with the study's protocol ([`STUDY_SNIPPETS`]) on single-action
+/// clips: the study was measured with them, and FID short and the diagnostics it is judged on do not
+/// depend on M beyond the frames the diagnostics average over.
 pub fn study_settings() -> ScaleSettings {
-    ScaleSettings { n_snippets: STUDY_SNIPPETS, ..ScaleSettings::of(Scale::Default) }
+    ScaleSettings {
+        n_snippets: STUDY_SNIPPETS,
+        long_choreographies: false,
+        ..ScaleSettings::of(Scale::Default)
+    }
 }
 
 /// Runs the study.

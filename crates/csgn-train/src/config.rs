@@ -35,7 +35,9 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
                                # "rest-bones" (the same around the data's mean pose)
 
 [data]
-source = "synthetic"           # or "npy" with path = "clips.npy" holding float32 (N, C, T, V)
+source = "synthetic"           # or "npy" with path = "clips.npy" holding float32 (N, C, T, V), or
+                               # "synthetic-long": windows of choreographies in which the action
+                               # changes (add choreography_frames = 256)
 n_clips = 512
 seed = 7
 noise = false
@@ -48,6 +50,7 @@ n_critic = 5
 lr = 0.0002
 # critic_lr = 0.0004           # the critic's own learning rate (two time-scale rule); default: lr
 # lr_halflife = 500            # halve every learning rate each 500 generator steps; default: constant
+# pack = 2                     # the critic judges 2 clips at a time (PacGAN); default: 1, the paper
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
@@ -224,6 +227,17 @@ fn is_zero(value: &usize) -> bool {
     *value == 0
 }
 
+fn is_one(value: &usize) -> bool {
+    *value == 1
+}
+
+fn one() -> usize {
+    1
+}
+
+/// The largest `training.pack` accepted.
+pub const MAX_PACK: usize = 8;
+
 fn default_single_scale() -> f64 {
     1.0
 }
@@ -282,6 +296,13 @@ pub struct TrainingSection {
     /// change.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lr_halflife: Option<u64>,
+    /// Clips the critic judges together (PacGAN: Lin, Khetan, Fanti and Oh, "PacGAN: The power of two
+    /// samples in generative adversarial networks", NeurIPS 2018): every critic input is `pack` real
+    /// or `pack` generated clips stacked along the channels, so that a generator that drops actions
+    /// is seen in the pack's lack of variety. 1: one clip, the paper. Left out of the serialised
+    /// configuration when 1, so that run hashes of older configurations do not change.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub pack: usize,
     /// Adam betas (0.5, 0.999); exactly two values, each in `[0, 1)`.
     #[serde(deserialize_with = "two_betas")]
     pub betas: (f64, f64),
@@ -426,10 +447,19 @@ impl TrainConfig {
                 ),
             ));
         }
-        if let DataSource::Synthetic { n_clips, .. } = self.data.source
-            && n_clips == 0
-        {
+        if self.data.source.synthetic_clip_count() == Some(0) {
             return Err(TrainError::config("data.n_clips", "must be at least 1"));
+        }
+        if let DataSource::SyntheticLong { choreography_frames, .. } = self.data.source
+            && !(self.data.seq_len..=MAX_SEQ_LEN).contains(&choreography_frames)
+        {
+            return Err(TrainError::config(
+                "data.choreography_frames",
+                format!(
+                    "must be between data.seq_len = {} and {MAX_SEQ_LEN}, got {choreography_frames}",
+                    self.data.seq_len
+                ),
+            ));
         }
         positive(
             "batch_size",
@@ -449,6 +479,15 @@ impl TrainConfig {
                     "{} latent steps is more than {MAX_EDGE_MARGIN}; a margin of 2 already covers the tiny preset's \
                      receptive field",
                     t.edge_margin
+                ),
+            ));
+        }
+        if !(1..=MAX_PACK).contains(&t.pack) || !t.batch_size.is_multiple_of(t.pack) {
+            return Err(TrainError::config(
+                "training.pack",
+                format!(
+                    "must be between 1 and {MAX_PACK} and divide training.batch_size = {}, got {}",
+                    t.batch_size, t.pack
                 ),
             ));
         }
@@ -643,9 +682,9 @@ impl MemoryEstimate {
         let g_act = per_block(&g_channels, false) + c_out * frames;
         let d_act = per_block(&d_channels, true) + c_out * frames;
         let activations = 4.0 * 8.0 * batch * v * (g_act + 4.0 * d_act);
-        let data = match config.data.source {
-            DataSource::Synthetic { n_clips, .. } => 2.0 * 4.0 * n_clips as f64 * 3.0 * seq_len * 25.0,
-            DataSource::Npy { .. } | DataSource::Mmd { .. } => 0.0,
+        let data = match config.data.source.synthetic_clip_count() {
+            Some(n_clips) => 2.0 * 4.0 * n_clips as f64 * 3.0 * seq_len * 25.0,
+            None => 0.0,
         };
         MemoryEstimate { parameters, activations, data }
     }
@@ -687,10 +726,7 @@ impl MemoryEstimate {
             .chain([kernel])
             .collect()
         } else {
-            let n_clips = match config.data.source {
-                DataSource::Synthetic { n_clips, .. } => n_clips,
-                _ => 0,
-            };
+            let n_clips = config.data.source.synthetic_clip_count().unwrap_or(0);
             vec![count("data.n_clips", n_clips, 40_000.0), count("data.seq_len", config.data.seq_len, 300.0)]
         };
         let (field, _, hint) = candidates

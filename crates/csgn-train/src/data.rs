@@ -45,6 +45,22 @@ pub enum DataSource {
         /// Sensor-like jitter and joint dropouts on (`true`) or exact forward kinematics (`false`).
         noise: bool,
     },
+    /// Windows of the long synthetic choreographies of csgn-data, in which the action changes every
+    /// 2.5 to 6 seconds through a blended transition: choreography `i` of `choreography_frames` frames
+    /// is cut into consecutive windows of `seq_len` frames, `n_clips` windows in all. Unlike
+    /// [`DataSource::Synthetic`]'s single actions, these teach a generator transitions, which the
+    /// paper's long-sequence claim is about.
+    SyntheticLong {
+        /// Number of training clips (windows).
+        n_clips: usize,
+        /// Seed of the synthetic generator.
+        seed: u64,
+        /// Sensor-like jitter and joint dropouts on (`true`) or exact forward kinematics (`false`).
+        noise: bool,
+        /// Frames of every choreography (at least `seq_len`; a remainder shorter than a window is
+        /// dropped).
+        choreography_frames: usize,
+    },
     /// A `.npy` file of `float32` clips `(N, C, T, V)` in data units; clips longer than `seq_len` are
     /// cut into consecutive windows.
     Npy {
@@ -61,13 +77,23 @@ pub enum DataSource {
 }
 
 impl DataSource {
+    /// The number of clips a synthetic source generates (`None` for files).
+    pub fn synthetic_clip_count(&self) -> Option<usize> {
+        match self {
+            DataSource::Synthetic { n_clips, .. } | DataSource::SyntheticLong { n_clips, .. } => {
+                Some(*n_clips)
+            }
+            DataSource::Npy { .. } | DataSource::Mmd { .. } => None,
+        }
+    }
+
     /// The centring of this source's normaliser for clips with `n_channels` channels: positions
     /// (3 channels) keep the first frame's root at the origin; MMD quaternions and other channel
     /// counts are not translated (see the module documentation).
     pub fn centring(&self, n_channels: usize) -> Centring {
         match self {
             DataSource::Mmd { .. } => Centring::None,
-            DataSource::Synthetic { .. } | DataSource::Npy { .. } => {
+            DataSource::Synthetic { .. } | DataSource::SyntheticLong { .. } | DataSource::Npy { .. } => {
                 if n_channels == 3 {
                     Centring::FirstFrame
                 } else {
@@ -84,6 +110,10 @@ impl DataSource {
             DataSource::Synthetic { n_clips, seed, noise } => {
                 format!("synthetic-{n_clips}-{seed}-{}", if *noise { "noisy" } else { "clean" })
             }
+            DataSource::SyntheticLong { n_clips, seed, noise, choreography_frames } => format!(
+                "synthetic-long-{n_clips}-{seed}-{}-{choreography_frames}",
+                if *noise { "noisy" } else { "clean" }
+            ),
             DataSource::Npy { path } => format!("npy:{}", path.display()),
             DataSource::Mmd { path } => format!("mmd:{}", path.display()),
         }
@@ -96,6 +126,12 @@ pub fn raw_clips(source: &DataSource, seq_len: usize) -> Result<Array4<f32>> {
         DataSource::Synthetic { n_clips, seed, noise } => {
             let clips = synthetic_clips(*n_clips, *seed, *noise, seq_len);
             check_values(clips.view(), |i| format!("synthetic clip {i} (seed {seed})"))?;
+            Ok(clips)
+        }
+        DataSource::SyntheticLong { n_clips, seed, noise, choreography_frames } => {
+            let clips =
+                synthetic_choreography_windows(*n_clips, *seed, *noise, *choreography_frames, seq_len)?;
+            check_values(clips.view(), |i| format!("synthetic choreography window {i} (seed {seed})"))?;
             Ok(clips)
         }
         DataSource::Npy { path } => npy_clips(path, seq_len),
@@ -207,6 +243,37 @@ pub fn synthetic_clips(n_clips: usize, seed: u64, noise: bool, seq_len: usize) -
         (0..n_clips as u64).into_par_iter().map(|i| generator.clip_with_len(i, seq_len).data).collect();
     let views: Vec<ArrayView3<'_, f32>> = clips.iter().map(|c| c.view()).collect();
     ndarray::stack(Axis(0), &views).expect("synthetic clips share one shape")
+}
+
+/// `n_clips` windows of `seq_len` frames cut one after another from synthetic NTU-25 choreographies of
+/// `choreography_frames` frames, `(N, 3, T, 25)` in metres ([`DataSource::SyntheticLong`]).
+pub fn synthetic_choreography_windows(
+    n_clips: usize,
+    seed: u64,
+    noise: bool,
+    choreography_frames: usize,
+    seq_len: usize,
+) -> Result<Array4<f32>> {
+    if seq_len == 0 || choreography_frames < seq_len {
+        return Err(TrainError::config(
+            "data.choreography_frames",
+            format!("must be at least data.seq_len = {seq_len}, got {choreography_frames}"),
+        ));
+    }
+    let per_choreography = choreography_frames / seq_len;
+    let n_choreographies = n_clips.div_ceil(per_choreography);
+    let config = if noise { SynthConfig::default() } else { SynthConfig::clean() };
+    let generator = SynthGenerator::new(config, seed);
+    let sequences: Vec<Array3<f32>> = (0..n_choreographies as u64)
+        .into_par_iter()
+        .map(|i| generator.sequence(i, per_choreography * seq_len).data)
+        .collect();
+    let mut out = Array4::zeros((n_clips, 3, seq_len, sequences.first().map_or(25, |s| s.dim().2)));
+    for (slot, mut clip) in out.outer_iter_mut().enumerate() {
+        let (sequence, window) = (slot / per_choreography, slot % per_choreography);
+        clip.assign(&sequences[sequence].slice(s![.., window * seq_len..(window + 1) * seq_len, ..]));
+    }
+    Ok(out)
 }
 
 /// Cuts sequences `(C, T_i, V)` into consecutive windows of `seq_len` frames (a remainder shorter than

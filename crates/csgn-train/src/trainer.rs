@@ -34,7 +34,7 @@ use crate::config::{InverseSchedule, TrainConfig};
 use crate::data::{ClipPool, Normalizer};
 use crate::diagnostics::{DataReference, SampleDiagnostics};
 use crate::error::{Result, TrainError};
-use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
+use crate::model::{Encoder, EncoderHead, Generator, ModelConfig, OutputHead};
 
 /// File names inside a run folder.
 pub mod files {
@@ -188,7 +188,7 @@ pub fn set_data_bone_lengths(generator: &Generator, clips: ndarray::ArrayView4<'
         lengths[joint] = mean as f32;
     }
     generator.set_bone_lengths(&lengths);
-    if generator.config().output == crate::model::OutputHead::RestBones {
+    if generator.config().output == OutputHead::RestBones {
         let mut directions = vec![[0.0f32; 3]; parents.len()];
         for (&(_, joint), mean) in bones.iter().zip(crate::diagnostics::bone_mean_directions(clips, &bones)) {
             directions[joint] = mean.map(|v| v as f32);
@@ -470,8 +470,14 @@ impl Trainer {
         let mut init_rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 0));
         let generator = Generator::new(&model, &pyramid, &mut init_rng)?;
         set_data_bone_lengths(&generator, clips);
+        // With `training.pack = m` the critic reads m clips stacked along the channels.
+        let critic_model = ModelConfig {
+            out_channels: model.out_channels * config.training.pack,
+            output: OutputHead::Coordinates,
+            ..model.clone()
+        };
         let critic = Encoder::new(
-            &model,
+            &critic_model,
             &pyramid,
             EncoderHead::Critic { seq_len: config.data.seq_len },
             &mut init_rng,
@@ -613,6 +619,17 @@ impl Trainer {
         Tensor::from_array(self.pool.sample_batch(batch, &mut self.rng).into_dyn())
     }
 
+    /// The critic's inputs from clips `(B, C, T, V)`: with `training.pack = m`, each `m` consecutive
+    /// clips stacked along the channels, `(B / m, m C, T, V)` (PacGAN); the clips themselves otherwise.
+    fn packed(&self, clips: &Tensor<f32>) -> Tensor<f32> {
+        let pack = self.config.training.pack;
+        if pack == 1 {
+            return clips.clone();
+        }
+        let shape = clips.shape();
+        clips.reshape(&[shape[0] / pack, shape[1] * pack, shape[2], shape[3]])
+    }
+
     /// One critic update; returns `(L_D, W estimate, penalty, mean gradient norm)`.
     fn critic_step(&mut self) -> Result<(f64, f64, f64, f64)> {
         let t = &self.config.training;
@@ -620,6 +637,9 @@ impl Trainer {
         let real = self.real_batch(batch);
         let z = self.latent_batch(batch)?;
         let fake = no_grad(|| self.clip_of(self.generator.forward(&z)));
+        let (real, fake) = (self.packed(&real), self.packed(&fake));
+        // One critic input per pack: the penalty's interpolation and norm are per pack.
+        let batch = batch / self.config.training.pack;
         let eps: Vec<f32> = (0..batch).map(|_| self.rng.random::<f32>()).collect();
         let eps = ArrayD::from_shape_vec(IxDyn(&[batch, 1, 1, 1]), eps).expect("eps fills its shape");
         let one_minus = eps.mapv(|e| 1.0 - e);
@@ -693,7 +713,7 @@ impl Trainer {
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
         let fake = self.clip_of(self.generator.forward(&z));
-        let loss_g = self.critic.forward(&fake).mean_all().neg();
+        let loss_g = self.critic.forward(&self.packed(&fake)).mean_all().neg();
         let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
         self.opt_g.step(&grads);
@@ -772,8 +792,12 @@ impl Trainer {
     pub fn eval_wasserstein_of(&self, samples: Array4<f32>, n_real: usize) -> f64 {
         let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.config.run.seed, 3));
         let real = self.pool.sample_batch(n_real, &mut rng);
+        // Whole packs only (`training.pack`).
+        let pack = self.config.training.pack;
         let d = |x: Array4<f32>| {
-            no_grad(|| scalar(&self.critic.forward(&Tensor::from_array(x.into_dyn())).mean_all()))
+            let whole = x.shape()[0] / pack * pack;
+            let x = Tensor::from_array(x.slice_move(ndarray::s![..whole, .., .., ..]).into_dyn());
+            no_grad(|| scalar(&self.critic.forward(&self.packed(&x)).mean_all()))
         };
         d(real) - d(samples)
     }

@@ -222,4 +222,40 @@ fn bad_recipe_fields_are_named() {
     config.training.lr_halflife = Some(0);
     let error = config.validate().unwrap_err().to_string();
     assert!(error.contains("lr_halflife"), "{error}");
+    for pack in [0, 3, 9] {
+        let mut config = tiny_config(&tmp.0, "x");
+        config.training.pack = pack;
+        let error = config.validate().unwrap_err().to_string();
+        assert!(error.contains("training.pack") && error.contains(&format!("got {pack}")), "{error}");
+    }
+}
+
+#[test]
+fn a_packed_critic_reads_pairs_of_clips_and_trains() -> Result<()> {
+    let tmp = TempDir::new("recipe-pack");
+    let single = tiny_config(&tmp.0, "single");
+    // An unpacked configuration does not mention the field, so older run hashes stay.
+    assert!(!single.to_toml_string().contains("pack ="), "{}", single.to_toml_string());
+    let mut config = tiny_config(&tmp.0, "pack");
+    config.training.pack = 2;
+    assert!(config.to_toml_string().contains("pack = 2"));
+    let mut trainer = Trainer::new(config, Some(tmp.0.join("pack")), &[])?;
+    let first_weight = |t: &Trainer| {
+        t.critic().parameters().first().map(|(name, p)| (name.clone(), p.tensor().shape().to_vec())).unwrap()
+    };
+    let unpacked = Trainer::new(single, None, &[])?;
+    let (name, packed_shape) = first_weight(&trainer);
+    let (_, single_shape) = first_weight(&unpacked);
+    // The input convolution's weight reads 2 x 3 channels instead of 3.
+    let axis = single_shape.iter().position(|&d| d == 3).expect("a 3-channel input axis");
+    assert_eq!(packed_shape[axis], 6, "{name}: {packed_shape:?} against {single_shape:?}");
+    for _ in 0..3 {
+        let log = trainer.train_step()?;
+        assert!(log.critic_loss.is_finite() && log.generator_loss.is_finite(), "{log:?}");
+        assert!(log.grad_norm > 0.0, "{log:?}");
+    }
+    // Odd sample counts are scored on whole packs.
+    let samples = trainer.pool().clips().slice(ndarray::s![..5, .., .., ..]).to_owned();
+    assert!(trainer.eval_wasserstein_of(samples, 5).is_finite());
+    Ok(())
 }

@@ -472,9 +472,7 @@ impl BaselineConfig {
     /// Checks every field and the consistency between them; errors name the field.
     pub fn validate(&self) -> Result<()> {
         crate::config::check_run_name(&self.run.name)?;
-        if let DataSource::Synthetic { n_clips, .. } = self.data.source
-            && n_clips == 0
-        {
+        if self.data.source.synthetic_clip_count() == Some(0) {
             return Err(TrainError::config("data.n_clips", "must be at least 1"));
         }
         let t = &self.training;
