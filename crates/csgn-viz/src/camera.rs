@@ -1,4 +1,5 @@
-//! Cameras: from 3D joint positions to 2D pixel coordinates, with one shared fit for all panels.
+//! Cameras: from 3D joint positions to 2D pixel coordinates, fitted to the data ([`ViewFit`]; see
+//! [`crate::view`] for how the panels share or split the fit).
 
 use crate::{Panel, VizError};
 
@@ -137,7 +138,6 @@ impl ViewFit {
         height: f64,
         margin: f64,
     ) -> Result<ViewFit, VizError> {
-        camera.validate()?;
         let points = || {
             panels.iter().flat_map(move |panel| {
                 let n_joints = panel.skeleton().n_joints();
@@ -147,17 +147,30 @@ impl ViewFit {
                 })
             })
         };
+        ViewFit::fit_points(camera, || points().map(|p| camera.up.to_y_up(p)), width, height, margin)?
+            .ok_or_else(|| VizError::Empty("no finite joint position in any panel".into()))
+    }
+
+    /// Fits `camera` to points already in the y-up frame (finite ones; `points` is called twice), or
+    /// `None` when there is none.
+    pub(crate) fn fit_points<I: Iterator<Item = [f64; 3]>>(
+        camera: Camera,
+        points: impl Fn() -> I,
+        width: f64,
+        height: f64,
+        margin: f64,
+    ) -> Result<Option<ViewFit>, VizError> {
+        camera.validate()?;
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
-        for p in points() {
-            let q = camera.up.to_y_up(p);
+        for q in points() {
             for c in 0..3 {
                 lo[c] = lo[c].min(q[c]);
                 hi[c] = hi[c].max(q[c]);
             }
         }
         if !lo[0].is_finite() {
-            return Err(VizError::Empty("no finite joint position in any panel".into()));
+            return Ok(None);
         }
         let centre = std::array::from_fn(|c| 0.5 * (lo[c] + hi[c]));
         let radius = (0..3).map(|c| (hi[c] - lo[c]).powi(2)).sum::<f64>().sqrt() * 0.5;
@@ -166,8 +179,8 @@ impl ViewFit {
         // Tight 2D box of the projected points at unit scale.
         let mut lo2 = [f64::INFINITY; 2];
         let mut hi2 = [f64::NEG_INFINITY; 2];
-        for p in points() {
-            if let Some(s) = fit.unit_projection(p) {
+        for q in points() {
+            if let Some(s) = fit.unit_projection_y_up(q) {
                 for c in 0..2 {
                     lo2[c] = lo2[c].min(s[c]);
                     hi2[c] = hi2[c].max(s[c]);
@@ -181,7 +194,7 @@ impl ViewFit {
         fit.scale = scale;
         fit.offset =
             [0.5 * width - scale * 0.5 * (lo2[0] + hi2[0]), 0.5 * height + scale * 0.5 * (lo2[1] + hi2[1])];
-        Ok(fit)
+        Ok(Some(fit))
     }
 
     /// The camera.
@@ -206,14 +219,18 @@ impl ViewFit {
 
     /// Camera coordinates (right, up, towards the viewer) of a data point relative to the centre.
     pub fn view(&self, p: [f32; 3]) -> [f64; 3] {
-        let q = self.camera.up.to_y_up(p);
+        self.view_y_up(self.camera.up.to_y_up(p))
+    }
+
+    /// Camera coordinates of a point already in the y-up frame.
+    fn view_y_up(&self, q: [f64; 3]) -> [f64; 3] {
         let d = [q[0] - self.centre[0], q[1] - self.centre[1], q[2] - self.centre[2]];
         self.basis.map(|axis| axis[0] * d[0] + axis[1] * d[1] + axis[2] * d[2])
     }
 
-    /// Projection before the 2D fit: y up, data units at the centre's depth.
-    fn unit_projection(&self, p: [f32; 3]) -> Option<[f64; 2]> {
-        let [x, y, z] = self.view(p);
+    /// Projection before the 2D fit of a point in the y-up frame: y up, data units at the centre's depth.
+    fn unit_projection_y_up(&self, q: [f64; 3]) -> Option<[f64; 2]> {
+        let [x, y, z] = self.view_y_up(q);
         match self.camera.projection {
             Projection::Orthographic => Some([x, y]),
             Projection::Perspective { distance } => {
@@ -230,7 +247,12 @@ impl ViewFit {
         if !p.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let [u, v] = self.unit_projection(p)?;
+        self.project_y_up(self.camera.up.to_y_up(p))
+    }
+
+    /// The pixel position of a finite point already in the y-up frame.
+    pub(crate) fn project_y_up(&self, q: [f64; 3]) -> Option<[f32; 2]> {
+        let [u, v] = self.unit_projection_y_up(q)?;
         Some([(self.offset[0] + self.scale * u) as f32, (self.offset[1] - self.scale * v) as f32])
     }
 }

@@ -3,16 +3,20 @@
 use std::ops::Range;
 use std::path::Path;
 
-use crate::camera::{Camera, ViewFit};
+use crate::camera::Camera;
 use crate::panel::{check_panels, frame_range};
 use crate::raster::{Canvas, MUTED, Palette, SkeletonStyle, TEXT, TEXT_HEIGHT, panel_colour};
+use crate::view::{Framing, ViewMode};
 use crate::{Panel, VizError, io};
 
 /// Options of [`write_gif`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct GifOptions {
-    /// The camera (one fit shared by all panels and frames).
+    /// The camera.
     pub camera: Camera,
+    /// How the camera frames the panels: one fit for all, one per panel, following each root, or the
+    /// [`ViewMode::Auto`] rule (default).
+    pub view: ViewMode,
     /// Width in pixels of each panel's drawing area.
     pub panel_width: u32,
     /// Height in pixels of each panel's drawing area (the label bar comes on top).
@@ -39,6 +43,7 @@ impl Default for GifOptions {
     fn default() -> GifOptions {
         GifOptions {
             camera: Camera::default(),
+            view: ViewMode::default(),
             panel_width: 240,
             panel_height: 240,
             columns: None,
@@ -145,23 +150,24 @@ impl GridLayout {
     }
 }
 
-/// The camera fit used by [`write_gif`] for these panels and options (exposed so that callers and tests
-/// can find where a joint lands: add [`GridLayout::panel_origin`]).
-pub fn gif_view_fit(panels: &[Panel<'_>], options: &GifOptions) -> Result<ViewFit, VizError> {
+/// The framing used by [`write_gif`] for these panels and options (exposed so that callers and tests
+/// can find where a joint lands: [`crate::PanelView::project`] plus [`GridLayout::panel_origin`]).
+pub fn gif_framing(panels: &[Panel<'_>], options: &GifOptions) -> Result<Framing, VizError> {
     check_panels(panels)?;
     options.validate()?;
     let range = frame_range(panels, options.frames.clone(), "GifOptions::frames")?;
-    ViewFit::fit(options.camera, panels, range, options.panel_width as f64, options.panel_height as f64, 10.0)
+    let (width, height) = (options.panel_width as f64, options.panel_height as f64);
+    Framing::new(options.camera, options.view, panels, range, width, height, 10.0)
 }
 
-/// Writes an animated GIF (looping) of `panels` side by side in a grid, each with its label, with one
-/// camera fit shared by all panels and frames, bones from each panel's skeleton.
+/// Writes an animated GIF (looping) of `panels` side by side in a grid, each with its label, framed as
+/// [`GifOptions::view`] says, bones from each panel's skeleton.
 ///
 /// A selection longer than [`GifOptions::max_frames`] or [`GifOptions::max_total_pixels`] is
 /// subsampled: the stride grows and [`GifReport::subsampled`] is set. Panels shorter than the selection
 /// hold their last frame. The same input gives the same bytes.
 pub fn write_gif(path: &Path, panels: &[Panel<'_>], options: &GifOptions) -> Result<GifReport, VizError> {
-    let fit = gif_view_fit(panels, options)?;
+    let framing = gif_framing(panels, options)?;
     let range = frame_range(panels, options.frames.clone(), "GifOptions::frames")?;
     let layout = GridLayout::new(panels.len(), options);
     let (width, height) = (layout.width(), layout.height());
@@ -188,7 +194,7 @@ pub fn write_gif(path: &Path, panels: &[Panel<'_>], options: &GifOptions) -> Res
             .map_err(|e| encode_error(path, e))?;
         encoder.set_repeat(::gif::Repeat::Infinite).map_err(|e| encode_error(path, e))?;
         for &frame in &frames {
-            let canvas = draw_grid(panels, frame, &fit, &layout, options)?;
+            let canvas = draw_grid(panels, frame, &framing, &layout, options)?;
             let indices = palette.indices(&canvas.pixmap);
             let mut gif_frame = ::gif::Frame::from_indexed_pixels(width as u16, height as u16, indices, None);
             gif_frame.delay = delay_cs;
@@ -210,7 +216,7 @@ pub fn write_gif(path: &Path, panels: &[Panel<'_>], options: &GifOptions) -> Res
 fn draw_grid(
     panels: &[Panel<'_>],
     frame: usize,
-    fit: &ViewFit,
+    framing: &Framing,
     layout: &GridLayout,
     options: &GifOptions,
 ) -> Result<Canvas, VizError> {
@@ -223,7 +229,7 @@ fn draw_grid(
             bone_width: (size / 80.0).clamp(1.5, 5.0),
             joint_radius: (size / 110.0).clamp(1.2, 4.0),
         };
-        canvas.skeleton(panel, frame, fit, origin, &style);
+        canvas.skeleton(panel, frame, framing.panel(panel_idx), origin, &style);
         let label_y = origin[1] as i32 - layout.label_height as i32 + 3;
         canvas.text(origin[0] as i32 + 4, label_y, panel.label(), TEXT);
         // A thin separator under the label bar.

@@ -1,15 +1,17 @@
 //! A self-contained HTML player: one file, no network access, the sequences embedded as JSON, plain
-//! JavaScript drawing on a 2D canvas (play/pause, scrub slider, speed, drag to orbit, auto-orbit).
+//! JavaScript drawing on a 2D canvas (play/pause, scrub slider, speed, drag to orbit, auto-orbit), its
+//! panels sized to the window.
 
 use std::fmt::Write as _;
 use std::ops::Range;
 use std::path::Path;
 
-use crate::camera::{Camera, Projection, ViewFit};
+use crate::camera::{Camera, Projection};
 use crate::gif::check_size;
 use crate::io::{fmt_num, xml_escape};
 use crate::panel::{check_panels, frame_range};
 use crate::raster::panel_colour;
+use crate::view::{Framing, ViewMode};
 use crate::{Panel, VizError, io};
 
 /// The player's script (embedded verbatim into every page).
@@ -20,10 +22,19 @@ const PLAYER_JS: &str = include_str!("player.js");
 pub struct PlayerOptions {
     /// The starting camera (the viewer orbits it by dragging). Its projection and up axis are kept.
     pub camera: Camera,
-    /// Width in pixels of each panel's drawing area.
+    /// How the camera frames the panels: one fit for all, one per panel, following each root, or the
+    /// [`ViewMode::Auto`] rule (default). Each panel's scale holds for every orbit angle.
+    pub view: ViewMode,
+    /// Width in pixels of each panel's drawing area (with [`PlayerOptions::fit_window`], the aspect
+    /// ratio and the size before the page knows its window).
     pub panel_width: u32,
     /// Height in pixels of each panel's drawing area.
     pub panel_height: u32,
+    /// Size the panels to the window: the grid takes the largest size that fits the window's width and
+    /// the height below the controls (keeping `panel_width : panel_height`, at least 120 pixels wide or
+    /// `panel_width` if smaller), recomputed when the window is resized. Off: fixed `panel_width` x
+    /// `panel_height` panels.
+    pub fit_window: bool,
     /// Panels per row (default: the smallest n with n * n >= the panel count).
     pub columns: Option<usize>,
     /// Frame rate of the data in frames per second.
@@ -42,8 +53,10 @@ impl Default for PlayerOptions {
     fn default() -> PlayerOptions {
         PlayerOptions {
             camera: Camera::default(),
+            view: ViewMode::default(),
             panel_width: 320,
             panel_height: 320,
+            fit_window: true,
             columns: None,
             fps: 30.0,
             frames: None,
@@ -89,8 +102,10 @@ pub struct PlayerReport {
 }
 
 /// Writes one self-contained HTML page that plays `panels` (see the module docs). Coordinates are
-/// embedded in the camera's y-up frame; missing joints (non-finite coordinates) are `null` and not
-/// drawn. The same input gives the same bytes.
+/// embedded in the camera's y-up frame, each panel with its centre and radius from
+/// [`PlayerOptions::view`] and, when it follows its root, the followed centre of every embedded frame;
+/// missing joints (non-finite coordinates) are `null` and not drawn. The same input gives the same
+/// bytes.
 pub fn write_player(
     path: &Path,
     panels: &[Panel<'_>],
@@ -99,20 +114,20 @@ pub fn write_player(
     check_panels(panels)?;
     options.validate()?;
     let range = frame_range(panels, options.frames.clone(), "PlayerOptions::frames")?;
-    let fit = ViewFit::fit(options.camera, panels, range.clone(), 1.0, 1.0, 0.0)?;
+    let framing = Framing::new(options.camera, options.view, panels, range.clone(), 1.0, 1.0, 0.0)?;
     let stride = range.len().div_ceil(options.max_frames).max(1);
     let columns = options
         .columns
         .unwrap_or_else(|| (1..).find(|c| c * c >= panels.len()).unwrap_or(1))
         .clamp(1, panels.len());
     let n_frames = range.len().div_ceil(stride);
-    let json = player_json(panels, options, &fit, range, stride, columns);
+    let json = player_json(panels, options, &framing, range, stride, columns);
     let page = format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{title}</title>\n<style>\n\
 body {{ font-family: sans-serif; margin: 12px; color: #141414; }}\n\
 #controls {{ display: flex; gap: 10px; align-items: center; margin: 8px 0; flex-wrap: wrap; }}\n\
 #scrub {{ width: 320px; }}\n\
-canvas {{ border: 1px solid #ccc; cursor: grab; touch-action: none; }}\n\
+canvas {{ display: block; border: 1px solid #ccc; cursor: grab; touch-action: none; }}\n\
 </style>\n</head>\n<body>\n<h3>{title}</h3>\n<div id=\"controls\">\n\
 <button id=\"play\" type=\"button\">Pause</button>\n\
 <input id=\"scrub\" type=\"range\" min=\"0\" max=\"0\" value=\"0\" step=\"1\" aria-label=\"frame\">\n\
@@ -134,12 +149,13 @@ canvas {{ border: 1px solid #ccc; cursor: grab; touch-action: none; }}\n\
     Ok(PlayerReport { n_frames, stride, subsampled: stride > 1, n_bytes: page.len() })
 }
 
-/// The embedded data: camera, fit, and per panel its label, colour, bones and frames (flat x, y, z per
+/// The embedded data: camera, layout, and per panel its label, colour, bones, view (mode, centre,
+/// radius, and the followed centre per frame as flat x, y, z or `null`) and frames (flat x, y, z per
 /// joint in the y-up frame).
 fn player_json(
     panels: &[Panel<'_>],
     options: &PlayerOptions,
-    fit: &ViewFit,
+    framing: &Framing,
     range: Range<usize>,
     stride: usize,
     columns: usize,
@@ -149,23 +165,20 @@ fn player_json(
         Projection::Orthographic => 0.0,
         Projection::Perspective { distance } => distance,
     };
-    let centre = fit.centre();
     let mut out = String::new();
     let _ = write!(
         out,
         "{{\"fps\":{},\"stride\":{stride},\"first_frame\":{},\"azimuth\":{},\"elevation\":{},\"perspective\":{},\
-\"centre\":[{},{},{}],\"radius\":{},\"panel_width\":{},\"panel_height\":{},\"columns\":{columns},\"panels\":[",
+\"view\":\"{}\",\"panel_width\":{},\"panel_height\":{},\"fit_window\":{},\"columns\":{columns},\"panels\":[",
         num(options.fps),
         range.start,
         num(options.camera.azimuth_deg),
         num(options.camera.elevation_deg),
         num(perspective),
-        num(centre[0]),
-        num(centre[1]),
-        num(centre[2]),
-        fmt_num(fit.radius(), options.decimals.max(6)),
+        options.view,
         options.panel_width,
         options.panel_height,
+        options.fit_window,
     );
     for (panel_idx, panel) in panels.iter().enumerate() {
         if panel_idx > 0 {
@@ -181,11 +194,33 @@ fn player_json(
         for (edge_idx, (a, b)) in panel.skeleton().edges().iter().enumerate() {
             let _ = write!(out, "{}[{a},{b}]", if edge_idx > 0 { "," } else { "" });
         }
-        out.push_str("],\"frames\":[");
         let end = range.end.min(panel.n_frames());
         let start = range.start.min(end.saturating_sub(1));
         let frames: Vec<usize> =
             if start < end { (start..end).step_by(stride).collect() } else { vec![end - 1] };
+        let view = framing.panel(panel_idx);
+        let centre = view.fit().centre();
+        let _ = write!(
+            out,
+            "],\"view\":\"{}\",\"centre\":[{},{},{}],\"radius\":{},\"track\":",
+            view.mode(),
+            num(centre[0]),
+            num(centre[1]),
+            num(centre[2]),
+            fmt_num(view.fit().radius(), options.decimals.max(6)),
+        );
+        if view.followed_centre(start).is_some() {
+            out.push('[');
+            for (k, &frame) in frames.iter().enumerate() {
+                let c = view.followed_centre(frame).expect("a followed panel has a centre in every frame");
+                let _ =
+                    write!(out, "{}{},{},{}", if k > 0 { "," } else { "" }, num(c[0]), num(c[1]), num(c[2]));
+            }
+            out.push(']');
+        } else {
+            out.push_str("null");
+        }
+        out.push_str(",\"frames\":[");
         for (k, &frame) in frames.iter().enumerate() {
             out.push_str(if k > 0 { ",[" } else { "[" });
             for joint_idx in 0..panel.skeleton().n_joints() {

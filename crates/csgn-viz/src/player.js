@@ -14,11 +14,35 @@
   var canvas = document.getElementById('view');
   var ctx = canvas.getContext('2d');
   var LABEL = 18;
-  var W = data.panel_width, H = data.panel_height;
+  var W = data.panel_width, H = data.panel_height, dpr = 1;
   var nPanels = data.panels.length;
   var cols = data.columns, rows = Math.ceil(nPanels / cols);
-  canvas.width = cols * W;
-  canvas.height = rows * (H + LABEL);
+
+  // Panel size: the option's, or (fit_window) the largest with its aspect ratio that fits the window's
+  // width and the height below the controls, at least 120 pixels wide (or the option's width if
+  // smaller). The canvas holds devicePixelRatio pixels per CSS pixel, so it stays sharp.
+  function layout() {
+    var w = data.panel_width, h = data.panel_height;
+    if (data.fit_window) {
+      var style = window.getComputedStyle(document.body);
+      var margins = parseFloat(style.marginLeft) + parseFloat(style.marginRight);
+      var availW = document.documentElement.clientWidth - margins - 2;
+      var top = canvas.getBoundingClientRect().top + window.scrollY;
+      var availH = window.innerHeight - top - parseFloat(style.marginBottom) - 2;
+      var k = Math.min(availW / (cols * w), (availH / rows - LABEL) / h);
+      if (!(k > 0)) { k = 0; }
+      var minW = Math.min(120, data.panel_width);
+      w = Math.max(minW, Math.floor(w * k));
+      h = Math.max(1, Math.round(w * data.panel_height / data.panel_width));
+    }
+    W = w; H = h;
+    dpr = window.devicePixelRatio || 1;
+    canvas.style.width = (cols * W) + 'px';
+    canvas.style.height = (rows * (H + LABEL)) + 'px';
+    canvas.width = Math.round(cols * W * dpr);
+    canvas.height = Math.round(rows * (H + LABEL) * dpr);
+  }
+  layout();
   var nFrames = 0;
   data.panels.forEach(function (p) { nFrames = Math.max(nFrames, p.frames.length); });
 
@@ -39,13 +63,17 @@
     return [r, u, w];
   }
 
-  // One scale for every angle: the bounding sphere fills 90% of the smaller side.
-  var radius = data.radius, eye = data.perspective > 0 ? data.perspective * radius : 0;
-  var reach = eye > 0 ? radius * eye / (eye - radius) : radius;
-  var scale = 0.45 * Math.min(W, H) / reach;
+  // Per panel, one scale for every angle: its bounding sphere fills 90% of the smaller side. A panel
+  // that follows its root subtracts the followed centre of each frame first (track).
+  function viewOf(panel) {
+    var radius = panel.radius, eye = data.perspective > 0 ? data.perspective * radius : 0;
+    var reach = eye > 0 ? radius * eye / (eye - radius) : radius;
+    return { eye: eye, scale: 0.45 * Math.min(W, H) / reach, centre: panel.centre };
+  }
 
-  function project(x, y, z, b) {
-    var d0 = x - data.centre[0], d1 = y - data.centre[1], d2 = z - data.centre[2];
+  function project(x, y, z, b, v, c) {
+    var eye = v.eye, scale = v.scale;
+    var d0 = x - c[0] - v.centre[0], d1 = y - c[1] - v.centre[1], d2 = z - c[2] - v.centre[2];
     var px = b[0][0] * d0 + b[0][1] * d1 + b[0][2] * d2;
     var py = b[1][0] * d0 + b[1][1] * d1 + b[1][2] * d2;
     var pz = b[2][0] * d0 + b[2][1] * d1 + b[2][2] * d2;
@@ -59,6 +87,7 @@
 
   function draw() {
     var b = basis();
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     ctx.fillStyle = '#ffffff';
     ctx.fillRect(0, 0, canvas.width, canvas.height);
     ctx.font = '12px sans-serif';
@@ -69,11 +98,14 @@
       ctx.fillText(panel.label, ox + 4, oy + 3);
       ctx.fillStyle = '#969696';
       ctx.fillRect(ox, oy + LABEL - 1, W, 1);
-      var f = panel.frames[Math.min(state.frame, panel.frames.length - 1)];
+      var k = Math.min(state.frame, panel.frames.length - 1);
+      var f = panel.frames[k];
+      var v = viewOf(panel);
+      var c = panel.track ? [panel.track[3 * k], panel.track[3 * k + 1], panel.track[3 * k + 2]] : [0, 0, 0];
       var pts = [];
       for (var j = 0; j < panel.n_joints; j++) {
         var x = f[3 * j], y = f[3 * j + 1], z = f[3 * j + 2];
-        var p = (x === null || y === null || z === null) ? null : project(x, y, z, b);
+        var p = (x === null || y === null || z === null) ? null : project(x, y, z, b, v, c);
         pts.push(p ? [p[0] + ox, p[1] + oy + LABEL] : null);
       }
       ctx.strokeStyle = panel.colour;
@@ -93,24 +125,43 @@
     frameLabel.textContent = 'frame ' + (state.frame * data.stride + data.first_frame) + ' (' +
       (state.frame + 1) + ' / ' + nFrames + ')';
     state.drawn += 1;
-    if (state.drawn === 1) { report({ 'data-skeleton-pixels': skeletonPixels(), 'data-ready': 'yes' }); }
+    if (state.drawn === 1) {
+      var measured = measure();
+      report({
+        'data-skeleton-pixels': measured.pixels,
+        'data-figure-heights': measured.heights.join(','),
+        'data-panel-size': W + 'x' + H,
+        'data-views': data.panels.map(function (p) { return p.view; }).join(','),
+        'data-ready': 'yes'
+      });
+    }
   }
 
-  // Non-white pixels in the drawing areas (below the label bars): what the headless test checks.
-  function skeletonPixels() {
+  // In the drawing areas (below the label bars): the non-white canvas pixels, and per panel the height
+  // in CSS pixels of the box around them (the figure's drawn height). What the headless test checks.
+  function measure() {
     var px = ctx.getImageData(0, 0, canvas.width, canvas.height).data;
-    var count = 0;
+    var count = 0, heights = [];
     for (var idx = 0; idx < nPanels; idx++) {
-      var ox = (idx % cols) * W, oy = Math.floor(idx / cols) * (H + LABEL) + LABEL;
-      for (var y = oy; y < oy + H; y++) {
-        for (var x = ox; x < ox + W; x++) {
+      var ox = Math.round((idx % cols) * W * dpr), ow = Math.round(W * dpr);
+      var oy = Math.round((Math.floor(idx / cols) * (H + LABEL) + LABEL) * dpr), oh = Math.round(H * dpr);
+      var top = -1, bottom = -1;
+      for (var y = oy; y < Math.min(oy + oh, canvas.height); y++) {
+        for (var x = ox; x < Math.min(ox + ow, canvas.width); x++) {
           var i = 4 * (y * canvas.width + x);
-          if (px[i] < 240 || px[i + 1] < 240 || px[i + 2] < 240) { count += 1; }
+          if (px[i] < 240 || px[i + 1] < 240 || px[i + 2] < 240) {
+            count += 1;
+            if (top < 0) { top = y; }
+            bottom = y;
+          }
         }
       }
+      heights.push(top < 0 ? 0 : Math.round((bottom - top + 1) / dpr));
     }
-    return count;
+    return { pixels: count, heights: heights };
   }
+
+  window.addEventListener('resize', function () { layout(); draw(); });
 
   function setPlaying(p) { state.playing = p; playBtn.textContent = p ? 'Pause' : 'Play'; }
   playBtn.addEventListener('click', function () { setPlaying(!state.playing); });

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 
 use tiny_skia::{LineCap, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
 
-use crate::camera::ViewFit;
+use crate::view::PanelView;
 use crate::{Panel, VizError};
 
 /// An RGB colour.
@@ -98,14 +98,14 @@ impl Canvas {
         }
     }
 
-    /// Draws frame `frame` of `panel` (bones, then joints) through `fit`, offset by `origin`; a panel
+    /// Draws frame `frame` of `panel` (bones, then joints) through `view`, offset by `origin`; a panel
     /// shorter than `frame` shows its last frame. Joints with a non-finite coordinate are skipped, with
     /// their bones.
     pub(crate) fn skeleton(
         &mut self,
         panel: &Panel<'_>,
         frame: usize,
-        fit: &ViewFit,
+        view: &PanelView,
         origin: [f32; 2],
         style: &SkeletonStyle,
     ) {
@@ -115,7 +115,7 @@ impl Canvas {
             .map(|joint_idx| {
                 panel
                     .joint(frame, joint_idx)
-                    .and_then(|p| fit.project(p))
+                    .and_then(|p| view.project(p, frame))
                     .map(|[x, y]| [x + origin[0], y + origin[1]])
             })
             .collect();

@@ -3,17 +3,21 @@
 use std::ops::Range;
 use std::path::Path;
 
-use crate::camera::{Camera, ViewFit};
+use crate::camera::Camera;
 use crate::gif::check_size;
 use crate::panel::{check_panels, frame_range};
 use crate::raster::{Canvas, MUTED, SkeletonStyle, TEXT, TEXT_HEIGHT, panel_colour};
+use crate::view::{Framing, ViewMode};
 use crate::{Panel, VizError, io};
 
 /// Options of [`write_strip_png`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct StripOptions {
-    /// The camera (one fit shared by every cell).
+    /// The camera.
     pub camera: Camera,
+    /// How the camera frames the rows: one fit for every cell, one per row, following each row's root,
+    /// or the [`ViewMode::Auto`] rule (default).
+    pub view: ViewMode,
     /// Number of frames per row, evenly spaced over the selection (fewer when the selection is shorter).
     pub n_columns: usize,
     /// Width of one frame cell in pixels.
@@ -30,6 +34,7 @@ impl Default for StripOptions {
     fn default() -> StripOptions {
         StripOptions {
             camera: Camera::default(),
+            view: ViewMode::default(),
             n_columns: 8,
             cell_width: 120,
             cell_height: 160,
@@ -85,7 +90,8 @@ pub struct StripReport {
 const HEADER: u32 = TEXT_HEIGHT + 6;
 
 /// Writes a PNG with one row per panel and one column per chosen frame (the same frames in every row),
-/// the panel labels on the left and the frame numbers on top; one camera fit for all cells. A panel
+/// the panel labels on the left and the frame numbers on top, framed as [`StripOptions::view`] says
+/// (the fits cover the whole frame selection, not only the columns' frames). A panel
 /// shorter than a column's frame shows its last frame. The same input gives the same bytes.
 pub fn write_strip_png(
     path: &Path,
@@ -96,8 +102,9 @@ pub fn write_strip_png(
     options.validate()?;
     let range = frame_range(panels, options.frames.clone(), "StripOptions::frames")?;
     let frames = strip_frames(range.clone(), options.n_columns);
-    let fit = ViewFit::fit(
+    let framing = Framing::new(
         options.camera,
+        options.view,
         panels,
         range,
         options.cell_width as f64,
@@ -129,7 +136,7 @@ pub fn write_strip_png(
         };
         for (col, &frame) in frames.iter().enumerate() {
             let origin = [(options.label_width + col as u32 * options.cell_width) as f32, y as f32];
-            canvas.skeleton(panel, frame, &fit, origin, &style);
+            canvas.skeleton(panel, frame, framing.panel(row), origin, &style);
         }
     }
     io::write_atomic(path, &canvas.encode_png(path)?)?;

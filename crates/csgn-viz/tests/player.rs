@@ -1,8 +1,11 @@
-//! The HTML player: self-contained page, embedded JSON, and (in headless Chromium) no console errors and
-//! a canvas that shows the skeleton.
+//! The HTML player: self-contained page, embedded JSON, and (in headless Chromium) no console errors, a
+//! canvas that shows the skeleton, panels sized to the window and figures drawn at least half the
+//! panel's height (a walking figure followed, a standing one fitted to itself).
 //!
 //! Without `/usr/bin/chromium` the browser test prints a SKIPPED line and returns, unless
 //! `CSGN_REQUIRE_BROWSER=1` is set (CI), in which case it fails.
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -10,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use csgn_graph::Skeleton;
 use csgn_viz::html::{PlayerOptions, write_player};
-use csgn_viz::{Camera, Panel, Projection, UpAxis};
+use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewMode};
 use ndarray::Array3;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
@@ -124,8 +127,9 @@ fn long_sequences_are_subsampled_in_the_page() {
     assert_eq!(data["stride"], 18);
 }
 
-/// Runs headless Chromium on `page` and returns (dumped DOM, stderr), or None when it is not installed.
-fn dump_dom(page: &Path, work: &Path) -> Option<(String, String)> {
+/// Runs headless Chromium on `page` (with `extra` flags) and returns (dumped DOM, stderr), or None when
+/// it is not installed.
+fn dump_dom(page: &Path, work: &Path, extra: &[&str]) -> Option<(String, String)> {
     if !Path::new(CHROMIUM).exists() {
         if std::env::var("CSGN_REQUIRE_BROWSER").as_deref() == Ok("1") {
             panic!("CSGN_REQUIRE_BROWSER=1 but {CHROMIUM} is not installed (apt-get install chromium)");
@@ -151,6 +155,7 @@ fn dump_dom(page: &Path, work: &Path) -> Option<(String, String)> {
             "--v=0",
             "--virtual-time-budget=3000",
         ])
+        .args(extra)
         .arg(format!("--user-data-dir={}", profile.display()))
         .arg("--dump-dom")
         .arg(format!("file://{}", page.display()))
@@ -194,7 +199,7 @@ fn headless_chromium_plays_the_page_without_errors_and_draws_the_skeleton() {
     let dir = TempDir::new("player-browser");
     let page = dir.0.join("player.html");
     write_page(&page, ["real", "generated #1"]);
-    let Some((dom, stderr)) = dump_dom(&page, &dir.0) else { return };
+    let Some((dom, stderr)) = dump_dom(&page, &dir.0, &[]) else { return };
     // The player logs nothing, so any console line (an error, a warning, a log) fails the test.
     let console: Vec<&str> = stderr.lines().filter(|l| l.contains(":CONSOLE")).collect();
     assert!(console.is_empty(), "console messages: {console:?}");
@@ -209,7 +214,98 @@ fn headless_chromium_plays_the_page_without_errors_and_draws_the_skeleton() {
     let text =
         std::fs::read_to_string(&page).unwrap().replace("var data = JSON.parse(", "var data = JSON.parze(");
     std::fs::write(&broken, text).unwrap();
-    let (dom, stderr) = dump_dom(&broken, &dir.0).unwrap();
+    let (dom, stderr) = dump_dom(&broken, &dir.0, &[]).unwrap();
     assert_ne!(status_attribute(&dom, "data-ready").as_deref(), Some("yes"));
     assert!(stderr.lines().any(|l| l.contains(":CONSOLE") && l.contains("Uncaught")), "{stderr}");
+}
+
+/// The walker (60 frames, 10 m) and the stander of `common` in a player page with `view`.
+fn write_scene_page(path: &Path, view: ViewMode, fit_window: bool) {
+    let skeleton = Skeleton::ntu25();
+    let (a, b) = (common::walker(60), common::stander(45));
+    let panels = [
+        Panel::new("walker", a.view(), &skeleton).unwrap(),
+        Panel::new("stander", b.view(), &skeleton).unwrap(),
+    ];
+    let options = PlayerOptions {
+        camera: common::camera(),
+        view,
+        panel_width: 120,
+        panel_height: 120,
+        fit_window,
+        ..PlayerOptions::default()
+    };
+    write_player(path, &panels, &options).unwrap();
+}
+
+/// (panel width, panel height, figure heights, views) that the page reported after its first frame.
+fn measured(dom: &str) -> (u32, u32, Vec<u32>, String) {
+    assert_eq!(status_attribute(dom, "data-ready").as_deref(), Some("yes"), "{dom}");
+    assert_eq!(status_attribute(dom, "data-errors").as_deref(), Some("0"), "{dom}");
+    let size = status_attribute(dom, "data-panel-size").unwrap();
+    let (w, h) = size.split_once('x').unwrap();
+    let heights = status_attribute(dom, "data-figure-heights").unwrap();
+    let heights = heights.split(',').map(|v| v.parse().unwrap()).collect();
+    (w.parse().unwrap(), h.parse().unwrap(), heights, status_attribute(dom, "data-views").unwrap())
+}
+
+#[test]
+fn player_embeds_each_panels_view_and_the_followed_track() {
+    let dir = TempDir::new("player-views");
+    let path = dir.0.join("p.html");
+    write_scene_page(&path, ViewMode::Auto, true);
+    let data = embedded_json(&std::fs::read_to_string(&path).unwrap());
+    assert_eq!(data["view"], "auto");
+    assert_eq!(data["fit_window"], true);
+    let (walker, stander) = (&data["panels"][0], &data["panels"][1]);
+    assert_eq!(walker["view"], "follow");
+    assert_eq!(stander["view"], "per-panel");
+    assert!(stander["track"].is_null());
+    let track = walker["track"].as_array().unwrap();
+    assert_eq!(track.len(), 3 * 60, "x, y, z of the followed centre per embedded frame");
+    // The followed centre walks with the root: 10 m along x.
+    let (x0, x1) = (track[0].as_f64().unwrap(), track[3 * 59].as_f64().unwrap());
+    assert!((x1 - x0 - 10.0).abs() < 1e-3, "{x0} -> {x1}");
+    // Each panel has its own centre and radius: the stander's radius is about its own size.
+    let radius = stander["radius"].as_f64().unwrap();
+    assert!((0.8..1.2).contains(&radius), "stander radius {radius}");
+    let shared = dir.0.join("s.html");
+    write_scene_page(&shared, ViewMode::Shared, true);
+    let data = embedded_json(&std::fs::read_to_string(&shared).unwrap());
+    assert_eq!(data["panels"][0]["centre"], data["panels"][1]["centre"]);
+    assert_eq!(data["panels"][0]["radius"], data["panels"][1]["radius"]);
+}
+
+#[test]
+fn headless_chromium_sizes_the_panels_to_the_window_and_draws_the_figures_large() {
+    let dir = TempDir::new("player-sizes");
+    let page = dir.0.join("auto.html");
+    write_scene_page(&page, ViewMode::Auto, true);
+    let Some((dom, stderr)) = dump_dom(&page, &dir.0, &["--window-size=1000,800"]) else { return };
+    let console: Vec<&str> = stderr.lines().filter(|l| l.contains(":CONSOLE")).collect();
+    assert!(console.is_empty(), "console messages: {console:?}");
+    let (w, h, heights, views) = measured(&dom);
+    println!("auto, 1000 x 800 window: panels {w} x {h}, figure heights {heights:?} ({views})");
+    assert_eq!(views, "follow,per-panel");
+    // Two columns in a 1000-pixel window: each panel close to half of it, not the 120 pixels asked.
+    assert!((400..=500).contains(&w) && w == h, "panel {w} x {h}");
+    for (idx, &fh) in heights.iter().enumerate() {
+        assert!(fh as f64 >= 0.5 * h as f64, "panel {idx}: figure {fh} pixels tall in a {h}-pixel panel");
+    }
+
+    // A smaller window gives smaller panels.
+    let (dom, _) = dump_dom(&page, &dir.0, &["--window-size=600,900"]).unwrap();
+    let (w_small, _, heights_small, _) = measured(&dom);
+    assert!(w_small < w && w_small >= 250, "panel width {w_small} in a 600-pixel window");
+    assert!(heights_small.iter().all(|&fh| fh as f64 >= 0.5 * w_small as f64), "{heights_small:?}");
+
+    // Shared, fixed-size panels: the old picture, the walker a sliver of its panel.
+    let shared = dir.0.join("shared.html");
+    write_scene_page(&shared, ViewMode::Shared, false);
+    let (dom, _) = dump_dom(&shared, &dir.0, &["--window-size=1000,800"]).unwrap();
+    let (w, h, heights, views) = measured(&dom);
+    println!("shared, fixed: panels {w} x {h}, figure heights {heights:?} ({views})");
+    assert_eq!((w, h), (120, 120));
+    assert_eq!(views, "shared,shared");
+    assert!(heights.iter().all(|&fh| (fh as f64) < 0.3 * h as f64), "{heights:?}");
 }

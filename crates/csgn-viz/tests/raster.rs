@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use csgn_graph::Skeleton;
-use csgn_viz::gif::{GifOptions, GridLayout, gif_view_fit, write_gif};
+use csgn_viz::gif::{GifOptions, GridLayout, gif_framing, write_gif};
 use csgn_viz::strip::{StripOptions, strip_frames, write_strip_png};
 use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewFit, VizError, panel_colour};
 use ndarray::{Array3, s};
@@ -244,10 +244,10 @@ fn bone_pixels_appear_where_the_projection_says_and_nan_joints_are_missing() {
     let dir = TempDir::new("bones");
     let path = dir.0.join("l.gif");
     write_gif(&path, &panels, &options).unwrap();
-    let fit = gif_view_fit(&panels, &options).unwrap();
+    let framing = gif_framing(&panels, &options).unwrap();
     let origin = GridLayout::new(1, &options).panel_origin(0);
     let at = |p: [f32; 3]| {
-        let q = fit.project(p).unwrap();
+        let q = framing.panel(0).project(p, 0).unwrap();
         [q[0] + origin[0], q[1] + origin[1]]
     };
     let (w, _, frames) = decode_gif(&path);
