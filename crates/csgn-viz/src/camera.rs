@@ -229,7 +229,7 @@ impl ViewFit {
     }
 
     /// Projection before the 2D fit of a point in the y-up frame: y up, data units at the centre's depth.
-    fn unit_projection_y_up(&self, q: [f64; 3]) -> Option<[f64; 2]> {
+    pub(crate) fn unit_projection_y_up(&self, q: [f64; 3]) -> Option<[f64; 2]> {
         let [x, y, z] = self.view_y_up(q);
         match self.camera.projection {
             Projection::Orthographic => Some([x, y]),

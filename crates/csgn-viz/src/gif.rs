@@ -101,6 +101,8 @@ pub struct GifReport {
     pub height: u32,
     /// Delay between GIF frames in hundredths of a second.
     pub delay_cs: u16,
+    /// The view each panel was drawn with ([`ViewMode::Auto`] resolved), in panel order.
+    pub views: Vec<ViewMode>,
 }
 
 /// The grid geometry shared by the GIF and its tests.
@@ -209,6 +211,7 @@ pub fn write_gif(path: &Path, panels: &[Panel<'_>], options: &GifOptions) -> Res
         width,
         height,
         delay_cs,
+        views: framing.panels().iter().map(|p| p.mode()).collect(),
     })
 }
 

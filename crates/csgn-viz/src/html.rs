@@ -23,7 +23,9 @@ pub struct PlayerOptions {
     /// The starting camera (the viewer orbits it by dragging). Its projection and up axis are kept.
     pub camera: Camera,
     /// How the camera frames the panels: one fit for all, one per panel, following each root, or the
-    /// [`ViewMode::Auto`] rule (default). Each panel's scale holds for every orbit angle.
+    /// [`ViewMode::Auto`] rule (default). Each panel's scale is fitted at the starting angle (the figure's
+    /// reach from its centre over every frame fills 92 % of the panel) and kept while the viewer orbits;
+    /// what an orbit turns past the panel's edge is clipped.
     pub view: ViewMode,
     /// Width in pixels of each panel's drawing area (with [`PlayerOptions::fit_window`], the aspect
     /// ratio and the size before the page knows its window).
@@ -99,6 +101,8 @@ pub struct PlayerReport {
     pub subsampled: bool,
     /// Size of the page in bytes.
     pub n_bytes: usize,
+    /// The view each panel was drawn with ([`ViewMode::Auto`] resolved), in panel order.
+    pub views: Vec<ViewMode>,
 }
 
 /// Writes one self-contained HTML page that plays `panels` (see the module docs). Coordinates are
@@ -146,12 +150,13 @@ canvas {{ display: block; border: 1px solid #ccc; cursor: grab; touch-action: no
         js = PLAYER_JS,
     );
     io::write_atomic(path, page.as_bytes())?;
-    Ok(PlayerReport { n_frames, stride, subsampled: stride > 1, n_bytes: page.len() })
+    let views = framing.panels().iter().map(|p| p.mode()).collect();
+    Ok(PlayerReport { n_frames, stride, subsampled: stride > 1, n_bytes: page.len(), views })
 }
 
 /// The embedded data: camera, layout, and per panel its label, colour, bones, view (mode, centre,
-/// radius, and the followed centre per frame as flat x, y, z or `null`) and frames (flat x, y, z per
-/// joint in the y-up frame).
+/// radius, the largest |x| and |y| of its projection at the starting angle, and the followed centre per
+/// frame as flat x, y, z or `null`) and frames (flat x, y, z per joint in the y-up frame).
 fn player_json(
     panels: &[Panel<'_>],
     options: &PlayerOptions,
@@ -180,6 +185,15 @@ fn player_json(
         options.panel_height,
         options.fit_window,
     );
+    // Panels on the shared fit share one scale too: the largest reach of any of them.
+    let shared_half = panels
+        .iter()
+        .zip(framing.panels())
+        .filter(|(_, view)| view.mode() == ViewMode::Shared)
+        .fold([0.0f64; 2], |acc, (panel, view)| {
+            let h = view.unit_half_extent(panel, &range);
+            [acc[0].max(h[0]), acc[1].max(h[1])]
+        });
     for (panel_idx, panel) in panels.iter().enumerate() {
         if panel_idx > 0 {
             out.push(',');
@@ -200,14 +214,18 @@ fn player_json(
             if start < end { (start..end).step_by(stride).collect() } else { vec![end - 1] };
         let view = framing.panel(panel_idx);
         let centre = view.fit().centre();
+        let half =
+            if view.mode() == ViewMode::Shared { shared_half } else { view.unit_half_extent(panel, &range) };
         let _ = write!(
             out,
-            "],\"view\":\"{}\",\"centre\":[{},{},{}],\"radius\":{},\"track\":",
+            "],\"view\":\"{}\",\"centre\":[{},{},{}],\"radius\":{},\"half_extent\":[{},{}],\"track\":",
             view.mode(),
             num(centre[0]),
             num(centre[1]),
             num(centre[2]),
             fmt_num(view.fit().radius(), options.decimals.max(6)),
+            fmt_num(half[0], options.decimals.max(6)),
+            fmt_num(half[1], options.decimals.max(6)),
         );
         if view.followed_centre(start).is_some() {
             out.push('[');

@@ -63,12 +63,22 @@
     return [r, u, w];
   }
 
-  // Per panel, one scale for every angle: its bounding sphere fills 90% of the smaller side. A panel
-  // that follows its root subtracts the followed centre of each frame first (track).
+  // Per panel, one scale for every angle, fitted at the starting angle: the figure's reach from its
+  // centre (half_extent, over every frame) fills 92% of the panel; orbiting keeps the scale and the
+  // panel clips what turns past its edge. Without a reach (a single point) its bounding sphere fills 90%
+  // of the smaller side. A panel that follows its root subtracts the followed centre of each frame
+  // first (track).
   function viewOf(panel) {
     var radius = panel.radius, eye = data.perspective > 0 ? data.perspective * radius : 0;
-    var reach = eye > 0 ? radius * eye / (eye - radius) : radius;
-    return { eye: eye, scale: 0.45 * Math.min(W, H) / reach, centre: panel.centre };
+    var hx = panel.half_extent[0], hy = panel.half_extent[1];
+    var scale;
+    if (hx > 0 && hy > 0) {
+      scale = 0.46 * Math.min(W / hx, H / hy);
+    } else {
+      var reach = eye > 0 ? radius * eye / (eye - radius) : radius;
+      scale = 0.45 * Math.min(W, H) / reach;
+    }
+    return { eye: eye, scale: scale, centre: panel.centre };
   }
 
   function project(x, y, z, b, v, c) {
@@ -108,6 +118,10 @@
         var p = (x === null || y === null || z === null) ? null : project(x, y, z, b, v, c);
         pts.push(p ? [p[0] + ox, p[1] + oy + LABEL] : null);
       }
+      ctx.save();
+      ctx.beginPath();
+      ctx.rect(ox, oy + LABEL, W, H);
+      ctx.clip();
       ctx.strokeStyle = panel.colour;
       ctx.fillStyle = panel.colour;
       ctx.lineWidth = Math.max(1.5, Math.min(5, Math.min(W, H) / 80));
@@ -120,6 +134,7 @@
       pts.forEach(function (p) {
         if (p) { ctx.beginPath(); ctx.arc(p[0], p[1], jr, 0, 2 * Math.PI); ctx.fill(); }
       });
+      ctx.restore();
     });
     scrub.value = String(state.frame);
     frameLabel.textContent = 'frame ' + (state.frame * data.stride + data.first_frame) + ' (' +

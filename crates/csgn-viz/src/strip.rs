@@ -84,6 +84,8 @@ pub struct StripReport {
     pub width: u32,
     /// Picture height in pixels.
     pub height: u32,
+    /// The view each panel was drawn with ([`ViewMode::Auto`] resolved), in panel order.
+    pub views: Vec<ViewMode>,
 }
 
 /// Height of the header row with the frame numbers.
@@ -140,5 +142,6 @@ pub fn write_strip_png(
         }
     }
     io::write_atomic(path, &canvas.encode_png(path)?)?;
-    Ok(StripReport { frames, width, height })
+    let views = framing.panels().iter().map(|p| p.mode()).collect();
+    Ok(StripReport { frames, width, height, views })
 }

@@ -116,6 +116,28 @@ impl PanelView {
     }
 }
 
+impl PanelView {
+    /// The largest |x| and |y| of the points of `panel` over `frames` in the fit's unit projection (data
+    /// units at the centre's depth, relative to the centre): how far the figure reaches from the middle
+    /// of its panel at the fitted camera angle.
+    pub(crate) fn unit_half_extent(&self, panel: &Panel<'_>, frames: &Range<usize>) -> [f64; 2] {
+        let mut reach = [0.0f64; 2];
+        for frame in shown_frames(panel, frames) {
+            for joint_idx in 0..panel.skeleton().n_joints() {
+                let Some(p) = panel.joint(frame, joint_idx) else { continue };
+                let mut q = self.fit.camera().up.to_y_up(p);
+                if let Some(c) = self.followed_centre(frame) {
+                    q = [q[0] - c[0], q[1] - c[1], q[2] - c[2]];
+                }
+                if let Some([u, v]) = self.fit.unit_projection_y_up(q) {
+                    reach = [reach[0].max(u.abs()), reach[1].max(v.abs())];
+                }
+            }
+        }
+        reach
+    }
+}
+
 /// The framing of every panel of a picture.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Framing {

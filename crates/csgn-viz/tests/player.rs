@@ -274,6 +274,7 @@ fn player_embeds_each_panels_view_and_the_followed_track() {
     let data = embedded_json(&std::fs::read_to_string(&shared).unwrap());
     assert_eq!(data["panels"][0]["centre"], data["panels"][1]["centre"]);
     assert_eq!(data["panels"][0]["radius"], data["panels"][1]["radius"]);
+    assert_eq!(data["panels"][0]["half_extent"], data["panels"][1]["half_extent"], "one scale for all");
 }
 
 #[test]
@@ -289,8 +290,9 @@ fn headless_chromium_sizes_the_panels_to_the_window_and_draws_the_figures_large(
     assert_eq!(views, "follow,per-panel");
     // Two columns in a 1000-pixel window: each panel close to half of it, not the 120 pixels asked.
     assert!((400..=500).contains(&w) && w == h, "panel {w} x {h}");
+    // The figure's reach over every frame fills 92 % of the panel: a standing figure about 87 %.
     for (idx, &fh) in heights.iter().enumerate() {
-        assert!(fh as f64 >= 0.5 * h as f64, "panel {idx}: figure {fh} pixels tall in a {h}-pixel panel");
+        assert!(fh as f64 >= 0.75 * h as f64, "panel {idx}: figure {fh} pixels tall in a {h}-pixel panel");
     }
 
     // A smaller window gives smaller panels.
