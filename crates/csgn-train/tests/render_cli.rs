@@ -268,3 +268,61 @@ fn render_reads_convert_ntu_output_float64_and_convert_bvh_output() {
     let err = fails(&["data", "convert-bvh", "--input", &ntu, "--output", &path("none")]);
     assert!(err.contains("holds no .bvh files"), "{err}");
 }
+
+/// (N = 1, 3, T, 25): a 1.7 m NTU-25 figure walking 10 m along x, 3 m from the Kinect.
+fn walking_figure(n_frames: usize) -> Array4<f32> {
+    let rest = csgn_viz::layout::ntu25_rest_pose_2d();
+    let k = 1.7 / (rest[[3, 1]] - rest[[15, 1]]);
+    Array4::from_shape_fn((1, 3, n_frames, 25), |(_, c, t, v)| match c {
+        0 => -5.0 + 10.0 * t as f32 / (n_frames - 1) as f32 + k * rest[[v, 0]],
+        1 => k * rest[[v, 1]],
+        _ => 3.0 + 0.1 * ((0.3 * t as f32).sin() * (v % 2) as f32),
+    })
+}
+
+/// The height in pixels of the box around the coloured (not white, not grey) pixels of the first GIF
+/// frame below the label bar.
+fn first_frame_figure_height(path: &Path) -> u32 {
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options.read_info(std::fs::File::open(path).unwrap()).unwrap();
+    let width = decoder.width() as usize;
+    let frame = decoder.read_next_frame().unwrap().unwrap();
+    let rows: Vec<usize> = frame
+        .buffer
+        .chunks(4)
+        .enumerate()
+        .filter(|(_, px)| px[0].max(px[1]).max(px[2]) - px[0].min(px[1]).min(px[2]) > 24)
+        .map(|(i, _)| i / width)
+        .filter(|&y| y >= 14)
+        .collect();
+    (rows.iter().max().unwrap() - rows.iter().min().unwrap() + 1) as u32
+}
+
+#[test]
+fn render_view_keeps_a_walking_figure_large() {
+    let tmp = TempDir::new("render-view");
+    let input = tmp.0.join("walk.npy");
+    write_npy(&input, &walking_figure(90)).unwrap();
+    let i = input.to_str().unwrap();
+    let gif = |name: &str| tmp.0.join(name).to_str().unwrap().to_string();
+    let (auto, shared) = (gif("auto.gif"), gif("shared.gif"));
+    let stdout = ok(&["render", "--input", i, "--out", &auto, "--size", "96"]);
+    assert!(stdout.contains("view auto: follow 1"), "{stdout}");
+    let stdout = ok(&["render", "--input", i, "--out", &shared, "--size", "96", "--view", "shared"]);
+    assert!(stdout.contains("view shared: shared 1"), "{stdout}");
+    let (h_auto, h_shared) =
+        (first_frame_figure_height(Path::new(&auto)), first_frame_figure_height(Path::new(&shared)));
+    assert!(h_auto >= 48, "auto: the walking figure is {h_auto} pixels tall in a 96-pixel panel");
+    assert!(h_shared < 24, "shared: {h_shared} pixels");
+    let png = gif("strip.png");
+    let stdout = ok(&["render", "--input", i, "--out", &png, "--view", "per-panel"]);
+    assert!(stdout.contains("view per-panel: per-panel 1"), "{stdout}");
+    let html = gif("fixed.html");
+    let stdout = ok(&["render", "--input", i, "--out", &html, "--view", "follow", "--fixed-size"]);
+    assert!(stdout.contains("view follow: follow 1"), "{stdout}");
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.contains("\"view\":\"follow\"") && page.contains("\"fit_window\":false"));
+    let err = fails(&["render", "--input", i, "--out", &html, "--view", "perpanel"]);
+    assert!(err.contains("per-panel") && err.contains("follow"), "{err}");
+}

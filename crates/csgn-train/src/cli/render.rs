@@ -12,7 +12,7 @@ use csgn_train::config::SkeletonSection;
 use csgn_viz::gif::{GifOptions, write_gif};
 use csgn_viz::html::{PlayerOptions, write_player};
 use csgn_viz::strip::{StripOptions, write_strip_png};
-use csgn_viz::{Camera, Panel, Projection, UpAxis};
+use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewMode};
 use ndarray::{Array2, Array3, Array4, Axis};
 
 /// The long help of `csgn render`.
@@ -28,12 +28,18 @@ C = 3 is joint positions. C = 4 is mmd46 local quaternions (x, y, z, w), turned 
 kinematics with the rest offsets of --model M.pmd and the centre at its rest position; (4, 46, T) and \
 (3, 46, T) files of `csgn data convert-mmd` work too. NaN coordinates are drawn as missing joints.\n\n\
 The camera orbits the data: --camera AZ,EL in degrees (default: 180,10 for NTU, the Kinect's own view; \
-0,10 for mmd46, the model's front). Every panel and frame share one fit. Long sequences are subsampled \
-to at most --max-frames frames (the GIF says so on the terminal).\n\n\
+0,10 for mmd46, the model's front). --view frames the panels: per-panel fits each panel to its own whole \
+sequence; follow keeps each panel's camera on its root joint (smoothed over a second), scaled to the \
+figure itself, so a walking figure stays large; shared is one fit over every panel and frame, for comparing \
+positions (a figure that travels, or panels metres apart, come out small); auto (the default) follows a \
+panel whose root travels further than the figure's height and fits the others per panel. The HTML \
+player's panels grow to fill the window. Long sequences are subsampled to at most --max-frames frames \
+(the GIF says so on the terminal).\n\n\
 Examples:\n\n  \
 csgn render --input samples.npy --skeleton ntu25 --out samples.gif\n  \
 csgn render --input real.npy --input samples.npy --labels real,generated --n 2 --out strip.png\n  \
 csgn render --input samples.npy --out player.html --frames 0:900\n  \
+csgn render --input real.npy --input samples.npy --view shared --out positions.gif\n  \
 csgn render --input mmd_samples.npy --skeleton mmd46 --model mei.pmd --out dance.gif --camera 30,15";
 
 /// The data's up axis on the command line.
@@ -45,6 +51,30 @@ pub enum UpArg {
     Z,
     /// -y is up (image-like coordinates).
     NegY,
+}
+
+/// How the camera frames the panels on the command line (csgn-viz's [`ViewMode`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ViewArg {
+    /// One fit over every panel and frame (for comparing positions).
+    Shared,
+    /// Each panel fitted to its own whole sequence.
+    PerPanel,
+    /// Each panel's camera follows its root joint, scaled to the figure.
+    Follow,
+    /// Follow a panel whose root travels further than the figure's height, per-panel otherwise.
+    Auto,
+}
+
+impl From<ViewArg> for ViewMode {
+    fn from(view: ViewArg) -> ViewMode {
+        match view {
+            ViewArg::Shared => ViewMode::Shared,
+            ViewArg::PerPanel => ViewMode::PerPanel,
+            ViewArg::Follow => ViewMode::Follow,
+            ViewArg::Auto => ViewMode::Auto,
+        }
+    }
 }
 
 /// Arguments of `csgn render`.
@@ -74,6 +104,10 @@ pub struct RenderArgs {
     /// Orthographic instead of perspective projection.
     #[arg(long)]
     pub orthographic: bool,
+    /// How the camera frames the panels: shared, per-panel, follow or auto (follow what travels
+    /// further than its height, per-panel otherwise).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub view: ViewArg,
     /// The data's up axis.
     #[arg(long, value_enum, default_value = "y")]
     pub up: UpArg,
@@ -92,9 +126,13 @@ pub struct RenderArgs {
     /// PNG strip: number of frames per row.
     #[arg(long, default_value_t = 8)]
     pub columns: usize,
-    /// Panel size in pixels (GIF and HTML panels; PNG cell height).
+    /// Panel size in pixels (GIF panels; PNG cell height; HTML panels before they are fitted to the
+    /// window, and their smallest size).
     #[arg(long, default_value_t = 240)]
     pub size: u32,
+    /// HTML: keep the panels at --size instead of fitting them to the window.
+    #[arg(long)]
+    pub fixed_size: bool,
 }
 
 /// The skeleton named on the command line: a built-in name or a spec file.
@@ -223,6 +261,18 @@ pub fn read_positions(
     Ok(out)
 }
 
+/// `view auto: follow 1, per-panel 3`: the requested view and how many panels got each.
+fn views_line(requested: ViewMode, views: &[ViewMode]) -> String {
+    let counts: Vec<String> = ViewMode::ALL
+        .into_iter()
+        .filter_map(|mode| {
+            let n = views.iter().filter(|&&v| v == mode).count();
+            (n > 0).then(|| format!("{mode} {n}"))
+        })
+        .collect();
+    format!("view {requested}: {}", counts.join(", "))
+}
+
 /// Runs `csgn render`.
 pub fn run_render(args: &RenderArgs) -> Result<()> {
     let skeleton = skeleton_from_arg(&args.skeleton)?;
@@ -271,6 +321,7 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
         },
     };
     let frames = args.frames.as_deref().map(parse_frames).transpose()?;
+    let view = ViewMode::from(args.view);
     let extension = args.out.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
     let out = args.out.display();
     match extension.as_str() {
@@ -278,6 +329,7 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             let defaults = GifOptions::default();
             let options = GifOptions {
                 camera,
+                view,
                 panel_width: args.size,
                 panel_height: args.size,
                 fps: args.fps,
@@ -288,7 +340,7 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             };
             let report = write_gif(&args.out, &panels, &options).with_context(|| format!("writing {out}"))?;
             println!(
-                "wrote {out}: {} panels, {} frames of {} x {} pixels, every {} data frame(s){}",
+                "wrote {out}: {} panels, {} frames of {} x {} pixels, every {} data frame(s){}; {}",
                 panels.len(),
                 report.n_frames,
                 report.width,
@@ -298,12 +350,14 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
                     format!(" (subsampled from stride {} to stay within the GIF size caps)", args.stride)
                 } else {
                     String::new()
-                }
+                },
+                views_line(view, &report.views)
             );
         }
         "png" => {
             let options = StripOptions {
                 camera,
+                view,
                 n_columns: args.columns,
                 cell_width: (args.size * 3 / 4).max(16),
                 cell_height: args.size,
@@ -313,22 +367,25 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             let report =
                 write_strip_png(&args.out, &panels, &options).with_context(|| format!("writing {out}"))?;
             println!(
-                "wrote {out}: {} rows, frames {:?}, {} x {} pixels",
+                "wrote {out}: {} rows, frames {:?}, {} x {} pixels; {}",
                 panels.len(),
                 report.frames,
                 report.width,
-                report.height
+                report.height,
+                views_line(view, &report.views)
             );
         }
         "html" | "htm" => {
             let defaults = PlayerOptions::default();
             let options = PlayerOptions {
                 camera,
+                view,
                 panel_width: args.size,
                 panel_height: args.size,
                 fps: args.fps,
                 frames,
                 max_frames: args.max_frames.unwrap_or(defaults.max_frames),
+                fit_window: !args.fixed_size,
                 title: format!(
                     "csgn render: {}",
                     sequences.iter().map(|s| s.0.as_str()).collect::<Vec<_>>().join(", ")
@@ -338,11 +395,12 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             let report =
                 write_player(&args.out, &panels, &options).with_context(|| format!("writing {out}"))?;
             println!(
-                "wrote {out}: {} panels, {} frames{}, {} bytes; open it in a browser",
+                "wrote {out}: {} panels, {} frames{}, {} bytes; {}; open it in a browser",
                 panels.len(),
                 report.n_frames,
                 if report.subsampled { format!(" (every {}th frame)", report.stride) } else { String::new() },
-                report.n_bytes
+                report.n_bytes,
+                views_line(view, &report.views)
             );
         }
         _ => bail!("--out {out}: the extension must be .gif (animation), .png (strip) or .html (player)"),
