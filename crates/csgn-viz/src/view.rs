@@ -114,9 +114,7 @@ impl PanelView {
             Some(c) => self.fit.project_y_up([q[0] - c[0], q[1] - c[1], q[2] - c[2]]),
         }
     }
-}
 
-impl PanelView {
     /// The largest |x| and |y| of the points of `panel` over `frames` in the fit's unit projection (data
     /// units at the centre's depth, relative to the centre): how far the figure reaches from the middle
     /// of its panel at the fitted camera angle.
