@@ -258,7 +258,7 @@ pub fn evaluate_all(
         let samples = kind.apply(real, row_seed);
         let sample_path = dir.join(format!("sample-{}.npy", kind.slug()));
         write_npy(&sample_path, &samples.slice(s![0..1, .., .., ..]).to_owned())?;
-        let Scored { report, bootstrap, fid_inf, diagnostics } =
+        let Scored { report, bootstrap, fid_inf, diagnostics, class_shares } =
             runs::score_samples(samples, evaluator, &eval_config, row_seed)?;
         let evaluation = Evaluation {
             report,
@@ -269,6 +269,7 @@ pub fn evaluate_all(
             diagnostics,
             bootstrap,
             fid_inf,
+            class_shares,
         };
         runs::write_atomic(&cache, &serde_json::to_string_pretty(&evaluation)?)?;
         rows.push(CalibrationRow { kind, evaluation: Ok(evaluation) });

@@ -549,7 +549,7 @@ fn calibration_row(
     };
     result.fid_inf_cells = fid_inf_cells(table, &scores, columns, &evaluation.fid_inf);
     result.cells.extend(scores);
-    result.diagnostic_cells = report::diagnostic_cells(&evaluation.diagnostics);
+    result.diagnostic_cells = report::diagnostic_cells(&evaluation);
     result.evaluation = Some(evaluation.report.clone());
     result.diagnostics = Some(evaluation.diagnostics.clone());
     result
@@ -640,7 +640,7 @@ fn evaluate_row(
         };
         fid_inf_per_repeat.push(fid_inf_cells(table, &scores, columns, &evaluation.fid_inf));
         score_cells.push(scores);
-        diagnostic_cells.push(report::diagnostic_cells(&evaluation.diagnostics));
+        diagnostic_cells.push(report::diagnostic_cells(&evaluation));
         let run = format!("runs/{}", spec.folder_name());
         if repeat == 0 {
             result.run = Some(run.clone());

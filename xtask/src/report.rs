@@ -193,18 +193,33 @@ impl Cell {
 }
 
 /// The sample-diagnostics columns under every table.
-pub const DIAGNOSTIC_COLUMNS: [&str; 4] =
-    ["bone-length error", "bone length rel. std", "joint speed / data's", "frames out of range"];
+pub const DIAGNOSTIC_COLUMNS: [&str; 5] = [
+    "bone-length error",
+    "bone length rel. std",
+    "joint speed / data's",
+    "frames out of range",
+    "classes made",
+];
 
 /// Decimals of the diagnostics columns in the report.
-const DIAGNOSTIC_DECIMALS: [usize; 4] = [3, 3, 2, 2];
+const DIAGNOSTIC_DECIMALS: [usize; 5] = [3, 3, 2, 2, 1];
 
-/// The diagnostics numbers of [`DIAGNOSTIC_COLUMNS`] of one evaluation.
-pub fn diagnostic_cells(d: &SampleDiagnostics) -> Vec<Cell> {
-    [d.bone_length_error_weighted, d.bone_rel_std_mean, d.speed_ratio, d.frac_frames_out_of_range]
-        .into_iter()
-        .map(Cell::Value)
-        .collect()
+/// The diagnostics numbers of [`DIAGNOSTIC_COLUMNS`] of one evaluation: the sample diagnostics and
+/// the number of classes the evaluation classifier finds in at least half their fair share of the
+/// snippets ([`csgn_metrics::classes_covered`]; missing for evaluations cached without it).
+pub fn diagnostic_cells(evaluation: &crate::runs::Evaluation) -> Vec<Cell> {
+    let d = &evaluation.diagnostics;
+    let mut cells: Vec<Cell> =
+        [d.bone_length_error_weighted, d.bone_rel_std_mean, d.speed_ratio, d.frac_frames_out_of_range]
+            .into_iter()
+            .map(Cell::Value)
+            .collect();
+    cells.push(if evaluation.class_shares.is_empty() {
+        Cell::Missing("evaluated before classes were counted".into())
+    } else {
+        Cell::Value(csgn_metrics::classes_covered(&evaluation.class_shares) as f64)
+    });
+    cells
 }
 
 /// One repeat of an evaluated row.
@@ -727,13 +742,13 @@ pub fn to_markdown(table: &TableResult) -> String {
              classifier's features may not show): the length-weighted bone-length error `sum |l - L| / sum L` \
              (0 for the data's bones, about 1 for joints collapsed to a point), the relative standard \
              deviation of bone lengths over time (0 for rigid bones), the mean joint speed as a multiple of \
-             the data's (0: frozen), and the fraction of frames with a coordinate outside the data's range.\n"
+             the data's (0: frozen), the fraction of frames with a coordinate outside the data's range, and \
+             the classes made: how many of the classifier's classes get at least half of a fair share \
+             (1 / K) of the snippets, which shows a generator that drops actions even where its FID on \
+             the actions it makes looks fair.\n"
         );
-        let _ = writeln!(
-            out,
-            "| Row | bone-length error | bone length rel. std | joint speed / data's | frames out of range |"
-        );
-        let _ = writeln!(out, "|---|---|---|---|---|");
+        let _ = writeln!(out, "| Row | {} |", DIAGNOSTIC_COLUMNS.join(" | "));
+        let _ = writeln!(out, "|---{}|", "|---".repeat(DIAGNOSTIC_COLUMNS.len()));
         for row in diagnosed {
             let cells: Vec<String> = row
                 .diagnostic_cells

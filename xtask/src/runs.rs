@@ -379,6 +379,10 @@ pub struct Evaluation {
     pub bootstrap: Bootstrap,
     /// FID_inf of every protocol whose groups are large enough to fit it.
     pub fid_inf: Vec<FidInfinity>,
+    /// The share of snippets the evaluation classifier puts in each class
+    /// ([`csgn_metrics::class_shares`]; empty in evaluations cached before it was recorded).
+    #[serde(default)]
+    pub class_shares: Vec<f64>,
 }
 
 /// Bootstrap resamples of every evaluation.
@@ -405,6 +409,8 @@ pub struct Scored {
     pub fid_inf: Vec<FidInfinity>,
     /// The sample diagnostics.
     pub diagnostics: SampleDiagnostics,
+    /// The share of snippets in each predicted class.
+    pub class_shares: Vec<f64>,
 }
 
 /// Scores `samples`, joint positions `(N, 3, T, V)` ([`crate::dataset::EvalSpace`]), with the evaluation
@@ -433,7 +439,7 @@ pub fn score_samples(
         .collect();
     let diagnostics =
         SampleDiagnostics::of(root_centred(samples).view(), &evaluator.bones, &evaluator.reference);
-    Ok(Scored { report, bootstrap, fid_inf, diagnostics })
+    Ok(Scored { report, bootstrap, fid_inf, diagnostics, class_shares: features.class_shares() })
 }
 
 /// The cache key of an evaluation: [`EVALUATION_VERSION`], the classifier, the real statistics'
@@ -557,7 +563,7 @@ pub fn evaluate_run(
     write_npy(&sample_path, &samples.slice(s![0..1, .., .., ..]).to_owned())?;
     let started = Instant::now();
     let positions = evaluator.space.clips(samples)?;
-    let Scored { report, bootstrap, fid_inf, diagnostics } =
+    let Scored { report, bootstrap, fid_inf, diagnostics, class_shares } =
         score_samples(positions, evaluator, &eval_config, sample_seed)?;
     progress.advance(1, per_unit);
     let evaluation = Evaluation {
@@ -569,6 +575,7 @@ pub fn evaluate_run(
         diagnostics,
         bootstrap,
         fid_inf,
+        class_shares,
     };
     write_atomic(&cache, &serde_json::to_string_pretty(&evaluation)?)?;
     Ok(evaluation)

@@ -68,6 +68,7 @@ fn before_study(config: &mut TrainConfig) {
     t.edge_margin = 0;
     t.lr_halflife = None;
     t.pack = 1;
+    t.critic_velocities = false;
 }
 
 fn bones(config: &mut TrainConfig) {
@@ -75,7 +76,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 20] = [
+pub const RECIPES: [Recipe; 21] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -226,6 +227,15 @@ pub const RECIPES: [Recipe; 20] = [
         },
     },
     Recipe {
+        name: "bones-kernel-9-velocities",
+        description: "the kinematic head, the temporal kernel of 9 and a critic that also reads every joint's \
+                      velocity (scaled to the positions' spread)",
+        apply: |c| {
+            kernel_9(c);
+            c.training.critic_velocities = true;
+        },
+    },
+    Recipe {
         name: "bones-margin-small",
         description: "the kinematic head and the training margin on the small preset (403k parameters in G \
                       instead of 43k)",
@@ -316,6 +326,10 @@ pub struct Point {
     pub frozen_sequences: usize,
     /// The first, the middle and the last 32 frames.
     pub parts: [PartDiagnostics; 3],
+    /// The share of snippets the evaluation classifier puts in each class (empty in points evaluated
+    /// before it was recorded).
+    #[serde(default)]
+    pub class_shares: Vec<f64>,
 }
 
 impl Point {
@@ -377,6 +391,7 @@ fn point_of(
         diagnostics: scored.diagnostics,
         frozen_sequences,
         parts,
+        class_shares: scored.class_shares,
     })
 }
 
@@ -607,21 +622,32 @@ pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
          N sequences of 32 M frames; diagnostics against the held-out real clips (bone error: length-weighted; \
          bone std: relative std of bone lengths over time, mean over bones; speed: joint speed over the \
          data's). CPU: training CPU-seconds, every thread. Edges: speed ratio of the first / middle / last \
-         32 frames.\n",
+         32 frames. Classes: how many of the classifier's actions get at least half of a fair share of the \
+         snippets, and the largest share (real data: all, near 1 / K).\n",
         options.seed
     );
     for recipe in &options.recipes {
         let _ = writeln!(md, "- `{}`: {}", recipe.name, recipe.description);
     }
     md.push_str(
-        "\n| recipe | step | CPU s | FID Short (95 % CI) | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
+        "\n| recipe | step | CPU s | FID Short (95 % CI) | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) | classes (largest share) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|\n",
     );
     for p in points {
         let is = p.report.score(Protocol::Short).map_or(f64::NAN, |s| s.inception);
+        let classes = if p.class_shares.is_empty() {
+            "-".to_string()
+        } else {
+            let largest = p.class_shares.iter().copied().fold(0.0, f64::max);
+            format!(
+                "{} of {} ({largest:.2})",
+                csgn_metrics::classes_covered(&p.class_shares),
+                p.class_shares.len()
+            )
+        };
         let _ = writeln!(
             md,
-            "| {} | {} | {:.0} | {:.2} ({:.2}-{:.2}) | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} |",
+            "| {} | {} | {:.0} | {:.2} ({:.2}-{:.2}) | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} | {} |",
             p.recipe,
             p.step,
             p.train_cpu_s,
@@ -638,6 +664,7 @@ pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
             p.parts[0].speed_ratio,
             p.parts[1].speed_ratio,
             p.parts[2].speed_ratio,
+            classes,
         );
     }
     md

@@ -254,6 +254,39 @@ pub struct SnippetFeatures {
     pub classifier: String,
 }
 
+impl SnippetFeatures {
+    /// The share of snippets whose most probable class is `k`, for every class: which actions a
+    /// generator makes and which it drops (a mode-dropping generator can keep a fair FID and IS on
+    /// the actions it makes). The shares sum to 1; an empty set gives zeros.
+    pub fn class_shares(&self) -> Vec<f64> {
+        class_shares(self.probabilities.view())
+    }
+}
+
+/// [`SnippetFeatures::class_shares`] of class probabilities `(N, M, K)`: ties go to the lower class.
+pub fn class_shares(probabilities: ndarray::ArrayView3<'_, f32>) -> Vec<f64> {
+    let n_classes = probabilities.shape()[2];
+    let mut counts = vec![0usize; n_classes];
+    if n_classes > 0 {
+        for snippet in probabilities.rows() {
+            let best = snippet
+                .iter()
+                .enumerate()
+                .fold((0, f32::NEG_INFINITY), |best, (k, &p)| if p > best.1 { (k, p) } else { best });
+            counts[best.0] += 1;
+        }
+    }
+    let total: usize = counts.iter().sum();
+    counts.iter().map(|&c| if total == 0 { 0.0 } else { c as f64 / total as f64 }).collect()
+}
+
+/// The number of classes whose share in `shares` is at least half of a uniform share `1 / K`: the
+/// actions a generator makes at a recognisable rate (real data with balanced classes has all K).
+pub fn classes_covered(shares: &[f64]) -> usize {
+    let fair = 1.0 / shares.len().max(1) as f64;
+    shares.iter().filter(|&&s| s >= 0.5 * fair).count()
+}
+
 /// Cuts generated sequences `(N, C, T, V)` into snippets and runs them through `model` in batches
 /// (the first half of [`evaluate`]). Only the first snippet of every sequence is classified when short
 /// is the sole protocol of `config`.
@@ -360,4 +393,24 @@ pub fn evaluate<M: SnippetModel + ?Sized>(
     config: &EvalConfig,
 ) -> Result<Report> {
     score_features(&snippet_features(model, samples, config)?, real, config)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn class_shares_count_each_snippet_by_its_most_probable_class() {
+        // Two sequences of two snippets over three classes: classes 0, 0, 2 and a tie resolved to 1.
+        let p = ndarray::Array3::from_shape_vec(
+            (2, 2, 3),
+            vec![0.7, 0.2, 0.1, 0.5, 0.1, 0.4, 0.1, 0.2, 0.7, 0.2, 0.4, 0.4],
+        )
+        .unwrap();
+        let shares = super::class_shares(p.view());
+        assert_eq!(shares, vec![0.5, 0.25, 0.25]);
+        assert_eq!(super::classes_covered(&shares), 3);
+        // Half the fair share (1/6) is the threshold: 0.15 misses it, 1/6 holds.
+        assert_eq!(super::classes_covered(&[0.7, 0.15, 0.15]), 1);
+        assert_eq!(super::classes_covered(&[4.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0]), 3);
+        assert_eq!(super::class_shares(ndarray::Array3::<f32>::zeros((0, 1, 3)).view()), vec![0.0; 3]);
+    }
 }

@@ -61,8 +61,8 @@ pub use bootstrap::{
 };
 pub use error::{MetricsError, Result};
 pub use eval::{
-    EvalConfig, RandomProjection, Report, SnippetFeatures, SnippetModel, evaluate, infer_batched, real_stats,
-    score_features, snippet_features,
+    EvalConfig, RandomProjection, Report, SnippetFeatures, SnippetModel, class_shares, classes_covered,
+    evaluate, infer_batched, real_stats, score_features, snippet_features,
 };
 pub use protocol::{Protocol, ProtocolScores, SnippetConfig, cut_snippets, score_protocol};
 pub use stats::{

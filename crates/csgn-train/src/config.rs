@@ -51,6 +51,7 @@ lr = 0.0002
 # critic_lr = 0.0004           # the critic's own learning rate (two time-scale rule); default: lr
 # lr_halflife = 500            # halve every learning rate each 500 generator steps; default: constant
 # pack = 2                     # the critic judges 2 clips at a time (PacGAN); default: 1, the paper
+# critic_velocities = true     # the critic also reads joint velocities; default: false, the paper
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
@@ -303,6 +304,12 @@ pub struct TrainingSection {
     /// configuration when 1, so that run hashes of older configurations do not change.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub pack: usize,
+    /// The critic also reads every joint's velocity `x_t - x_(t-1)` (0 at the first frame) as extra
+    /// channels, scaled so that the training clips' velocities have the spread of their positions:
+    /// motion then weighs as much as pose in the critic's first layer. `false`: positions only, the
+    /// paper. Left out of the serialised configuration when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub critic_velocities: bool,
     /// Adam betas (0.5, 0.999); exactly two values, each in `[0, 1)`.
     #[serde(deserialize_with = "two_betas")]
     pub betas: (f64, f64),

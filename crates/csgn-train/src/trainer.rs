@@ -128,6 +128,9 @@ pub struct Trainer {
     inverse_step: u64,
     last_checkpoint: Option<PathBuf>,
     resume_report: Option<ResumeReport>,
+    /// The factor of the critic's velocity channels (`training.critic_velocities`): the training
+    /// clips' position spread over their velocity spread; 1 without velocity channels.
+    velocity_scale: f32,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -137,6 +140,35 @@ impl std::fmt::Debug for Trainer {
             .field("step", &self.step)
             .finish_non_exhaustive()
     }
+}
+
+/// The standard deviation of the values of `clips` `(N, C, T, V)` over that of their frame-to-frame
+/// differences: the factor that gives the critic's velocity channels the positions' spread.
+fn position_over_velocity_spread(clips: ndarray::ArrayView4<'_, f32>) -> Result<f32> {
+    let std = |values: &mut dyn Iterator<Item = f64>| {
+        let (mut n, mut sum, mut sum_sq) = (0.0f64, 0.0f64, 0.0f64);
+        for v in values {
+            n += 1.0;
+            sum += v;
+            sum_sq += v * v;
+        }
+        let mean = sum / n.max(1.0);
+        (sum_sq / n.max(1.0) - mean * mean).max(0.0).sqrt()
+    };
+    let n_frames = clips.shape()[2];
+    let positions = std(&mut clips.iter().map(|&v| f64::from(v)));
+    let later = clips.slice(ndarray::s![.., .., 1.., ..]);
+    let earlier = clips.slice(ndarray::s![.., .., ..n_frames.saturating_sub(1), ..]);
+    let velocities = std(&mut later.iter().zip(earlier.iter()).map(|(&a, &b)| f64::from(a - b)));
+    if n_frames < 2 || !(velocities > 0.0) {
+        return Err(TrainError::BadData {
+            op: "training.critic_velocities",
+            message:
+                "the training clips do not move (no frame-to-frame change), so there is no velocity to scale"
+                    .into(),
+        });
+    }
+    Ok((positions / velocities) as f32)
 }
 
 /// The checkpoint prefix of the moving average of G's weights.
@@ -466,13 +498,17 @@ impl Trainer {
             });
         }
         let reference = DataReference::of(clips, skeleton.edges());
+        let velocity_scale =
+            if config.training.critic_velocities { position_over_velocity_spread(clips)? } else { 1.0 };
         let seed = config.run.seed;
         let mut init_rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 0));
         let generator = Generator::new(&model, &pyramid, &mut init_rng)?;
         set_data_bone_lengths(&generator, clips);
-        // With `training.pack = m` the critic reads m clips stacked along the channels.
+        // With `training.pack = m` the critic reads m clips stacked along the channels, each with its
+        // velocities beside its positions under `training.critic_velocities`.
+        let per_clip = if config.training.critic_velocities { 2 } else { 1 };
         let critic_model = ModelConfig {
-            out_channels: model.out_channels * config.training.pack,
+            out_channels: model.out_channels * per_clip * config.training.pack,
             output: OutputHead::Coordinates,
             ..model.clone()
         };
@@ -516,6 +552,7 @@ impl Trainer {
             inverse_step: 0,
             last_checkpoint: None,
             resume_report: None,
+            velocity_scale,
         })
     }
 
@@ -619,15 +656,28 @@ impl Trainer {
         Tensor::from_array(self.pool.sample_batch(batch, &mut self.rng).into_dyn())
     }
 
-    /// The critic's inputs from clips `(B, C, T, V)`: with `training.pack = m`, each `m` consecutive
-    /// clips stacked along the channels, `(B / m, m C, T, V)` (PacGAN); the clips themselves otherwise.
-    fn packed(&self, clips: &Tensor<f32>) -> Tensor<f32> {
-        let pack = self.config.training.pack;
-        if pack == 1 {
-            return clips.clone();
+    /// The critic's inputs from clips `(B, C, T, V)`: under `training.critic_velocities` each clip's
+    /// scaled velocities `s (x_t - x_(t-1))` (0 at `t = 0`) beside its positions, `(B, 2C, T, V)`; then,
+    /// with `training.pack = m`, each `m` consecutive clips stacked along the channels,
+    /// `(B / m, m C', T, V)` (PacGAN). The clips themselves without either.
+    fn critic_input(&self, clips: &Tensor<f32>) -> Tensor<f32> {
+        let t = &self.config.training;
+        let x = if t.critic_velocities {
+            let n_frames = clips.shape()[2];
+            let velocity = clips
+                .slice(2, 1, n_frames, 1)
+                .sub(&clips.slice(2, 0, n_frames - 1, 1))
+                .pad(2, 1, 0)
+                .mul_scalar(self.velocity_scale);
+            Tensor::concat(&[clips.clone(), velocity], 1)
+        } else {
+            clips.clone()
+        };
+        if t.pack == 1 {
+            return x;
         }
-        let shape = clips.shape();
-        clips.reshape(&[shape[0] / pack, shape[1] * pack, shape[2], shape[3]])
+        let shape = x.shape().to_vec();
+        x.reshape(&[shape[0] / t.pack, shape[1] * t.pack, shape[2], shape[3]])
     }
 
     /// One critic update; returns `(L_D, W estimate, penalty, mean gradient norm)`.
@@ -637,20 +687,23 @@ impl Trainer {
         let real = self.real_batch(batch);
         let z = self.latent_batch(batch)?;
         let fake = no_grad(|| self.clip_of(self.generator.forward(&z)));
-        let (real, fake) = (self.packed(&real), self.packed(&fake));
-        // One critic input per pack: the penalty's interpolation and norm are per pack.
-        let batch = batch / self.config.training.pack;
-        let eps: Vec<f32> = (0..batch).map(|_| self.rng.random::<f32>()).collect();
+        // One critic input per pack of `training.pack` clips: the penalty's interpolation weight and
+        // gradient norm are per pack, and the gradient is taken with respect to the clips.
+        let pack = self.config.training.pack;
+        let groups = batch / pack;
+        let eps: Vec<f32> = (0..groups).map(|_| self.rng.random::<f32>()).collect();
+        let eps: Vec<f32> = (0..batch).map(|i| eps[i / pack]).collect();
         let eps = ArrayD::from_shape_vec(IxDyn(&[batch, 1, 1, 1]), eps).expect("eps fills its shape");
         let one_minus = eps.mapv(|e| 1.0 - e);
         let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
         let x_hat = Tensor::parameter(mixed.to_array());
-        let d_real = self.critic.forward(&real).mean_all();
-        let d_fake = self.critic.forward(&fake).mean_all();
-        let d_hat = self.critic.forward(&x_hat);
+        let d_real = self.critic.forward(&self.critic_input(&real)).mean_all();
+        let d_fake = self.critic.forward(&self.critic_input(&fake)).mean_all();
+        let d_hat = self.critic.forward(&self.critic_input(&x_hat));
         let gradient = grad(&[d_hat.sum_all()], std::slice::from_ref(&x_hat), None, true)[0]
             .clone()
             .expect("the critic depends on its input");
+        let batch = groups;
         let norms = gradient.reshape(&[batch, x_hat.len() / batch]).norm2(&[1], false);
         let penalty = norms.sub_scalar(gp_target).square().mean_all().mul_scalar(gp_weight);
         let loss = d_fake.sub(&d_real).add(&penalty);
@@ -713,7 +766,7 @@ impl Trainer {
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
         let fake = self.clip_of(self.generator.forward(&z));
-        let loss_g = self.critic.forward(&self.packed(&fake)).mean_all().neg();
+        let loss_g = self.critic.forward(&self.critic_input(&fake)).mean_all().neg();
         let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
         self.opt_g.step(&grads);
@@ -797,7 +850,7 @@ impl Trainer {
         let d = |x: Array4<f32>| {
             let whole = x.shape()[0] / pack * pack;
             let x = Tensor::from_array(x.slice_move(ndarray::s![..whole, .., .., ..]).into_dyn());
-            no_grad(|| scalar(&self.critic.forward(&self.packed(&x)).mean_all()))
+            no_grad(|| scalar(&self.critic.forward(&self.critic_input(&x)).mean_all()))
         };
         d(real) - d(samples)
     }

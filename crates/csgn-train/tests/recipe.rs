@@ -257,5 +257,27 @@ fn a_packed_critic_reads_pairs_of_clips_and_trains() -> Result<()> {
     // Odd sample counts are scored on whole packs.
     let samples = trainer.pool().clips().slice(ndarray::s![..5, .., .., ..]).to_owned();
     assert!(trainer.eval_wasserstein_of(samples, 5).is_finite());
+
+    // Velocity channels double every clip's channels, packed or not.
+    for (pack, channels) in [(1, 6), (2, 12)] {
+        let mut config = tiny_config(&tmp.0, &format!("velocities-{pack}"));
+        config.training.pack = pack;
+        config.training.critic_velocities = true;
+        assert!(config.to_toml_string().contains("critic_velocities = true"));
+        let mut trainer = Trainer::new(config, None, &[])?;
+        let (name, shape) = first_weight(&trainer);
+        assert_eq!(shape[axis], channels, "{name}: {shape:?}");
+        let log = trainer.train_step()?;
+        assert!(log.critic_loss.is_finite() && log.grad_norm > 0.0, "{log:?}");
+    }
+    // Clips that do not move have no velocity to scale.
+    let mut still = tiny_config(&tmp.0, "still");
+    still.training.critic_velocities = true;
+    let clips = ndarray::Array4::<f32>::from_shape_fn((8, 3, 32, 25), |(n, c, _, v)| (n + c + v) as f32);
+    let path = tmp.0.join("still.npy");
+    csgn_data::npy::write_npy(&path, clips.shape(), clips.as_slice().unwrap())?;
+    still.data.source = csgn_train::data::DataSource::Npy { path };
+    let error = Trainer::new(still, None, &[]).unwrap_err().to_string();
+    assert!(error.contains("critic_velocities") && error.contains("do not move"), "{error}");
     Ok(())
 }
