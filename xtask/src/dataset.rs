@@ -392,8 +392,7 @@ fn bvh(dir: &Path, settings: &ScaleSettings, seed: u64, data_dir: &Path) -> Resu
     let (generator, classifier) = split_halves(&sequences, &EvalSpace::Positions)?;
     let spec_path = data_dir.join("bvh-skeleton.json");
     std::fs::create_dir_all(data_dir).with_context(|| format!("cannot create {}", data_dir.display()))?;
-    std::fs::write(&spec_path, skeleton.to_json_string()?)
-        .with_context(|| format!("cannot write {}", spec_path.display()))?;
+    crate::runs::write_atomic(&spec_path, &skeleton.to_json_string()?)?;
     let key = format!("bvh-{}", config_hash(&(dir, settings.seq_len, settings.generator_clips, seed)));
     let description = format!(
         "{} BVH files in {} ({} joints, positions x {BVH_SCALE}): first halves train the generators, \

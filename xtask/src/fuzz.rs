@@ -204,8 +204,9 @@ fn fuzz_dir(target: &str) -> PathBuf {
 fn save_failure(dir: &Path, kind: &str, index: u64, input: &[u8], why: &str) -> std::io::Result<PathBuf> {
     std::fs::create_dir_all(dir)?;
     let path = dir.join(format!("{kind}-{index}.bin"));
-    std::fs::write(&path, input)?;
-    std::fs::write(dir.join(format!("{kind}-{index}.txt")), format!("{why}\n"))?;
+    csgn_fs::write_atomic(&path, input).map_err(std::io::Error::other)?;
+    csgn_fs::write_atomic(dir.join(format!("{kind}-{index}.txt")), format!("{why}\n"))
+        .map_err(std::io::Error::other)?;
     Ok(path)
 }
 

@@ -118,11 +118,10 @@ fn append_line(path: &Path, line: &str) -> Result<()> {
     writeln!(file, "{line}").with_context(|| format!("cannot append to {}", path.display()))
 }
 
-/// Writes `text` to `path` atomically (temporary file in the same folder, then rename).
+/// Writes `text` to `path` atomically ([`csgn_fs::write_atomic`]: a temporary file in the same
+/// folder, synced, then renamed).
 pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+    Ok(csgn_fs::write_atomic(path, text)?)
 }
 
 /// The training log of a run folder.

@@ -558,10 +558,9 @@ impl Bvh {
         out
     }
 
-    /// Writes the motion as a BVH file.
+    /// Writes the motion as a BVH file, atomically.
     pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_bvh_string()).map_err(|e| DataError::io(path, "write", e))
+        Ok(csgn_fs::write_atomic(path, self.to_bvh_string())?)
     }
 
     /// Joint positions as a `(3, T, V)` `f32` sequence (the layout of the rest of csgn), multiplied

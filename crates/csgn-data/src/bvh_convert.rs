@@ -181,11 +181,10 @@ impl BvhDataset {
         let values = self.clips.as_standard_layout();
         crate::npy::write_npy(&data, self.clips.shape(), values.as_slice().expect("standard layout"))?;
         let skeleton = dir.join(SKELETON_FILE);
-        std::fs::write(&skeleton, self.skeleton.to_json_string()?)
-            .map_err(|e| DataError::io(&skeleton, "write", e))?;
+        csgn_fs::write_atomic(&skeleton, self.skeleton.to_json_string()?)?;
         let index = dir.join(INDEX_FILE);
         let text = serde_json::to_string_pretty(&self.index).expect("the index serialises");
-        std::fs::write(&index, text).map_err(|e| DataError::io(&index, "write", e))?;
+        csgn_fs::write_atomic(&index, text)?;
         Ok(vec![data, skeleton, index])
     }
 }

@@ -58,6 +58,13 @@ pub enum DataError {
     },
 }
 
+impl From<csgn_fs::WriteError> for DataError {
+    /// An atomic write that failed, as [`DataError::Io`] on the target file.
+    fn from(e: csgn_fs::WriteError) -> DataError {
+        DataError::Io { path: e.path, op: e.op, source: e.source }
+    }
+}
+
 impl DataError {
     /// An I/O error on `path` during `op`.
     pub fn io(path: impl Into<PathBuf>, op: &'static str, source: std::io::Error) -> DataError {

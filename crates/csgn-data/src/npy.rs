@@ -5,7 +5,7 @@
 //! 7 GB cross-subject training file be used within 24 GB of RAM: only the samples touched are paged in.
 
 use std::fs::File;
-use std::io::{BufWriter, Read, Write};
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use crate::error::{DataError, Result, excerpt};
@@ -245,22 +245,23 @@ pub fn header_bytes(shape: &[usize]) -> Vec<u8> {
     out
 }
 
-/// A streamed `.npy` writer: the shape is fixed up front and the data arrives in C order in any
-/// number of pieces, so arrays larger than memory can be written.
+/// A streamed `.npy` writer, the workspace's one: the shape is fixed up front and the data arrives in
+/// C order in any number of pieces, so arrays larger than memory can be written. The file is written
+/// atomically ([`csgn_fs::AtomicFile`]): it appears under its name only when [`NpyWriter::finish`]
+/// succeeds, and a writer dropped before leaves the old file (if any) and no temporary.
 #[derive(Debug)]
 pub struct NpyWriter {
-    out: BufWriter<File>,
+    out: csgn_fs::AtomicFile,
     path: PathBuf,
     expected: usize,
     written: usize,
 }
 
 impl NpyWriter {
-    /// Creates `path` for a `<f4` array of `shape`.
+    /// Starts `path` for a `<f4` array of `shape` (its folder must exist).
     pub fn create(path: impl AsRef<Path>, shape: &[usize]) -> Result<NpyWriter> {
         let path = path.as_ref().to_path_buf();
-        let file = File::create(&path).map_err(|e| DataError::io(&path, "create", e))?;
-        let mut out = BufWriter::with_capacity(1 << 20, file);
+        let mut out = csgn_fs::AtomicFile::create(&path).map_err(DataError::from)?;
         out.write_all(&header_bytes(shape)).map_err(|e| DataError::io(&path, "write", e))?;
         Ok(NpyWriter { out, path, expected: shape.iter().product(), written: 0 })
     }
@@ -268,14 +269,7 @@ impl NpyWriter {
     /// Appends values.
     pub fn write(&mut self, values: &[f32]) -> Result<()> {
         if self.written + values.len() > self.expected {
-            return Err(DataError::invalid(
-                "NpyWriter::write",
-                format!(
-                    "{}: more than the {} values of the declared shape",
-                    self.path.display(),
-                    self.expected
-                ),
-            ));
+            return Err(self.too_many());
         }
         let mut bytes = Vec::with_capacity(values.len() * 4);
         for v in values {
@@ -286,22 +280,57 @@ impl NpyWriter {
         Ok(())
     }
 
-    /// Flushes the file; fails if fewer values than the shape declares were written.
-    pub fn finish(mut self) -> Result<()> {
+    /// Appends values from an iterator (for arrays not in standard layout).
+    pub fn extend(&mut self, values: impl IntoIterator<Item = f32>) -> Result<()> {
+        let mut chunk = Vec::with_capacity(4096);
+        for v in values {
+            chunk.push(v);
+            if chunk.len() == chunk.capacity() {
+                self.write(&chunk)?;
+                chunk.clear();
+            }
+        }
+        self.write(&chunk)
+    }
+
+    fn too_many(&self) -> DataError {
+        DataError::invalid(
+            "NpyWriter::write",
+            format!("{}: more than the {} values of the declared shape", self.path.display(), self.expected),
+        )
+    }
+
+    /// Completes the file and moves it into place; fails, leaving no file, if fewer values than the
+    /// shape declares were written.
+    pub fn finish(self) -> Result<()> {
         if self.written != self.expected {
             return Err(DataError::invalid(
                 "NpyWriter::finish",
                 format!("{}: {} of {} values written", self.path.display(), self.written, self.expected),
             ));
         }
-        self.out.flush().map_err(|e| DataError::io(&self.path, "write", e))
+        self.out.commit().map_err(DataError::from)
     }
 }
 
-/// Writes a whole `<f4` array.
+/// Writes a whole `<f4` array atomically.
 pub fn write_npy(path: impl AsRef<Path>, shape: &[usize], values: &[f32]) -> Result<()> {
     let mut writer = NpyWriter::create(path, shape)?;
     writer.write(values)?;
+    writer.finish()
+}
+
+/// Writes an ndarray array of any layout and dimension as a `<f4` `.npy` file, atomically.
+pub fn write_array<S, D>(path: impl AsRef<Path>, array: &ndarray::ArrayBase<S, D>) -> Result<()>
+where
+    S: ndarray::Data<Elem = f32>,
+    D: ndarray::Dimension,
+{
+    let mut writer = NpyWriter::create(path, array.shape())?;
+    match array.as_slice() {
+        Some(values) => writer.write(values)?,
+        None => writer.extend(array.iter().copied())?,
+    }
     writer.finish()
 }
 
@@ -503,9 +532,8 @@ pub fn write_stgcn_labels(path: impl AsRef<Path>, names: &[String], labels: &[i6
             format!("{} names but {} labels", names.len(), labels.len()),
         ));
     }
-    let file = File::create(path).map_err(|e| DataError::io(path, "create", e))?;
-    let mut out = BufWriter::new(file);
+    let mut out = csgn_fs::AtomicFile::create(path).map_err(DataError::from)?;
     serde_pickle::to_writer(&mut out, &(names, labels), serde_pickle::SerOptions::new())
         .map_err(|e| DataError::format(path, format!("pickling failed: {e}")))?;
-    out.flush().map_err(|e| DataError::io(path, "write", e))
+    out.commit().map_err(DataError::from)
 }

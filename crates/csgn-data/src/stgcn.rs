@@ -339,7 +339,7 @@ pub fn import_ntu(
         npy::write_stgcn_labels(&pkl, &file_names, &labels)?;
         let json = dir.join(format!("{prefix}_label.json"));
         let text = serde_json::to_string(&output.labels).expect("label file serialises");
-        std::fs::write(&json, text).map_err(|e| DataError::io(&json, "write", e))?;
+        csgn_fs::write_atomic(&json, text)?;
         written.push(pkl);
         written.push(json);
     }

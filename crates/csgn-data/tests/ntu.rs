@@ -281,6 +281,16 @@ fn readers_accept_numpy_float64_and_python2_pickles_and_reject_garbage() {
     let mapped = MmapNpy::open(&path).unwrap();
     assert_eq!(mapped.read_row(1).unwrap(), [5.0, 6.0, 7.0, 8.0, 9.0]);
     assert!(npy::write_npy(dir.join("b.npy"), &[2, 5], &[1.0]).is_err());
+    // The writer is atomic: a short write leaves neither the file nor a temporary, and a failed
+    // rewrite keeps the old content.
+    assert!(!dir.join("b.npy").exists());
+    assert!(npy::write_npy(&path, &[2, 5], &[1.0; 11]).is_err());
+    assert_eq!(MmapNpy::open(&path).unwrap().read_row(1).unwrap(), [5.0, 6.0, 7.0, 8.0, 9.0]);
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp.")), "{names:?}");
     let pkl = dir.join("l.pkl");
     npy::write_stgcn_labels(&pkl, &["a".to_string(), "b".to_string()], &[3, 4]).unwrap();
     assert_eq!(npy::read_stgcn_labels(&pkl).unwrap(), (vec!["a".to_string(), "b".to_string()], vec![3, 4]));

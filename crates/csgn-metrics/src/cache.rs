@@ -17,7 +17,6 @@
 //! half-written file. A file whose key differs from the requested one is recomputed and replaced.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array1, Array2};
@@ -75,26 +74,12 @@ pub fn write_stats(
     write_atomically(path, &bytes)
 }
 
-/// Writes `bytes` to a temporary file next to `path`, syncs it and renames it onto `path`.
+/// Writes `bytes` to `path` atomically ([`csgn_fs::write_atomic`]), creating its folder if needed.
 pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         fs::create_dir_all(parent).map_err(|e| MetricsError::io("create folder", parent, e))?;
     }
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut file = fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()
-    })();
-    if let Err(e) = result {
-        let _ = fs::remove_file(&tmp);
-        return Err(MetricsError::io("write", &tmp, e));
-    }
-    fs::rename(&tmp, path).map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        MetricsError::io("rename onto", path, e)
-    })
+    csgn_fs::write_atomic(path, bytes).map_err(|e| MetricsError::io(e.op, e.path, e.source))
 }
 
 /// Reads statistics from `path`; returns `Ok(None)` when the file holds another key.

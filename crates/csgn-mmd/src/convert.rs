@@ -2,13 +2,13 @@
 //! motion as `.npy` arrays, and a JSON index.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array2, Array3, ArrayD, ArrayView2, ArrayView3, IxDyn};
-use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 
+use csgn_fs::write_atomic;
 use csgn_graph::Skeleton;
 
 use crate::error::MmdError;
@@ -142,24 +142,25 @@ impl DatasetIndex {
     }
 }
 
-/// Writes a float32 `.npy` file (C order).
+/// Writes a float32 `.npy` file (C order), atomically, through csgn-data's one `.npy` writer.
 pub fn write_npy_f32(
     path: &Path,
     shape: &[usize],
     values: impl IntoIterator<Item = f32>,
 ) -> Result<(), MmdError> {
-    let label = path.display().to_string();
-    let io = |e| MmdError::io(label.clone(), "write", e);
-    let file = File::create(path).map_err(|e| MmdError::io(label.clone(), "create", e))?;
-    let shape: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&shape)
-        .writer(BufWriter::new(file))
-        .begin_nd()
-        .map_err(io)?;
-    writer.extend(values).map_err(io)?;
-    writer.finish().map_err(io)
+    let write = || {
+        let mut writer = csgn_data::npy::NpyWriter::create(path, shape)?;
+        writer.extend(values)?;
+        writer.finish()
+    };
+    write().map_err(|e| match e {
+        csgn_data::DataError::Io { path, op, source } => MmdError::io(path.display().to_string(), op, source),
+        other => MmdError::io(
+            path.display().to_string(),
+            "write",
+            std::io::Error::new(std::io::ErrorKind::InvalidInput, other.to_string()),
+        ),
+    })
 }
 
 /// Reads a float32 `.npy` file, checking its shape.
@@ -262,12 +263,11 @@ pub fn convert_motion_folder(
     };
     let index_path = out_dir.join(INDEX_FILE);
     let label = index_path.display().to_string();
-    let file = File::create(&index_path).map_err(|e| MmdError::io(label.clone(), "create", e))?;
-    serde_json::to_writer_pretty(BufWriter::new(file), &index)
-        .map_err(|source| MmdError::Json { file: label, source })?;
+    let text =
+        serde_json::to_string_pretty(&index).map_err(|source| MmdError::Json { file: label, source })?;
+    write_atomic(&index_path, text)?;
     let skeleton_path = out_dir.join(SKELETON_FILE);
-    std::fs::write(&skeleton_path, index.skeleton()?.to_json_string()?)
-        .map_err(|e| MmdError::io(skeleton_path.display().to_string(), "write", e))?;
+    write_atomic(&skeleton_path, index.skeleton()?.to_json_string()?)?;
     Ok(index)
 }
 

@@ -131,6 +131,13 @@ pub enum MmdError {
     Graph(#[from] csgn_graph::GraphError),
 }
 
+impl From<csgn_fs::WriteError> for MmdError {
+    /// An atomic write that failed, as [`MmdError::Io`] on the target file.
+    fn from(e: csgn_fs::WriteError) -> MmdError {
+        MmdError::io(e.path.display().to_string(), e.op, e.source)
+    }
+}
+
 impl MmdError {
     /// An I/O error on `file` during `op`.
     pub(crate) fn io(file: impl Into<String>, op: &'static str, source: std::io::Error) -> MmdError {

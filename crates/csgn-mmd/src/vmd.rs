@@ -370,11 +370,9 @@ impl VmdMotion {
         out
     }
 
-    /// Writes the motion to a file.
+    /// Writes the motion to a file, atomically.
     pub fn write_file(&self, path: impl AsRef<Path>) -> Result<(), MmdError> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_bytes())
-            .map_err(|e| MmdError::io(path.display().to_string(), "write", e))
+        Ok(csgn_fs::write_atomic(path, self.to_bytes())?)
     }
 
     /// The last frame of any bone key (0 without keys).

@@ -107,5 +107,17 @@ fn rejects_duplicates_non_finite_values_and_non_archives() {
     std::fs::write(&not_zip, b"definitely not a zip archive").unwrap();
     assert!(matches!(NpzBundle::load(&not_zip), Err(NpzError::Format { .. })));
     assert!(matches!(NpzBundle::load(dir.join("absent.npz")), Err(NpzError::Io { op: "open", .. })));
+    // Saving into a missing folder names the target; a failed save leaves no temporary file.
+    let lost = dir.join("no-such-folder").join("x.npz");
+    let err = bundle.save(&lost).unwrap_err();
+    assert!(matches!(&err, NpzError::Io { path, op: "create", .. } if *path == lost), "{err}");
+    std::fs::create_dir_all(dir.join("taken.npz").join("inside")).unwrap();
+    assert!(matches!(bundle.save(dir.join("taken.npz")), Err(NpzError::Io { op: "rename into place", .. })));
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["nan.npz", "not.npz", "taken.npz"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }

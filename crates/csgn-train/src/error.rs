@@ -105,6 +105,24 @@ pub enum TrainError {
     },
 }
 
+impl From<csgn_fs::WriteError> for TrainError {
+    /// An atomic write that failed, as [`TrainError::Io`] on the target file.
+    fn from(e: csgn_fs::WriteError) -> TrainError {
+        TrainError::io(e.path, e.op, &e.source)
+    }
+}
+
+impl From<csgn_data::DataError> for TrainError {
+    /// A failure of csgn-data's `.npy` writer: [`TrainError::Io`] for the operating system's errors,
+    /// [`TrainError::BadData`] otherwise.
+    fn from(e: csgn_data::DataError) -> TrainError {
+        match e {
+            csgn_data::DataError::Io { path, op, source } => TrainError::io(path, op, &source),
+            other => TrainError::BadData { op: "write .npy", message: other.to_string() },
+        }
+    }
+}
+
 impl TrainError {
     /// An [`TrainError::InvalidConfig`] for `field`.
     pub fn config(field: impl Into<String>, message: impl Into<String>) -> TrainError {

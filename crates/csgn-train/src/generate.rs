@@ -21,18 +21,16 @@
 //! default scale's CSGN run, a margin of 4 steps (64 frames) brought the generated joint speed from
 //! 1.42 to 1.04 times the data's and left FID unchanged. [`Model::with_edge_margin`]`(0)` turns it off.
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use csgn_data::npy::NpyWriter;
 use csgn_gp::{GpPrior, GpSampler, Observations};
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
 use csgn_nn::{Tensor, no_grad};
 use ndarray::{Array2, Array3, Array4, ArrayView3, Axis, s};
-use npyz::WriterBuilder;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -275,21 +273,13 @@ impl Model {
         mut on_done: impl FnMut(usize),
     ) -> Result<()> {
         let (c, v) = (self.model.out_channels, self.skeleton.n_joints());
-        let file = File::create(path).map_err(|e| TrainError::io(path, "create", &e))?;
-        let shape = [n as u64, c as u64, n_frames as u64, v as u64];
-        let mut writer = npyz::WriteOptions::<f32>::new()
-            .default_dtype()
-            .shape(&shape)
-            .writer(BufWriter::new(file))
-            .begin_nd()
-            .map_err(|e| TrainError::io(path, "write the .npy header", &e))?;
+        let mut writer = NpyWriter::create(path, &[n, c, n_frames, v])?;
         for i in 0..n {
             let x = self.sample_one(seed, i as u64, n_frames)?;
-            writer.extend(x.iter().copied()).map_err(|e| TrainError::io(path, "write", &e))?;
+            writer.extend(x.iter().copied())?;
             on_done(i + 1);
         }
-        writer.finish().map_err(|e| TrainError::io(path, "finish", &e))?;
-        Ok(())
+        Ok(writer.finish()?)
     }
 
     fn check_sequence(&self, op: &'static str, x: ArrayView3<'_, f32>) -> Result<()> {
@@ -499,18 +489,9 @@ impl Model {
     }
 }
 
-/// Writes an array as a `float32` `.npy` file.
+/// Writes an array as a `float32` `.npy` file, atomically (csgn-data's one `.npy` writer).
 pub fn write_npy<D: ndarray::Dimension>(path: &Path, x: &ndarray::Array<f32, D>) -> Result<()> {
-    let file = File::create(path).map_err(|e| TrainError::io(path, "create", &e))?;
-    let shape: Vec<u64> = x.shape().iter().map(|&d| d as u64).collect();
-    let mut writer = npyz::WriteOptions::<f32>::new()
-        .default_dtype()
-        .shape(&shape)
-        .writer(BufWriter::new(file))
-        .begin_nd()
-        .map_err(|e| TrainError::io(path, "write the .npy header", &e))?;
-    writer.extend(x.iter().copied()).map_err(|e| TrainError::io(path, "write", &e))?;
-    writer.finish().map_err(|e| TrainError::io(path, "finish", &e))
+    Ok(csgn_data::npy::write_array(path, x)?)
 }
 
 /// Reads one sequence `(C, T, V)` from a `.npy` file of shape `(C, T, V)` or `(N, C, T, V)` (taking

@@ -205,12 +205,9 @@ pub(crate) fn stream_seed(seed: u64, stream: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// Writes `text` to `path` atomically ([`csgn_fs::write_atomic`]).
 pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    let mut file = fs::File::create(&tmp).map_err(|e| TrainError::io(&tmp, "create", &e))?;
-    file.write_all(text.as_bytes()).map_err(|e| TrainError::io(&tmp, "write", &e))?;
-    file.sync_all().map_err(|e| TrainError::io(&tmp, "sync", &e))?;
-    fs::rename(&tmp, path).map_err(|e| TrainError::io(path, "rename", &e))
+    Ok(csgn_fs::write_atomic(path, text)?)
 }
 
 /// `value` as pretty JSON, written atomically.
@@ -963,19 +960,12 @@ pub fn load_newest_intact(
     }
 }
 
-/// Whether `name` is one of the temporary files that this workspace's atomic writers leave when
-/// killed mid-write: `STEM.tmp` ([`write_atomic`] replaces the extension of `STEM.EXT`) or
-/// `.NAME.tmp.PID.N` (csgn-nn's `.npz` writer).
+/// Whether `name` is one of the temporary files that an atomic write leaves when killed mid-write:
+/// `.NAME.tmp.PID.N` ([`csgn_fs::is_temporary_name`], every writer of the workspace) or `STEM.tmp`
+/// (the run-record writer of earlier versions replaced the extension of `STEM.EXT`).
 pub fn is_temporary_name(name: &str) -> bool {
-    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    if let Some(rest) = name.strip_prefix('.') {
-        let mut parts = rest.rsplitn(3, '.');
-        return match (parts.next(), parts.next(), parts.next()) {
-            (Some(n), Some(pid), Some(head)) => {
-                digits(n) && digits(pid) && head.len() > 4 && head.ends_with(".tmp")
-            }
-            _ => false,
-        };
+    if name.starts_with('.') {
+        return csgn_fs::is_temporary_name(name);
     }
     name.strip_suffix(".tmp").is_some_and(|stem| !stem.is_empty() && !stem.contains('.'))
 }

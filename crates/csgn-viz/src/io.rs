@@ -1,23 +1,13 @@
-//! Atomic file output: every picture is written to a temporary file beside its target, then renamed.
+//! Atomic file output: every picture is written through [`csgn_fs::write_atomic`] (a temporary file
+//! beside its target, synced, then renamed).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::VizError;
 
-/// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a rename).
+/// Writes `bytes` to `path` atomically.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), VizError> {
-    let tmp = temporary_path(path);
-    std::fs::write(&tmp, bytes).map_err(|e| VizError::io(&tmp, "write", e))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        VizError::io(path, "rename into place", e)
-    })
-}
-
-/// `dir/.name.tmp` for `dir/name`.
-fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    path.with_file_name(format!(".{name}.tmp"))
+    csgn_fs::write_atomic(path, bytes).map_err(|e| VizError::io(&e.path, e.op, e.source))
 }
 
 /// Formats a coordinate for SVG/JSON with at most `decimals` decimals and no trailing zeros, so output

@@ -6,10 +6,9 @@
 //! entries, C or Fortran order, either endianness) for `float32`, `float64` and `int64` arrays.
 
 use std::collections::BTreeMap;
-use std::fs::{self, File};
-use std::io::{self, BufWriter, Cursor, Read, Seek, Write};
+use std::fs;
+use std::io::{self, Cursor, Read, Seek, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use ndarray::{ArrayD, IxDyn, ShapeBuilder};
 use npyz::WriterBuilder;
@@ -257,58 +256,35 @@ impl NpzBundle {
         Ok(Self { path: path.to_path_buf(), arrays })
     }
 
-    /// Writes every array to an `.npz` file atomically (temporary file in the same directory, `fsync`,
-    /// rename). Entries are stored uncompressed, as `np.savez` does.
+    /// Writes every array to an `.npz` file atomically (through [`csgn_fs::AtomicFile`]: a temporary
+    /// file in the same directory, `fsync`, rename). Entries are stored uncompressed, as `np.savez`
+    /// does.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), NpzError> {
         let path = path.as_ref();
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let tmp_path = dir.join(format!(
-            ".{file_name}.tmp.{}.{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let result = self.write_to(&tmp_path).and_then(|()| {
-            fs::rename(&tmp_path, path).map_err(|e| io_error(path, "rename", &e))?;
-            // Make the rename itself durable. Directories cannot be opened on every platform; a failure
-            // here does not undo the completed rename, so it is ignored.
-            if let Ok(d) = File::open(&dir) {
-                let _ = d.sync_all();
-            }
-            Ok(())
-        });
-        if result.is_err() {
-            let _ = fs::remove_file(&tmp_path);
-        }
-        result
-    }
-
-    fn write_to(&self, tmp_path: &Path) -> Result<(), NpzError> {
-        let file = File::create(tmp_path).map_err(|e| io_error(tmp_path, "create", &e))?;
-        let mut zip = ZipWriter::new(BufWriter::new(file));
+        let out = csgn_fs::AtomicFile::create(path).map_err(write_error)?;
+        let mut zip = ZipWriter::new(out);
         let options =
             SimpleFileOptions::default().compression_method(CompressionMethod::Stored).large_file(true);
         for (name, array) in &self.arrays {
-            let npy = encode_npy(array).map_err(|e| io_error(tmp_path, "encode", &e))?;
+            let npy = encode_npy(array).map_err(|e| io_error(path, "encode", &e))?;
             zip.start_file(format!("{name}.npy"), options).map_err(|e| NpzError::Io {
-                path: tmp_path.to_path_buf(),
+                path: path.to_path_buf(),
                 op: "write",
                 message: format!("array '{name}': {e}"),
             })?;
-            zip.write_all(&npy).map_err(|e| io_error(tmp_path, "write", &e))?;
+            zip.write_all(&npy).map_err(|e| io_error(path, "write", &e))?;
         }
-        let writer = zip.finish().map_err(|e| NpzError::Io {
-            path: tmp_path.to_path_buf(),
+        let out = zip.finish().map_err(|e| NpzError::Io {
+            path: path.to_path_buf(),
             op: "write",
             message: e.to_string(),
         })?;
-        let file = writer.into_inner().map_err(|e| io_error(tmp_path, "flush", e.error()))?;
-        file.sync_all().map_err(|e| io_error(tmp_path, "sync", &e))
+        out.commit().map_err(write_error)
     }
+}
+
+fn write_error(e: csgn_fs::WriteError) -> NpzError {
+    io_error(&e.path, e.op, &e.source)
 }
 
 fn io_error(path: &Path, op: &'static str, e: &io::Error) -> NpzError {

@@ -821,8 +821,7 @@ fn run_synth(args: &SynthArgs) -> Result<()> {
     let label_values: Vec<i64> = labels.labels.iter().map(|&l| l as i64).collect();
     npy::write_stgcn_labels(&pkl, &labels.names, &label_values)?;
     let json = staged.path().join(format!("{}_label.json", args.prefix));
-    std::fs::write(&json, serde_json::to_string(&labels)?)
-        .with_context(|| format!("writing {}", json.display()))?;
+    csgn_fs::write_atomic(&json, serde_json::to_string(&labels)?)?;
     let written = [&data_path, &pkl, &json].map(|p| staged.final_path(p));
     staged.commit()?;
     println!(

@@ -406,8 +406,7 @@ fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
         fingerprint: classifier.fingerprint(),
     };
     let info_file = info_path(&args.out);
-    std::fs::write(&info_file, serde_json::to_string_pretty(&info)?)
-        .with_context(|| format!("cannot write {}", info_file.display()))?;
+    csgn_fs::write_atomic(&info_file, serde_json::to_string_pretty(&info)?)?;
     println!("wrote {} and {}", args.out.display(), info_file.display());
     Ok(())
 }
@@ -603,7 +602,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         report.n_sequences, report.n_snippets, snippets.snippet_len, snippets.stride
     );
     if let Some(path) = &args.json {
-        std::fs::write(path, report.to_json()).with_context(|| format!("cannot write {}", path.display()))?;
+        csgn_fs::write_atomic(path, report.to_json())?;
         eprintln!("csgn eval: wrote {}", path.display());
     }
     Ok(())

@@ -160,7 +160,7 @@ pub fn run_export(args: &ExportArgs) -> Result<()> {
                 });
                 let options = BvhOptions { scale: args.scale, ..BvhOptions::default() };
                 let text = mmd46_to_bvh(&rig, quaternions.view(), centre.view(), &options)?;
-                std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+                csgn_fs::write_atomic(&path, text)?;
             }
         }
         println!("wrote {} ({n_frames} frames)", path.display());
