@@ -8,7 +8,6 @@ pub mod export;
 pub mod generate;
 pub mod plot;
 pub mod render;
-pub mod tour;
 pub mod train;
 
 use anyhow::Result;
@@ -40,8 +39,6 @@ pub enum Command {
     /// Convert, inspect and generate skeleton data (NTU RGB+D, ST-GCN files, BVH, synthetic).
     #[command(subcommand)]
     Data(data::DataCommand),
-    /// Run the most complete pipeline that exists today end to end on the synthetic data (start here).
-    Tour(tour::TourArgs),
     /// Train CSGN (G, D, H) with WGAN-GP from a TOML configuration.
     Train(train::TrainArgs),
     /// Continue a run from its newest checkpoint (bitwise-exact resume).
@@ -96,7 +93,6 @@ pub fn error_line(error: &anyhow::Error) -> String {
 pub fn run(cli: &Cli) -> Result<()> {
     match &cli.command {
         Command::Data(command) => data::run(command),
-        Command::Tour(args) => tour::run_tour(args),
         Command::Train(a) => train::run_train(a),
         Command::Resume(a) => train::run_resume(a),
         Command::Params(a) => train::run_params(a),
