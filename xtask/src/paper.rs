@@ -1,4 +1,4 @@
-//! The paper's numbers (Tables 2, 3 and 4 of Yan et al., ICCV 2019; FACTS.md §5), for the side-by-side
+//! The paper's numbers (Tables 2, 3 and 4 of Yan et al., ICCV 2019), for the side-by-side
 //! columns of the report.
 
 use serde::Serialize;

@@ -1,8 +1,9 @@
-//! `--dataset ntu:PATH` on a folder of raw `.skeleton` files and on ST-GCN's preprocessed files made
-//! from it. NTU RGB+D cannot be redistributed, so the folder is written here: synthetic NTU-25
-//! motions (csgn-data's generator, metres in the camera convention) in the documented text layout
-//! (FACTS.md §4), named so that the cross-subject split sends performers 1, 2, 4, ... to the training
-//! part (the generators) and 3, 6, 7, ... to the validation part (the classifier).
+//! `--dataset ntu:PATH` on a folder of raw `.skeleton` files and on ST-GCN's preprocessed files made from it.
+//! NTU RGB+D cannot be redistributed, so the folder is written here: synthetic NTU-25 motions (csgn-data's
+//! generator, metres in the camera convention) in the documented text layout (the dataset authors'
+//! `read_skeleton_file.m`, github.com/shahroudy/NTURGB-D), named so that the cross-subject split sends
+//! performers 1, 2, 4, ... to the training part (the generators) and 3, 6, 7, ... to the validation part (the
+//! classifier).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -2,9 +2,9 @@
 //! short, mean-ensemble and mean-time variants (eqs. (6) to (8)).
 //!
 //! - [`stats`]: Fréchet distance (FID) in `f64` by the symmetric eigen form and the inception score
-//!   (IS) with splits (FACTS.md §5).
+//!   (IS) with splits (Heusel et al., NeurIPS 2017; Salimans et al., NeurIPS 2016).
 //! - [`protocol`]: cutting `(N, C, T, V)` sequences into snippets and the three protocols.
-//! - [`stgcn`]: the ST-GCN classifier (FACTS.md §3) for any skeleton, with the full 10-block
+//! - [`stgcn`]: the ST-GCN classifier (Yan et al., AAAI 2018) for any skeleton, with the full 10-block
 //!   configuration and small ones; batched no-grad inference.
 //! - [`train`]: training with the reference recipe (SGD momentum 0.9, lr 0.1 step decay, weight decay
 //!   1e-4, random 32-frame crops) and top-1/top-5 accuracy.

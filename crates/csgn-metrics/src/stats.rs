@@ -1,4 +1,5 @@
-//! Fréchet distance and inception score (FACTS.md §5), in `f64`.
+//! Fréchet distance (FID: Heusel et al., NeurIPS 2017) and inception score (IS: Salimans et al.,
+//! NeurIPS 2016), the metrics of the CSGN paper's section 6.1, in `f64`.
 //!
 //! - [`FeatureStats`]: mean `mu` and covariance `Sigma` of a feature set. The covariance is the unbiased
 //!   estimate `X_c^T X_c / (n - 1)` of the centred features `X_c`, the default of NumPy's `np.cov`
@@ -106,8 +107,8 @@ fn symmetric_sqrt(a: ArrayView2<'_, f64>, op: &'static str) -> Result<Array2<f64
     Ok(root)
 }
 
-/// `Tr (S1 S2)^(1/2)` by the symmetric eigen form (FACTS.md §5): eigenvalues of
-/// `sqrt(S1) S2 sqrt(S1)`, clamped at zero, square-rooted and summed.
+/// `Tr (S1 S2)^(1/2)` by the symmetric eigen form: `S1 S2` and the symmetric `sqrt(S1) S2 sqrt(S1)`
+/// have the same eigenvalues, which are computed, clamped at zero, square-rooted and summed.
 pub fn trace_sqrt_product(s1: ArrayView2<'_, f64>, s2: ArrayView2<'_, f64>) -> Result<f64> {
     const OP: &str = "trace_sqrt_product";
     if s1.dim() != s2.dim() {
@@ -127,7 +128,7 @@ pub fn trace_sqrt_product(s1: ArrayView2<'_, f64>, s2: ArrayView2<'_, f64>) -> R
 }
 
 /// The Fréchet distance `||mu1 - mu2||^2 + Tr(S1 + S2 - 2 (S1 S2)^(1/2))` between two Gaussians
-/// (FID, Heusel et al.; FACTS.md §5), with the trace of the square root by [`trace_sqrt_product`].
+/// (FID, Heusel et al., NeurIPS 2017), with the trace of the square root by [`trace_sqrt_product`].
 ///
 /// The result is clamped at 0 (rounding can make the distance of a set to itself `-1e-13`).
 pub fn frechet_distance(a: &FeatureStats, b: &FeatureStats) -> Result<f64> {
@@ -214,8 +215,8 @@ pub struct InceptionScore {
     pub std: f64,
 }
 
-/// The inception score `exp( mean_x KL(p(y|x) || p(y)) )` (FACTS.md §5) of class probabilities
-/// (`(n, K)`, one sample per row), with `p(y)` the mean of the rows.
+/// The inception score `exp( mean_x KL(p(y|x) || p(y)) )` (Salimans et al., NeurIPS 2016) of class
+/// probabilities (`(n, K)`, one sample per row), with `p(y)` the mean of the rows.
 ///
 /// With `n_splits > 1` the rows are cut into `n_splits` consecutive parts of `n / n_splits` rows (the
 /// remainder is dropped, as in the original implementation), the score is computed on each part, and

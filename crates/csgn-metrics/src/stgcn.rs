@@ -1,11 +1,13 @@
-//! The ST-GCN action classifier (Yan et al. 2018; FACTS.md §3) used for FID and IS, for any skeleton.
+//! The ST-GCN action classifier (Yan et al., AAAI 2018; github.com/yysijie/st-gcn, `net/st_gcn.py`) used
+//! for FID and IS, for any skeleton.
 //!
 //! Architecture: input batch normalisation over the `V * C` channels (channel `v * C + c`, as ST-GCN's
 //! `data_bn`); a stack of ST-GCN blocks; global average pooling over frames and joints (the feature
 //! vector for FID); a linear layer to the class logits; softmax (the probabilities for IS).
 //!
-//! One block (FACTS.md §3), with `A_k` the spatial partition (`[k, v_in, w_out]`, column-normalised
-//! `A D^-1`) and `M_k` the learnable edge importance (initialised to 1):
+//! One block (ST-GCN's `st_gcn` module, `net/st_gcn.py`), with `A_k` the spatial partition
+//! (`[k, v_in, w_out]`, column-normalised `A D^-1`) and `M_k` the learnable edge importance
+//! (initialised to 1):
 //! 1. `z = W_g x + b_g` (1x1 convolution to `K * C_out` channels);
 //! 2. `y = sum_k z_k (A_k * M_k)` (contraction over the input joint);
 //! 3. BN, ReLU, temporal convolution (kernel 9, padding 4, stride `s`), BN, dropout;
@@ -75,8 +77,9 @@ pub struct StgcnConfig {
 }
 
 impl StgcnConfig {
-    /// The full ST-GCN configuration (FACTS.md §3): 64, 64, 64, 64, 128 (stride 2), 128, 128,
-    /// 256 (stride 2), 256, 256, the first without residual; dropout 0.5; 32-frame input.
+    /// The full ST-GCN configuration (the `Model` of ST-GCN's `net/st_gcn.py`): 64, 64, 64, 64,
+    /// 128 (stride 2), 128, 128, 256 (stride 2), 256, 256, the first without residual; dropout 0.5;
+    /// 32-frame input.
     pub fn full(n_classes: usize) -> StgcnConfig {
         let widths =
             [(64, 1), (64, 1), (64, 1), (64, 1), (128, 2), (128, 1), (128, 1), (256, 2), (256, 1), (256, 1)];
@@ -488,8 +491,8 @@ fn bn_train(x: &Array2<f32>, bn: &BnParams) -> BnTrain {
 }
 
 impl StgcnClassifier {
-    /// A freshly initialised classifier for `skeleton` (its spatial partition, FACTS.md §3), with
-    /// weights drawn from `seed`.
+    /// A freshly initialised classifier for `skeleton` (its spatial partition, as ST-GCN's
+    /// `net/utils/graph.py`), with weights drawn from `seed`.
     pub fn new(config: StgcnConfig, skeleton: &Skeleton, seed: u64) -> Result<StgcnClassifier> {
         let partition =
             csgn_graph::to_f32(&skeleton.partition(PartitionStrategy::Spatial, config.hop_compat));

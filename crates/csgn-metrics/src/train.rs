@@ -1,4 +1,5 @@
-//! Training the ST-GCN classifier with the reference recipe (FACTS.md §3): SGD with momentum 0.9,
+//! Training the ST-GCN classifier with ST-GCN's own NTU recipe (`config/st_gcn/ntu-xsub/train.yaml` in
+//! github.com/yysijie/st-gcn): SGD with momentum 0.9,
 //! learning rate 0.1 decayed by 0.1 at chosen epochs, weight decay 1e-4, random 32-frame crops.
 
 use ndarray::{Array3, Array4, ArrayView3, Axis, s};

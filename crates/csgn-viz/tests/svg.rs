@@ -109,7 +109,7 @@ fn ntu_pyramid_svg_has_every_level_vertex_and_edge() {
         &PyramidOptions::default(),
     )
     .unwrap();
-    assert_eq!(report.vertices_per_level, vec![25, 11, 5, 1], "FACTS.md: 25 -> 11 -> 5 -> 1");
+    assert_eq!(report.vertices_per_level, vec![25, 11, 5, 1], "the CSGN paper's Table 1: 25 -> 11 -> 5 -> 1");
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     let doc = roxmltree::Document::parse(&text).expect("well-formed SVG");

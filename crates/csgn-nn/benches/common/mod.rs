@@ -20,7 +20,8 @@ pub const V: usize = 25;
 pub const K: usize = 3;
 pub const KT: usize = 9;
 
-/// NTU parent list (1-based, FACTS.md section 1); joint 1 is the root.
+/// NTU parent list (1-based, from the NTU RGB+D authors' viewer, github.com/shahroudy/NTURGB-D); joint 1
+/// is the root.
 const NTU_PARENTS: [usize; 25] =
     [2, 1, 21, 3, 21, 5, 6, 7, 21, 9, 10, 11, 1, 13, 14, 15, 1, 17, 18, 19, 2, 8, 8, 12, 12];
 
@@ -75,8 +76,9 @@ pub fn input(c: usize, seed: u64) -> Tensor<f32> {
     Tensor::randn(&[N, c, T, V], &mut ChaCha8Rng::seed_from_u64(seed))
 }
 
-/// ST-GCN block (FACTS.md section 3): graph conv, BN, ReLU, temporal conv (9, padding 4), BN, identity
-/// residual, ReLU. Dropout is left out (p = 0) here and in the PyTorch twin.
+/// ST-GCN block (the `st_gcn` module of github.com/yysijie/st-gcn, `net/st_gcn.py`): graph conv, BN, ReLU,
+/// temporal conv (9, padding 4), BN, identity residual, ReLU. Dropout is left out (p = 0) here and in the
+/// PyTorch twin.
 pub struct StgcnBlock {
     pub gcn: GraphConv<f32>,
     pub bn1: BatchNorm<f32>,

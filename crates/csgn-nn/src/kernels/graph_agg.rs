@@ -1,4 +1,5 @@
-//! Graph aggregation of ST-GCN's graph convolution (paper Section 3.2; FACTS.md section 3): the vertex
+//! Graph aggregation of ST-GCN's graph convolution (CSGN paper section 3.2; ST-GCN's
+//! `ConvTemporalGraphical`, `net/utils/tgcn.py` in github.com/yysijie/st-gcn): the vertex
 //! contraction of `K` channel groups with the `K` matrices of a partition,
 //!
 //! `y[n, c, t, w] = sum_k sum_v h[n, k, c, t, v] a[k, v, w]`,

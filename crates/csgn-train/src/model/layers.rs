@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "kebab-case")]
 pub enum SpatialConvKind {
     /// ST-GCN's convolution: weights shared by all vertices of each of the K = 3 subsets of the spatial
-    /// partition (FACTS.md §3), with optional learnable edge importance.
+    /// partition (ST-GCN, Yan et al., AAAI 2018; github.com/yysijie/st-gcn, net/utils/graph.py), with
+    /// optional learnable edge importance.
     Shared,
     /// Spatially-varying convolution (paper section 3.2): every vertex has its own weights for each
     /// member of its neighbourhood.

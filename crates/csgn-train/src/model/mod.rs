@@ -331,7 +331,7 @@ pub struct Table4Row {
     pub name: &'static str,
     /// The configuration (variant of `paper-ntu`, or `narrow`).
     pub config: ModelConfig,
-    /// The paper's NTU parameter count (FACTS.md §5).
+    /// The paper's NTU parameter count (CSGN paper, Table 4).
     pub paper_params: f64,
 }
 
