@@ -1,6 +1,6 @@
 //! BVH motion capture: parse, forward kinematics, quaternions, write, and the skeleton graph.
 //!
-//! Format (FACTS §7): `HIERARCHY`, nested `ROOT`/`JOINT` blocks with `OFFSET x y z`,
+//! Format (Biovision BVH): `HIERARCHY`, nested `ROOT`/`JOINT` blocks with `OFFSET x y z`,
 //! `CHANNELS n ...` and `End Site`; then `MOTION`, `Frames: N`, `Frame Time: dt` and N frames holding
 //! every channel in depth-first order. The parser tokenises on any whitespace (tabs, CRLF) and reads
 //! numbers such as `.03333`; any hierarchy and any channel order are accepted.

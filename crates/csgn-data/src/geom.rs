@@ -2,7 +2,8 @@
 //!
 //! Everything is `f64` and right-handed; rotations act on column vectors (`v' = R v`), so a product
 //! `R = Ra * Rb` applies `Rb` first in the parent frame of `Ra`. These are the conventions of BVH
-//! (FACTS §7: `Zrotation Xrotation Yrotation` means `R = Rz * Rx * Ry`).
+//! (Biovision BVH: channels apply in the order listed, so `Zrotation Xrotation Yrotation` means
+//! `R = Rz * Rx * Ry`).
 
 /// A 3-vector.
 pub type Vec3 = [f64; 3];

@@ -1,5 +1,7 @@
 //! NTU RGB+D: the `.skeleton` text format, sample names, the cross-subject and cross-view splits,
-//! the list of samples with missing skeletons, and main-body selection (FACTS §4).
+//! the list of samples with missing skeletons, and main-body selection (the benchmarks of Shahroudy et al.,
+//! CVPR 2016; the format of the authors' `read_skeleton_file.m` and their
+//! `NTU_RGBD_samples_with_missing_skeletons.txt`, github.com/shahroudy/NTURGB-D).
 //!
 //! A `.skeleton` file is whitespace separated text (real files have CRLF line ends): the frame
 //! count; per frame a body count (0, 1, 2 or more); per body one line of 10 fields (bodyID,
@@ -584,7 +586,7 @@ impl Part {
     }
 }
 
-/// Cross-subject training performers (FACTS §4).
+/// Cross-subject training performers (the cross-subject benchmark of Shahroudy et al., CVPR 2016).
 pub const XSUB_TRAIN_SUBJECTS: [u16; 20] =
     [1, 2, 4, 5, 8, 9, 13, 14, 15, 16, 17, 18, 19, 25, 27, 28, 31, 34, 35, 38];
 

@@ -1,4 +1,5 @@
-//! The NTU RGB+D (Kinect v2) 25-joint skeleton: joint order, names and parents (FACTS §1).
+//! The NTU RGB+D (Kinect v2) 25-joint skeleton: joint order, names and parents (Shahroudy et al.,
+//! CVPR 2016, Figure 1; the parent list of the authors' viewer, github.com/shahroudy/NTURGB-D).
 //!
 //! Indices are 0-based (the dataset's 1-based index minus one).
 

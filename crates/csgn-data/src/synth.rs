@@ -11,10 +11,10 @@
 //! sensor-like noise (Gaussian jitter plus occasional joint dropouts, which can be switched off).
 //!
 //! # Data layout and coordinates
-//! Positions are `f32` arrays of shape `(C = 3, T, V = 25)` in metres, in the NTU camera convention
-//! (FACTS §4): `x` to the right as seen by the camera, `y` up, `z` the depth away from the camera. A
-//! subject at yaw 0 faces the camera, so its left side is at larger `x`. The floor lies at
-//! `y = -camera_height`; subjects stand 2.5 to 3.8 m from the camera. Clips are 30 frames per second.
+//! Positions are `f32` arrays of shape `(C = 3, T, V = 25)` in metres, in the NTU camera convention (Kinect
+//! v2 camera space, as NTU RGB+D stores it): `x` to the right as seen by the camera, `y` up, `z` the depth
+//! away from the camera. A subject at yaw 0 faces the camera, so its left side is at larger `x`. The floor
+//! lies at `y = -camera_height`; subjects stand 2.5 to 3.8 m from the camera. Clips are 30 frames per second.
 //! Tracking states follow Kinect's (2 tracked, 1 inferred): dropped-out joints are marked 1.
 //!
 //! # Determinism
