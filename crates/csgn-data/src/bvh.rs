@@ -1,6 +1,6 @@
 //! BVH motion capture: parse, forward kinematics, quaternions, write, and the skeleton graph.
 //!
-//! Format (FACTS §7): `HIERARCHY`, nested `ROOT`/`JOINT` blocks with `OFFSET x y z`,
+//! Format (Biovision BVH): `HIERARCHY`, nested `ROOT`/`JOINT` blocks with `OFFSET x y z`,
 //! `CHANNELS n ...` and `End Site`; then `MOTION`, `Frames: N`, `Frame Time: dt` and N frames holding
 //! every channel in depth-first order. The parser tokenises on any whitespace (tabs, CRLF) and reads
 //! numbers such as `.03333`; any hierarchy and any channel order are accepted.
@@ -558,10 +558,9 @@ impl Bvh {
         out
     }
 
-    /// Writes the motion as a BVH file.
+    /// Writes the motion as a BVH file, atomically.
     pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        std::fs::write(path, self.to_bvh_string()).map_err(|e| DataError::io(path, "write", e))
+        Ok(csgn_fs::write_atomic(path, self.to_bvh_string())?)
     }
 
     /// Joint positions as a `(3, T, V)` `f32` sequence (the layout of the rest of csgn), multiplied
