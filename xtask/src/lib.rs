@@ -549,7 +549,7 @@ fn calibration_row(
     };
     result.fid_inf_cells = fid_inf_cells(table, &scores, columns, &evaluation.fid_inf);
     result.cells.extend(scores);
-    result.diagnostic_cells = report::diagnostic_cells(&evaluation);
+    result.diagnostic_cells = report::diagnostic_cells(evaluation);
     result.evaluation = Some(evaluation.report.clone());
     result.diagnostics = Some(evaluation.diagnostics.clone());
     result

@@ -160,7 +160,7 @@ fn position_over_velocity_spread(clips: ndarray::ArrayView4<'_, f32>) -> Result<
     let later = clips.slice(ndarray::s![.., .., 1.., ..]);
     let earlier = clips.slice(ndarray::s![.., .., ..n_frames.saturating_sub(1), ..]);
     let velocities = std(&mut later.iter().zip(earlier.iter()).map(|(&a, &b)| f64::from(a - b)));
-    if n_frames < 2 || !(velocities > 0.0) {
+    if n_frames < 2 || velocities.is_nan() || velocities <= 0.0 {
         return Err(TrainError::BadData {
             op: "training.critic_velocities",
             message:
