@@ -69,6 +69,7 @@ fn before_study(config: &mut TrainConfig) {
     t.lr_halflife = None;
     t.pack = 1;
     t.critic_velocities = false;
+    t.betas = (0.5, 0.999);
 }
 
 fn bones(config: &mut TrainConfig) {
@@ -76,7 +77,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 21] = [
+pub const RECIPES: [Recipe; 22] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -233,6 +234,15 @@ pub const RECIPES: [Recipe; 21] = [
         apply: |c| {
             kernel_9(c);
             c.training.critic_velocities = true;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0",
+        description: "the kinematic head, the temporal kernel of 9 and Adam without momentum, betas (0, 0.9) \
+                      as in the WGAN-GP paper (Gulrajani et al. 2017), instead of (0.5, 0.999)",
+        apply: |c| {
+            kernel_9(c);
+            c.training.betas = (0.0, 0.9);
         },
     },
     Recipe {
