@@ -46,7 +46,8 @@ pub struct DoneInfo {
     pub seconds_per_step: f64,
     /// CPU-seconds (user + system, all threads) of training over all invocations, when every
     /// invocation that trained the run recorded them (absent for runs finished before they were
-    /// recorded, and off Linux).
+    /// recorded, and off Linux). Invocations record as they go (every 10 CSGN steps, every baseline
+    /// checkpoint), so a stopped one misses only the time since its last record.
     #[serde(default)]
     pub cpu_seconds: Option<f64>,
 }
@@ -81,9 +82,30 @@ fn add_cpu_seconds(dir: &Path, seconds: Option<f64>, fresh: bool) -> Result<Opti
     Ok(record.complete.then_some(record.seconds))
 }
 
-/// CPU-seconds of this process since `start` (both from [`csgn_nn::process_cpu_seconds`]).
-fn cpu_since(start: Option<f64>) -> Option<f64> {
-    Some(csgn_nn::process_cpu_seconds()? - start?)
+/// Adds this invocation's training CPU time to a run folder's record as it goes, so that a stopped
+/// invocation (a kill, `--max-steps`) keeps what it spent up to its last record: every record adds
+/// the CPU time since the one before. A fresh run's first record starts the total at 0.
+struct CpuMeter<'a> {
+    dir: &'a Path,
+    mark: Option<f64>,
+    fresh: bool,
+}
+
+impl<'a> CpuMeter<'a> {
+    fn start(dir: &'a Path, fresh: bool) -> CpuMeter<'a> {
+        CpuMeter { dir, mark: csgn_nn::process_cpu_seconds(), fresh }
+    }
+
+    /// Records the CPU time since the last record; returns the run's total when every invocation
+    /// since step 0 was recorded.
+    fn record(&mut self) -> Result<Option<f64>> {
+        let now = csgn_nn::process_cpu_seconds();
+        let spent = now.zip(self.mark).map(|(now, mark)| now - mark);
+        let total = add_cpu_seconds(self.dir, spent, self.fresh)?;
+        self.fresh = false;
+        self.mark = now;
+        Ok(total)
+    }
 }
 
 /// How `ensure_trained` left a run.
@@ -211,16 +233,17 @@ fn ensure_baseline_trained(
     progress.skip(trainer.step() as f64 * step_seconds);
     let mut trained_now = 0;
     let started = Instant::now();
-    let cpu_start = csgn_nn::process_cpu_seconds();
+    let mut cpu = CpuMeter::start(&dir, resumed_from.is_none());
     while trainer.step() < total {
         let chunk = budget.map_or(10, |b| b.min(10));
         if chunk == 0 {
             // `run_steps` checkpoints when it stops, so the run resumes from here.
-            add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
+            cpu.record()?;
             return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
         }
         let before = trainer.step();
         trainer.run_steps(chunk, false)?;
+        cpu.record()?;
         let done = trainer.step() - before;
         trained_now += done;
         if let Some(b) = budget.as_mut() {
@@ -229,7 +252,7 @@ fn ensure_baseline_trained(
         progress.advance(done, done as f64 * step_seconds);
     }
     let train_seconds = started.elapsed().as_secs_f64();
-    let cpu_seconds = add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
+    let cpu_seconds = cpu.record()?;
     let info = DoneInfo {
         steps: total,
         train_seconds,
@@ -295,13 +318,13 @@ pub fn ensure_trained(
     let diagnostics_path = dir.join(files::DIAGNOSTICS);
     let mut trained_now = 0;
     let mut last_saved = trainer.step();
-    let cpu_start = csgn_nn::process_cpu_seconds();
+    let mut cpu = CpuMeter::start(&dir, resumed_from.is_none());
     while trainer.step() < total {
         if budget.is_some_and(|b| b == 0) {
             if last_saved != trainer.step() {
                 trainer.save_checkpoint()?;
             }
-            add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
+            cpu.record()?;
             return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
         }
         let log = trainer.train_step()?;
@@ -314,6 +337,7 @@ pub fn ensure_trained(
         }
         if step.is_multiple_of(config.training.checkpoint_every) || step == total {
             trainer.save_checkpoint()?;
+            cpu.record()?;
             last_saved = step;
         }
         trained_now += 1;
@@ -326,7 +350,7 @@ pub fn ensure_trained(
         ));
         progress.advance(1, step_seconds);
     }
-    let cpu_seconds = add_cpu_seconds(&dir, cpu_since(cpu_start), resumed_from.is_none())?;
+    let cpu_seconds = cpu.record()?;
     let logs = read_log(&dir)?;
     let train_seconds: f64 = logs.iter().map(|l| l.step_time_s).sum();
     let info = DoneInfo {
@@ -583,6 +607,43 @@ pub fn evaluate_run(
 #[cfg(test)]
 mod tests {
     use ndarray::Array4;
+
+    #[test]
+    fn the_cpu_meter_keeps_a_stopped_invocations_time_and_a_fresh_run_starts_at_zero() {
+        let dir = std::env::temp_dir().join(format!("xtask-cpu-meter-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // Spends at least 50 ms of CPU (the clock counts in ticks of 10 ms).
+        let burn = || {
+            let Some(start) = csgn_nn::process_cpu_seconds() else { return 0u64 };
+            let mut a = 0u64;
+            while csgn_nn::process_cpu_seconds().is_some_and(|now| now - start < 0.05) {
+                a = (0..100_000u64).fold(a, |a, i| a.wrapping_mul(31).wrapping_add(i * i));
+            }
+            a
+        };
+        // The first invocation records twice and is then stopped without a final record.
+        let mut first = super::CpuMeter::start(&dir, true);
+        std::hint::black_box(burn());
+        let after_one = first.record().unwrap();
+        std::hint::black_box(burn());
+        let after_two = first.record().unwrap();
+        if csgn_nn::process_cpu_seconds().is_none() {
+            assert_eq!(after_two, None, "no CPU clock: nothing is claimed");
+            return;
+        }
+        let (one, two) = (after_one.unwrap(), after_two.unwrap());
+        assert!(one > 0.0 && two > one, "{one} then {two}");
+        // A resumed invocation adds to the record; a fresh run starts it again.
+        let mut resumed = super::CpuMeter::start(&dir, false);
+        std::hint::black_box(burn());
+        let three = resumed.record().unwrap().unwrap();
+        assert!(three > two, "{two} then {three}");
+        let mut fresh = super::CpuMeter::start(&dir, true);
+        let restarted = fresh.record().unwrap().unwrap();
+        assert!(restarted < three, "a fresh run keeps {restarted} of the old {three}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn root_centred_moves_each_sequence_to_its_first_root_position() {
