@@ -6,13 +6,28 @@
 //! therefore sees either the old file or the complete new one, never a torn one; on any error, or
 //! when an [`AtomicFile`] is dropped without [`AtomicFile::commit`], the temporary file is removed
 //! and the target is untouched. A process killed mid-write leaves only a temporary file, which
-//! [`is_temporary_name`] recognises.
+//! [`is_temporary_name`] recognises and the next write of the same target removes (on Linux, when
+//! the process that made it is gone).
 //!
 //! The writer does not create folders: a missing parent is an error naming the target. Each crate
 //! maps [`WriteError`] into its own error type, keeping the path.
 //!
 //! The crate has no workspace dependencies, so that every crate (csgn-nn, csgn-data, csgn-viz and
 //! those above) can share it without a dependency between them.
+//!
+//! ```
+//! use std::io::Write;
+//!
+//! let dir = std::env::temp_dir().join(format!("csgn-fs-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! csgn_fs::write_atomic(dir.join("a.txt"), "whole").unwrap();
+//! let mut file = csgn_fs::AtomicFile::create(dir.join("b.txt")).unwrap();
+//! file.write_all(b"streamed").unwrap();
+//! assert!(!dir.join("b.txt").exists(), "nothing is visible before the commit");
+//! file.commit().unwrap();
+//! assert_eq!(std::fs::read_to_string(dir.join("b.txt")).unwrap(), "streamed");
+//! std::fs::remove_dir_all(&dir).unwrap();
+//! ```
 
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
@@ -58,6 +73,7 @@ impl AtomicFile {
     /// Creates the temporary file for `path` (in `path`'s folder, which must exist).
     pub fn create(path: impl AsRef<Path>) -> Result<AtomicFile, WriteError> {
         let path = path.as_ref().to_path_buf();
+        remove_stale_temporaries(&path);
         let tmp = temporary_path(&path);
         let file = fs::OpenOptions::new()
             .write(true)
@@ -149,6 +165,31 @@ fn temporary_path(path: &Path) -> PathBuf {
     match folder_of(path) {
         Some(dir) => dir.join(tmp),
         None => PathBuf::from(tmp),
+    }
+}
+
+/// Removes the temporary files `.NAME.tmp.PID.N` of target `path` left by processes that no longer
+/// run (killed mid-write). Only on Linux, where `/proc/PID` tells whether a process runs; a file
+/// that cannot be removed is left.
+fn remove_stale_temporaries(path: &Path) {
+    if !cfg!(target_os = "linux") || !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else { return };
+    let prefix = format!(".{name}.tmp.");
+    let dir = folder_of(path).unwrap_or(Path::new("."));
+    let Ok(entries) = fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file_name.strip_prefix(&prefix) else { continue };
+        let Some((pid, n)) = rest.split_once('.') else { continue };
+        let is_number = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+        if !is_number(pid) || !is_number(n) || pid == std::process::id().to_string() {
+            continue;
+        }
+        if !Path::new("/proc").join(pid).exists() {
+            let _ = fs::remove_file(entry.path());
+        }
     }
 }
 
@@ -246,6 +287,27 @@ mod tests {
             assert!(!is_temporary_name(not_ours), "{not_ours}");
         }
         assert!(is_temporary_name(".step-00000100.npz.tmp.123.0"));
+    }
+
+    #[test]
+    fn a_write_removes_its_targets_temporaries_from_dead_processes_only() {
+        let dir = scratch("stale");
+        // A process id above Linux's largest (4194304) has never run.
+        let dead = dir.join(".x.npy.tmp.4000000000.0");
+        let live = dir.join(format!(".x.npy.tmp.{}.99", std::process::id()));
+        let other = dir.join(".y.npy.tmp.4000000000.0");
+        for p in [&dead, &live, &other] {
+            fs::write(p, b"partial").unwrap();
+        }
+        write_atomic(dir.join("x.npy"), b"done").unwrap();
+        let left = entries(&dir);
+        if cfg!(target_os = "linux") {
+            assert!(!left.contains(&".x.npy.tmp.4000000000.0".to_string()), "{left:?}");
+        }
+        assert!(left.contains(&format!(".x.npy.tmp.{}.99", std::process::id())), "{left:?}");
+        assert!(left.contains(&".y.npy.tmp.4000000000.0".to_string()), "{left:?}");
+        assert_eq!(fs::read(dir.join("x.npy")).unwrap(), b"done");
+        let _ = fs::remove_dir_all(&dir);
     }
 
     #[test]
