@@ -93,8 +93,17 @@ pub struct RunSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SkeletonSection {
-    /// `ntu25`, `ntu25-stgcn-hands` or a path to a JSON/TOML skeleton spec.
+    /// `ntu25`, `ntu25-stgcn-hands`, `mmd46` or a path to a JSON/TOML skeleton spec.
     pub name: String,
+}
+
+/// The built-in skeleton names that [`SkeletonSection::build`] and [`skeleton_by_name`] know.
+pub const SKELETON_NAMES: [&str; 3] = ["ntu25", "ntu25-stgcn-hands", "mmd46"];
+
+/// The skeleton called `name`: a built-in one ([`SKELETON_NAMES`]) or a JSON/TOML spec file. The one
+/// lookup of every command that takes a skeleton name.
+pub fn skeleton_by_name(name: &str) -> Result<Skeleton> {
+    SkeletonSection { name: name.to_string() }.build()
 }
 
 impl SkeletonSection {
@@ -103,6 +112,7 @@ impl SkeletonSection {
         match self.name.as_str() {
             "ntu25" => Ok(Skeleton::ntu25()),
             "ntu25-stgcn-hands" => Ok(Skeleton::ntu25_stgcn_hands()),
+            "mmd46" => Ok(csgn_mmd::mmd46_skeleton()),
             path => {
                 let text = std::fs::read_to_string(path)
                     .map_err(|e| TrainError::io(path, "read the skeleton spec", &e))?;

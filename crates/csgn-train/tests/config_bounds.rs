@@ -78,3 +78,14 @@ fn betas_steps_and_run_names_are_checked() {
     let message = refused(&example_with("betas = [0.5, 0.999]", "betas = [0.5, 0.9, 0.1]"));
     assert!(message.starts_with("bad.toml: ") && message.contains("line "), "{message}");
 }
+
+#[test]
+fn every_built_in_skeleton_has_one_lookup_and_an_unknown_name_is_named() {
+    for name in csgn_train::config::SKELETON_NAMES {
+        let skeleton = csgn_train::config::skeleton_by_name(name).expect(name);
+        assert!(skeleton.n_joints() >= 25, "{name}");
+    }
+    assert_eq!(csgn_train::config::skeleton_by_name("mmd46").unwrap().n_joints(), 46);
+    let error = csgn_train::config::skeleton_by_name("no-such-skeleton").unwrap_err().to_string();
+    assert!(error.contains("no-such-skeleton"), "{error}");
+}

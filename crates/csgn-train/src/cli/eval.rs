@@ -17,7 +17,6 @@ use csgn_metrics::{
     Accuracy, ClipDataset, EvalConfig, Protocol, SnippetConfig, StgcnClassifier, StgcnConfig, evaluate,
     real_stats, train_classifier,
 };
-use csgn_train::config::SkeletonSection;
 use csgn_train::progress::Progress;
 use ndarray::{Array3, Array4, ArrayView3, Axis, s};
 use rand::SeedableRng;
@@ -269,12 +268,14 @@ pub fn classifier_split(
     }
 }
 
-/// Builds a skeleton by name: `ntu25`, `ntu25-stgcn-hands`, `mmd46`, or a JSON/TOML spec file.
+/// The skeleton named on the command line (`--skeleton`): a built-in name or a spec file.
 pub fn skeleton_by_name(name: &str) -> Result<Skeleton> {
-    if name == "mmd46" {
-        return Ok(csgn_mmd::mmd46_skeleton());
-    }
-    Ok(SkeletonSection { name: name.to_string() }.build()?)
+    csgn_train::config::skeleton_by_name(name).with_context(|| {
+        format!(
+            "--skeleton {name}: not {} or a readable spec file",
+            csgn_train::config::SKELETON_NAMES.join(", ")
+        )
+    })
 }
 
 /// What `csgn classifier train` writes next to the checkpoint (`CK.json`).

@@ -12,7 +12,7 @@ use csgn_viz::layout::{ntu25_rest_pose_2d, tree_layout};
 use csgn_viz::pyramid::{PyramidOptions, write_pyramid_svg};
 use ndarray::Array2;
 
-use super::render::skeleton_from_arg;
+use super::eval::skeleton_by_name;
 
 /// `csgn plot ...`.
 #[derive(Debug, Subcommand)]
@@ -127,7 +127,7 @@ pub fn run_curves(args: &CurvesArgs) -> Result<()> {
 /// Runs `csgn plot pyramid`.
 pub fn run_pyramid(args: &PyramidArgs) -> Result<()> {
     check_svg(&args.out)?;
-    let skeleton = skeleton_from_arg(&args.skeleton)?;
+    let skeleton = skeleton_by_name(&args.skeleton)?;
     let is_mmd46 = args.skeleton == "mmd46";
     let pyramid = if is_mmd46 { csgn_mmd::mmd46_pyramid() } else { GraphPyramid::build(&skeleton) };
     let positions: Array2<f32> = if skeleton.name().starts_with("ntu25") && skeleton.n_joints() == 25 {

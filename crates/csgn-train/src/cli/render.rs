@@ -3,12 +3,12 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use super::eval::skeleton_by_name;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csgn_data::{npy, stgcn};
 use csgn_graph::Skeleton;
 use csgn_mmd::{MMD46_CENTRE, MMD46_N_JOINTS, Mmd46Rig, PmdModel};
-use csgn_train::config::SkeletonSection;
 use csgn_viz::gif::{GifOptions, write_gif};
 use csgn_viz::html::{PlayerOptions, write_player};
 use csgn_viz::strip::{StripOptions, write_strip_png};
@@ -133,16 +133,6 @@ pub struct RenderArgs {
     /// HTML: keep the panels at --size instead of fitting them to the window.
     #[arg(long)]
     pub fixed_size: bool,
-}
-
-/// The skeleton named on the command line: a built-in name or a spec file.
-pub fn skeleton_from_arg(name: &str) -> Result<Skeleton> {
-    if name == "mmd46" {
-        return Ok(csgn_mmd::mmd46_skeleton());
-    }
-    SkeletonSection { name: name.to_string() }.build().with_context(|| {
-        format!("--skeleton {name}: not ntu25, ntu25-stgcn-hands, mmd46 or a readable spec file")
-    })
 }
 
 /// Parses `START:END` (either side may be empty).
@@ -275,7 +265,7 @@ fn views_line(requested: ViewMode, views: &[ViewMode]) -> String {
 
 /// Runs `csgn render`.
 pub fn run_render(args: &RenderArgs) -> Result<()> {
-    let skeleton = skeleton_from_arg(&args.skeleton)?;
+    let skeleton = skeleton_by_name(&args.skeleton)?;
     if args.n == 0 {
         bail!("--n must be at least 1");
     }
