@@ -173,6 +173,7 @@ pub fn base_config(settings: &ScaleSettings, data: &dataset::PreparedData, seed:
     t.lr = settings.lr;
     t.edge_margin = settings.edge_margin;
     t.critic_lr = settings.critic_lr;
+    t.betas = settings.betas;
     // The paper's head is left unset, so that configurations (and run hashes) of the scales that
     // keep it do not change. Quaternion data (MikuMikuDance) takes 4 output channels and the paper's
     // head: the kinematic head builds positions.
@@ -800,6 +801,9 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
             departures
                 .push(format!("samples from a moving average of G's weights (decay {})", s.generator_ema));
         }
+        if s.betas != plan::PAPER_BETAS {
+            departures.push(format!("Adam betas ({}, {})", s.betas.0, s.betas.1));
+        }
         notes.push(format!(
             "Recipe at this scale, where it departs from the paper (Adam 2e-4, 5 critic steps, coordinates, \
              no margin, G itself; chosen by `cargo xtask learning-curve`, BENCHMARKS.md): {}.",
@@ -899,12 +903,14 @@ fn write_outputs(
     let _ = writeln!(
         md,
         "- Generators: csgn-train preset `{}`, WGAN-GP ({} critic steps per generator step, penalty 10 towards \
-         norm 0.1, Adam {:e} (paper: 2e-4), betas 0.5/0.999; samples from a moving average of G's weights of \
-         decay {}), batch {}, {} steps, clips of {} frames, GP prior spectrum 0 ~ {} (Table 2's CSGN); {} \
-         distinct runs.\n",
+         norm 0.1, Adam {:e} (paper: 2e-4), betas {}/{} (paper: 0.5/0.999); samples from a moving average of \
+         G's weights of decay {}), batch {}, {} steps, clips of {} frames, GP prior spectrum 0 ~ {} (Table 2's \
+         CSGN); {} distinct runs.\n",
         s.preset,
         s.n_critic,
         s.lr,
+        s.betas.0,
+        s.betas.1,
         s.generator_ema,
         s.batch_size,
         s.steps,

@@ -72,7 +72,13 @@ pub struct ScaleSettings {
     /// snippets of held-out choreographies, so that a generator that repeats one action is seen
     /// (the paper's long-sequence claim); `false`: single-action clips, as the learning-curve study.
     pub long_choreographies: bool,
+    /// Adam's betas of every CSGN run (csgn-train's `training.betas`; the paper's (0.5, 0.999) except
+    /// where the learning-curve study measured another pair to learn faster).
+    pub betas: (f64, f64),
 }
+
+/// Adam's betas of the paper (section 6.1, "Implementation detail").
+pub const PAPER_BETAS: (f64, f64) = (0.5, 0.999);
 
 /// Frames of every synthetic choreography that the generators' training windows are cut from (8
 /// windows of 32 frames; 2 to 4 actions each).
@@ -135,6 +141,7 @@ impl ScaleSettings {
                 critic_lr: None,
                 temporal_kernel: None,
                 long_choreographies: true,
+                betas: PAPER_BETAS,
             },
             Scale::Default => ScaleSettings {
                 scale,
@@ -178,6 +185,12 @@ impl ScaleSettings {
                 // at 1000 (5.48); no recipe up to 3000 steps beat the frozen reference (2.17).
                 temporal_kernel: Some(9),
                 long_choreographies: true,
+                // Adam without momentum, (0, 0.9) as in the WGAN-GP paper (Gulrajani et al. 2017): in
+                // the study's session 7 the only recipe whose FID kept falling (6.22, 3.61, 3.32, 2.42
+                // at 250, 500, 1000, 1500 steps, against bones-kernel-9's 5.24 at 1000 and 4.79 at
+                // 2000), making 8 to 9 of the 12 actions, but with joints at 0.56-0.62 of the data's
+                // speed from 1000 steps on.
+                betas: (0.0, 0.9),
             },
             Scale::Paper => ScaleSettings {
                 scale,
@@ -206,6 +219,7 @@ impl ScaleSettings {
                 critic_lr: None,
                 temporal_kernel: None,
                 long_choreographies: true,
+                betas: PAPER_BETAS,
             },
         }
     }
