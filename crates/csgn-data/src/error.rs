@@ -106,6 +106,9 @@ pub fn excerpt(token: &str) -> String {
     out
 }
 
+/// The result type of csgn-data.
+pub type Result<T> = std::result::Result<T, DataError>;
+
 #[cfg(test)]
 mod tests {
     use super::{MAX_QUOTED_CHARS, excerpt};
@@ -127,6 +130,3 @@ mod tests {
         assert_eq!(excerpt("a\nb"), "a\\nb");
     }
 }
-
-/// The result type of csgn-data.
-pub type Result<T> = std::result::Result<T, DataError>;
