@@ -1,4 +1,5 @@
-//! The Bezier easing curves of VMD interpolation bytes (MMD.md "Interpolation").
+//! The Bezier easing curves of VMD interpolation bytes, as MMDAgent's MMD library (Nagoya Institute of
+//! Technology) reads them in `VMD.cpp`.
 
 /// The eased weight for the linear weight `w` in [0, 1] under the curve with control points
 /// `[x1, y1, x2, y2]` (each 0..=127, divided by 127): y(t) where x(t) = w, with

@@ -1,5 +1,6 @@
 //! Motion evaluation with MMD's semantics: key sampling, forward kinematics with the bone-type rules and
-//! leg IK by cyclic coordinate descent (MMD.md "VMD motion", "Forward kinematics", "Leg IK").
+//! leg IK by cyclic coordinate descent, as MMDAgent's MMD library (Nagoya Institute of Technology) does
+//! it in `VMD.cpp`, `MotionController.cpp`, `PMDBone.cpp` and `PMDIK.cpp`.
 //!
 //! Everything here works in the crate's right-handed frame: MMD's native frame (left-handed, +Y up, the
 //! model facing -Z, its left side at +X) mirrored in z, so positions are (x, y, -z) and quaternions
@@ -584,7 +585,7 @@ impl ModelEvaluator {
         world
     }
 
-    /// Solves IK chain `chain_idx` by cyclic coordinate descent (MMD.md "Leg IK"), changing the link
+    /// Solves IK chain `chain_idx` by cyclic coordinate descent (MMDAgent's `PMDIK.cpp`), changing the link
     /// rotations of `state` and refreshing `world` (which must be the forward kinematics of `state`).
     ///
     /// # Panics

@@ -4,10 +4,11 @@
 //! - Reading: [`PmdModel`] (header through the IK chains) and [`VmdMotion`] (every section; a file may end
 //!   after any complete section). Names are Shift-JIS [`MmdName`]s matched on their stored bytes, as MMD
 //!   does. Malformed or truncated files give an [`MmdError`] naming the file, section, record and field.
-//! - Evaluation: [`ModelEvaluator`] samples a motion on a model with MMD's semantics (MMD.md): keys grouped
-//!   by exact name and sorted, Bezier easing from the later key's interpolation bytes ([`bezier_ease`]),
-//!   slerp, holds before and after the keys, forward kinematics with the bone-type rules (5: copy, 9:
-//!   follow) and the model's IK chains by MMDAgent's cyclic coordinate descent with the knee rule.
+//! - Evaluation: [`ModelEvaluator`] samples a motion on a model with MMD's semantics (as MMDAgent's
+//!   `MotionController.cpp` does): keys grouped by exact name and sorted, Bezier easing from the later
+//!   key's interpolation bytes ([`bezier_ease`]), slerp, holds before and after the keys, forward
+//!   kinematics with the bone-type rules (5: copy, 9: follow) and the model's IK chains by MMDAgent's
+//!   cyclic coordinate descent with the knee rule.
 //! - The mmd46 joint set ([`MMD46_JOINTS`], [`mmd46_skeleton`], [`mmd46_pyramid`]: 46 -> 20 -> 4 -> 1,
 //!   the paper reports 46 -> 20 -> 5 -> 1 for its unpublished list) and [`Mmd46Rig::sample_motion`]:
 //!   local quaternions relative to the mmd46 parent (4, 46, T) with continuous signs, world positions

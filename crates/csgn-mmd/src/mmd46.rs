@@ -1,4 +1,4 @@
-//! The toolkit's 46-joint set "mmd46" (MMD.md), its skeleton and pyramid, and motion sampling into
+//! The toolkit's 46-joint set "mmd46" (defined here), its skeleton and pyramid, and motion sampling into
 //! (4, 46, T) quaternions, (3, 46, T) world positions and the centre trajectory.
 
 use csgn_graph::{GraphPyramid, Skeleton};

@@ -1,4 +1,4 @@
-//! PMD model reading (header through the IK chains), MMD.md "PMD model".
+//! PMD model reading (header through the IK chains), laid out as MMDAgent's `PMDFile.h` reads it.
 
 use std::path::Path;
 
@@ -59,7 +59,7 @@ pub fn bone_depths(parents: &[Option<usize>]) -> Result<Vec<usize>, usize> {
     Ok(depth)
 }
 
-/// The type byte of a PMD bone (MMD.md "Bone types").
+/// The type byte of a PMD bone (MMDAgent's `PMDFile.h`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BoneType {
     /// 0: rotates.

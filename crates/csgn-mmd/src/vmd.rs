@@ -1,4 +1,4 @@
-//! VMD motion reading and writing (every section), MMD.md "VMD motion".
+//! VMD motion reading and writing (every section), laid out as MMDAgent's `VMDFile.h` reads it.
 
 use std::path::Path;
 
@@ -77,8 +77,8 @@ pub struct VmdBoneKey {
 
 impl VmdBoneKey {
     /// The control points `[x1, y1, x2, y2]` (0..=127) of curve `curve` (0: X, 1: Y, 2: Z, 3: rotation),
-    /// read at bytes `16c`, `16c + 4`, `16c + 8`, `16c + 12` (MMD.md: the first row may hold a physics
-    /// flag in its bytes 2 and 3).
+    /// read at bytes `16c`, `16c + 4`, `16c + 8`, `16c + 12` (as MMDAgent reads it: the first row may hold
+    /// a physics flag in its bytes 2 and 3).
     pub fn curve(&self, curve: usize) -> [u8; 4] {
         let base = 16 * curve;
         [
