@@ -7,7 +7,9 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use common::TempDir;
+
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -17,23 +19,6 @@ use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewMode};
 use ndarray::Array3;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("csgn-viz-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// A moving NTU-25 rest pose (x sways), with joint 3 missing in odd frames.
 fn sequence(n_frames: usize, phase: f32) -> Array3<f32> {

@@ -1,32 +1,15 @@
 //! Cameras, animated GIFs and strips: known projections, decoded frames, bone pixels, NaN handling,
 //! caps and determinism.
 
-use std::path::PathBuf;
+mod common;
 
+use common::TempDir;
 use csgn_graph::Skeleton;
 use csgn_viz::gif::{GifOptions, GridLayout, gif_framing, write_gif};
 use csgn_viz::strip::{StripOptions, strip_frames, write_strip_png};
 use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewFit, VizError, panel_colour};
 use ndarray::{Array3, s};
 use proptest::prelude::*;
-
-/// A fresh temporary folder, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("csgn-viz-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// A chain skeleton of `n` joints.
 fn chain(n: usize) -> Skeleton {

@@ -4,9 +4,9 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use common::{FIGURE_HEIGHT, camera, stander, walker};
+use common::{FIGURE_HEIGHT, TempDir, camera, stander, walker};
 use csgn_graph::Skeleton;
 use csgn_viz::gif::{GifOptions, GridLayout, gif_framing, write_gif};
 use csgn_viz::strip::{StripOptions, write_strip_png};
@@ -21,23 +21,6 @@ const GOLDEN_PNG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/shared
 
 /// Height of the strip's header row (frame numbers).
 const STRIP_HEADER: u32 = 16;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("csgn-viz-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// The walker (60 frames) and the stander (45 frames).
 fn scene() -> (Array3<f32>, Array3<f32>) {

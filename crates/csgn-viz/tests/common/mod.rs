@@ -1,9 +1,31 @@
-//! The scene of the view tests: a 1.7 m NTU-25 figure walking 10 m and one standing still metres away.
+//! Shared by the csgn-viz tests: a temporary folder, and the scene of the view tests (a 1.7 m NTU-25
+//! figure walking 10 m and one standing still metres away).
 
 #![allow(dead_code)]
 
+use std::path::PathBuf;
+
 use csgn_viz::{Camera, Projection, UpAxis};
 use ndarray::Array3;
+
+/// A fresh temporary folder, removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    /// `csgn-viz-<name>-<pid>` in the system's temporary folder, emptied.
+    pub fn new(name: &str) -> TempDir {
+        let dir = std::env::temp_dir().join(format!("csgn-viz-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
 
 /// The figure's height in metres.
 pub const FIGURE_HEIGHT: f32 = 1.7;
