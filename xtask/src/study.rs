@@ -77,7 +77,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 22] = [
+pub const RECIPES: [Recipe; 27] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -240,9 +240,56 @@ pub const RECIPES: [Recipe; 22] = [
         name: "bones-kernel-9-beta1-0",
         description: "the kinematic head, the temporal kernel of 9 and Adam without momentum, betas (0, 0.9) \
                       as in the WGAN-GP paper (Gulrajani et al. 2017), instead of (0.5, 0.999)",
+        apply: beta1_0,
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-64",
+        description: "`bones-kernel-9-beta1-0` on clips of 64 frames (4 latent steps) in batches of 8, the \
+                      same frames per batch: G learns from latent sequences that vary in time, not from the \
+                      zero padding of 2 latent steps",
         apply: |c| {
-            kernel_9(c);
-            c.training.betas = (0.0, 0.9);
+            beta1_0(c);
+            set_clip_frames(c, 64);
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128",
+        description: "`bones-kernel-9-beta1-0` on clips of 128 frames (8 latent steps) in batches of 4, the \
+                      same frames per batch",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8",
+        description: "`bones-kernel-9-beta1-0` on clips of 128 frames in batches of 8: twice the frames, and \
+                      the CPU time, of a default step",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.batch_size = 8;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128` with the training seed 2 instead of 1 (G's, D's and H's \
+                      initial weights, the latent draws and the batch order; data and classifier unchanged): \
+                      the spread of one recipe's trajectory",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.run.seed = 2;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-64-margin",
+        description: "`bones-kernel-9-beta1-0-len-64` with the training margin: G generates 2 latent steps \
+                      beyond each end of every clip and the critic sees the middle 64 frames",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 64);
+            margin(c);
         },
     },
     Recipe {
@@ -260,6 +307,18 @@ pub const RECIPES: [Recipe; 22] = [
 fn kernel_9(config: &mut TrainConfig) {
     bones(config);
     config.model.temporal_kernel = Some(9);
+}
+
+fn beta1_0(config: &mut TrainConfig) {
+    kernel_9(config);
+    config.training.betas = (0.0, 0.9);
+}
+
+/// Clips of `frames` frames in batches of `16 * 32 / frames` clips: the frames of a batch, and so the
+/// CPU time of a step, stay those of the default scale.
+fn set_clip_frames(config: &mut TrainConfig, frames: usize) {
+    config.data.seq_len = frames;
+    config.training.batch_size = (16 * 32 / frames).max(1);
 }
 
 fn ttur(config: &mut TrainConfig) {
