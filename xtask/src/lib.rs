@@ -559,10 +559,13 @@ fn calibration_row(
 /// The budget of run `idx` of the plan (`untrained`: its step-0 state, nothing trained).
 fn run_budget(plan: &Plan, idx: usize, statuses: &[TrainStatus], untrained: bool) -> report::Budget {
     let spec = &plan.runs[idx];
-    let (steps, batch, n_critic) = match &spec.kind {
-        plan::RunKind::Csgn(config) => {
-            (config.training.steps, config.training.batch_size, Some(config.training.n_critic))
-        }
+    let (steps, batch, frames, n_critic) = match &spec.kind {
+        plan::RunKind::Csgn(config) => (
+            config.training.steps,
+            config.training.batch_size,
+            config.data.seq_len,
+            Some(config.training.n_critic),
+        ),
         plan::RunKind::Baseline(config) => {
             use csgn_train::baselines::ModelSpec;
             let n_critic = match &config.model {
@@ -570,13 +573,13 @@ fn run_budget(plan: &Plan, idx: usize, statuses: &[TrainStatus], untrained: bool
                 ModelSpec::TwoStage(m) => Some(m.n_critic),
                 ModelSpec::Erd(_) | ModelSpec::AcLstm(_) => None,
             };
-            (config.training.steps, config.training.batch_size, n_critic)
+            (config.training.steps, config.training.batch_size, config.seq_len(), n_critic)
         }
     };
     if untrained {
-        return report::Budget::new(0, batch, n_critic);
+        return report::Budget::new(0, batch, frames, n_critic);
     }
-    let mut budget = report::Budget::new(steps, batch, n_critic);
+    let mut budget = report::Budget::new(steps, batch, frames, n_critic);
     if let Some(TrainStatus::Done { info, .. }) = statuses.get(idx) {
         budget.cpu_seconds = info.cpu_seconds;
         budget.wall_seconds = Some(info.train_seconds);
@@ -765,8 +768,8 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
     }
     if s.scale != Scale::Paper {
         notes.push(format!(
-            "Scale `{}`: {} preset{}, {} generator steps per CSGN run ({} per baseline run: equal generator \
-             clips seen), N = {} and M = {} instead of the paper's full model, 50 epochs and N = M = 1000.",
+            "Scale `{}`: {} preset{}, {} generator steps per CSGN run ({} per baseline run: equal frames seen \
+             by the generators), N = {} and M = {} instead of the paper's full model, 50 epochs and N = M = 1000.",
             s.scale,
             s.preset,
             s.temporal_kernel.map_or(String::new(), |k| format!(" with a temporal kernel of {k}")),

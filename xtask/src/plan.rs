@@ -80,20 +80,36 @@ pub struct ScaleSettings {
 /// Adam's betas of the paper (section 6.1, "Implementation detail").
 pub const PAPER_BETAS: (f64, f64) = (0.5, 0.999);
 
-/// Frames of every synthetic choreography that the generators' training windows are cut from (8
-/// windows of 32 frames; 2 to 4 actions each).
+/// Frames of every synthetic choreography that the generators' training windows are cut from (2
+/// windows of 128 frames at the default scale, 8 of 32 at the quick scale; 2 to 4 actions each).
 pub const CHOREOGRAPHY_FRAMES: usize = 256;
 
 /// Generator steps of every CSGN run at the default scale.
 pub const DEFAULT_STEPS: u64 = 1000;
 
+/// Clips per CSGN batch at the default scale.
+pub const DEFAULT_BATCH: usize = 4;
+
+/// Frames per CSGN training clip at the default scale (8 latent steps).
+pub const DEFAULT_CLIP_FRAMES: usize = 128;
+
 /// Clips per batch of the tiny baselines (csgn-train's `BaselineConfig::preset(_, "tiny", ..)`).
 pub const TINY_BASELINE_BATCH: usize = 8;
 
-/// Baseline steps that let a baseline generator see as many training clips as a CSGN generator
-/// trained `steps` steps of `batch` clips: `ceil(steps batch / baseline_batch)`.
-pub const fn equal_clips_steps(steps: u64, batch: usize, baseline_batch: usize) -> u64 {
-    (steps * batch as u64).div_ceil(baseline_batch as u64)
+/// Frames per training clip of the tiny ERD, acLSTM and Two-Stage baselines (HP-GAN's are 30).
+pub const TINY_BASELINE_FRAMES: usize = 32;
+
+/// Baseline steps that let a baseline generator see as many training frames as a CSGN generator
+/// trained `steps` steps of `batch` clips of `frames` frames:
+/// `ceil(steps batch frames / (baseline_batch baseline_frames))`.
+pub const fn equal_frames_steps(
+    steps: u64,
+    batch: usize,
+    frames: usize,
+    baseline_batch: usize,
+    baseline_frames: usize,
+) -> u64 {
+    (steps * (batch * frames) as u64).div_ceil((baseline_batch * baseline_frames) as u64)
 }
 
 /// Frames per evaluation snippet (paper section 6.1).
@@ -130,7 +146,7 @@ impl ScaleSettings {
                 classifier_epochs: 8,
                 classifier_clips: 600,
                 real_clips: 240,
-                baseline_steps: equal_clips_steps(100, 16, TINY_BASELINE_BATCH),
+                baseline_steps: equal_frames_steps(100, 16, 32, TINY_BASELINE_BATCH, TINY_BASELINE_FRAMES),
                 generator_ema: 0.9,
                 // Adam 1e-3 as at the default scale: with the clean classifier clips of 2026-12-17 the
                 // paper's 2e-4 left the 100-step generator behind the untrained one (FID short 44.3
@@ -147,9 +163,14 @@ impl ScaleSettings {
                 scale,
                 preset: "tiny".into(),
                 steps: DEFAULT_STEPS,
-                batch_size: 16,
+                // Clips of 128 frames (8 latent steps) in batches of 4, the frames and CPU time per step
+                // of the earlier 16 clips of 32: at 32 frames G's latent sequence has 2 steps and every
+                // output frame lies in the zero padding of its temporal convolutions, so G learned
+                // motion that only the sequence ends drive, and long samples slowed to 0.47-0.62 of the
+                // data's speed (the learning-curve study, session 8: `bones-kernel-9-beta1-0-len-128`).
+                batch_size: DEFAULT_BATCH,
                 n_critic: 5,
-                seq_len: 32,
+                seq_len: DEFAULT_CLIP_FRAMES,
                 generator_clips: 512,
                 checkpoint_every: 50,
                 diagnostics_every: 50,
@@ -162,9 +183,16 @@ impl ScaleSettings {
                 classifier_epochs: 8,
                 classifier_clips: 600,
                 real_clips: 240,
-                // Equal generator clips seen (the budget rule of Table 2): CSGN's G sees batch 16 per
-                // step, the tiny baselines 8 (`TINY_BASELINE_BATCH`).
-                baseline_steps: equal_clips_steps(DEFAULT_STEPS, 16, TINY_BASELINE_BATCH),
+                // Equal generator frames seen (the budget rule of Table 2): CSGN's G sees 4 clips of
+                // 128 frames per step, the tiny baselines 8 of 32 (`TINY_BASELINE_BATCH`,
+                // `TINY_BASELINE_FRAMES`).
+                baseline_steps: equal_frames_steps(
+                    DEFAULT_STEPS,
+                    DEFAULT_BATCH,
+                    DEFAULT_CLIP_FRAMES,
+                    TINY_BASELINE_BATCH,
+                    TINY_BASELINE_FRAMES,
+                ),
                 generator_ema: 0.99,
                 // Measured 2026-12-12 (seed 1, the tiny preset, 200 steps): 1e-3 gives FID 12.7 / 13.3 /
                 // 21.8 and a length-weighted bone error of 0.59 where the paper's 2e-4 gives 12.8 / 25.1
@@ -729,7 +757,7 @@ mod budget_tests {
     use csgn_train::config::SkeletonSection;
     use csgn_train::data::DataSource;
 
-    use super::{ScaleSettings, TINY_BASELINE_BATCH, equal_clips_steps};
+    use super::{ScaleSettings, TINY_BASELINE_BATCH, TINY_BASELINE_FRAMES, equal_frames_steps};
     use crate::options::Scale;
 
     #[test]
@@ -750,11 +778,11 @@ mod budget_tests {
         for scale in [Scale::Quick, Scale::Default] {
             let s = ScaleSettings::of(scale);
             assert_eq!(
-                s.baseline_steps * TINY_BASELINE_BATCH as u64,
-                s.steps * s.batch_size as u64,
-                "{scale:?}"
+                s.baseline_steps * (TINY_BASELINE_BATCH * TINY_BASELINE_FRAMES) as u64,
+                s.steps * (s.batch_size * s.seq_len) as u64,
+                "{scale:?}: equal frames seen"
             );
         }
-        assert_eq!(equal_clips_steps(3, 5, 4), 4, "rounded up");
+        assert_eq!(equal_frames_steps(3, 5, 2, 4, 2), 4, "rounded up");
     }
 }

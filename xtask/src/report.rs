@@ -273,19 +273,24 @@ pub struct RowResult {
     pub fid_inf_cells: Vec<Cell>,
 }
 
-/// What a generator row's training cost: steps, clips seen and CPU time.
+/// What a generator row's training cost: steps, clips and frames seen and CPU time.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Budget {
     /// Generator steps.
     pub steps: u64,
     /// Clips per batch.
     pub batch_size: usize,
+    /// Frames per training clip.
+    pub clip_frames: usize,
     /// Critic steps per generator step (absent for the autoregressive baselines, which have no critic).
     pub n_critic: Option<usize>,
     /// Clips the generator saw: `steps * batch`.
     pub generator_clips: u64,
     /// Clips the critic saw: `steps * batch * n_critic`.
     pub critic_clips: Option<u64>,
+    /// Frames the generator produced for its updates: `steps * batch * clip_frames` (the budget rule
+    /// of Table 2 holds this equal).
+    pub generator_frames: u64,
     /// CPU-seconds of training (user + system, all threads), when recorded for the whole run.
     pub cpu_seconds: Option<f64>,
     /// Wall-clock seconds of training.
@@ -293,15 +298,18 @@ pub struct Budget {
 }
 
 impl Budget {
-    /// The budget of `steps` generator steps at `batch_size` clips with `n_critic` critic steps each.
-    pub fn new(steps: u64, batch_size: usize, n_critic: Option<usize>) -> Budget {
+    /// The budget of `steps` generator steps at `batch_size` clips of `clip_frames` frames with
+    /// `n_critic` critic steps each.
+    pub fn new(steps: u64, batch_size: usize, clip_frames: usize, n_critic: Option<usize>) -> Budget {
         let generator_clips = steps * batch_size as u64;
         Budget {
             steps,
             batch_size,
+            clip_frames,
             n_critic,
             generator_clips,
             critic_clips: n_critic.map(|k| generator_clips * k as u64),
+            generator_frames: generator_clips * clip_frames as u64,
             cpu_seconds: None,
             wall_seconds: None,
         }
@@ -763,27 +771,31 @@ pub fn to_markdown(table: &TableResult) -> String {
     if !budgeted.is_empty() {
         let _ = writeln!(
             out,
-            "\nBudgets of the generator rows (repeat 0's run): generator steps, clips per batch, critic steps per \
-             generator step, clips the generator saw (steps x batch), clips the critic saw (steps x batch x \
-             critic steps; the autoregressive baselines have no critic), and the CPU-seconds (all threads) and \
-             wall-clock seconds of training where the run recorded them.\n"
+            "\nBudgets of the generator rows (repeat 0's run): generator steps, clips per batch, frames per clip, \
+             critic steps per generator step, clips the generator saw (steps x batch), frames the generator \
+             saw (steps x batch x frames; the rule that Table 2 holds equal), clips the critic saw (steps x \
+             batch x critic steps; the autoregressive baselines have no critic), and the CPU-seconds (all \
+             threads) and wall-clock seconds of training where the run recorded them.\n"
         );
         let _ = writeln!(
             out,
-            "| Row | steps | batch | critic steps | clips seen by G | clips seen by the critic | CPU-s | wall-s |"
+            "| Row | steps | batch | frames per clip | critic steps | clips seen by G | frames seen by G | clips \
+             seen by the critic | CPU-s | wall-s |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
         let dash = || "—".to_string();
         let seconds = |s: Option<f64>| s.map_or("not recorded".to_string(), |s| format!("{s:.0}"));
         for (row, b) in budgeted {
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 row.label,
                 b.steps,
                 b.batch_size,
+                b.clip_frames,
                 b.n_critic.map_or_else(dash, |k| k.to_string()),
                 b.generator_clips,
+                b.generator_frames,
                 b.critic_clips.map_or_else(dash, |c| c.to_string()),
                 if b.steps == 0 { dash() } else { seconds(b.cpu_seconds) },
                 if b.steps == 0 { dash() } else { seconds(b.wall_seconds) },

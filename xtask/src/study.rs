@@ -69,6 +69,7 @@ fn before_study(config: &mut TrainConfig) {
     t.lr_halflife = None;
     t.pack = 1;
     t.critic_velocities = false;
+    t.critic_minibatch_std = 0;
     t.betas = (0.5, 0.999);
 }
 
@@ -77,7 +78,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 27] = [
+pub const RECIPES: [Recipe; 28] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -290,6 +291,17 @@ pub const RECIPES: [Recipe; 27] = [
             beta1_0(c);
             set_clip_frames(c, 64);
             margin(c);
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-mbstd-4",
+        description: "`bones-kernel-9-beta1-0-len-128` with a critic that also reads the standard deviation of \
+                      its features over each batch of 4 inputs (minibatch standard deviation, Karras et al. \
+                      2018)",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.critic_minibatch_std = 4;
         },
     },
     Recipe {

@@ -11,7 +11,7 @@ use xtask::plan::ScaleSettings;
 use xtask::study::{self, Point, StudyOptions};
 
 /// The study's recipe that the default scale trains.
-const DEFAULT_RECIPE: &str = "bones-kernel-9-beta1-0";
+const DEFAULT_RECIPE: &str = "bones-kernel-9-beta1-0-len-128";
 
 #[test]
 fn the_default_scale_trains_the_chosen_recipe() -> Result<()> {

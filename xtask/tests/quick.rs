@@ -40,11 +40,16 @@ fn quick_steps() -> u64 {
     xtask::plan::ScaleSettings::of(Scale::Quick).steps
 }
 
-/// Generator steps of every quick-scale baseline run: as many generator clips as a CSGN run sees.
+/// Generator steps of every quick-scale baseline run: as many generator frames as a CSGN run sees.
 fn quick_baseline_steps() -> u64 {
     let settings = xtask::plan::ScaleSettings::of(Scale::Quick);
-    let steps =
-        xtask::plan::equal_clips_steps(settings.steps, settings.batch_size, xtask::plan::TINY_BASELINE_BATCH);
+    let steps = xtask::plan::equal_frames_steps(
+        settings.steps,
+        settings.batch_size,
+        settings.seq_len,
+        xtask::plan::TINY_BASELINE_BATCH,
+        xtask::plan::TINY_BASELINE_FRAMES,
+    );
     assert_eq!(settings.baseline_steps, steps);
     steps
 }
@@ -323,11 +328,12 @@ fn calibration_rows_intervals_budgets_and_the_verdict_are_written() {
         let fid =
             |label: &str| table.row(label).unwrap().cell(&table.columns, column).unwrap().value().unwrap();
         assert!(fid("real, held out") < fid("real, first frame frozen"), "{}", table.table);
-        // Budgets of the trained rows: steps, clips seen and (on Linux) CPU-seconds.
+        // Budgets of the trained rows: steps, clips and frames seen and (on Linux) CPU-seconds.
         let csgn = table.row("CSGN").or_else(|| table.row("0 ~ 10")).expect("a CSGN row");
         let budget = csgn.budget.as_ref().expect("a budget");
         assert_eq!(budget.steps, quick_steps());
         assert_eq!(budget.generator_clips, quick_steps() * budget.batch_size as u64);
+        assert_eq!(budget.generator_frames, budget.generator_clips * budget.clip_frames as u64);
         assert_eq!(budget.critic_clips, Some(budget.generator_clips * budget.n_critic.unwrap() as u64));
         if cfg!(target_os = "linux") {
             assert!(budget.cpu_seconds.is_some_and(|s| s > 0.0), "{budget:?}");

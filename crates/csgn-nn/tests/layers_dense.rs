@@ -199,3 +199,42 @@ fn initialisers_have_the_right_spread() {
         Init::KaimingNormal { gain: 1.0 }.sample(&[5, 4], &mut ChaCha8Rng::seed_from_u64(7));
     assert_eq!(a1, a2);
 }
+
+#[test]
+fn minibatch_stddev_appends_each_groups_mean_standard_deviation() {
+    use csgn_nn::nn::minibatch_stddev;
+    // Six samples in groups of 3: sample n is in group n mod 2.
+    let x = filled(&[6, 2, 3], 5);
+    let out = minibatch_stddev(&Tensor::from_array(x.clone()), 4).to_array();
+    assert_eq!(out.shape(), &[6, 3, 3], "4 does not divide 6: groups of 3");
+    for n in 0..6 {
+        let members: Vec<usize> = (0..6).filter(|m| m % 2 == n % 2).collect();
+        let mut sum = 0.0;
+        for c in 0..2 {
+            for t in 0..3 {
+                let values: Vec<f64> = members.iter().map(|&m| x[[m, c, t]]).collect();
+                let mean = values.iter().sum::<f64>() / 3.0;
+                let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 3.0;
+                sum += (var + 1e-8).sqrt();
+            }
+        }
+        for t in 0..3 {
+            assert!((out[[n, 2, t]] - sum / 6.0).abs() < 1e-12, "sample {n}");
+            for c in 0..2 {
+                assert_eq!(out[[n, c, t]], x[[n, c, t]]);
+            }
+        }
+    }
+    // A group of one sample has no spread.
+    let single = minibatch_stddev(&Tensor::from_array(x.clone()), 1).to_array();
+    assert!(single.slice(ndarray::s![.., 2, ..]).iter().all(|&v| (v - 1e-4).abs() < 1e-12));
+}
+
+#[test]
+fn minibatch_stddev_first_and_second_derivatives() {
+    use csgn_nn::nn::minibatch_stddev;
+    let x = filled(&[4, 2, 3], 11);
+    let f = |p: &[Tensor<f64>]| minibatch_stddev(&p[0], 2).square();
+    check_gradients(f, std::slice::from_ref(&x), 1e-6, 1e-5, 1e-7).unwrap();
+    check_second_order(f, &[x], 1e-5, 1e-4, 1e-6).unwrap();
+}

@@ -52,6 +52,7 @@ lr = 0.0002
 # lr_halflife = 500            # halve every learning rate each 500 generator steps; default: constant
 # pack = 2                     # the critic judges 2 clips at a time (PacGAN); default: 1, the paper
 # critic_velocities = true     # the critic also reads joint velocities; default: false, the paper
+# critic_minibatch_std = 4      # the critic sees each group of 4 inputs' feature spread; default: 0, off
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
@@ -249,6 +250,9 @@ fn one() -> usize {
 /// The largest `training.pack` accepted.
 pub const MAX_PACK: usize = 8;
 
+/// The largest `training.critic_minibatch_std` group.
+pub const MAX_MINIBATCH_STD: usize = 64;
+
 fn default_single_scale() -> f64 {
     1.0
 }
@@ -320,6 +324,14 @@ pub struct TrainingSection {
     /// paper. Left out of the serialised configuration when `false`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub critic_velocities: bool,
+    /// Samples per minibatch-standard-deviation group of the critic (Karras et al., "Progressive
+    /// Growing of GANs", ICLR 2018, section 3): before its last layer the critic appends, as one more
+    /// channel, the mean standard deviation of its features over each group of this many inputs
+    /// (csgn-nn's `minibatch_stddev`), so that a generator that drops actions shows in its batches'
+    /// lack of variety. 0: off, the paper. At most [`MAX_MINIBATCH_STD`]. Left out of the serialised
+    /// configuration when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub critic_minibatch_std: usize,
     /// Adam betas (0.5, 0.999); exactly two values, each in `[0, 1)`.
     #[serde(deserialize_with = "two_betas")]
     pub betas: (f64, f64),
@@ -497,6 +509,12 @@ impl TrainConfig {
                      receptive field",
                     t.edge_margin
                 ),
+            ));
+        }
+        if t.critic_minibatch_std > MAX_MINIBATCH_STD {
+            return Err(TrainError::config(
+                "training.critic_minibatch_std",
+                format!("must be at most {MAX_MINIBATCH_STD} (0: off), got {}", t.critic_minibatch_std),
             ));
         }
         if !(1..=MAX_PACK).contains(&t.pack) || !t.batch_size.is_multiple_of(t.pack) {

@@ -507,6 +507,7 @@ impl Trainer {
         let critic_model = ModelConfig {
             out_channels: model.out_channels * per_clip * config.training.pack,
             output: OutputHead::Coordinates,
+            critic_minibatch_std: config.training.critic_minibatch_std,
             ..model.clone()
         };
         let critic = Encoder::new(

@@ -281,3 +281,45 @@ fn a_packed_critic_reads_pairs_of_clips_and_trains() -> Result<()> {
     assert!(error.contains("critic_velocities") && error.contains("do not move"), "{error}");
     Ok(())
 }
+
+#[test]
+fn a_minibatch_std_critic_scores_each_input_with_its_groups_spread() -> Result<()> {
+    use csgn_train::model::{Encoder, EncoderHead};
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let config = ModelConfig { critic_minibatch_std: 2, ..ModelConfig::preset("tiny").unwrap() };
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let critic = Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 32 }, &mut rng)?;
+    let x = Tensor::<f32>::randn(&[4, 3, 32, 25], &mut rng);
+    let before = critic.forward(&x).to_array();
+    // Groups of 2: samples 0 and 2 share a group, 1 and 3 the other. Changing sample 2 moves the
+    // critic's value of sample 0 (its spread changed) but not of samples 1 and 3.
+    let mut moved = x.to_array();
+    moved.slice_mut(ndarray::s![2, .., .., ..]).mapv_inplace(|v| 100.0 * v + 5.0);
+    let after = critic.forward(&Tensor::from_array(moved)).to_array();
+    assert_ne!(before[0], after[0]);
+    assert_eq!((before[1], before[3]), (after[1], after[3]));
+    // The last layer reads one more channel per temporal position.
+    let plain = Encoder::new(
+        &ModelConfig::preset("tiny").unwrap(),
+        &pyramid,
+        EncoderHead::Critic { seq_len: 32 },
+        &mut rng,
+    )?;
+    let fc_inputs =
+        |e: &Encoder| e.parameters().into_iter().find(|(n, _)| n == "fc.weight").unwrap().1.shape()[1];
+    assert_eq!(fc_inputs(&critic), fc_inputs(&plain) + 2, "2 temporal positions at 32 frames");
+
+    // Through the configuration: serialised only when on, bounded, and a training step runs.
+    let tmp = TempDir::new("minibatch-std");
+    let mut config = tiny_config(&tmp.0, "mbstd");
+    assert!(!config.to_toml_string().contains("critic_minibatch_std"));
+    config.training.critic_minibatch_std = 4;
+    assert!(config.to_toml_string().contains("critic_minibatch_std = 4"));
+    let mut trainer = Trainer::new(config.clone(), None, &[])?;
+    let log = trainer.train_step()?;
+    assert!(log.critic_loss.is_finite() && log.grad_norm > 0.0, "{log:?}");
+    config.training.critic_minibatch_std = 65;
+    let error = config.validate().unwrap_err().to_string();
+    assert!(error.contains("training.critic_minibatch_std"), "{error}");
+    Ok(())
+}

@@ -547,3 +547,36 @@ pub fn batch_norm_input_grad<T: Float>(
     let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
     input_grad_with(x, gamma, g, &stats, eps, None)
 }
+
+/// The minibatch standard deviation of Karras et al. ("Progressive Growing of GANs", ICLR 2018,
+/// section 3), composed: the batch of `x` `(N, C, ...)` is split into `N / g` groups of `g` samples,
+/// sample `n` in group `n mod (N / g)`, where `g` is the largest divisor of `N` not above `group`;
+/// for each group `s = mean_{c, ...} sqrt(var_group(x) + 1e-8)` (the population variance over the
+/// group's samples, per feature), and `s` is appended to every sample of the group as one more
+/// channel: the output is `(N, C + 1, ...)`. A critic that reads it can see how varied a batch is,
+/// which counters dropped modes. With `g = 1` the appended channel is `sqrt(1e-8)`.
+///
+/// Panics if `x` has fewer than two axes or `group` is 0.
+pub fn minibatch_stddev<T: Float>(x: &Tensor<T>, group: usize) -> Tensor<T> {
+    assert!(
+        x.ndim() >= 2 && group > 0,
+        "minibatch_stddev: expected an (N, C, ...) input and a group, got {:?}",
+        x.shape()
+    );
+    let shape = x.shape().to_vec();
+    let n = shape[0];
+    let g = (1..=group.min(n)).rev().find(|g| n.is_multiple_of(*g)).unwrap_or(1);
+    let mut grouped = vec![g, n / g];
+    grouped.extend_from_slice(&shape[1..]);
+    let y = x.reshape(&grouped);
+    let centred = y.sub(&y.mean(&[0], true));
+    let sd = centred.square().mean(&[0], true).add_scalar(T::from_f64(1e-8)).sqrt();
+    let feature_axes: Vec<usize> = (2..grouped.len()).collect();
+    let s = sd.mean(&feature_axes, true);
+    let mut channel = grouped.clone();
+    channel[2] = 1;
+    let mut out_shape = shape.clone();
+    out_shape[1] = 1;
+    let s = s.broadcast_to(&channel).reshape(&out_shape);
+    Tensor::concat(&[x.clone(), s], 1)
+}

@@ -2,7 +2,7 @@
 
 use csgn_graph::{DownsampleMode, GraphPyramid, to_f32};
 use csgn_nn::Tensor;
-use csgn_nn::nn::{Linear, Module, Parameter, VertexMap, prefixed};
+use csgn_nn::nn::{Linear, Module, Parameter, VertexMap, minibatch_stddev, prefixed};
 use rand::Rng;
 
 use super::generator::{GraphUp, plan_blocks};
@@ -63,6 +63,7 @@ pub struct Encoder {
     slope: f32,
     factor: usize,
     in_channels: usize,
+    minibatch_group: usize,
 }
 
 impl Encoder {
@@ -122,9 +123,14 @@ impl Encoder {
             };
             blocks.push(EncoderBlock { conv, coarsen, activation: !(last && head == EncoderHead::Inverse) });
         }
+        let minibatch_group = match head {
+            EncoderHead::Critic { .. } => config.critic_minibatch_std,
+            EncoderHead::Inverse => 0,
+        };
         let fc = match head {
             EncoderHead::Critic { seq_len } => {
-                Some(Linear::new(widths[n_blocks - 1] * (seq_len / factor), 1, true, rng))
+                let features = widths[n_blocks - 1] + usize::from(minibatch_group > 0);
+                Some(Linear::new(features * (seq_len / factor), 1, true, rng))
             }
             EncoderHead::Inverse => None,
         };
@@ -136,6 +142,7 @@ impl Encoder {
             slope: config.leaky_slope as f32,
             factor,
             in_channels: config.out_channels,
+            minibatch_group,
         })
     }
 
@@ -177,6 +184,9 @@ impl Encoder {
                     "Encoder::forward: the critic takes {seq_len} frames, got {:?}",
                     x.shape()
                 );
+                if self.minibatch_group > 0 {
+                    h = minibatch_stddev(&h, self.minibatch_group);
+                }
                 let flat: usize = h.shape()[1..].iter().product();
                 fc.forward(&h.reshape(&[n_batch, flat])).reshape(&[n_batch])
             }
