@@ -88,7 +88,7 @@ pub const CHOREOGRAPHY_FRAMES: usize = 256;
 pub const DEFAULT_STEPS: u64 = 1000;
 
 /// Clips per CSGN batch at the default scale.
-pub const DEFAULT_BATCH: usize = 4;
+pub const DEFAULT_BATCH: usize = 8;
 
 /// Frames per CSGN training clip at the default scale (8 latent steps).
 pub const DEFAULT_CLIP_FRAMES: usize = 128;
@@ -163,11 +163,15 @@ impl ScaleSettings {
                 scale,
                 preset: "tiny".into(),
                 steps: DEFAULT_STEPS,
-                // Clips of 128 frames (8 latent steps) in batches of 4, the frames and CPU time per step
-                // of the earlier 16 clips of 32: at 32 frames G's latent sequence has 2 steps and every
-                // output frame lies in the zero padding of its temporal convolutions, so G learned
-                // motion that only the sequence ends drive, and long samples slowed to 0.47-0.62 of the
-                // data's speed (the learning-curve study, session 8: `bones-kernel-9-beta1-0-len-128`).
+                // Clips of 128 frames (8 latent steps) in batches of 8: twice the frames, and the CPU
+                // time, of the earlier 16 clips of 32 per step. At 32 frames G's latent sequence has 2
+                // steps and every output frame lies in the zero padding of its temporal convolutions,
+                // so G learned motion that only the sequence ends drive, and long samples slowed to
+                // 0.47-0.62 of the data's speed. The learning-curve study of session 8: 128 frames in
+                // batches of 4 (the old CPU per step) reached FID short 3.87 and 4.75 at 1000 steps
+                // (two seeds) with joint speed 0.85 and 1.03; in batches of 8, 1.63 [1.52, 2.74] at
+                // 1000 steps (1117 CPU-s) with speed 1.16, where batches of 4 took 2000 steps (1107-1114
+                // CPU-s) for 3.36 and 2.91.
                 batch_size: DEFAULT_BATCH,
                 n_critic: 5,
                 seq_len: DEFAULT_CLIP_FRAMES,
@@ -183,7 +187,7 @@ impl ScaleSettings {
                 classifier_epochs: 8,
                 classifier_clips: 600,
                 real_clips: 240,
-                // Equal generator frames seen (the budget rule of Table 2): CSGN's G sees 4 clips of
+                // Equal generator frames seen (the budget rule of Table 2): CSGN's G sees 8 clips of
                 // 128 frames per step, the tiny baselines 8 of 32 (`TINY_BASELINE_BATCH`,
                 // `TINY_BASELINE_FRAMES`).
                 baseline_steps: equal_frames_steps(

@@ -11,7 +11,7 @@ use xtask::plan::ScaleSettings;
 use xtask::study::{self, Point, StudyOptions};
 
 /// The study's recipe that the default scale trains.
-const DEFAULT_RECIPE: &str = "bones-kernel-9-beta1-0-len-128";
+const DEFAULT_RECIPE: &str = "bones-kernel-9-beta1-0-len-128-batch-8";
 
 #[test]
 fn the_default_scale_trains_the_chosen_recipe() -> Result<()> {
@@ -35,10 +35,10 @@ fn reference<'a>(points: &'a [Point], name: &str) -> &'a Point {
 }
 
 /// Trains the default scale's recipe for the default scale's steps and checks the targets of a clean
-/// generator. Takes about 12 CPU-minutes; run by hand:
+/// generator. Takes about 19 CPU-minutes; run by hand:
 /// `cargo test --release -p xtask --test learning_curve -- --ignored`.
 #[test]
-#[ignore = "trains for the default budget (about 12 CPU-minutes); run by hand with --ignored"]
+#[ignore = "trains for the default budget (about 19 CPU-minutes); run by hand with --ignored"]
 fn the_default_recipe_learns_clean_motion_within_the_default_budget() -> Result<()> {
     let settings = ScaleSettings::of(Scale::Default);
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("learning-acceptance");
