@@ -177,14 +177,19 @@ pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     (first..=last).map(|k| k as f64 * step).collect()
 }
 
-/// Formats a tick label compactly.
+/// A y-range narrower than this fraction of its values is drawn as a constant.
+const NOISE_SPAN: f64 = 1e-4;
+
+/// Formats a tick label compactly, with the digits that tell ticks `step` apart.
 fn tick_label(value: f64, step: f64) -> String {
     let a = value.abs();
-    if a != 0.0 && !(1e-3..1e5).contains(&a) {
-        return format!("{value:.1e}");
-    }
     let decimals = if step >= 1.0 { 0 } else { (-step.log10().floor()) as usize };
-    fmt_num(value, decimals.min(6))
+    if a != 0.0 && (!(1e-3..1e5).contains(&a) || decimals > 6) {
+        // Significant digits beyond the first that the step needs.
+        let digits = (a.log10().floor() - step.log10().floor()).clamp(1.0, 12.0) as usize;
+        return format!("{value:.digits$e}");
+    }
+    fmt_num(value, decimals)
 }
 
 /// Writes panels of curves as an SVG picture: each panel has a frame, x and y ticks with labels, the
@@ -251,6 +256,13 @@ font-family=\"sans-serif\">",
         }
         if x_hi <= x_lo {
             (x_lo, x_hi) = (x_lo - 0.5, x_hi + 0.5);
+        }
+        // A span below a ten-thousandth of the values is noise around a constant (f32 rounding of a
+        // quantity that should not change): drawn as a constant, so that the ticks show distinct
+        // values and the picture no variation that is not there.
+        if y_hi - y_lo <= NOISE_SPAN * y_lo.abs().max(y_hi.abs()) {
+            let mid = 0.5 * (y_lo + y_hi);
+            (y_lo, y_hi) = (mid, mid);
         }
         if y_hi <= y_lo {
             let pad = if y_lo == 0.0 { 1.0 } else { 0.05 * y_lo.abs() };

@@ -96,6 +96,52 @@ fn curves_svg_is_well_formed_with_one_polyline_per_series() {
     assert!(matches!(empty, Err(VizError::Empty(_))));
 }
 
+/// The y tick labels of every panel of the SVG at `path`.
+fn y_tick_labels(path: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    doc.descendants()
+        .filter(|n| n.attribute("class") == Some("panel"))
+        .map(|panel| {
+            panel
+                .descendants()
+                .filter(|n| n.has_tag_name("text") && n.attribute("text-anchor") == Some("end"))
+                .filter_map(|n| n.text().map(str::to_string))
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn tick_labels_of_narrow_and_noisy_ranges_are_distinct() {
+    let series = |name: &str, ys: [f64; 3]| Series {
+        name: name.into(),
+        points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect(),
+    };
+    let path = temp_path("narrow.svg");
+    let all = [
+        // Noise around a constant bone error (spread 2.5e-5 of the value): drawn as a constant.
+        series("noise", [0.0047681, 0.00476822, 0.0047681]),
+        // A real but narrow range whose ticks need 7 decimals.
+        series("narrow", [0.001234, 0.0012345, 0.001235]),
+        series("tiny", [1e-9, 2e-9, 3e-9]),
+    ];
+    write_curves_svg(&path, &all, &CurveOptions::default()).unwrap();
+    let panels = y_tick_labels(&path);
+    assert_eq!(panels.len(), 3);
+    for labels in &panels {
+        assert!(labels.len() >= 2, "{labels:?}");
+        let mut unique = labels.clone();
+        unique.dedup();
+        assert_eq!(&unique, labels, "repeated tick labels");
+    }
+    // The noise panel is a constant with a 5 % margin, not a magnified 2.5e-5 spread.
+    let values: Vec<f64> = panels[0].iter().map(|l| l.parse().unwrap()).collect();
+    let spread = values.last().unwrap() - values[0];
+    assert!(spread > 0.02 * 0.0047681, "{:?}", panels[0]);
+    std::fs::remove_file(path).unwrap();
+}
+
 #[test]
 fn ntu_pyramid_svg_has_every_level_vertex_and_edge() {
     let skeleton = Skeleton::ntu25();
