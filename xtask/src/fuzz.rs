@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 
 /// The fuzz targets, each a library parser and what consumes its output.
-pub const TARGETS: [&str; 6] = ["npy", "bvh", "ntu", "vmd", "pmd", "pkl"];
+pub const TARGETS: [&str; 8] = ["npy", "bvh", "ntu", "vmd", "pmd", "pkl", "config", "checkpoint"];
 
 /// The live-heap bytes allowed per byte of input, on top of the fixed `--max-mib`.
 const HEAP_PER_INPUT_BYTE: usize = 64;
@@ -272,7 +272,7 @@ const BINARY_U32: [u32; 10] =
 
 /// Whether a target's files are text (line mutations apply) or binary.
 fn is_text(target: &str) -> bool {
-    matches!(target, "bvh" | "ntu")
+    matches!(target, "bvh" | "ntu" | "config")
 }
 
 /// The spans of the numeric tokens of `bytes` (ASCII digits with an optional sign, point, exponent).
@@ -424,22 +424,9 @@ pub fn mutate_once(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
 /// Format-specific mutations.
 fn mutate_structure(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
     match target {
-        "npy" => {
-            // Rewrite the shape tuple with random dimensions.
-            let Some(open) = find(data, b"'shape': (") else { return };
-            let start = open + b"'shape': (".len();
-            let Some(close) = data[start..].iter().position(|&b| b == b')') else { return };
-            let rank = rng.below(7);
-            let dims: Vec<String> = (0..rank)
-                .map(|_| match rng.below(6) {
-                    0 => "0".to_string(),
-                    1 => rng.pick(&TEXT_NUMBERS[..7]).to_string(),
-                    _ => (1 + rng.below(40)).to_string(),
-                })
-                .collect();
-            let text = if rank == 1 { format!("{},", dims[0]) } else { dims.join(", ") };
-            data.splice(start..start + close, text.into_bytes());
-        }
+        "npy" => rewrite_npy_shape(data, rng),
+        "config" => mutate_config(data, rng),
+        "checkpoint" => mutate_npz(data, rng),
         "bvh" => {
             // Nested or repeated joints.
             let Some(at) = find(data, b"JOINT") else { return };
@@ -477,6 +464,286 @@ fn mutate_structure(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
             let value = *rng.pick(&BINARY_U32);
             data[at..at + 4].copy_from_slice(&value.to_le_bytes());
         }
+    }
+}
+
+/// Rewrites the shape tuple of a `.npy` header with random dimensions.
+fn rewrite_npy_shape(data: &mut Vec<u8>, rng: &mut Rng) {
+    let Some(open) = find(data, b"'shape': (") else { return };
+    let start = open + b"'shape': (".len();
+    let Some(close) = data[start..].iter().position(|&b| b == b')') else { return };
+    let rank = rng.below(7);
+    let dims: Vec<String> = (0..rank)
+        .map(|_| match rng.below(6) {
+            0 => "0".to_string(),
+            1 => rng.pick(&TEXT_NUMBERS[..7]).to_string(),
+            _ => (1 + rng.below(40)).to_string(),
+        })
+        .collect();
+    let text = if rank == 1 { format!("{},", dims[0]) } else { dims.join(", ") };
+    data.splice(start..start + close, text.into_bytes());
+}
+
+/// TOML values written over a configuration value: extreme and special numbers, other types,
+/// path-like and empty strings.
+const CONFIG_VALUES: [&str; 30] = [
+    "nan",
+    "+inf",
+    "-inf",
+    "-nan",
+    "1e308",
+    "-0.0",
+    "1e-320",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "4294967296",
+    "1000000000",
+    "65537",
+    "-1",
+    "0",
+    "0.5",
+    "0x7fffffff",
+    "\"3\"",
+    "true",
+    "[]",
+    "[1, 2, 3]",
+    "[0.5, 0.9, 0.1]",
+    "[100000000, 100000000]",
+    "{}",
+    "{ a = 1 }",
+    "1979-05-27T07:32:00Z",
+    "\"..\"",
+    "\".\"",
+    "\"\"",
+    "\"a/b\"",
+    "\"\\u0000\"",
+];
+
+/// A TOML value (or header) nested `depth` deep, or `n` long.
+fn config_bulk(rng: &mut Rng) -> String {
+    let n = *rng.pick(&[10usize, 100, 1000, 100_000]);
+    match rng.below(6) {
+        0 => format!("{}{}", "[".repeat(n), "]".repeat(n)),
+        1 => format!("{}1{}", "{ a = ".repeat(n), " }".repeat(n)),
+        2 => format!("\"{}\"", "x".repeat(n * 10)),
+        3 => format!("[{}]", "100000, ".repeat(n)),
+        4 => format!("'{}'", "é".repeat(n)),
+        _ => format!("\"{}\"", "\\u00e9".repeat(n)),
+    }
+}
+
+/// Configuration-specific mutations: values replaced by extreme numbers, other types, deep nesting
+/// and long strings; unknown, nested and repeated sections and keys; run names outside `out_dir`.
+fn mutate_config(data: &mut Vec<u8>, rng: &mut Rng) {
+    let lines = line_spans(data);
+    let (a, b) = lines[rng.below(lines.len())];
+    let line = data[a..b].to_vec();
+    let eq = line.iter().position(|&c| c == b'=');
+    match rng.below(8) {
+        // A value replaced (up to a comment or the line end).
+        0..=2 => {
+            let Some(eq) = eq else { return };
+            let end = line.iter().position(|&c| c == b'#').unwrap_or(line.len()).max(eq + 1);
+            let value =
+                if rng.below(4) == 0 { config_bulk(rng) } else { rng.pick(&CONFIG_VALUES).to_string() };
+            let value =
+                format!(" {value}{}", if end == line.len() && line.ends_with(b"\n") { "\n" } else { " " });
+            data.splice(a + eq + 1..a + end, value.into_bytes());
+        }
+        // A key renamed (an unknown or a long one).
+        3 => {
+            let Some(eq) = eq else { return };
+            let key = match rng.below(3) {
+                0 => "unknown_key".to_string(),
+                1 => "k".repeat(*rng.pick(&[81usize, 1000, 100_000])),
+                _ => format!("{}.z", "a.".repeat(*rng.pick(&[2usize, 100, 10_000]))),
+            };
+            data.splice(a..a + eq, key.into_bytes());
+        }
+        // A section inserted: unknown, nested under a known one, an array of tables, deep.
+        4 => {
+            let header = match rng.below(5) {
+                0 => "[unknown]".to_string(),
+                1 => "[run.nested]".to_string(),
+                2 => "[[training]]".to_string(),
+                3 => format!("[{}z]", "d.".repeat(*rng.pick(&[10usize, 1000, 100_000]))),
+                _ => rng.pick(&["[run]", "[model]", "[data]", "[training]", "[skeleton]"]).to_string(),
+            };
+            data.splice(a..a, format!("{header}\nkey = 1\n").into_bytes());
+        }
+        // A run name that leaves out_dir, or is not a folder name.
+        5 => {
+            let Some(at) = find(data, b"name = ") else { return };
+            let end = data[at..].iter().position(|&c| c == b'\n').map_or(data.len(), |e| at + e);
+            let name = *rng.pick(&[
+                "\"..\"",
+                "\".\"",
+                "\"\"",
+                "\"../up\"",
+                "\"a\\\\b\"",
+                "\"/abs\"",
+                "\"nul\\u0000\"",
+            ]);
+            data.splice(at + 7..end, name.bytes());
+        }
+        // A key and value line inserted where it may be a duplicate, or a whole section repeated.
+        6 => {
+            let Some(eq) = eq else { return };
+            let key = String::from_utf8_lossy(&line[..eq]).trim().to_string();
+            let value = rng.pick(&CONFIG_VALUES);
+            let at = lines[rng.below(lines.len())].0;
+            data.splice(at..at, format!("{key} = {value}\n").into_bytes());
+        }
+        // Everything from this line on repeated.
+        _ => {
+            let tail = data[a..].to_vec();
+            data.extend_from_slice(&tail);
+        }
+    }
+}
+
+/// The entries of a `.npz` archive: name, contents, and whether the entry was deflated.
+fn npz_entries(data: &[u8]) -> Option<Vec<(String, Vec<u8>, bool)>> {
+    use std::io::Read;
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(data)).ok()?;
+    let mut out = Vec::new();
+    for index in 0..archive.len() {
+        let mut entry = archive.by_index(index).ok()?;
+        let name = entry.name().ok()?.to_string();
+        let deflated = entry.compression() == zip::CompressionMethod::Deflated;
+        let mut bytes = Vec::new();
+        entry.read_to_end(&mut bytes).ok()?;
+        out.push((name, bytes, deflated));
+    }
+    Some(out)
+}
+
+/// A `.npz` archive of `entries` (checksums and sizes consistent), optionally with a
+/// decompression bomb under the name `bomb`.
+fn npz_archive(entries: &[(String, Vec<u8>, bool)], large_file: bool, bomb: Option<&str>) -> Option<Vec<u8>> {
+    use std::io::Write;
+    use zip::write::SimpleFileOptions;
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for (name, bytes, deflated) in entries {
+        let method =
+            if *deflated { zip::CompressionMethod::Deflated } else { zip::CompressionMethod::Stored };
+        let options = SimpleFileOptions::default().compression_method(method).large_file(large_file);
+        zip.start_file(name.as_str(), options).ok()?;
+        zip.write_all(bytes).ok()?;
+    }
+    if let Some(name) = bomb {
+        let mut source = zip::ZipArchive::new(std::io::Cursor::new(npz_bomb())).ok()?;
+        zip.raw_copy_file_rename(source.by_index_raw(0).ok()?, name).ok()?;
+    }
+    zip.finish().ok().map(std::io::Cursor::into_inner)
+}
+
+/// A one-entry archive whose deflated `.npy` entry declares and holds 2^26 float32 zeros (256 MiB)
+/// in about 256 KiB: built once per process.
+fn npz_bomb() -> &'static [u8] {
+    static BOMB: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    BOMB.get_or_init(|| {
+        let n = 1usize << 26;
+        let mut npy = csgn_data::npy::header_bytes(&[n]);
+        npy.resize(npy.len() + 4 * n, 0);
+        npz_archive(&[("bomb.npy".to_string(), npy, true)], false, None).expect("the bomb archive is written")
+    })
+}
+
+/// The offsets of the fields of the zip headers in `data` that hold counts, sizes and offsets:
+/// local headers (sizes, name and extra lengths), central headers (the same and the local offset),
+/// the end record (entry counts, directory size and offset, comment length).
+fn zip_count_fields(data: &[u8]) -> Vec<(usize, usize)> {
+    let mut fields = Vec::new();
+    for at in 0..data.len().saturating_sub(4) {
+        let layout: &[(usize, usize)] = match &data[at..at + 4] {
+            b"PK\x03\x04" => &[(14, 4), (18, 4), (22, 4), (26, 2), (28, 2)],
+            b"PK\x01\x02" => &[(16, 4), (20, 4), (24, 4), (28, 2), (30, 2), (32, 2), (42, 4)],
+            b"PK\x05\x06" => &[(8, 2), (10, 2), (12, 4), (16, 4), (20, 2)],
+            b"PK\x06\x06" => &[(24, 8), (32, 8), (40, 8), (48, 8)],
+            _ => continue,
+        };
+        fields.extend(layout.iter().map(|&(offset, width)| (at + offset, width)));
+    }
+    fields
+}
+
+/// `.npz` mutations: the archive's count and size fields set to extremes, or its entries (re-zipped
+/// with consistent checksums) dropped, repeated, renamed, given other shapes, dtypes, values and
+/// bytes, deflated, or joined by a decompression bomb.
+fn mutate_npz(data: &mut Vec<u8>, rng: &mut Rng) {
+    let entries = if rng.below(4) == 0 { None } else { npz_entries(data) };
+    let Some(mut entries) = entries.filter(|e| !e.is_empty()) else {
+        let fields = zip_count_fields(data);
+        if fields.is_empty() {
+            return;
+        }
+        let (at, width) = fields[rng.below(fields.len())];
+        let value = u64::from(*rng.pick(&BINARY_U32))
+            | if width == 8 && rng.below(2) == 0 { u64::MAX << 32 } else { 0 };
+        for (k, byte) in value.to_le_bytes().iter().take(width).enumerate() {
+            if let Some(slot) = data.get_mut(at + k) {
+                *slot = *byte;
+            }
+        }
+        return;
+    };
+    let k = rng.below(entries.len());
+    let mut bomb = None;
+    match rng.below(10) {
+        0 => {
+            entries.remove(k);
+        }
+        1 => {
+            let copy = entries[k].clone();
+            entries.insert(rng.below(entries.len() + 1), copy);
+        }
+        2 => {
+            let name = &mut entries[k].0;
+            match rng.below(4) {
+                0 => name.push_str(".npy"),
+                1 => *name = name.trim_end_matches(".npy").to_string(),
+                2 => name.insert_str(0, &"x".repeat(*rng.pick(&[81usize, 1000, 60_000]))),
+                _ => *name = format!("extra{k}.npy"),
+            }
+        }
+        3 | 4 => rewrite_npy_shape(&mut entries[k].1, rng),
+        5 => {
+            let npy = &mut entries[k].1;
+            if let Some(at) = find(npy, b"'descr': '") {
+                let start = at + b"'descr': '".len();
+                if let Some(len) = npy[start..].iter().position(|&c| c == b'\'') {
+                    const DTYPES: [&str; 10] =
+                        ["<f8", "<i8", ">f4", "<i4", "|u1", "<c8", "|b1", "<U4", "|O", "<f2"];
+                    npy.splice(start..start + len, rng.pick(&DTYPES).bytes());
+                }
+            }
+        }
+        6 => {
+            // Values past the header set to NaN, infinity or huge numbers.
+            let npy = &mut entries[k].1;
+            let start = find(npy, b"\n").map_or(npy.len(), |n| n + 1);
+            if npy.len() >= start + 4 {
+                let value = *rng.pick(&BINARY_U32);
+                let at = start + rng.below((npy.len() - start) / 4) * 4;
+                npy[at..at + 4].copy_from_slice(&value.to_le_bytes());
+            }
+        }
+        7 => {
+            let npy = &mut entries[k].1;
+            for _ in 0..1 + rng.below(3) {
+                mutate_once("npy", npy, rng);
+            }
+        }
+        8 => {
+            for entry in &mut entries {
+                entry.2 = !entry.2;
+            }
+        }
+        _ => bomb = Some(entries[k].0.clone()),
+    }
+    if let Some(archive) = npz_archive(&entries, rng.below(2) == 0, bomb.as_deref()) {
+        *data = archive;
     }
 }
 
@@ -539,9 +806,52 @@ pub fn seeds(target: &str, root: &Path) -> Result<Vec<Vec<u8>>> {
             out.push(pmd_without_mesh(&full).context("fuzz: mei.pmd has an unexpected layout")?);
             out.push(full);
         }
+        "config" => {
+            let dir = "crates/csgn-train/tests/data/config";
+            for name in ["tiny.toml", "paper-npy.toml", "overrides.toml"] {
+                out.push(read(&format!("{dir}/{name}"))?);
+            }
+            out.push(csgn_train::config::EXAMPLE_CONFIG.as_bytes().to_vec());
+            for kind in csgn_train::baselines::BaselineKind::ALL {
+                out.push(csgn_train::baselines::config::BaselineConfig::example(kind, "tiny")?.into_bytes());
+            }
+        }
+        "checkpoint" => {
+            // A checkpoint of the miniature run, as the trainer writes it, and deflated as
+            // `np.savez_compressed` writes one.
+            let trainer = checkpoint_trainer(root)?;
+            let dir = std::env::temp_dir().join(format!("csgn-fuzz-checkpoint-{}", std::process::id()));
+            std::fs::create_dir_all(&dir)?;
+            let path = dir.join("step-00000000.npz");
+            trainer.save_checkpoint_to(&path)?;
+            let stored = std::fs::read(&path)?;
+            std::fs::remove_dir_all(&dir)?;
+            let mut entries =
+                npz_entries(&stored).context("fuzz: the seed checkpoint is not a zip archive")?;
+            for entry in &mut entries {
+                entry.2 = true;
+            }
+            out.push(stored);
+            out.push(npz_archive(&entries, false, None).context("fuzz: cannot deflate the seed checkpoint")?);
+        }
         other => bail!("fuzz: unknown target `{other}`; the targets are {}", TARGETS.join(", ")),
     }
     Ok(out)
+}
+
+/// The trainer of a miniature CSGN run (the committed `tiny.toml` seed with four channels per block
+/// and a moving average of G): its networks and optimizers are what the `checkpoint` target loads
+/// into, the way `csgn resume` and `csgn sample` do.
+fn checkpoint_trainer(root: &Path) -> Result<csgn_train::trainer::Trainer> {
+    let path = root.join("crates/csgn-train/tests/data/config/tiny.toml");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("fuzz: cannot read {}", path.display()))?;
+    let text = text.replace(
+        "preset = \"tiny\"",
+        "preset = \"tiny\"\nlatent_channels = 4\nchannels = [4, 4, 4, 4, 4]\ncritic_channels = [4, 4, 4, 4, 4]",
+    ) + "generator_ema = 0.9\n";
+    let config = csgn_train::config::TrainConfig::from_toml_str(&text, &path)?;
+    Ok(csgn_train::trainer::Trainer::new(config, None, &[])?)
 }
 
 /// A BVH file cut to its first `frames` frames (the `Frames:` line rewritten).
@@ -612,22 +922,25 @@ pub enum Outcome {
     Panicked(String),
 }
 
-/// A fixed model and motion the `vmd` and `pmd` targets evaluate against.
-struct MmdContext {
+/// What the targets run against, built once per campaign: a fixed model and motion for `vmd` and
+/// `pmd`, and for `checkpoint` the miniature trainer whose networks a checkpoint is loaded into.
+struct TargetContext {
     model: csgn_mmd::PmdModel,
     motion: csgn_mmd::VmdMotion,
+    trainer: Option<csgn_train::trainer::Trainer>,
 }
 
-fn mmd_context(root: &Path) -> Result<MmdContext> {
+fn target_context(target: &str, root: &Path) -> Result<TargetContext> {
     let dir = root.join("crates/csgn-mmd/tests/data");
-    Ok(MmdContext {
+    Ok(TargetContext {
         model: csgn_mmd::PmdModel::read_file(dir.join("mei.pmd"))?,
         motion: csgn_mmd::VmdMotion::read_file(dir.join("mei_bye.vmd"))?,
+        trainer: if target == "checkpoint" { Some(checkpoint_trainer(root)?) } else { None },
     })
 }
 
 /// Runs the parser of `target` and its consumers on `input`; `Err` is the parser's message.
-fn exercise(target: &str, input: &[u8], mmd: &MmdContext) -> std::result::Result<(), String> {
+fn exercise(target: &str, input: &[u8], context: &mut TargetContext) -> std::result::Result<(), String> {
     let path = Path::new("fuzz-input");
     match target {
         "npy" => {
@@ -661,7 +974,7 @@ fn exercise(target: &str, input: &[u8], mmd: &MmdContext) -> std::result::Result
         "vmd" => {
             let motion = csgn_mmd::VmdMotion::from_bytes(input, "fuzz-input").map_err(|e| e.to_string())?;
             let _ = motion.to_bytes();
-            let evaluator = csgn_mmd::ModelEvaluator::new(&mmd.model).map_err(|e| e.to_string())?;
+            let evaluator = csgn_mmd::ModelEvaluator::new(&context.model).map_err(|e| e.to_string())?;
             let bound = evaluator.bind(&motion);
             let last = bound.last_frame() as f64;
             for frame in [0.0, last / 2.0, last] {
@@ -672,27 +985,86 @@ fn exercise(target: &str, input: &[u8], mmd: &MmdContext) -> std::result::Result
             let model = csgn_mmd::PmdModel::from_bytes(input, "fuzz-input").map_err(|e| e.to_string())?;
             let _ = model.bone_order();
             let evaluator = csgn_mmd::ModelEvaluator::new(&model).map_err(|e| e.to_string())?;
-            let bound = evaluator.bind(&mmd.motion);
+            let bound = evaluator.bind(&context.motion);
             for frame in [0.0, 30.0, 60.0] {
                 let _ = evaluator.pose(&bound, frame, &csgn_mmd::EvalOptions::default());
             }
             let _ = csgn_mmd::Mmd46Rig::new(&model);
+        }
+        "config" => exercise_config(input, path)?,
+        "checkpoint" => {
+            let trainer = context.trainer.as_mut().ok_or("the checkpoint target has no trainer")?;
+            let bundle =
+                csgn_nn::io::NpzBundle::from_bytes(input.to_vec(), path).map_err(|e| e.to_string())?;
+            // What `csgn resume` loads (every network, optimizer, the step and the generator state),
+            // and what `csgn sample` loads (G or its average, and H).
+            let resumed = trainer.restore_checkpoint(bundle.clone(), path).map_err(|e| e.to_string());
+            let sampled =
+                csgn_train::generate::restore_networks(bundle, trainer.generator(), trainer.inverse())
+                    .map_err(|e| e.to_string());
+            first_error(resumed, sampled)?;
         }
         other => return Err(format!("unknown target {other}")),
     }
     Ok(())
 }
 
+/// The configuration path of `csgn train`: the bytes parsed and validated (a `[model] kind` makes
+/// it a baseline configuration, as `csgn train --model KIND` reads), the memory estimate checked on
+/// the built-in skeleton, and an accepted configuration written back and read again as the run
+/// folder's copy is.
+fn exercise_config(input: &[u8], path: &Path) -> std::result::Result<(), String> {
+    use csgn_train::baselines::config::BaselineConfig;
+    use csgn_train::config::{SKELETON_NAMES, TrainConfig};
+    let text = String::from_utf8_lossy(input);
+    if text.lines().any(|l| l.trim_start().starts_with("kind")) {
+        let config = BaselineConfig::from_toml_bytes(input, path).map_err(|e| e.to_string())?;
+        let again = BaselineConfig::from_toml_str(&config.to_toml_string(), path)
+            .map_err(|e| format!("an accepted configuration does not read back: {e}"))?;
+        assert_eq!(again.to_toml_string(), config.to_toml_string(), "the configuration round-trips");
+        return Ok(());
+    }
+    let config = TrainConfig::from_toml_bytes(input, path).map_err(|e| e.to_string())?;
+    if SKELETON_NAMES.contains(&config.skeleton.name.as_str()) {
+        let skeleton = config.skeleton.build().map_err(|e| e.to_string())?;
+        let model = config.model.resolve().map_err(|e| e.to_string())?;
+        config.check_resources(&model, skeleton.n_joints()).map_err(|e| e.to_string())?;
+    }
+    let again = TrainConfig::from_toml_str(&config.to_toml_string(), path)
+        .map_err(|e| format!("an accepted configuration does not read back: {e}"))?;
+    assert_eq!(again.to_toml_string(), config.to_toml_string(), "the configuration round-trips");
+    Ok(())
+}
+
+/// The first of two results' errors, except that a message breaking the rules
+/// ([`message_problem`]) comes first, so that every message of the input is checked.
+fn first_error(
+    a: std::result::Result<(), String>,
+    b: std::result::Result<(), String>,
+) -> std::result::Result<(), String> {
+    match (a, b) {
+        (Err(a), _) if message_problem(&a).is_some() => Err(a),
+        (Ok(()), Err(b)) | (Err(_), Err(b)) if message_problem(&b).is_some() => Err(b),
+        (Err(a), _) => Err(a),
+        (Ok(()), b) => b,
+    }
+}
+
 /// Runs one input under the panic and allocation bounds; returns the outcome, the peak live heap
 /// above the starting point, and the wall time.
-fn run_one(target: &str, input: &[u8], mmd: &MmdContext, max_heap: usize) -> (Outcome, usize, Duration) {
+fn run_one(
+    target: &str,
+    input: &[u8],
+    context: &mut TargetContext,
+    max_heap: usize,
+) -> (Outcome, usize, Duration) {
     let limit = max_heap.saturating_add(HEAP_PER_INPUT_BYTE.saturating_mul(input.len()));
     LIVE.set(0);
     PEAK.set(0);
     LIMIT.set(limit);
     let started = Instant::now();
     TRACKING.set(true);
-    let result = catch_unwind(AssertUnwindSafe(|| exercise(target, input, mmd)));
+    let result = catch_unwind(AssertUnwindSafe(|| exercise(target, input, context)));
     TRACKING.set(false);
     let elapsed = started.elapsed();
     let outcome = match result {
@@ -709,8 +1081,8 @@ fn run_one(target: &str, input: &[u8], mmd: &MmdContext, max_heap: usize) -> (Ou
     (outcome, PEAK.get(), elapsed)
 }
 
-/// Whether an error message keeps the rules: one line, no quoted token over 80 characters, no
-/// repeated chain.
+/// Whether an error message keeps the rules: one line, no quoted token (nor any word) over 80
+/// characters, no repeated chain.
 pub fn message_problem(message: &str) -> Option<String> {
     if message.contains('\n') {
         return Some("the message spans several lines".into());
@@ -719,6 +1091,10 @@ pub fn message_problem(message: &str) -> Option<String> {
         if quoted.chars().count() > csgn_data::error::MAX_QUOTED_CHARS + 32 {
             return Some(format!("the message quotes a token of {} characters", quoted.chars().count()));
         }
+    }
+    let limit = csgn_data::error::MAX_QUOTED_CHARS + 32;
+    if let Some(word) = message.split_whitespace().find(|w| w.chars().count() > limit) {
+        return Some(format!("the message holds a word of {} characters", word.chars().count()));
     }
     if message.len() > 2000 {
         return Some(format!("the message is {} bytes long", message.len()));
@@ -746,7 +1122,7 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
         *root = Some(options.root.clone());
     }
     let seeds = seeds(target, &options.root)?;
-    let mmd = mmd_context(&options.root)?;
+    let mut context = target_context(target, &options.root)?;
     let dir = fuzz_dir(target);
     let mut report = TargetReport { target: target.to_string(), ..TargetReport::default() };
     let started = Instant::now();
@@ -764,7 +1140,7 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
             });
         }
         SEQUENCE.fetch_add(1, Ordering::SeqCst);
-        let (outcome, peak, elapsed) = run_one(target, &input, &mmd, options.max_heap);
+        let (outcome, peak, elapsed) = run_one(target, &input, &mut context, options.max_heap);
         report.inputs += 1;
         report.peak_heap = report.peak_heap.max(peak);
         report.slowest_us = report.slowest_us.max(elapsed.as_micros() as u64);
@@ -926,10 +1302,10 @@ mod tests {
     #[test]
     fn seeds_parse_before_mutation() {
         let root = options("npy", 0).root;
-        let mmd = mmd_context(&root).unwrap();
         for target in TARGETS {
+            let mut context = target_context(target, &root).unwrap();
             for (k, seed) in seeds(target, &root).unwrap().iter().enumerate() {
-                assert_eq!(exercise(target, seed, &mmd), Ok(()), "{target} seed {k}");
+                assert_eq!(exercise(target, seed, &mut context), Ok(()), "{target} seed {k}");
             }
         }
     }
@@ -939,6 +1315,7 @@ mod tests {
         assert!(message_problem("a.bvh:3: OFFSET x: `abc` is not a number").is_none());
         assert!(message_problem(&format!("`{}`", "x".repeat(500))).is_some());
         assert!(message_problem("one\ntwo").is_some());
+        assert!(message_problem(&format!("invalid type: floating point {}", "1".repeat(309))).is_some());
     }
 
     #[test]

@@ -86,33 +86,7 @@ fn checked_product(values: &[usize]) -> Option<usize> {
 /// `usize` (whether the file holds that many bytes is for the caller, who knows its length).
 pub fn parse_header(bytes: &[u8], path: &Path) -> Result<NpyHeader> {
     let bad = |m: &str| DataError::format(path, format!("not a supported .npy file: {m}"));
-    if bytes.len() < 10 || &bytes[..6] != MAGIC {
-        return Err(bad("missing the \\x93NUMPY magic at byte 0"));
-    }
-    let major = bytes[6];
-    let (header_len, start) = match major {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 => {
-            if bytes.len() < 12 {
-                return Err(bad("truncated header length at byte 8"));
-            }
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
-        }
-        v => return Err(bad(&format!("format version {v} at byte 6 (versions 1, 2 and 3 are read)"))),
-    };
-    if header_len > MAX_HEADER_LEN {
-        return Err(bad(&format!(
-            "header length {header_len} at byte 8 exceeds the limit of {MAX_HEADER_LEN} bytes"
-        )));
-    }
-    let end = start + header_len;
-    if bytes.len() < end {
-        return Err(bad(&format!(
-            "truncated header: it declares {header_len} bytes from byte {start}, the file has {}",
-            bytes.len()
-        )));
-    }
-    screen_header_text(&bytes[start..end], start).map_err(|m| bad(&m))?;
+    let (start, end) = screen_header(bytes).map_err(|m| bad(&m))?;
     let mut reader = &bytes[..end];
     let parsed = npyz::NpyHeader::from_reader(&mut reader)
         .map_err(|e| bad(&format!("header at byte {start}: {}", excerpt(&e.to_string()))))?;
@@ -157,6 +131,42 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<NpyHeader> {
         return Err(bad(&format!("header field 'shape': the row size of {:?} overflows", header.shape)));
     }
     Ok(header)
+}
+
+/// The checks of [`parse_header`] that come before npyz may see a header, for every reader of
+/// `.npy` bytes that hands them to npyz (csgn-nn's `.npz` entries too): the magic, a format version
+/// of 1, 2 or 3, a declared header length within [`MAX_HEADER_LEN`] and within `bytes`, and
+/// [`screen_header_text`]. Returns the byte range of the header text; the error says what is wrong
+/// and at which byte.
+pub fn screen_header(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
+    if bytes.len() < 10 || &bytes[..6] != MAGIC {
+        return Err("missing the \\x93NUMPY magic at byte 0".to_string());
+    }
+    let major = bytes[6];
+    let (header_len, start) = match major {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 => {
+            if bytes.len() < 12 {
+                return Err("truncated header length at byte 8".to_string());
+            }
+            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+        }
+        v => return Err(format!("format version {v} at byte 6 (versions 1, 2 and 3 are read)")),
+    };
+    if header_len > MAX_HEADER_LEN {
+        return Err(format!(
+            "header length {header_len} at byte 8 exceeds the limit of {MAX_HEADER_LEN} bytes"
+        ));
+    }
+    let end = start + header_len;
+    if bytes.len() < end {
+        return Err(format!(
+            "truncated header: it declares {header_len} bytes from byte {start}, the file has {}",
+            bytes.len()
+        ));
+    }
+    screen_header_text(&bytes[start..end], start)?;
+    Ok((start, end))
 }
 
 /// Checks the header text before npyz parses it: bracket depth, identifiers (only `True`, `False`

@@ -89,7 +89,7 @@ pub enum NnError {
         array: String,
     },
     /// The file holds arrays nobody asked for (a checkpoint of a different model, say).
-    #[error("{path}: unexpected arrays {arrays:?}")]
+    #[error("{path}: unexpected arrays {}", list_names(arrays))]
     Extra {
         /// The file involved.
         path: PathBuf,
@@ -136,4 +136,14 @@ pub enum NnError {
         /// Flat (row-major) index of the first non-finite value.
         index: usize,
     },
+}
+
+/// At most five names, each cut as [`csgn_data::error::excerpt`] cuts a token, and how many more.
+fn list_names(names: &[String]) -> String {
+    let shown: Vec<String> =
+        names.iter().take(5).map(|n| format!("'{}'", csgn_data::error::excerpt(n))).collect();
+    match names.len().saturating_sub(shown.len()) {
+        0 => shown.join(", "),
+        more => format!("{} and {more} more", shown.join(", ")),
+    }
 }

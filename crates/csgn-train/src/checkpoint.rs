@@ -109,8 +109,16 @@ pub fn load_with<O: Optimizer<f32> + Clone>(
     nets: &mut [(&'static str, &dyn Module<f32>, &mut O)],
     plain: &[PlainNet<'_>],
 ) -> Result<Restored> {
+    restore_with(NpzBundle::load(path)?, nets, plain)
+}
+
+/// [`load_with`] from a bundle already read (by [`NpzBundle::load`] or [`NpzBundle::from_bytes`]).
+pub fn restore_with<O: Optimizer<f32> + Clone>(
+    mut bundle: NpzBundle,
+    nets: &mut [(&'static str, &dyn Module<f32>, &mut O)],
+    plain: &[PlainNet<'_>],
+) -> Result<Restored> {
     use rand::SeedableRng;
-    let mut bundle = NpzBundle::load(path)?;
     let mut staged_params = Vec::new();
     let mut staged_buffers = Vec::new();
     let modules = nets.iter().map(|(prefix, module, _)| (*prefix, *module)).chain(plain.iter().copied());

@@ -370,10 +370,23 @@ impl TrainingSection {
     }
 }
 
+/// The text of a configuration file, or an error naming the line and byte of its first byte that is
+/// not UTF-8 (the standard library's message names neither).
+pub(crate) fn utf8_config<'a>(bytes: &'a [u8], origin: &Path) -> Result<&'a str> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let at = e.valid_up_to();
+        let line = bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+        TrainError::ConfigParse {
+            path: origin.to_path_buf(),
+            message: format!("line {line}: byte {at} is not UTF-8 (the file must be UTF-8 text)"),
+        }
+    })
+}
+
 /// A TOML error on one line: `line L: message` (the parser's own text spans several lines and
-/// quotes the source).
+/// quotes the source), with every quoted token and long word cut by [`shorten_tokens`].
 pub(crate) fn toml_message(text: &str, error: &toml::de::Error) -> String {
-    let message = error.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    let message = shorten_tokens(&error.message().split_whitespace().collect::<Vec<_>>().join(" "));
     match error.span() {
         Some(span) => {
             let line =
@@ -382,6 +395,26 @@ pub(crate) fn toml_message(text: &str, error: &toml::de::Error) -> String {
         }
         None => message,
     }
+}
+
+/// `message` with each token it quotes in backticks or double quotes, and each word outside them,
+/// cut to [`csgn_data::error::excerpt`]'s length: serde quotes a configuration's unknown keys and
+/// wrong-typed strings whole, and prints a float such as `1e308` with all of its 309 digits.
+fn shorten_tokens(message: &str) -> String {
+    let words = |text: &str| text.split(' ').map(csgn_data::error::excerpt).collect::<Vec<_>>().join(" ");
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(open) = rest.find(['`', '"']) {
+        let quote = rest[open..].chars().next().expect("a quote was found");
+        let Some(close) = rest[open + 1..].find(quote) else { break };
+        out.push_str(&words(&rest[..open]));
+        out.push(quote);
+        out.push_str(&csgn_data::error::excerpt(&rest[open + 1..open + 1 + close]));
+        out.push(quote);
+        rest = &rest[open + 1 + close + 1..];
+    }
+    out.push_str(&words(rest));
+    out
 }
 
 /// The whole configuration file.
@@ -412,11 +445,16 @@ impl TrainConfig {
         Ok(config)
     }
 
+    /// Parses and validates the bytes of a configuration file (UTF-8 TOML); `origin` names the file
+    /// in errors.
+    pub fn from_toml_bytes(bytes: &[u8], origin: &Path) -> Result<TrainConfig> {
+        TrainConfig::from_toml_str(utf8_config(bytes, origin)?, origin)
+    }
+
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<TrainConfig> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| TrainError::io(path, "read the configuration", &e))?;
-        TrainConfig::from_toml_str(&text, path)
+        let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read the configuration", &e))?;
+        TrainConfig::from_toml_bytes(&bytes, path)
     }
 
     /// The example configuration, parsed.
@@ -751,5 +789,52 @@ impl MemoryEstimate {
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .expect("every part has candidate fields");
         (field, hint)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The longest token between backticks or double quotes in `message`, in characters.
+    fn longest_quoted(message: &str) -> usize {
+        ['`', '"']
+            .iter()
+            .flat_map(|&q| message.split(q).skip(1).step_by(2).map(|t| t.chars().count()))
+            .max()
+            .unwrap_or(0)
+    }
+
+    #[test]
+    fn parse_errors_quote_no_long_token() {
+        // Found by `cargo xtask fuzz --target config`: serde quoted these whole (100,000 characters,
+        // and the 309 digits of 1e308 in an integer field).
+        for (from, to) in [
+            ("n_critic = 5", format!("{} = 5", "k".repeat(100_000))),
+            ("n_critic = 5", format!("n_critic = \"{}\"", "x".repeat(10_000))),
+            ("n_critic = 5", format!("n_critic = '{}'", "é".repeat(1000))),
+            ("n_critic = 5", "n_critic = 1e308".to_string()),
+            ("n_critic = 5", "n_critic = -1e308".to_string()),
+        ] {
+            let text = EXAMPLE_CONFIG.replace(from, &to);
+            let message = TrainConfig::from_toml_str(&text, Path::new("bad.toml")).unwrap_err().to_string();
+            assert!(!message.contains('\n') && message.len() < 400, "{message}");
+            assert!(longest_quoted(&message) <= 100, "{message}");
+            assert!(message.split(' ').all(|w| w.chars().count() <= 100), "{message}");
+            assert!(message.starts_with("bad.toml: cannot parse the TOML configuration: line "), "{message}");
+        }
+        assert_eq!(shorten_tokens("unknown field `a`, expected `b`"), "unknown field `a`, expected `b`");
+        assert_eq!(shorten_tokens("an `unclosed quote"), "an `unclosed quote");
+    }
+
+    #[test]
+    fn a_file_that_is_not_utf8_names_the_line_and_byte() {
+        let mut bytes = EXAMPLE_CONFIG.as_bytes().to_vec();
+        bytes[3] = 0xff;
+        let message = TrainConfig::from_toml_bytes(&bytes, Path::new("bad.toml")).unwrap_err().to_string();
+        assert_eq!(
+            message,
+            "bad.toml: cannot parse the TOML configuration: line 1: byte 3 is not UTF-8 (the file must be UTF-8 text)"
+        );
     }
 }

@@ -93,7 +93,12 @@ fn stream_seed(seed: u64, stream: u64) -> u64 {
 /// Reads G (its moving average when the checkpoint holds one) and H from the checkpoint at `path`;
 /// every array is checked before any parameter changes, so a failed load changes nothing.
 fn load_networks(path: &Path, generator: &Generator, inverse: &Encoder) -> Result<()> {
-    let mut bundle = NpzBundle::load(path)?;
+    restore_networks(NpzBundle::load(path)?, generator, inverse)
+}
+
+/// What sampling reads of a checkpoint already read: G (its moving average when the checkpoint
+/// holds one) and H, every array checked before any parameter changes.
+pub fn restore_networks(mut bundle: NpzBundle, generator: &Generator, inverse: &Encoder) -> Result<()> {
     // Sampling uses the moving average of G's weights when the run kept one.
     let g = if bundle.names().any(|n| n.starts_with(&format!("{EMA_PREFIX}."))) { EMA_PREFIX } else { "g" };
     let mut staged = Vec::new();

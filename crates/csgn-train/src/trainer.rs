@@ -21,6 +21,7 @@ use std::time::Instant;
 
 use csgn_gp::{GpPrior, GpSampler};
 use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Adam, AdamConfig, Optimizer};
 use csgn_nn::{Tensor, grad, no_grad};
@@ -883,10 +884,15 @@ impl Trainer {
 
     /// Restores networks, optimizers, random generator and step from a checkpoint.
     pub fn load_checkpoint(&mut self, path: &Path) -> Result<()> {
+        self.restore_checkpoint(NpzBundle::load(path)?, path)
+    }
+
+    /// [`Trainer::load_checkpoint`] from the arrays of the checkpoint `path`, already read.
+    pub fn restore_checkpoint(&mut self, bundle: NpzBundle, path: &Path) -> Result<()> {
         let plain: Vec<checkpoint::PlainNet<'_>> =
             self.generator_ema.iter().map(|g| (EMA_PREFIX, g as &dyn Module<f32>)).collect();
-        let restored = checkpoint::load_with(
-            path,
+        let restored = checkpoint::restore_with(
+            bundle,
             &mut [
                 ("g", &self.generator, &mut self.opt_g),
                 ("d", &self.critic, &mut self.opt_d),

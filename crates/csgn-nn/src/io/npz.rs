@@ -16,6 +16,7 @@ use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, ZipArchive, ZipWriter};
 
 use crate::error::NnError;
+use csgn_data::error::excerpt;
 
 /// The error of reading or writing `.npz` files: csgn-nn's one error type, [`NnError`], whose `.npz`
 /// variants (`Io`, `Format`, `Missing`, `Extra`, `WrongShape`, `WrongDType`, `Duplicate`,
@@ -130,6 +131,20 @@ impl NpzElement for i64 {
     }
 }
 
+/// How many times its own size an `.npz` archive may decompress to, in all. Our writer stores entries
+/// (a ratio of 1); `np.savez_compressed` of a checkpoint, whose parameters barely compress, comes to
+/// about 3 even with zero optimizer moments; a decompression bomb reaches 1,000.
+pub const MAX_EXPANSION: usize = 16;
+
+/// The decompressed bytes any `.npz` archive may hold, however small.
+pub const MIN_EXPANSION_BUDGET: usize = 1 << 20;
+
+/// A message from a parser, on one line and with no long token: each word cut as
+/// [`csgn_data::error::excerpt`] cuts a token.
+fn excerpt_message(message: &str) -> String {
+    message.split_whitespace().map(excerpt).collect::<Vec<_>>().join(" ")
+}
+
 /// An ordered set of named arrays: what is written to, or was read from, one `.npz` file.
 ///
 /// Reading is meant to be consumed: [`NpzBundle::take`] removes an array after checking its dtype and
@@ -230,24 +245,56 @@ impl NpzBundle {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, NpzError> {
         let path = path.as_ref();
         let bytes = fs::read(path).map_err(|e| io_error(path, "open", &e))?;
+        Self::from_bytes(bytes, path)
+    }
+
+    /// Reads every array of an `.npz` file's contents, `bytes`; `path` names the file in errors.
+    ///
+    /// Bounded by the bytes given: the entries may decompress to at most [`MAX_EXPANSION`] times
+    /// `bytes.len()` (at least [`MIN_EXPANSION_BUDGET`]) in all, checked against each entry's
+    /// declared size before it is read and while it is read; each `.npy` header is screened by
+    /// [`csgn_data::npy::screen_header`] before npyz parses it, and its shape must fit the entry's
+    /// bytes before any value is allocated. Names from the file are quoted as
+    /// [`csgn_data::error::excerpt`] quotes a token.
+    pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<Self, NpzError> {
         let format = |array: &str, message: String| NpzError::Format {
             path: path.to_path_buf(),
-            array: array.to_string(),
-            message,
+            array: excerpt(array),
+            message: excerpt_message(&message),
         };
+        let mut budget = bytes.len().saturating_mul(MAX_EXPANSION).max(MIN_EXPANSION_BUDGET);
         let mut archive =
             ZipArchive::new(Cursor::new(bytes)).map_err(|e| format("", format!("not a zip archive: {e}")))?;
         let mut arrays = BTreeMap::new();
         for index in 0..archive.len() {
-            let mut entry = archive.by_index(index).map_err(|e| format("", format!("entry {index}: {e}")))?;
+            let entry = archive.by_index(index).map_err(|e| format("", format!("entry {index}: {e}")))?;
             let entry_name =
                 entry.name().map_err(|e| format("", format!("entry {index}: bad name: {e}")))?.to_string();
             let Some(name) = entry_name.strip_suffix(".npy") else {
                 return Err(format(&entry_name, "entry is not a .npy file".to_string()));
             };
             let name = name.to_string();
+            let too_big = |size: u64| {
+                format(
+                    &name,
+                    format!(
+                        "entry {index} expands to {size} bytes or more, past the {budget} bytes left of {MAX_EXPANSION} \
+                         times the archive's size"
+                    ),
+                )
+            };
+            if entry.size() > budget as u64 {
+                return Err(too_big(entry.size()));
+            }
             let mut data = Vec::new();
-            entry.read_to_end(&mut data).map_err(|e| format(&name, format!("cannot read entry: {e}")))?;
+            entry
+                .take(budget as u64 + 1)
+                .read_to_end(&mut data)
+                .map_err(|e| format(&name, format!("cannot read entry: {e}")))?;
+            if data.len() > budget {
+                return Err(too_big(data.len() as u64));
+            }
+            budget -= data.len();
             let array = parse_npy(&data).map_err(|message| format(&name, message))?;
             if arrays.insert(name.clone(), array).is_some() {
                 return Err(format(&name, "array appears twice".to_string()));
@@ -313,8 +360,26 @@ fn encode_npy(array: &NpzArray) -> io::Result<Vec<u8>> {
 }
 
 fn parse_npy(bytes: &[u8]) -> Result<NpzArray, String> {
+    let (_, data_offset) =
+        csgn_data::npy::screen_header(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
     let npy = npyz::NpyFile::new(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let shape = npy
+        .shape()
+        .iter()
+        .map(|&d| usize::try_from(d))
+        .collect::<Result<Vec<usize>, _>>()
+        .map_err(|_| "bad .npy header: a dimension does not fit in usize".to_string())?;
+    let element = match npy.dtype() {
+        npyz::DType::Plain(type_str) => usize::try_from(type_str.size_field()).unwrap_or(usize::MAX),
+        _ => 1,
+    };
+    let need = shape.iter().try_fold(element.max(1), |n, &d| n.checked_mul(d));
+    let held = bytes.len() - data_offset;
+    if need.is_none_or(|need| need > held) {
+        return Err(format!(
+            "shape {shape:?} of {element}-byte values needs more than the entry's {held} data bytes"
+        ));
+    }
     let fortran = npy.order() == npyz::Order::Fortran;
     let npyz::DType::Plain(type_str) = npy.dtype() else {
         return Err(format!("unsupported structured dtype {:?}", npy.dtype()));
@@ -370,5 +435,69 @@ mod tests {
         let err = back.finish().unwrap_err();
         assert!(err.to_string().contains("step"), "{err}");
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// An archive of `entries` (name, `.npy` bytes), deflated or stored.
+    fn archive(entries: &[(&str, Vec<u8>)], deflated: bool) -> Vec<u8> {
+        let method = if deflated { CompressionMethod::Deflated } else { CompressionMethod::Stored };
+        let mut zip = ZipWriter::new(Cursor::new(Vec::new()));
+        for (name, bytes) in entries {
+            zip.start_file(*name, SimpleFileOptions::default().compression_method(method)).unwrap();
+            zip.write_all(bytes).unwrap();
+        }
+        zip.finish().unwrap().into_inner()
+    }
+
+    fn npy(header: &str, data: &[u8]) -> Vec<u8> {
+        let mut dict = header.to_string();
+        dict.push_str(&" ".repeat((64 - (11 + dict.len()) % 64) % 64));
+        dict.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        out.extend_from_slice(dict.as_bytes());
+        out.extend_from_slice(data);
+        out
+    }
+
+    fn refused(bytes: Vec<u8>) -> String {
+        let message = NpzBundle::from_bytes(bytes, Path::new("bad.npz")).unwrap_err().to_string();
+        assert!(!message.contains('\n') && message.len() < 400, "{message}");
+        assert!(message.split(' ').all(|w| w.chars().count() <= 100), "{message}");
+        message
+    }
+
+    // Found by `cargo xtask fuzz --target checkpoint`: each of these panicked, allocated without
+    // bound, or gave a message of several lines or a long token.
+    #[test]
+    fn corrupt_entries_are_refused_in_one_bounded_line() {
+        let f4 = |shape: &str| format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}");
+        // A shape whose product overflows (npyz multiplied it unchecked: a panic).
+        let overflow = npy(&f4("(9223372036854775807, 21, 21, 4294967295, 0)"), &[]);
+        assert!(refused(archive(&[("w.npy", overflow)], false)).contains("64 bits"));
+        // A shape larger than the entry's bytes is refused before the values are allocated.
+        let short = npy(&f4("(1000000000,)"), &[0; 16]);
+        assert!(
+            refused(archive(&[("w.npy", short)], false))
+                .contains("needs more than the entry's 16 data bytes")
+        );
+        // npyz's syntax errors span several lines and quote the header.
+        let syntax = npy("{'descr': '<f4', 'for'ran_order': False, 'shape': (4, ), }", &[0; 16]);
+        assert!(refused(archive(&[("w.npy", syntax)], false)).contains("bad .npy header"));
+        // An entry name holding a newline, or 1,000 characters long.
+        let good = npy(&f4("(1,)"), &[0; 4]);
+        assert!(refused(archive(&[("w\nx", good.clone())], false)).contains("w\\nx"));
+        let long = format!("{}.txt", "x".repeat(1000));
+        assert!(refused(archive(&[(long.as_str(), good.clone())], false)).contains("(1004 bytes)"));
+        // A deflated entry of 64 MiB of zeros in a 64 KiB archive.
+        let n = 1usize << 24;
+        let bomb = archive(&[("w.npy", npy(&f4(&format!("({n},)")), &vec![0; 4 * n]))], true);
+        assert!(bomb.len() < 1 << 20, "{}", bomb.len());
+        assert!(refused(bomb).contains("times the archive's size"));
+        // Many unexpected arrays are listed by their first five names and a count.
+        let names: Vec<String> = (0..200).map(|i| format!("a{i}.npy")).collect();
+        let entries: Vec<(&str, Vec<u8>)> = names.iter().map(|n| (n.as_str(), good.clone())).collect();
+        let bundle = NpzBundle::from_bytes(archive(&entries, false), Path::new("many.npz")).unwrap();
+        let message = bundle.finish().unwrap_err().to_string();
+        assert_eq!(message, "many.npz: unexpected arrays 'a0', 'a1', 'a10', 'a100', 'a101' and 195 more");
     }
 }

@@ -447,11 +447,16 @@ impl BaselineConfig {
         Ok(config)
     }
 
+    /// Parses and validates the bytes of a configuration file (UTF-8 TOML); `origin` names the file
+    /// in errors.
+    pub fn from_toml_bytes(bytes: &[u8], origin: &Path) -> Result<BaselineConfig> {
+        BaselineConfig::from_toml_str(crate::config::utf8_config(bytes, origin)?, origin)
+    }
+
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<BaselineConfig> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| TrainError::io(path, "read the configuration", &e))?;
-        BaselineConfig::from_toml_str(&text, path)
+        let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read the configuration", &e))?;
+        BaselineConfig::from_toml_bytes(&bytes, path)
     }
 
     /// The configuration as TOML text.
