@@ -8,8 +8,11 @@
 //! output (forward kinematics, body tracks, IK evaluation), under three bounds:
 //!
 //! - a panic, caught with [`std::panic::catch_unwind`];
-//! - a wall-time bound per input (`--timeout-ms`), enforced by a watchdog thread that saves the input
-//!   and ends the process when it is exceeded (a hang never returns);
+//! - a time bound per input (`--timeout-ms`) in CPU time of the process (the fuzzing thread does
+//!   the work; the watchdog sleeps), so that a campaign at `nice -n 15` beside training runs is not
+//!   charged for the time it waits for a core; a watchdog thread saves the input and ends the
+//!   process when an input exceeds five times the bound (a hang never returns), or 150 times it in
+//!   wall time (an input blocked without using CPU);
 //! - an allocation bound per input (`--max-mib` plus 64 bytes per input byte of live heap on the
 //!   fuzzing thread), enforced by the counting global allocator of the xtask binary: a request that
 //!   would cross it saves the input and fails, which aborts the process.
@@ -43,7 +46,7 @@ pub struct FuzzOptions {
     pub inputs: u64,
     /// The campaign seed.
     pub seed: u64,
-    /// The wall-time bound of one input.
+    /// The CPU-time bound of one input.
     pub timeout: Duration,
     /// The fixed part of the allocation bound, bytes.
     pub max_heap: usize,
@@ -72,8 +75,10 @@ pub struct TargetReport {
     pub bad_messages: u64,
     /// The largest live heap of one input above its starting point, bytes.
     pub peak_heap: usize,
-    /// The slowest input, microseconds.
+    /// The slowest input, microseconds of wall time.
     pub slowest_us: u64,
+    /// The input that used the most CPU time, microseconds (10 ms resolution, from `/proc`).
+    pub slowest_cpu_us: u64,
     /// The campaign's wall time, seconds.
     pub seconds: f64,
 }
@@ -94,6 +99,8 @@ struct Current {
     index: u64,
     input: Arc<Vec<u8>>,
     started: Instant,
+    /// The process CPU seconds when the input started (`None` where `/proc` cannot be read).
+    started_cpu: Option<f64>,
 }
 
 static CURRENT: Mutex<Option<Current>> = Mutex::new(None);
@@ -398,9 +405,10 @@ pub fn mutate_once(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
             let (a, b) = lines[rng.below(lines.len())];
             let line = data[a..b].to_vec();
             let copies = *rng.pick(&[1usize, 2, 10, 100, 1000]);
-            for _ in 0..copies {
-                data.splice(b..b, line.iter().copied());
-            }
+            // The copies in one splice, and only as many bytes of them as the cut to MAX_INPUT
+            // below keeps (a loop of splices of a long line took seconds and gigabytes).
+            let kept = (copies * line.len()).min(MAX_INPUT.saturating_sub(b));
+            data.splice(b..b, line.iter().copied().cycle().take(kept));
         }
         // Text: a line deleted.
         10 => {
@@ -1050,23 +1058,32 @@ fn first_error(
     }
 }
 
-/// Runs one input under the panic and allocation bounds; returns the outcome, the peak live heap
-/// above the starting point, and the wall time.
-fn run_one(
-    target: &str,
-    input: &[u8],
-    context: &mut TargetContext,
-    max_heap: usize,
-) -> (Outcome, usize, Duration) {
+/// What [`run_one`] measured of one input.
+struct Measured {
+    outcome: Outcome,
+    /// The peak live heap above the starting point, bytes.
+    peak: usize,
+    /// Wall time.
+    wall: Duration,
+    /// Process CPU time (`None` where `/proc` cannot be read).
+    cpu: Option<Duration>,
+}
+
+/// Runs one input under the panic and allocation bounds.
+fn run_one(target: &str, input: &[u8], context: &mut TargetContext, max_heap: usize) -> Measured {
     let limit = max_heap.saturating_add(HEAP_PER_INPUT_BYTE.saturating_mul(input.len()));
     LIVE.set(0);
     PEAK.set(0);
     LIMIT.set(limit);
+    let cpu_before = csgn_nn::process_cpu_seconds();
     let started = Instant::now();
     TRACKING.set(true);
     let result = catch_unwind(AssertUnwindSafe(|| exercise(target, input, context)));
     TRACKING.set(false);
-    let elapsed = started.elapsed();
+    let wall = started.elapsed();
+    let cpu = cpu_before
+        .zip(csgn_nn::process_cpu_seconds())
+        .map(|(before, after)| Duration::from_secs_f64((after - before).max(0.0)));
     let outcome = match result {
         Ok(Ok(())) => Outcome::Accepted,
         Ok(Err(message)) => Outcome::Rejected(message),
@@ -1078,7 +1095,7 @@ fn run_one(
                 .unwrap_or_else(|| "a panic without a message".to_string()),
         ),
     };
-    (outcome, PEAK.get(), elapsed)
+    Measured { outcome, peak: PEAK.get(), wall, cpu }
 }
 
 /// Whether an error message keeps the rules: one line, no quoted token (nor any word) over 80
@@ -1137,13 +1154,18 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
                 index,
                 input: Arc::clone(&input),
                 started: Instant::now(),
+                started_cpu: csgn_nn::process_cpu_seconds(),
             });
         }
         SEQUENCE.fetch_add(1, Ordering::SeqCst);
-        let (outcome, peak, elapsed) = run_one(target, &input, &mut context, options.max_heap);
+        let Measured { outcome, peak, wall, cpu } = run_one(target, &input, &mut context, options.max_heap);
+        if let Ok(mut current) = CURRENT.lock() {
+            *current = None;
+        }
         report.inputs += 1;
         report.peak_heap = report.peak_heap.max(peak);
-        report.slowest_us = report.slowest_us.max(elapsed.as_micros() as u64);
+        report.slowest_us = report.slowest_us.max(wall.as_micros() as u64);
+        report.slowest_cpu_us = report.slowest_cpu_us.max(cpu.unwrap_or(wall).as_micros() as u64);
         match &outcome {
             Outcome::Accepted => report.accepted += 1,
             Outcome::Rejected(message) => {
@@ -1165,9 +1187,14 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
                 eprintln!("fuzz {target}: input {index} panicked: {message}; saved as {}", saved.display());
             }
         }
-        if elapsed > options.timeout {
+        if cpu.unwrap_or(wall) > options.timeout {
             report.slow += 1;
-            save_failure(&dir, "slow", index, &input, &format!("took {:.3} s", elapsed.as_secs_f64()))?;
+            let why = format!(
+                "took {:.3} s of CPU time ({:.3} s of wall time)",
+                cpu.unwrap_or(wall).as_secs_f64(),
+                wall.as_secs_f64()
+            );
+            save_failure(&dir, "slow", index, &input, &why)?;
         }
         if options.progress_every > 0 && (index + 1) % options.progress_every == 0 {
             eprintln!(
@@ -1190,6 +1217,32 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
     Ok(report)
 }
 
+/// Runs one saved input of `target` (a file from `target/fuzz/`, or any file) under the same bounds
+/// and returns what it did, in one line.
+pub fn replay(target: &str, path: &Path, options: &FuzzOptions) -> Result<String> {
+    if !TARGETS.contains(&target) {
+        bail!("fuzz: unknown target `{target}`; the targets are {}", TARGETS.join(", "));
+    }
+    let input = std::fs::read(path).with_context(|| format!("fuzz: cannot read {}", path.display()))?;
+    let mut context = target_context(target, &options.root)?;
+    let Measured { outcome, peak, wall, cpu } = run_one(target, &input, &mut context, options.max_heap);
+    let outcome = match outcome {
+        Outcome::Accepted => "accepted".to_string(),
+        Outcome::Rejected(message) => match message_problem(&message) {
+            Some(problem) => format!("rejected with a bad message ({problem}): {message}"),
+            None => format!("rejected: {message}"),
+        },
+        Outcome::Panicked(message) => format!("panicked: {message}"),
+    };
+    Ok(format!(
+        "fuzz {target}: {}: {outcome} ({:.1} ms, {:.0} ms of CPU time, peak heap {:.1} MiB)",
+        path.display(),
+        wall.as_secs_f64() * 1000.0,
+        cpu.unwrap_or(wall).as_secs_f64() * 1000.0,
+        peak as f64 / (1 << 20) as f64
+    ))
+}
+
 /// A thread that ends the process when one input runs past the time bound (after saving it).
 struct Watchdog {
     stop: Arc<AtomicBool>,
@@ -1200,8 +1253,10 @@ impl Watchdog {
     fn start(timeout: Duration) -> Watchdog {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
-        // A hang is several times the bound: slower inputs that return are reported as `slow`.
+        // A hang is several times the bound in CPU time (slower inputs that return are reported as
+        // `slow`), or many times it in wall time.
         let hard = timeout.saturating_mul(5).max(Duration::from_secs(5));
+        let hard_wall = hard.saturating_mul(30);
         let handle = std::thread::spawn(move || {
             let mut seen = (u64::MAX, Instant::now());
             while !flag.load(Ordering::SeqCst) {
@@ -1211,12 +1266,23 @@ impl Watchdog {
                     seen = (sequence, Instant::now());
                     continue;
                 }
-                let started =
-                    CURRENT.try_lock().ok().and_then(|c| c.as_ref().map(|c| c.started)).unwrap_or(seen.1);
-                if started.elapsed() > hard {
+                // Between inputs (while the next one is made) nothing is timed.
+                let Some((started, started_cpu)) =
+                    CURRENT.try_lock().ok().and_then(|c| c.as_ref().map(|c| (c.started, c.started_cpu)))
+                else {
+                    continue;
+                };
+                let cpu = started_cpu
+                    .zip(csgn_nn::process_cpu_seconds())
+                    .map(|(before, now)| Duration::from_secs_f64((now - before).max(0.0)));
+                if cpu.unwrap_or(started.elapsed()) > hard || started.elapsed() > hard_wall {
                     save_current(
                         "hang",
-                        &format!("still running after {:.1} s", started.elapsed().as_secs_f64()),
+                        &format!(
+                            "still running after {:.1} s of CPU time ({:.1} s of wall time)",
+                            cpu.unwrap_or(started.elapsed()).as_secs_f64(),
+                            started.elapsed().as_secs_f64()
+                        ),
                     );
                     eprintln!("fuzz: an input hung; stopping the campaign");
                     std::process::exit(3);
@@ -1257,7 +1323,7 @@ pub fn run(options: &FuzzOptions) -> Result<Vec<TargetReport>> {
 pub fn describe(report: &TargetReport) -> String {
     format!(
         "fuzz {}: {} inputs in {:.1} s ({:.0}/s): {} accepted, {} rejected, {} panics, {} over the time \
-         bound, {} bad messages; peak heap {:.1} MiB, slowest input {:.1} ms",
+         bound, {} bad messages; peak heap {:.1} MiB, slowest input {:.1} ms ({:.0} ms of CPU time at most)",
         report.target,
         report.inputs,
         report.seconds,
@@ -1268,7 +1334,8 @@ pub fn describe(report: &TargetReport) -> String {
         report.slow,
         report.bad_messages,
         report.peak_heap as f64 / (1 << 20) as f64,
-        report.slowest_us as f64 / 1000.0
+        report.slowest_us as f64 / 1000.0,
+        report.slowest_cpu_us as f64 / 1000.0
     )
 }
 

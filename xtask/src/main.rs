@@ -80,12 +80,15 @@ struct FuzzArgs {
     /// The campaign seed (input i is a pure function of seed, target and i).
     #[arg(long, default_value_t = 1, value_name = "S")]
     seed: u64,
-    /// The wall-time bound of one input, milliseconds.
+    /// The time bound of one input, milliseconds of CPU time (a hang: five times it).
     #[arg(long, default_value_t = 2000, value_name = "MS")]
     timeout_ms: u64,
     /// The fixed part of the live-heap bound of one input, MiB (plus 64 bytes per input byte).
     #[arg(long, default_value_t = 256, value_name = "MIB")]
     max_mib: usize,
+    /// Run this one file (a saved failing input, say) through the target instead of a campaign.
+    #[arg(long, value_name = "FILE")]
+    replay: Option<PathBuf>,
 }
 
 fn fuzz(args: FuzzArgs) -> Result<()> {
@@ -103,6 +106,13 @@ fn fuzz(args: FuzzArgs) -> Result<()> {
         root,
         progress_every: (args.inputs / 10).max(1),
     };
+    if let Some(path) = &args.replay {
+        let [target] = &options.targets[..] else {
+            anyhow::bail!("--replay needs one --target");
+        };
+        println!("{}", fuzz::replay(target, path, &options)?);
+        return Ok(());
+    }
     fuzz::run(&options)?;
     Ok(())
 }
