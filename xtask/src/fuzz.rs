@@ -91,6 +91,8 @@ thread_local! {
     static LIVE: Cell<usize> = const { Cell::new(0) };
     static PEAK: Cell<usize> = const { Cell::new(0) };
     static LIMIT: Cell<usize> = const { Cell::new(usize::MAX) };
+    /// Whether the thread is running an input (its panics are not printed).
+    static IN_INPUT: Cell<bool> = const { Cell::new(false) };
 }
 
 /// The input being run, for the watchdog and the allocator to save when it breaks a bound.
@@ -1077,9 +1079,11 @@ fn run_one(target: &str, input: &[u8], context: &mut TargetContext, max_heap: us
     LIMIT.set(limit);
     let cpu_before = csgn_nn::process_cpu_seconds();
     let started = Instant::now();
+    IN_INPUT.set(true);
     TRACKING.set(true);
     let result = catch_unwind(AssertUnwindSafe(|| exercise(target, input, context)));
     TRACKING.set(false);
+    IN_INPUT.set(false);
     let wall = started.elapsed();
     let cpu = cpu_before
         .zip(csgn_nn::process_cpu_seconds())
@@ -1143,8 +1147,14 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
     let dir = fuzz_dir(target);
     let mut report = TargetReport { target: target.to_string(), ..TargetReport::default() };
     let started = Instant::now();
-    let quiet_hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
+    // Panics of the inputs are counted, not printed; one of the harness itself still prints.
+    let hook: Arc<dyn Fn(&std::panic::PanicHookInfo<'_>) + Send + Sync> = Arc::from(std::panic::take_hook());
+    let printing = Arc::clone(&hook);
+    std::panic::set_hook(Box::new(move |info| {
+        if !IN_INPUT.get() {
+            printing(info);
+        }
+    }));
     let watchdog = Watchdog::start(options.timeout);
     for index in 0..options.inputs {
         let input = Arc::new(make_input(target, &seeds, options.seed, index));
@@ -1177,7 +1187,7 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
                         "message",
                         index,
                         &input,
-                        &format!("{problem}: {}", &message[..message.len().min(400)]),
+                        &format!("{problem}: {}", message.chars().take(400).collect::<String>()),
                     )?;
                 }
             }
@@ -1209,7 +1219,7 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
         }
     }
     watchdog.stop();
-    std::panic::set_hook(quiet_hook);
+    std::panic::set_hook(Box::new(move |info| hook(info)));
     if let Ok(mut current) = CURRENT.lock() {
         *current = None;
     }

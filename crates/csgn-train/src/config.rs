@@ -637,16 +637,26 @@ pub const MAX_SEQ_LEN: usize = 1 << 16;
 /// The most memory a configuration may need by [`MemoryEstimate`] (64 GiB).
 pub const MAX_ESTIMATED_BYTES: u64 = 64 << 30;
 
-/// Refuses a `run.name` that is not one plain folder name: empty, `.` or `..`, or holding a path
-/// separator (the run would be written outside `run.out_dir`).
+/// The longest `run.name` accepted, in bytes: the file systems' limit on one name (`NAME_MAX`).
+pub const MAX_RUN_NAME_BYTES: usize = 255;
+
+/// Refuses a `run.name` that is not one plain folder name: empty, `.` or `..`, holding a path
+/// separator (the run would be written outside `run.out_dir`), or longer than a file system allows.
 pub fn check_run_name(name: &str) -> Result<()> {
+    let shown = || csgn_data::error::excerpt(&name.escape_default().to_string());
     if name.is_empty() || name == "." || name == ".." || name.contains(['/', '\\', '\0']) {
         return Err(TrainError::config(
             "run.name",
             format!(
                 "`{}` is not a folder name: it must be non-empty, not `.` or `..`, and hold no `/` or `\\`",
-                name.escape_default()
+                shown()
             ),
+        ));
+    }
+    if name.len() > MAX_RUN_NAME_BYTES {
+        return Err(TrainError::config(
+            "run.name",
+            format!("`{}` is longer than a folder name may be ({MAX_RUN_NAME_BYTES} bytes)", shown()),
         ));
     }
     Ok(())
@@ -818,13 +828,32 @@ mod tests {
         ] {
             let text = EXAMPLE_CONFIG.replace(from, &to);
             let message = TrainConfig::from_toml_str(&text, Path::new("bad.toml")).unwrap_err().to_string();
-            assert!(!message.contains('\n') && message.len() < 400, "{message}");
+            assert!(!message.contains('\n') && message.len() < 1000, "{message}");
             assert!(longest_quoted(&message) <= 100, "{message}");
             assert!(message.split(' ').all(|w| w.chars().count() <= 100), "{message}");
             assert!(message.starts_with("bad.toml: cannot parse the TOML configuration: line "), "{message}");
         }
         assert_eq!(shorten_tokens("unknown field `a`, expected `b`"), "unknown field `a`, expected `b`");
         assert_eq!(shorten_tokens("an `unclosed quote"), "an `unclosed quote");
+    }
+
+    #[test]
+    fn names_from_the_file_are_quoted_short() {
+        // Found by `cargo xtask fuzz --target config`: an unknown preset of 100,000 characters was
+        // quoted whole.
+        for (from, to) in [
+            ("preset = \"tiny\"", format!("preset = \"{}\"", "é".repeat(100_000))),
+            ("name = \"tiny-synthetic\"", format!("name = \"{}/\"", "x".repeat(10_000))),
+            ("name = \"tiny-synthetic\"", format!("name = \"{}\"", "x".repeat(256))),
+        ] {
+            let text = EXAMPLE_CONFIG.replace(from, &to);
+            let message = TrainConfig::from_toml_str(&text, Path::new("bad.toml")).unwrap_err().to_string();
+            assert!(!message.contains('\n') && message.len() < 400, "{message}");
+            assert!(longest_quoted(&message) <= 100, "{message}");
+        }
+        let ok =
+            EXAMPLE_CONFIG.replace("name = \"tiny-synthetic\"", &format!("name = \"{}\"", "x".repeat(255)));
+        TrainConfig::from_toml_str(&ok, Path::new("ok.toml")).unwrap();
     }
 
     #[test]

@@ -374,7 +374,11 @@ impl BaselineConfig {
         if !PRESETS.contains(&preset) {
             return Err(TrainError::config(
                 "preset",
-                format!("unknown preset `{preset}`; choose one of {}", PRESETS.join(", ")),
+                format!(
+                    "unknown preset `{}`; choose one of {}",
+                    csgn_data::error::excerpt(preset),
+                    PRESETS.join(", ")
+                ),
             ));
         }
         let model = match kind {

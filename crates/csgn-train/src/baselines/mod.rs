@@ -114,7 +114,10 @@ impl FromStr for BaselineKind {
         BaselineKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
             TrainError::config(
                 "model",
-                format!("unknown baseline `{s}`; choose erd, aclstm, hpgan or two-stage"),
+                format!(
+                    "unknown baseline `{}`; choose erd, aclstm, hpgan or two-stage",
+                    csgn_data::error::excerpt(s)
+                ),
             )
         })
     }

@@ -235,7 +235,11 @@ impl ModelConfig {
             other => {
                 return Err(TrainError::config(
                     "model.preset",
-                    format!("unknown preset `{other}`; choose one of {}", PRESET_NAMES.join(", ")),
+                    format!(
+                        "unknown preset `{}`; choose one of {}",
+                        csgn_data::error::excerpt(other),
+                        PRESET_NAMES.join(", ")
+                    ),
                 ));
             }
         })
