@@ -400,7 +400,7 @@ pub(crate) fn toml_message(text: &str, error: &toml::de::Error) -> String {
 /// `message` with each token it quotes in backticks or double quotes, and each word outside them,
 /// cut to [`csgn_data::error::excerpt`]'s length: serde quotes a configuration's unknown keys and
 /// wrong-typed strings whole, and prints a float such as `1e308` with all of its 309 digits.
-fn shorten_tokens(message: &str) -> String {
+pub(crate) fn shorten_tokens(message: &str) -> String {
     let words = |text: &str| text.split(' ').map(csgn_data::error::excerpt).collect::<Vec<_>>().join(" ");
     let mut out = String::new();
     let mut rest = message;
@@ -851,6 +851,10 @@ mod tests {
             assert!(!message.contains('\n') && message.len() < 400, "{message}");
             assert!(longest_quoted(&message) <= 100, "{message}");
         }
+        // Found by the same campaign: values printed with every digit (`got -1000...` of 309).
+        let text = EXAMPLE_CONFIG.replace("preset = \"tiny\"", "preset = \"tiny\"\nleaky_slope = -1e308");
+        let message = TrainConfig::from_toml_str(&text, Path::new("bad.toml")).unwrap_err().to_string();
+        assert!(message.ends_with("must be in [0, 1), got -1e308"), "{message}");
         let ok =
             EXAMPLE_CONFIG.replace("name = \"tiny-synthetic\"", &format!("name = \"{}\"", "x".repeat(255)));
         TrainConfig::from_toml_str(&ok, Path::new("ok.toml")).unwrap();

@@ -362,7 +362,9 @@ fn encode_npy(array: &NpzArray) -> io::Result<Vec<u8>> {
 fn parse_npy(bytes: &[u8]) -> Result<NpzArray, String> {
     let (_, data_offset) =
         csgn_data::npy::screen_header(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
-    let npy = npyz::NpyFile::new(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
+    // npyz's syntax errors span several lines and quote the header: one excerpt of them.
+    let npy = npyz::NpyFile::new(bytes)
+        .map_err(|e| format!("bad .npy header: {}", excerpt(&excerpt_message(&e.to_string()))))?;
     let shape = npy
         .shape()
         .iter()
@@ -482,7 +484,10 @@ mod tests {
         );
         // npyz's syntax errors span several lines and quote the header.
         let syntax = npy("{'descr': '<f4', 'for'ran_order': False, 'shape': (4, ), }", &[0; 16]);
-        assert!(refused(archive(&[("w.npy", syntax)], false)).contains("bad .npy header"));
+        assert!(refused(archive(&[("w.npy", syntax.clone())], false)).contains("bad .npy header"));
+        // Its text between backticks stays short too (found by the campaign, input 238,029).
+        let message = refused(archive(&[("w.npy", syntax)], false));
+        assert!(message.split('`').skip(1).step_by(2).all(|t| t.chars().count() <= 100), "{message}");
         // An entry name holding a newline, or 1,000 characters long.
         let good = npy(&f4("(1,)"), &[0; 4]);
         assert!(refused(archive(&[("w\nx", good.clone())], false)).contains("w\\nx"));

@@ -321,7 +321,7 @@ fn positive_finite(field: &str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(TrainError::config(field, format!("must be finite and positive, got {value}")))
+        Err(TrainError::config(field, format!("must be finite and positive, got {value:?}")))
     }
 }
 
@@ -329,7 +329,7 @@ fn non_negative_finite(field: &str, value: f64) -> Result<()> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(TrainError::config(field, format!("must be finite and >= 0, got {value}")))
+        Err(TrainError::config(field, format!("must be finite and >= 0, got {value:?}")))
     }
 }
 
@@ -515,7 +515,7 @@ impl BaselineConfig {
                     if !(0.0..=1.0).contains(&fraction) || !std.is_finite() || std < 0.0 {
                         return Err(TrainError::config(
                             "model.noise_schedule",
-                            format!("entries are [fraction in 0..1, std >= 0], got [{fraction}, {std}]"),
+                            format!("entries are [fraction in 0..1, std >= 0], got [{fraction:?}, {std:?}]"),
                         ));
                     }
                 }

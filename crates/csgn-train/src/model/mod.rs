@@ -321,7 +321,7 @@ impl ModelConfig {
         if !(self.leaky_slope.is_finite() && (0.0..1.0).contains(&self.leaky_slope)) {
             return Err(TrainError::config(
                 field("leaky_slope"),
-                format!("must be in [0, 1), got {}", self.leaky_slope),
+                format!("must be in [0, 1), got {:?}", self.leaky_slope),
             ));
         }
         Ok(())
