@@ -321,7 +321,7 @@ fn positive_finite(field: &str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(TrainError::config(field, format!("must be finite and positive, got {value}")))
+        Err(TrainError::config(field, format!("must be finite and positive, got {value:?}")))
     }
 }
 
@@ -329,7 +329,7 @@ fn non_negative_finite(field: &str, value: f64) -> Result<()> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(TrainError::config(field, format!("must be finite and >= 0, got {value}")))
+        Err(TrainError::config(field, format!("must be finite and >= 0, got {value:?}")))
     }
 }
 
@@ -374,7 +374,11 @@ impl BaselineConfig {
         if !PRESETS.contains(&preset) {
             return Err(TrainError::config(
                 "preset",
-                format!("unknown preset `{preset}`; choose one of {}", PRESETS.join(", ")),
+                format!(
+                    "unknown preset `{}`; choose one of {}",
+                    csgn_data::error::excerpt(preset),
+                    PRESETS.join(", ")
+                ),
             ));
         }
         let model = match kind {
@@ -447,11 +451,16 @@ impl BaselineConfig {
         Ok(config)
     }
 
+    /// Parses and validates the bytes of a configuration file (UTF-8 TOML); `origin` names the file
+    /// in errors.
+    pub fn from_toml_bytes(bytes: &[u8], origin: &Path) -> Result<BaselineConfig> {
+        BaselineConfig::from_toml_str(crate::config::utf8_config(bytes, origin)?, origin)
+    }
+
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<BaselineConfig> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| TrainError::io(path, "read the configuration", &e))?;
-        BaselineConfig::from_toml_str(&text, path)
+        let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read the configuration", &e))?;
+        BaselineConfig::from_toml_bytes(&bytes, path)
     }
 
     /// The configuration as TOML text.
@@ -506,7 +515,7 @@ impl BaselineConfig {
                     if !(0.0..=1.0).contains(&fraction) || !std.is_finite() || std < 0.0 {
                         return Err(TrainError::config(
                             "model.noise_schedule",
-                            format!("entries are [fraction in 0..1, std >= 0], got [{fraction}, {std}]"),
+                            format!("entries are [fraction in 0..1, std >= 0], got [{fraction:?}, {std:?}]"),
                         ));
                     }
                 }

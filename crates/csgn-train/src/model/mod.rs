@@ -244,7 +244,11 @@ impl ModelConfig {
             other => {
                 return Err(TrainError::config(
                     "model.preset",
-                    format!("unknown preset `{other}`; choose one of {}", PRESET_NAMES.join(", ")),
+                    format!(
+                        "unknown preset `{}`; choose one of {}",
+                        csgn_data::error::excerpt(other),
+                        PRESET_NAMES.join(", ")
+                    ),
                 ));
             }
         })
@@ -326,7 +330,7 @@ impl ModelConfig {
         if !(self.leaky_slope.is_finite() && (0.0..1.0).contains(&self.leaky_slope)) {
             return Err(TrainError::config(
                 field("leaky_slope"),
-                format!("must be in [0, 1), got {}", self.leaky_slope),
+                format!("must be in [0, 1), got {:?}", self.leaky_slope),
             ));
         }
         Ok(())
