@@ -6,7 +6,7 @@ mod common;
 use std::path::Path;
 
 use anyhow::Result;
-use common::{TempDir, csgn};
+use common::{TempDir, tiny_baseline};
 use csgn_nn::nn::Module;
 use csgn_nn::{Tensor, no_grad};
 use csgn_train::TrainError;
@@ -23,21 +23,6 @@ use csgn_train::trainer::files;
 use ndarray::{Array2, Array3, Axis, s};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-fn tiny(kind: BaselineKind, parent: &Path, name: &str) -> BaselineConfig {
-    let mut config = BaselineConfig::preset(
-        kind,
-        "tiny",
-        DataSource::Synthetic { n_clips: 32, seed: 7, noise: false },
-        SkeletonSection { name: "ntu25".into() },
-        parent.to_path_buf(),
-        name.to_string(),
-        3,
-    )
-    .expect("the tiny preset is valid");
-    config.training.batch_size = 4;
-    config
-}
 
 fn values(nets: &Nets) -> Vec<(String, Vec<u32>)> {
     let mut out = Vec::new();
@@ -106,11 +91,11 @@ fn presets_validate_and_round_trip_through_toml() {
 #[test]
 fn invalid_fields_are_named() {
     let tmp = TempDir::new("baseline-invalid");
-    let mut config = tiny(BaselineKind::HpGan, &tmp.0, "x");
+    let mut config = tiny_baseline(BaselineKind::HpGan, &tmp.0, "x");
     config.data.seq_len = 31;
     let err = config.validate().unwrap_err();
     assert!(matches!(&err, TrainError::InvalidConfig { field, .. } if field == "data.seq_len"), "{err}");
-    let mut config = tiny(BaselineKind::Erd, &tmp.0, "x");
+    let mut config = tiny_baseline(BaselineKind::Erd, &tmp.0, "x");
     if let ModelSpec::Erd(spec) = &mut config.model {
         spec.noise_schedule.push((1.5, 0.1));
     }
@@ -144,7 +129,7 @@ fn paper_and_small_sizes_match_the_reference() {
 }
 
 fn train(kind: BaselineKind, tmp: &TempDir, name: &str, steps: usize) -> Result<BaselineModel> {
-    let mut config = tiny(kind, &tmp.0, name);
+    let mut config = tiny_baseline(kind, &tmp.0, name);
     config.set_steps(steps);
     let mut trainer = BaselineTrainer::new(config)?;
     trainer.run(false)?;
@@ -222,7 +207,7 @@ fn rollouts_are_in_the_seed_frame_of_reference() -> Result<()> {
 
 fn resume_case(kind: BaselineKind, total: u64, first: u64) -> Result<()> {
     let tmp = TempDir::new(&format!("baseline-resume-{kind}"));
-    let mut straight_config = tiny(kind, &tmp.0, "straight");
+    let mut straight_config = tiny_baseline(kind, &tmp.0, "straight");
     straight_config.training.steps = total;
     straight_config.training.checkpoint_every = 100;
     let mut split_config = straight_config.clone();
@@ -284,7 +269,7 @@ fn resume_is_bitwise_exact_two_stage() -> Result<()> {
 
 #[test]
 fn penalty_modes_both_train() -> Result<()> {
-    let mut config = tiny(BaselineKind::HpGan, Path::new("unused"), "x");
+    let mut config = tiny_baseline(BaselineKind::HpGan, Path::new("unused"), "x");
     if let ModelSpec::HpGan(spec) = &mut config.model {
         spec.penalty = PenaltyMode::PerFrame;
     }
@@ -346,7 +331,7 @@ fn epoch_times_small_preset() -> Result<()> {
 #[test]
 fn regression_losses_fall() -> Result<()> {
     for kind in [BaselineKind::Erd, BaselineKind::AcLstm] {
-        let mut config = tiny(kind, Path::new("unused"), "x");
+        let mut config = tiny_baseline(kind, Path::new("unused"), "x");
         config.set_steps(40);
         let mut trainer = BaselineTrainer::in_memory(config)?;
         let logs = trainer.run_steps(40, false)?;
@@ -500,7 +485,7 @@ struct HpGanLearning {
 }
 
 fn hpgan_learning(seed: u64) -> Result<HpGanLearning> {
-    let mut config = tiny(BaselineKind::HpGan, Path::new("unused"), "x");
+    let mut config = tiny_baseline(BaselineKind::HpGan, Path::new("unused"), "x");
     config.run.seed = seed;
     config.training.batch_size = 8;
     config.set_steps(120);
@@ -557,7 +542,7 @@ const POSE_STEPS: usize = 400;
 const SEQUENCE_STEPS: usize = 80;
 
 fn two_stage_learning(seed: u64) -> Result<TwoStageLearning> {
-    let mut config = tiny(BaselineKind::TwoStage, Path::new("unused"), "x");
+    let mut config = tiny_baseline(BaselineKind::TwoStage, Path::new("unused"), "x");
     config.run.seed = seed;
     config.training.batch_size = 8;
     // Half the preset's 32-frame window, so that the sequence stage stays quick.
@@ -642,44 +627,5 @@ fn two_stage_learns_in_both_stages() -> Result<()> {
         "sequence pose distance {before:?} -> {after:?}"
     );
     assert!(speed_error(after) < 0.7 * speed_error(before), "sequence speed {before:?} -> {after:?}");
-    Ok(())
-}
-
-/// `csgn train --model KIND --config FILE` and `csgn sample` through the binary for every baseline:
-/// the samples hold only the generated frames (as many as asked), the seeds file the 10 real seed
-/// frames, and Two-Stage refuses more than its fixed length, naming it.
-#[test]
-fn csgn_train_and_sample_every_baseline() -> Result<()> {
-    let tmp = TempDir::new("baseline-cli");
-    for kind in BaselineKind::ALL {
-        let mut config = tiny(kind, &tmp.0, kind.name());
-        config.set_steps(2);
-        config.training.checkpoint_every = 1;
-        let config_path = tmp.0.join(format!("{kind}.toml"));
-        std::fs::write(&config_path, config.to_toml_string())?;
-        let config_arg = config_path.to_str().expect("a UTF-8 path");
-        let train = csgn(&["train", "--model", kind.name(), "--config", config_arg, "--no-progress"]);
-        assert!(train.status.success(), "{kind}: {}", String::from_utf8_lossy(&train.stderr));
-        let run_dir = tmp.0.join(kind.name());
-        assert!(is_baseline_run(&run_dir), "{kind}");
-        let frames = if kind == BaselineKind::TwoStage { 32 } else { 45 };
-        let out = tmp.0.join(format!("{kind}.npy"));
-        let (dir_arg, out_arg) = (run_dir.to_str().expect("UTF-8"), out.to_str().expect("UTF-8"));
-        let frames_arg = frames.to_string();
-        let sample =
-            csgn(&["sample", dir_arg, "--n", "2", "--frames", &frames_arg, "--seed", "1", "--out", out_arg]);
-        assert!(sample.status.success(), "{kind}: {}", String::from_utf8_lossy(&sample.stderr));
-        let generated = csgn_train::generate::read_sequence_npy(&out, 1)?;
-        assert_eq!(generated.shape(), &[3, frames, 25], "{kind}");
-        assert!(generated.iter().all(|x| x.is_finite()), "{kind}");
-        let seeds = csgn_train::generate::read_sequence_npy(&out.with_extension("seeds.npy"), 1)?;
-        assert_eq!(seeds.shape(), &[3, 10, 25], "{kind}");
-        if kind == BaselineKind::TwoStage {
-            let too_long = csgn(&["sample", dir_arg, "--n", "1", "--frames", "33", "--out", out_arg]);
-            assert!(!too_long.status.success());
-            let message = String::from_utf8_lossy(&too_long.stderr);
-            assert!(message.contains("fixed length 32"), "{message}");
-        }
-    }
     Ok(())
 }

@@ -1,12 +1,13 @@
-//! Shared helpers of the csgn-train integration tests.
+//! Shared helpers of the csgn-train integration tests (csgn-cli's tests include this module too).
 #![allow(dead_code)]
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use csgn_train::config::TrainConfig;
+use csgn_train::baselines::{BaselineConfig, BaselineKind};
+use csgn_train::config::{SkeletonSection, TrainConfig};
 use csgn_train::data::DataSource;
+use csgn_train::trainer::{Trainer, files};
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
@@ -42,22 +43,36 @@ pub fn tiny_config(out_dir: &std::path::Path, name: &str) -> TrainConfig {
     config
 }
 
-/// Runs the `csgn` binary with `args`.
-pub fn csgn(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_csgn")).args(args).output().expect("the csgn binary runs")
+/// The tiny preset of baseline `kind` on 32 clean synthetic clips, batches of 4.
+pub fn tiny_baseline(kind: BaselineKind, parent: &std::path::Path, name: &str) -> BaselineConfig {
+    let mut config = BaselineConfig::preset(
+        kind,
+        "tiny",
+        DataSource::Synthetic { n_clips: 32, seed: 7, noise: false },
+        SkeletonSection { name: "ntu25".into() },
+        parent.to_path_buf(),
+        name.to_string(),
+        3,
+    )
+    .expect("the tiny preset is valid");
+    config.training.batch_size = 4;
+    config
 }
 
-/// Runs `csgn` and returns its standard output; panics with both outputs unless it succeeds.
-pub fn csgn_ok(args: &[&str]) -> String {
-    let out = csgn(args);
-    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "csgn {args:?} failed:\n{stdout}\n{stderr}");
-    stdout.into_owned()
-}
-
-/// Runs `csgn` and returns its standard error; panics unless it fails.
-pub fn csgn_fails(args: &[&str]) -> String {
-    let out = csgn(args);
-    assert!(!out.status.success(), "csgn {args:?} should fail");
-    String::from_utf8_lossy(&out.stderr).into_owned()
+/// A run folder as a kill during the first checkpoint write leaves it: configuration, records and
+/// the checkpoint's temporary file, no checkpoint (plus a log rewrite's temporary file).
+pub fn run_killed_before_its_first_checkpoint(
+    root: &std::path::Path,
+) -> anyhow::Result<(TrainConfig, PathBuf)> {
+    let mut config = tiny_config(root, "run");
+    config.training.steps = 2;
+    config.training.checkpoint_every = 1;
+    let dir = root.join("run");
+    Trainer::new(config.clone(), Some(dir.clone()), &[])?;
+    std::fs::write(
+        dir.join(files::CHECKPOINTS).join(".step-00000001.npz.tmp.4242.0"),
+        b"PK\x03\x04 partial",
+    )?;
+    std::fs::write(dir.join("log.tmp"), b"{\"step\": 1")?;
+    Ok((config, dir))
 }

@@ -839,7 +839,7 @@ fn run_synth(args: &SynthArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::{Cli, run};
+    use crate::{Cli, run};
     use clap::{CommandFactory, Parser};
 
     fn temp_dir(tag: &str) -> PathBuf {

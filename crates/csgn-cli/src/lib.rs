@@ -1,5 +1,23 @@
-//! The `csgn` command line: one subcommand per task. New subcommands add a variant to [`Command`]
-//! and a module of their own beside `data`.
+//! The `csgn` command line of csgn-rs (Convolutional Sequence Generation Network, ICCV 2019): one
+//! module per subcommand group, each parsing its arguments (clap), calling the library crates
+//! (csgn-data, csgn-mmd, csgn-train, csgn-metrics, csgn-viz) and printing what they return. The
+//! binary `csgn` is [`Cli::parse`], [`run`] and, on an error, [`error_line`].
+//!
+//! New subcommands add a variant to [`Command`] and a module of their own beside [`data`].
+//!
+//! ```
+//! use clap::Parser;
+//! use csgn_cli::{Cli, Command, run};
+//!
+//! // `csgn train --print-example-config`: prints the commented example configuration.
+//! let cli = Cli::try_parse_from(["csgn", "train", "--print-example-config"])?;
+//! assert!(matches!(&cli.command, Command::Train(args) if args.print_example_config));
+//! run(&cli)?;
+//!
+//! // Unknown flags are refused before anything runs.
+//! assert!(Cli::try_parse_from(["csgn", "train", "--no-such-flag"]).is_err());
+//! # Ok::<(), anyhow::Error>(())
+//! ```
 
 pub mod baseline;
 pub mod data;

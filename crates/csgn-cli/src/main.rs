@@ -2,18 +2,16 @@
 //!
 //! Run `csgn --help` for the commands and `csgn <command> --help` for each one's options and examples.
 
-mod cli;
-
 use std::process::ExitCode;
 
 use clap::Parser;
 
 fn main() -> ExitCode {
-    let args = cli::Cli::parse();
-    match cli::run(&args) {
+    let args = csgn_cli::Cli::parse();
+    match csgn_cli::run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("error: {}", cli::error_line(&error));
+            eprintln!("error: {}", csgn_cli::error_line(&error));
             ExitCode::FAILURE
         }
     }
