@@ -12,6 +12,7 @@
 //! - [`loader`]: the dataset abstraction over all sources: seeded shuffling, batching, crops,
 //!   padding or skipping, rayon decoding, and the generator/classifier split rule.
 //! - [`geom`]: rotations, quaternions and Euler angles.
+//! - [`inspect`]: what a data file holds, as the text report of `csgn data inspect`.
 //!
 //! ```
 //! use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
@@ -25,6 +26,7 @@ pub mod bvh;
 pub mod bvh_convert;
 pub mod error;
 pub mod geom;
+pub mod inspect;
 pub mod loader;
 pub mod npy;
 pub mod ntu;
