@@ -69,9 +69,8 @@ impl EvalSpace {
                     );
                 }
                 let centre = Array2::<f32>::zeros((3, t));
-                // (4, T, 46) seen as csgn-mmd's (4, 46, T), and its (3, 46, T) back as (3, T, 46).
-                let positions = index.forward_kinematics(sequence.permuted_axes([0, 2, 1]), centre.view())?;
-                Ok(positions.permuted_axes([0, 2, 1]).as_standard_layout().mapv(|p| p * MMD_METRES_PER_UNIT))
+                let positions = index.forward_kinematics(sequence, centre.view())?;
+                Ok(positions.mapv(|p| p * MMD_METRES_PER_UNIT))
             }
         }
     }

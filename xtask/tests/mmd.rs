@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use csgn_mmd::{
     DatasetIndex, EvalOptions, INDEX_FILE, MMD46_N_JOINTS, SKELETON_FILE, SequenceEntry,
-    convert_motion_folder, write_npy_f32,
+    convert_motion_folder, transpose_layout, write_npy_f32,
 };
 use csgn_train::data::DataSource;
 use ndarray::{Array2, Array3, s};
@@ -34,9 +34,9 @@ fn temp_dir(tag: &str) -> PathBuf {
     dir
 }
 
-/// Piece `piece`: every joint swings about an axis of its own by a piece-specific period, `(4, 46, T)`.
+/// Piece `piece`: every joint swings about an axis of its own by a piece-specific period, `(4, T, 46)`.
 fn piece_quaternions(piece: usize, n_frames: usize) -> Array3<f32> {
-    Array3::from_shape_fn((4, MMD46_N_JOINTS, n_frames), |(c, j, t)| {
+    Array3::from_shape_fn((4, n_frames, MMD46_N_JOINTS), |(c, t, j)| {
         let period = 30.0 + 17.0 * piece as f64;
         let angle = 0.4 * (2.0 * std::f64::consts::PI * t as f64 / period + 0.3 * j as f64).sin();
         let axis = (piece + j) % 3;
@@ -73,6 +73,9 @@ fn write_folder(dir: &Path) -> DatasetIndex {
                 positions: format!("{name}.pos.npy"),
                 centre: format!("{name}.centre.npy"),
             };
+            // The folder's files keep joints before frames.
+            let (quaternions, positions) =
+                (transpose_layout(quaternions.view()), transpose_layout(positions.view()));
             write_npy_f32(&dir.join(&entry.quaternions), &[4, MMD46_N_JOINTS, n_frames], quaternions)
                 .unwrap();
             write_npy_f32(&dir.join(&entry.positions), &[3, MMD46_N_JOINTS, n_frames], positions).unwrap();
@@ -83,11 +86,6 @@ fn write_folder(dir: &Path) -> DatasetIndex {
     std::fs::write(dir.join(INDEX_FILE), serde_json::to_string_pretty(&index).unwrap()).unwrap();
     assert!(dir.join(SKELETON_FILE).is_file());
     index
-}
-
-/// Piece `piece` in the training layout `(4, T, 46)`.
-fn training_layout(piece: usize, n_frames: usize) -> Array3<f32> {
-    piece_quaternions(piece, n_frames).permuted_axes([0, 2, 1]).as_standard_layout().into_owned()
 }
 
 #[test]
@@ -116,7 +114,7 @@ fn mmd_folders_split_each_piece_in_halves_and_label_clips_by_piece() -> Result<(
     assert_eq!(shape, [N_PIECES * per_piece, 4, len, 46]);
     let generator = ndarray::Array4::from_shape_vec((shape[0], 4, len, 46), values)?;
     for piece in 0..N_PIECES {
-        let sequence = training_layout(piece, PIECE_FRAMES);
+        let sequence = piece_quaternions(piece, PIECE_FRAMES);
         for w in 0..per_piece {
             let expected = sequence.slice(s![.., w * len..(w + 1) * len, ..]);
             assert_eq!(generator.slice(s![piece * per_piece + w, .., .., ..]), expected);
@@ -128,7 +126,7 @@ fn mmd_folders_split_each_piece_in_halves_and_label_clips_by_piece() -> Result<(
     let space = EvalSpace::Mmd46(Box::new(index.clone()));
     let mut expected = Vec::new();
     for piece in 0..N_PIECES {
-        let second = space.sequence(training_layout(piece, PIECE_FRAMES).slice(s![.., half.., ..]))?;
+        let second = space.sequence(piece_quaternions(piece, PIECE_FRAMES).slice(s![.., half.., ..]))?;
         for w in 0..half / 64 {
             expected.push((second.slice(s![.., w * 64..(w + 1) * 64, ..]).to_owned(), piece));
         }

@@ -5,8 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csgn_data::npy;
-use csgn_mmd::{BvhOptions, MMD46_CENTRE, MMD46_N_JOINTS, Mmd46Rig, PmdModel, mmd46_to_bvh, mmd46_to_vmd};
-use ndarray::{Array2, Array3, Axis};
+use csgn_mmd::{
+    BvhOptions, MMD46_N_JOINTS, Mmd46Rig, PmdModel, mmd46_to_bvh, mmd46_to_vmd, transpose_layout,
+};
+use ndarray::{Array2, Array3};
 
 /// The long help of `csgn export`.
 const EXPORT_HELP: &str = "Write mmd46 quaternion sequences as files MikuMikuDance and Blender load.\n\n\
@@ -62,20 +64,19 @@ pub struct ExportArgs {
     pub scale: f64,
 }
 
-/// The sequences of `path` as `(4, 46, T)` quaternion arrays in the csgn-mmd layout.
+/// The sequences of `path` as `(4, T, 46)` quaternion arrays.
 pub fn read_mmd46_sequences(path: &Path) -> Result<Vec<Array3<f32>>> {
     if !path.is_file() {
         bail!("input file {} does not exist", path.display());
     }
     let (shape, values) = npy::read_npy(path).with_context(|| format!("cannot read {}", path.display()))?;
     let sequences = match shape[..] {
-        [4, MMD46_N_JOINTS, t] => vec![Array3::from_shape_vec((4, MMD46_N_JOINTS, t), values)?],
+        [4, MMD46_N_JOINTS, t] => {
+            vec![transpose_layout(Array3::from_shape_vec((4, MMD46_N_JOINTS, t), values)?.view())]
+        }
         [n, 4, t, MMD46_N_JOINTS] => {
             let all = ndarray::Array4::from_shape_vec((n, 4, t, MMD46_N_JOINTS), values)?;
-            // (N, 4, T, 46) training layout -> (4, 46, T) per sequence.
-            all.outer_iter()
-                .map(|seq| seq.permuted_axes([0, 2, 1]).as_standard_layout().into_owned())
-                .collect()
+            all.outer_iter().map(|seq| seq.to_owned()).collect()
         }
         _ => bail!(
             "{}: shape {shape:?} is neither (N, 4, T, 46) (csgn sample) nor (4, 46, T) (csgn data convert-mmd)",
@@ -83,9 +84,9 @@ pub fn read_mmd46_sequences(path: &Path) -> Result<Vec<Array3<f32>>> {
         ),
     };
     for (seq_idx, seq) in sequences.iter().enumerate() {
-        for frame in 0..seq.shape()[2] {
+        for frame in 0..seq.shape()[1] {
             for joint_idx in 0..MMD46_N_JOINTS {
-                let norm2: f32 = (0..4).map(|c| seq[[c, joint_idx, frame]].powi(2)).sum();
+                let norm2: f32 = (0..4).map(|c| seq[[c, frame, joint_idx]].powi(2)).sum();
                 if !norm2.is_finite() || norm2 < 1e-8 {
                     bail!(
                         "{}: sequence {seq_idx}, joint {joint_idx}, frame {frame}: quaternion of squared length {norm2} cannot be normalised",
@@ -125,10 +126,9 @@ pub fn run_export(args: &ExportArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let stem = args.input.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let stem = stem.trim_end_matches(".npy").trim_end_matches(".quat").to_string();
-    let rest_centre = rig.rest_positions().row(MMD46_CENTRE).mapv(|v| v as f32);
     for seq_idx in chosen {
         let quaternions = &sequences[seq_idx];
-        let n_frames = quaternions.shape()[2];
+        let n_frames = quaternions.shape()[1];
         if let Some(centre) = &centre
             && centre.shape()[1] != n_frames
         {
@@ -150,14 +150,7 @@ pub fn run_export(args: &ExportArgs) -> Result<()> {
                 motion.write_file(&path)?;
             }
             ExportFormat::Bvh => {
-                let centre = centre.clone().unwrap_or_else(|| {
-                    rest_centre
-                        .clone()
-                        .insert_axis(Axis(1))
-                        .broadcast((3, n_frames))
-                        .expect("3 rows")
-                        .to_owned()
-                });
+                let centre = centre.clone().unwrap_or_else(|| rig.rest_centre(n_frames));
                 let options = BvhOptions { scale: args.scale, ..BvhOptions::default() };
                 let text = mmd46_to_bvh(&rig, quaternions.view(), centre.view(), &options)?;
                 csgn_fs::write_atomic(&path, text)?;

@@ -8,12 +8,12 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csgn_data::{npy, stgcn};
 use csgn_graph::Skeleton;
-use csgn_mmd::{MMD46_CENTRE, MMD46_N_JOINTS, Mmd46Rig, PmdModel};
+use csgn_mmd::{MMD46_N_JOINTS, Mmd46Rig, PmdModel, transpose_layout};
 use csgn_viz::gif::{GifOptions, write_gif};
 use csgn_viz::html::{PlayerOptions, write_player};
 use csgn_viz::strip::{StripOptions, write_strip_png};
 use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewMode};
-use ndarray::{Array2, Array3, Array4, Axis};
+use ndarray::{Array3, Array4};
 
 /// The long help of `csgn render`.
 pub const RENDER_HELP: &str = "Draw skeleton sequences: an animated GIF of a grid of panels, a PNG strip of \
@@ -183,8 +183,7 @@ pub fn read_positions(
     let sequences: Vec<(usize, Array3<f32>)> = match shape[..] {
         // (4, 46, T) and (3, 46, T) from `csgn data convert-mmd`: joints before frames.
         [c @ (3 | 4), MMD46_N_JOINTS, t] if n_joints == MMD46_N_JOINTS && t != MMD46_N_JOINTS => {
-            let a = Array3::from_shape_vec((c, MMD46_N_JOINTS, t), values)?;
-            vec![(c, a.permuted_axes([0, 2, 1]).as_standard_layout().into_owned())]
+            vec![(c, transpose_layout(Array3::from_shape_vec((c, MMD46_N_JOINTS, t), values)?.view()))]
         }
         [c, t, v] => vec![(c, Array3::from_shape_vec((c, t, v), values)?)],
         [n_file, c, t, v] => {
@@ -235,15 +234,10 @@ pub fn read_positions(
                     );
                 }
                 let rig = rig.as_ref().expect("set above");
-                // (4, T, 46) -> (4, 46, T), centre at rest.
-                let quaternions = seq.permuted_axes([0, 2, 1]).as_standard_layout().into_owned();
-                let rest_centre = rig.rest_positions().row(MMD46_CENTRE).mapv(|x| x as f32);
-                let centre: Array2<f32> =
-                    rest_centre.insert_axis(Axis(1)).broadcast((3, n_frames)).expect("3 rows").to_owned();
                 let positions = rig
-                    .forward_kinematics(quaternions.view(), centre.view())
+                    .positions_with_rest_centre(seq.view())
                     .with_context(|| format!("{file}: sequence {seq_idx}: forward kinematics"))?;
-                out.push(positions.permuted_axes([0, 2, 1]).as_standard_layout().into_owned());
+                out.push(positions);
             }
             c => bail!("{file}: C = {c} channels; expected 3 (positions) or 4 (mmd46 quaternions)"),
         }

@@ -229,7 +229,7 @@ fn a_real_converted_motion_round_trips_through_export_and_the_vmd_reader() {
         for frame in 0..entry.n_frames {
             let dot: f32 = (0..4)
                 .map(|c| {
-                    replayed.quaternions[[c, joint_idx, frame]] * original.quaternions[[c, joint_idx, frame]]
+                    replayed.quaternions[[c, frame, joint_idx]] * original.quaternions[[c, frame, joint_idx]]
                 })
                 .sum();
             assert!(1.0 - dot.abs() < 1e-5, "joint {joint_idx} frame {frame}: |dot| = {}", dot.abs());

@@ -35,9 +35,9 @@ pub struct SequenceEntry {
     pub source: String,
     /// The number of frames T (30 fps).
     pub n_frames: usize,
-    /// The (4, 46, T) float32 local quaternions (x, y, z, w).
+    /// The float32 local quaternions (x, y, z, w), stored (4, 46, T) (see [`transpose_layout`]).
     pub quaternions: String,
-    /// The (3, 46, T) float32 world positions.
+    /// The float32 world positions, stored (3, 46, T).
     pub positions: String,
     /// The (3, T) float32 centre trajectory.
     pub centre: String,
@@ -99,7 +99,7 @@ impl DatasetIndex {
 
     /// Forward kinematics on the mmd46 tree with the index's rest offsets, as
     /// [`Mmd46Rig::forward_kinematics`] with the model the folder was converted from: quaternions
-    /// (4, 46, T) and the centre trajectory (3, T) to positions (3, 46, T), model units. Fails when
+    /// (4, T, 46) and the centre trajectory (3, T) to positions (3, T, 46), model units. Fails when
     /// `rest_offsets` does not list the 46 joints or the arrays have other shapes.
     pub fn forward_kinematics(
         &self,
@@ -124,14 +124,16 @@ impl DatasetIndex {
         Ok(self.rest_offsets.clone())
     }
 
-    /// Loads sequence `entry` of the folder `dir` back into memory.
+    /// Loads sequence `entry` of the folder `dir` back into memory, as (C, T, 46) arrays.
     pub fn load(&self, dir: impl AsRef<Path>, entry: &SequenceEntry) -> Result<Mmd46Motion, MmdError> {
         let dir = dir.as_ref();
         let n_joints = MMD46_JOINTS.len();
         let quaternions = read_npy_f32(&dir.join(&entry.quaternions), &[4, n_joints, entry.n_frames])?;
         let positions = read_npy_f32(&dir.join(&entry.positions), &[3, n_joints, entry.n_frames])?;
         let centre = read_npy_f32(&dir.join(&entry.centre), &[3, entry.n_frames])?;
-        let into3 = |a: ArrayD<f32>| a.into_dimensionality::<ndarray::Ix3>().expect("shape checked on read");
+        let into3 = |a: ArrayD<f32>| {
+            transpose_layout(a.into_dimensionality::<ndarray::Ix3>().expect("shape checked on read").view())
+        };
         Ok(Mmd46Motion {
             name: entry.name.clone(),
             fps: self.fps,
@@ -140,6 +142,13 @@ impl DatasetIndex {
             centre: centre.into_dimensionality::<ndarray::Ix2>().expect("shape checked on read"),
         })
     }
+}
+
+/// Swaps the last two axes: a converted folder's `(C, 46, T)` file array as the `(C, T, 46)` of every
+/// array in memory (the `(C, T, V)` of the other csgn crates), and back. The result is in standard
+/// (C) order.
+pub fn transpose_layout(array: ArrayView3<'_, f32>) -> Array3<f32> {
+    array.permuted_axes([0, 2, 1]).as_standard_layout().into_owned()
 }
 
 /// Writes a float32 `.npy` file (C order), atomically, through csgn-data's one `.npy` writer.
@@ -220,7 +229,8 @@ pub fn match_motion_folder(
 }
 
 /// Converts every `.vmd` file of `motions_dir` on the PMD model `model_path` into `out_dir` (created if
-/// needed): per motion `<name>.quat.npy` (4, 46, T), `<name>.pos.npy` (3, 46, T) and `<name>.centre.npy`
+/// needed): per motion `<name>.quat.npy` (4, 46, T), `<name>.pos.npy` (3, 46, T) (joints before
+/// frames, [`transpose_layout`] of the sampled arrays) and `<name>.centre.npy`
 /// (3, T), float32, right-handed; then `index.json` ([`DatasetIndex`]) and the skeleton spec
 /// [`SKELETON_FILE`] (the index's skeleton as csgn-graph JSON). `progress(done, total, name)` is
 /// called before each motion and once at the end (with `done == total`).
@@ -277,13 +287,15 @@ fn write_sequence(out_dir: &Path, source: &Path, sampled: &Mmd46Motion) -> Resul
     let entry = SequenceEntry {
         name: name.clone(),
         source: source.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
-        n_frames: sampled.quaternions.shape()[2],
+        n_frames: sampled.quaternions.shape()[1],
         quaternions: format!("{name}.quat.npy"),
         positions: format!("{name}.pos.npy"),
         centre: format!("{name}.centre.npy"),
     };
-    let write3 =
-        |file: &str, a: &Array3<f32>| write_npy_f32(&out_dir.join(file), a.shape(), a.iter().copied());
+    let write3 = |file: &str, a: &Array3<f32>| {
+        let stored = transpose_layout(a.view());
+        write_npy_f32(&out_dir.join(file), stored.shape(), stored.iter().copied())
+    };
     let write2 =
         |file: &str, a: &Array2<f32>| write_npy_f32(&out_dir.join(file), a.shape(), a.iter().copied());
     write3(&entry.quaternions, &sampled.quaternions)?;

@@ -10,12 +10,12 @@ use crate::mmd46::{MMD46_CENTRE, MMD46_JOINTS, MMD46_N_JOINTS, Mmd46Rig, check_s
 use crate::name::MmdName;
 use crate::vmd::{LINEAR_INTERPOLATION, VMD_BONE_NAME_LEN, VMD_FPS, VmdBoneKey, VmdIkKey, VmdMotion};
 
-/// The unit quaternion at (joint, frame) of a (4, 46, T) array in the crate's right-handed frame.
+/// The unit quaternion at (joint, frame) of a (4, T, 46) array in the crate's right-handed frame.
 fn quat_at(quaternions: &ArrayView3<'_, f32>, joint_idx: usize, frame: usize) -> Quat {
-    Quat::from_xyzw(std::array::from_fn(|c| quaternions[[c, joint_idx, frame]] as f64)).normalized()
+    Quat::from_xyzw(std::array::from_fn(|c| quaternions[[c, frame, joint_idx]] as f64)).normalized()
 }
 
-/// A VMD motion for the rig's model that plays a (4, 46, T) quaternion sequence (right-handed, channels
+/// A VMD motion for the rig's model that plays a (4, T, 46) quaternion sequence (right-handed, channels
 /// x, y, z, w, relative to the mmd46 parents) and an optional (3, T) centre trajectory (world positions of
 /// センター).
 ///
@@ -41,7 +41,7 @@ pub fn mmd46_to_vmd(
         }
     }
     let rest_centre = evaluator.rest_positions()[rig.model_bones()[MMD46_CENTRE]];
-    let n_frames = quaternions.shape()[2];
+    let n_frames = quaternions.shape()[1];
     let mut bone_keys = Vec::with_capacity(n_frames * MMD46_N_JOINTS);
     for frame in 0..n_frames {
         for (joint_idx, name) in bone_names.iter().enumerate() {
@@ -102,7 +102,7 @@ pub fn euler_zxy_degrees(q: Quat) -> [f64; 3] {
     [z.to_degrees(), x.to_degrees(), y.to_degrees()]
 }
 
-/// BVH text of a (4, 46, T) quaternion sequence with a (3, T) centre trajectory, on the mmd46 hierarchy
+/// BVH text of a (4, T, 46) quaternion sequence with a (3, T) centre trajectory, on the mmd46 hierarchy
 /// with the rig's rest offsets, in the crate's right-handed frame (+Y up, facing +Z).
 ///
 /// The root `center` has a zero OFFSET and six channels whose positions are the absolute centre
@@ -124,7 +124,7 @@ pub fn mmd46_to_bvh(
     let mut out = String::from("HIERARCHY\n");
     let mut channel_order = Vec::with_capacity(MMD46_N_JOINTS);
     write_joint(&mut out, rig, &children, &offsets, options.scale, MMD46_CENTRE, 0, &mut channel_order);
-    let n_frames = quaternions.shape()[2];
+    let n_frames = quaternions.shape()[1];
     let _ = writeln!(out, "MOTION\nFrames: {n_frames}\nFrame Time: {:.8}", options.frame_time);
     for frame in 0..n_frames {
         let mut values: Vec<f64> = Vec::with_capacity(3 + 3 * MMD46_N_JOINTS);

@@ -1,5 +1,5 @@
 //! MikuMikuDance (MMD) for csgn-rs: the paper's MikuDance data (section 5, Table 1: 46 joints, quaternions
-//! (4, 46, T)) built from MMD files users have, and generated dances given back to MMD and Blender.
+//! (4, T, 46)) built from MMD files users have, and generated dances given back to MMD and Blender.
 //!
 //! - Reading: [`PmdModel`] (header through the IK chains) and [`VmdMotion`] (every section; a file may end
 //!   after any complete section). Names are Shift-JIS [`MmdName`]s matched on their stored bytes, as MMD
@@ -11,8 +11,9 @@
 //!   cyclic coordinate descent with the knee rule.
 //! - The mmd46 joint set ([`MMD46_JOINTS`], [`mmd46_skeleton`], [`mmd46_pyramid`]: 46 -> 20 -> 4 -> 1,
 //!   the paper reports 46 -> 20 -> 5 -> 1 for its unpublished list) and [`Mmd46Rig::sample_motion`]:
-//!   local quaternions relative to the mmd46 parent (4, 46, T) with continuous signs, world positions
-//!   (3, 46, T) and the centre trajectory (3, T).
+//!   local quaternions relative to the mmd46 parent (4, T, 46) with continuous signs, world positions
+//!   (3, T, 46) and the centre trajectory (3, T): `(C, T, V)` like every array of csgn-rs (a converted
+//!   folder's files keep joints before frames, [`transpose_layout`]).
 //! - Export: [`mmd46_to_vmd`] (one linear key per bone per frame, the model's bone names, IK switched off)
 //!   and [`mmd46_to_bvh`] (the mmd46 hierarchy with the model's rest offsets).
 //! - Data sets: [`convert_motion_folder`] writes one `.npy` sequence per motion and a JSON
@@ -44,7 +45,7 @@
 //!
 //! let rig = Mmd46Rig::new(&model)?;
 //! let sampled = rig.sample_motion("turn", &motion, &EvalOptions::default())?;
-//! assert_eq!(sampled.quaternions.shape(), &[4, 46, 31]);
+//! assert_eq!(sampled.quaternions.shape(), &[4, 31, 46]); // (C, T, V)
 //!
 //! // Back to VMD for the same model, and read again: the same rotations.
 //! let exported = mmd46_to_vmd(&rig, sampled.quaternions.view(), Some(sampled.centre.view()))?;
@@ -69,7 +70,7 @@ mod vmd;
 
 pub use convert::{
     DATASET_FORMAT, DatasetIndex, INDEX_FILE, SKELETON_FILE, SequenceEntry, convert_motion_folder,
-    list_motions, match_motion_folder, read_npy_f32, write_npy_f32,
+    list_motions, match_motion_folder, read_npy_f32, transpose_layout, write_npy_f32,
 };
 pub use curve::bezier_ease;
 pub use error::MmdError;

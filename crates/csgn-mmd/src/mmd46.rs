@@ -1,5 +1,5 @@
 //! The toolkit's 46-joint set "mmd46" (defined here), its skeleton and pyramid, and motion sampling into
-//! (4, 46, T) quaternions, (3, 46, T) world positions and the centre trajectory.
+//! (4, T, 46) quaternions, (3, T, 46) world positions and the centre trajectory.
 
 use csgn_graph::{GraphPyramid, Skeleton};
 use ndarray::{Array2, Array3, ArrayView2, ArrayView3};
@@ -14,7 +14,7 @@ use crate::vmd::{VMD_FPS, VmdMotion};
 /// The number of mmd46 joints.
 pub const MMD46_N_JOINTS: usize = 46;
 
-/// The order of the quaternion channels of every (4, 46, T) array: x, y, z, w.
+/// The order of the quaternion channels of every (4, T, 46) array: x, y, z, w.
 pub const QUAT_CHANNELS: [&str; 4] = ["x", "y", "z", "w"];
 
 /// One mmd46 joint: an English name for the skeleton, the MMD bone name and the parent within the set.
@@ -221,8 +221,8 @@ impl Mmd46Rig {
                 max_frames: options.max_frames,
             });
         }
-        let mut quaternions = Array3::<f32>::zeros((4, MMD46_N_JOINTS, n_frames));
-        let mut positions = Array3::<f32>::zeros((3, MMD46_N_JOINTS, n_frames));
+        let mut quaternions = Array3::<f32>::zeros((4, n_frames, MMD46_N_JOINTS));
+        let mut positions = Array3::<f32>::zeros((3, n_frames, MMD46_N_JOINTS));
         let mut previous: Vec<Quat> = vec![Quat::IDENTITY; MMD46_N_JOINTS];
         for frame in 0..n_frames {
             let pose = self.evaluator.pose(&bound, frame as f64, options);
@@ -242,19 +242,19 @@ impl Mmd46Rig {
                 }
                 previous[joint_idx] = local;
                 for (c, v) in local.to_xyzw().into_iter().enumerate() {
-                    quaternions[[c, joint_idx, frame]] = v as f32;
+                    quaternions[[c, frame, joint_idx]] = v as f32;
                 }
                 for c in 0..3 {
-                    positions[[c, joint_idx, frame]] = world.translation[c] as f32;
+                    positions[[c, frame, joint_idx]] = world.translation[c] as f32;
                 }
             }
         }
-        let centre = positions.index_axis(ndarray::Axis(1), MMD46_CENTRE).to_owned();
+        let centre = positions.index_axis(ndarray::Axis(2), MMD46_CENTRE).to_owned();
         Ok(Mmd46Motion { name: name.to_string(), fps: VMD_FPS, quaternions, positions, centre })
     }
 
     /// Forward kinematics on the mmd46 tree with this model's rest offsets:
-    /// [`mmd46_forward_kinematics`]. Returns (3, 46, T).
+    /// [`mmd46_forward_kinematics`]. Returns (3, T, 46).
     ///
     /// This gives the model's world positions back exactly when the skipped bones (groove, shoulders,
     /// twists) are at rest; otherwise it differs by their effect.
@@ -265,13 +265,30 @@ impl Mmd46Rig {
     ) -> Result<Array3<f32>, MmdError> {
         mmd46_forward_kinematics(&self.rest_offsets, quaternions, centre)
     }
+
+    /// The centre joint held at its rest position: a (3, T) centre trajectory of `n_frames` frames, for
+    /// sequences without one (generated samples).
+    pub fn rest_centre(&self, n_frames: usize) -> Array2<f32> {
+        let rest = self.rest_positions[MMD46_CENTRE];
+        Array2::from_shape_fn((3, n_frames), |(c, _)| rest[c] as f32)
+    }
+
+    /// Positions (3, T, 46) of quaternions (4, T, 46) by [`Mmd46Rig::forward_kinematics`] with the
+    /// centre at its rest position ([`Mmd46Rig::rest_centre`]): how generated mmd46 samples are drawn.
+    pub fn positions_with_rest_centre(
+        &self,
+        quaternions: ArrayView3<'_, f32>,
+    ) -> Result<Array3<f32>, MmdError> {
+        let centre = self.rest_centre(quaternions.shape()[1]);
+        self.forward_kinematics(quaternions, centre.view())
+    }
 }
 
 /// Forward kinematics on the mmd46 tree: world rotation W_j = W_parent q_j and position
 /// P_j = P_parent + W_parent offset_j, with the root at the centre trajectory. `rest_offsets` are the
 /// joints' rest offsets from their parents ([`Mmd46Rig::rest_offsets`], or a converted folder's
-/// [`crate::DatasetIndex::rest_offsets`]); quaternions (4, 46, T) of any strides, each normalised
-/// (a zero one counts as the identity); centre (3, T). Returns (3, 46, T). Callers check that
+/// [`crate::DatasetIndex::rest_offsets`]); quaternions (4, T, 46) of any strides, each normalised
+/// (a zero one counts as the identity); centre (3, T). Returns (3, T, 46). Callers check that
 /// `rest_offsets` has 46 entries.
 pub(crate) fn mmd46_forward_kinematics(
     rest_offsets: &[Vec3],
@@ -280,14 +297,14 @@ pub(crate) fn mmd46_forward_kinematics(
 ) -> Result<Array3<f32>, MmdError> {
     assert_eq!(rest_offsets.len(), MMD46_N_JOINTS, "mmd46_forward_kinematics: rest_offsets");
     check_sequence("mmd46_forward_kinematics", quaternions, Some(centre))?;
-    let n_frames = quaternions.shape()[2];
-    let mut positions = Array3::<f32>::zeros((3, MMD46_N_JOINTS, n_frames));
+    let n_frames = quaternions.shape()[1];
+    let mut positions = Array3::<f32>::zeros((3, n_frames, MMD46_N_JOINTS));
     let mut world_rotations = vec![Quat::IDENTITY; MMD46_N_JOINTS];
     let mut world_positions = vec![[0.0f64; 3]; MMD46_N_JOINTS];
     // MMD46_JOINTS lists every parent before its children.
     for frame in 0..n_frames {
         for (joint_idx, joint) in MMD46_JOINTS.iter().enumerate() {
-            let q = Quat::from_xyzw(std::array::from_fn(|c| quaternions[[c, joint_idx, frame]] as f64))
+            let q = Quat::from_xyzw(std::array::from_fn(|c| quaternions[[c, frame, joint_idx]] as f64))
                 .normalized();
             match joint.parent {
                 Some(parent) => {
@@ -301,7 +318,7 @@ pub(crate) fn mmd46_forward_kinematics(
                 }
             }
             for c in 0..3 {
-                positions[[c, joint_idx, frame]] = world_positions[joint_idx][c] as f32;
+                positions[[c, frame, joint_idx]] = world_positions[joint_idx][c] as f32;
             }
         }
     }
@@ -315,40 +332,40 @@ pub struct Mmd46Motion {
     pub name: String,
     /// Frames per second (30).
     pub fps: f64,
-    /// Local quaternions relative to the mmd46 parent, (4, 46, T), channels [`QUAT_CHANNELS`] (x, y, z, w),
+    /// Local quaternions relative to the mmd46 parent, (4, T, 46), channels [`QUAT_CHANNELS`] (x, y, z, w),
     /// signs continuous over time.
     pub quaternions: Array3<f32>,
-    /// World (head) positions of the joints, (3, 46, T), model units.
+    /// World (head) positions of the joints, (3, T, 46), model units.
     pub positions: Array3<f32>,
     /// The centre (root) trajectory, (3, T): the world position of センター.
     pub centre: Array2<f32>,
 }
 
-/// Checks a (4, 46, T) quaternion array (and a (3, T) centre trajectory) for shape and finiteness.
+/// Checks a (4, T, 46) quaternion array (and a (3, T) centre trajectory) for shape and finiteness.
 pub(crate) fn check_sequence(
     op: &'static str,
     quaternions: ArrayView3<'_, f32>,
     centre: Option<ArrayView2<'_, f32>>,
 ) -> Result<(), MmdError> {
     let shape = quaternions.shape();
-    if shape[0] != 4 || shape[1] != MMD46_N_JOINTS {
+    if shape[0] != 4 || shape[2] != MMD46_N_JOINTS {
         return Err(MmdError::Shape {
             op,
             what: "quaternions",
             found: shape.to_vec(),
-            expected: "(4, 46, T)".to_string(),
+            expected: "(4, T, 46)".to_string(),
         });
     }
     if let Some((index, _)) = quaternions.indexed_iter().find(|(_, v)| !v.is_finite()) {
         return Err(MmdError::NonFinite { op, what: "quaternions", index: vec![index.0, index.1, index.2] });
     }
     if let Some(centre) = centre {
-        if centre.shape() != [3, shape[2]] {
+        if centre.shape() != [3, shape[1]] {
             return Err(MmdError::Shape {
                 op,
                 what: "centre",
                 found: centre.shape().to_vec(),
-                expected: format!("(3, {})", shape[2]),
+                expected: format!("(3, {})", shape[1]),
             });
         }
         if let Some((index, _)) = centre.indexed_iter().find(|(_, v)| !v.is_finite()) {

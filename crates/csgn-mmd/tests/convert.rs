@@ -1,6 +1,9 @@
 //! Folder conversion into the mmd46 data set and loading it back.
 
-use csgn_mmd::{DatasetIndex, EvalOptions, Mmd46Rig, MmdError, PmdModel, VmdMotion, convert_motion_folder};
+use csgn_mmd::{
+    DatasetIndex, EvalOptions, MMD46_N_JOINTS, Mmd46Rig, MmdError, PmdModel, VmdMotion,
+    convert_motion_folder, read_npy_f32, transpose_layout,
+};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
 
@@ -69,12 +72,9 @@ fn the_index_gives_the_forward_kinematics_of_the_model_it_came_from() {
     let from_rig = rig.forward_kinematics(q, centre).unwrap();
     let gap = (&from_index - &from_rig).iter().fold(0.0f32, |m, v| m.max(v.abs()));
     assert!(gap < 1e-4, "{gap}");
-    // Strided (4, 46, T) views are accepted: the (4, T, 46) training layout permuted back.
-    let training = q.permuted_axes([0, 2, 1]).as_standard_layout().into_owned();
-    assert_eq!(
-        index.forward_kinematics(training.view().permuted_axes([0, 2, 1]), centre).unwrap(),
-        from_index
-    );
+    // Strided (4, T, 46) views are accepted: the files' (4, 46, T) layout permuted back.
+    let stored = transpose_layout(q);
+    assert_eq!(index.forward_kinematics(stored.view().permuted_axes([0, 2, 1]), centre).unwrap(), from_index);
     let mut broken = index.clone();
     broken.rest_offsets.pop();
     let message = broken.forward_kinematics(q, centre).unwrap_err().to_string();
@@ -166,4 +166,35 @@ fn motions_that_do_not_fit_the_model_are_reported() {
     );
     assert!(warnings[1].contains("made for model `Miku`, not `Mei`"), "{}", warnings[1]);
     assert!(warnings.iter().all(|w| !w.contains('\n')));
+}
+
+/// Arrays in memory are (C, T, 46) and the files (C, 46, T), with the values csgn-mmd gave when it
+/// kept (C, 46, T) in memory too: entries and the f64 sum of `mei_bye`'s positions as its files held
+/// them before the change of layout.
+#[test]
+fn sampled_arrays_are_frames_before_joints_and_the_files_joints_before_frames() {
+    let out = temp_dir("layout");
+    let model = std::path::Path::new(DATA).join("mei.pmd");
+    let index =
+        convert_motion_folder(&model, DATA.as_ref(), &out, &EvalOptions::default(), &mut |_, _, _| {})
+            .unwrap();
+    let entry = index.sequences.iter().find(|e| e.name == "mei_bye").unwrap();
+    let motion = index.load(&out, entry).unwrap();
+    assert_eq!(motion.quaternions.shape(), &[4, 71, MMD46_N_JOINTS]);
+    assert_eq!(motion.positions.shape(), &[3, 71, MMD46_N_JOINTS]);
+    let stored = read_npy_f32(&out.join(&entry.positions), &[3, MMD46_N_JOINTS, 71]).unwrap();
+    let stored = stored.into_dimensionality::<ndarray::Ix3>().unwrap();
+    assert_eq!(transpose_layout(stored.view()), motion.positions);
+    assert_eq!(motion.positions[[0, 30, 7]], 0.700_729_2);
+    assert_eq!(motion.positions[[1, 70, 45]], 10.740_466);
+    assert_eq!(motion.positions[[2, 0, 10]], 0.767_370_34);
+    assert_eq!(motion.quaternions[[3, 30, 7]], 0.998_816_85);
+    let sum: f64 = motion.positions.iter().map(|&p| p as f64).sum();
+    assert!((sum - 44_222.443_093_350_26).abs() < 1e-8, "{sum}");
+    // The rig samples the same arrays as the folder holds.
+    let rig = Mmd46Rig::new(&PmdModel::read_file(&model).unwrap()).unwrap();
+    let motion_file = VmdMotion::read_file(std::path::Path::new(DATA).join("mei_bye.vmd")).unwrap();
+    let sampled = rig.sample_motion("mei_bye", &motion_file, &EvalOptions::default()).unwrap();
+    assert_eq!(sampled, motion);
+    std::fs::remove_dir_all(&out).unwrap();
 }

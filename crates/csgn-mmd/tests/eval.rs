@@ -61,12 +61,12 @@ fn rest_pose_forward_kinematics_reproduces_the_model_bone_positions() {
     // The mmd46 sampling of an empty motion: one frame, identity quaternions, rest positions.
     let rig = Mmd46Rig::new(&model).unwrap();
     let sampled = rig.sample_motion("rest", &VmdMotion::default(), &EvalOptions::default()).unwrap();
-    assert_eq!(sampled.quaternions.shape(), &[4, 46, 1]);
+    assert_eq!(sampled.quaternions.shape(), &[4, 1, 46]);
     let rest = rig.rest_positions();
     for j in 0..MMD46_N_JOINTS {
-        assert_eq!(sampled.quaternions[[3, j, 0]], 1.0);
+        assert_eq!(sampled.quaternions[[3, 0, j]], 1.0);
         for c in 0..3 {
-            assert!((sampled.positions[[c, j, 0]] as f64 - rest[[j, c]]).abs() < 1e-5);
+            assert!((sampled.positions[[c, 0, j]] as f64 - rest[[j, c]]).abs() < 1e-5);
         }
     }
 }
@@ -220,15 +220,15 @@ fn real_motions_give_continuous_quaternions_and_pure_x_knees() {
     let knees = [7usize, 10];
     for file in ["mei_greeting.vmd", "mei_idle_boredom.vmd", "mei_bye.vmd"] {
         let sampled = rig.sample_motion(file, &motion(file), &EvalOptions::default()).unwrap();
-        let n_frames = sampled.quaternions.shape()[2];
+        let n_frames = sampled.quaternions.shape()[1];
         assert_eq!(n_frames, motion(file).last_bone_frame() as usize + 1);
         for j in 0..MMD46_N_JOINTS {
             for t in 0..n_frames {
-                let q = sampled.quaternions.index_axis(Axis(1), j).index_axis(Axis(1), t).to_vec();
+                let q = sampled.quaternions.index_axis(Axis(2), j).index_axis(Axis(1), t).to_vec();
                 let n: f32 = q.iter().map(|v| v * v).sum::<f32>().sqrt();
                 assert!((n - 1.0).abs() < 1e-5);
                 if t > 0 {
-                    let p = sampled.quaternions.index_axis(Axis(1), j).index_axis(Axis(1), t - 1).to_vec();
+                    let p = sampled.quaternions.index_axis(Axis(2), j).index_axis(Axis(1), t - 1).to_vec();
                     let d: f32 = q.iter().zip(&p).map(|(a, b)| a * b).sum();
                     assert!(d >= 0.0, "{file}: joint {j} flips sign at frame {t}");
                 }
@@ -255,7 +255,7 @@ fn real_motions_give_continuous_quaternions_and_pure_x_knees() {
             }
         }
         // The centre trajectory is the centre joint's world position.
-        assert_eq!(sampled.centre, sampled.positions.index_axis(Axis(1), 0));
+        assert_eq!(sampled.centre, sampled.positions.index_axis(Axis(2), 0));
     }
 }
 
@@ -300,7 +300,7 @@ fn mmd46_forward_kinematics_gives_the_world_positions_back() {
     let rebuilt = rig.forward_kinematics(sampled.quaternions.view(), sampled.centre.view()).unwrap();
     let max_error = (&rebuilt - &sampled.positions).iter().fold(0f32, |m, v| m.max(v.abs()));
     assert!(max_error > 0.1, "a rotated shoulder changes the arm by {max_error}");
-    let bad = ndarray::Array3::<f32>::zeros((4, 45, 3));
+    let bad = ndarray::Array3::<f32>::zeros((4, 3, 45));
     assert!(rig.forward_kinematics(bad.view(), sampled.centre.view()).is_err());
 }
 
@@ -391,7 +391,7 @@ fn sampling_and_forward_kinematics_match_an_independent_reference() {
     for (frame, positions) in reference.frames.iter().zip(&reference.positions) {
         for (j, p) in positions.iter().enumerate() {
             for c in 0..3 {
-                max_error = max_error.max((sampled.positions[[c, j, *frame]] as f64 - p[c]).abs());
+                max_error = max_error.max((sampled.positions[[c, *frame, j]] as f64 - p[c]).abs());
             }
         }
     }

@@ -13,9 +13,9 @@ fn rig() -> Mmd46Rig {
     Mmd46Rig::new(&PmdModel::read_file(format!("{DATA}/mei.pmd")).unwrap()).unwrap()
 }
 
-/// A deterministic, non-trivial (4, 46, T) sequence of unit quaternions and a centre trajectory.
+/// A deterministic, non-trivial (4, T, 46) sequence of unit quaternions and a centre trajectory.
 fn generated(n_frames: usize) -> (Array3<f32>, Array2<f32>) {
-    let mut q = Array3::<f32>::zeros((4, MMD46_N_JOINTS, n_frames));
+    let mut q = Array3::<f32>::zeros((4, n_frames, MMD46_N_JOINTS));
     for j in 0..MMD46_N_JOINTS {
         for t in 0..n_frames {
             let phase = 0.1 * t as f64 + 0.37 * j as f64;
@@ -24,7 +24,7 @@ fn generated(n_frames: usize) -> (Array3<f32>, Array2<f32>) {
             let angle = 0.8 * (0.2 * t as f64 + j as f64).sin();
             let v = Quat::from_axis_angle(axis.map(|a| a / n), angle).to_xyzw();
             for c in 0..4 {
-                q[[c, j, t]] = v[c] as f32;
+                q[[c, t, j]] = v[c] as f32;
             }
         }
     }
@@ -35,9 +35,9 @@ fn generated(n_frames: usize) -> (Array3<f32>, Array2<f32>) {
 
 fn assert_same_rotations(a: &Array3<f32>, b: &Array3<f32>, tolerance: f32) {
     assert_eq!(a.shape(), b.shape());
-    for j in 0..a.shape()[1] {
-        for t in 0..a.shape()[2] {
-            let d: f32 = (0..4).map(|c| a[[c, j, t]] * b[[c, j, t]]).sum();
+    for j in 0..a.shape()[2] {
+        for t in 0..a.shape()[1] {
+            let d: f32 = (0..4).map(|c| a[[c, t, j]] * b[[c, t, j]]).sum();
             assert!(
                 1.0 - d.abs() < tolerance,
                 "joint {} frame {t}: |dot| = {}",
@@ -95,11 +95,11 @@ fn real_motion_exported_as_vmd_replays_the_same_pose() {
 fn export_rejects_wrong_shapes_and_non_finite_values() {
     let rig = rig();
     let (mut quaternions, centre) = generated(3);
-    assert!(mmd46_to_vmd(&rig, Array3::<f32>::zeros((4, 25, 3)).view(), None).is_err());
+    assert!(mmd46_to_vmd(&rig, Array3::<f32>::zeros((4, 3, 25)).view(), None).is_err());
     assert!(mmd46_to_vmd(&rig, quaternions.view(), Some(Array2::<f32>::zeros((3, 2)).view())).is_err());
-    quaternions[[1, 5, 2]] = f32::NAN;
+    quaternions[[1, 2, 5]] = f32::NAN;
     let err = mmd46_to_bvh(&rig, quaternions.view(), centre.view(), &BvhOptions::default()).unwrap_err();
-    assert!(err.to_string().contains("[1, 5, 2]"), "{err}");
+    assert!(err.to_string().contains("[1, 2, 5]"), "{err}");
 }
 
 #[test]
@@ -107,7 +107,7 @@ fn euler_zxy_rebuilds_the_rotation() {
     let (quaternions, _) = generated(20);
     for j in 0..MMD46_N_JOINTS {
         for t in 0..20 {
-            let q = Quat::from_xyzw(std::array::from_fn(|c| quaternions[[c, j, t]] as f64)).normalized();
+            let q = Quat::from_xyzw(std::array::from_fn(|c| quaternions[[c, t, j]] as f64)).normalized();
             let [z, x, y] = euler_zxy_degrees(q).map(f64::to_radians);
             let rebuilt = Quat::from_axis_angle([0.0, 0.0, 1.0], z)
                 .compose(Quat::from_axis_angle([1.0, 0.0, 0.0], x))
@@ -241,7 +241,7 @@ fn bvh_export_has_the_mmd46_hierarchy_and_replays_the_positions() {
         for (joint_idx, joint) in MMD46_JOINTS.iter().enumerate() {
             let p = world[index_of(joint.name)].1;
             for c in 0..3 {
-                let e = (p[c] - expected[[c, joint_idx, t]] as f64).abs();
+                let e = (p[c] - expected[[c, t, joint_idx]] as f64).abs();
                 assert!(e < 1e-3, "{} frame {t}: {e}", joint.name);
             }
         }

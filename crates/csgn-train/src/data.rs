@@ -341,8 +341,7 @@ pub fn npy_clips(path: &Path, seq_len: usize) -> Result<Array4<f32>> {
 }
 
 /// The sequences of a folder converted by `csgn data convert-mmd`: its index and every motion's
-/// quaternions as `(4, T_i, 46)` (csgn-mmd stores `(4, 46, T_i)`; training uses `(C, T, V)`), in the
-/// index's order.
+/// quaternions as `(4, T_i, 46)`, in the index's order.
 pub fn mmd_sequences(dir: &Path) -> Result<(DatasetIndex, Vec<Array3<f32>>)> {
     let index = DatasetIndex::read(dir).map_err(|e| data_error("data.path", e))?;
     let sequences = index
@@ -350,7 +349,7 @@ pub fn mmd_sequences(dir: &Path) -> Result<(DatasetIndex, Vec<Array3<f32>>)> {
         .par_iter()
         .map(|entry| {
             let motion = index.load(dir, entry).map_err(|e| data_error("data.path", e))?;
-            Ok(motion.quaternions.permuted_axes([0, 2, 1]).as_standard_layout().into_owned())
+            Ok(motion.quaternions)
         })
         .collect::<Result<Vec<Array3<f32>>>>()?;
     Ok((index, sequences))
