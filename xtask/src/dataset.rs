@@ -13,10 +13,11 @@ use csgn_data::loader::{MotionSource, StgcnSource, samples_from_bvh_files};
 use csgn_data::ntu::{Benchmark, NtuSkeleton, Part, list_skeleton_files};
 use csgn_data::preprocess::{CleanConfig, clean_sequence};
 use csgn_data::stgcn::StgcnDataset;
-use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
+use csgn_data::synth::{SynthAction, SynthConfig};
 use csgn_graph::Skeleton;
 use csgn_metrics::ClipDataset;
 use csgn_mmd::{DatasetIndex, MMD46_N_JOINTS};
+use csgn_train::classifier_data::synthetic_clip_set;
 use csgn_train::config::SkeletonSection;
 use csgn_train::data::DataSource;
 use csgn_train::generate::write_npy;
@@ -152,15 +153,7 @@ pub fn prepare(
 /// jitter of 4 mm per coordinate and frame alone moves a joint about 9 mm per frame, half the clean
 /// motion's mean of about 17 mm).
 fn synthetic_clips(name: &str, seed: u64, n_clips: usize) -> Result<ClipDataset> {
-    let generator = SynthGenerator::new(SynthConfig::clean(), seed);
-    let clips: Vec<_> =
-        (0..n_clips as u64).map(|i| generator.clip_with_len(i, CLASSIFIER_CLIP_FRAMES)).collect();
-    Ok(ClipDataset::new(
-        name,
-        clips.iter().map(|c| c.data.clone()).collect(),
-        clips.iter().map(|c| c.label).collect(),
-        SynthAction::COUNT,
-    )?)
+    Ok(synthetic_clip_set(name, SynthConfig::clean(), seed, 0, n_clips, CLASSIFIER_CLIP_FRAMES)?)
 }
 
 fn synthetic(settings: &ScaleSettings, seed: u64) -> Result<PreparedData> {

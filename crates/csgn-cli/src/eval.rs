@@ -2,25 +2,20 @@
 //! in the short, mean-ensemble and mean-time protocols (section 6.1, equations 6 to 8).
 
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use csgn_data::npy;
-use csgn_data::ntu::Part;
-use csgn_data::stgcn::StgcnDataset;
-use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
 use csgn_graph::Skeleton;
 use csgn_metrics::cache::cached_real_stats;
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
 use csgn_metrics::{
-    Accuracy, ClipDataset, EvalConfig, Protocol, SnippetConfig, StgcnClassifier, StgcnConfig, evaluate,
-    real_stats, train_classifier,
+    Accuracy, EvalConfig, Protocol, SnippetConfig, StgcnClassifier, StgcnConfig, evaluate, real_stats,
+    train_classifier,
 };
+use csgn_train::classifier_data::{DataSpec, SplitSettings, classifier_split};
 use csgn_train::progress::Progress;
-use ndarray::{Array3, Array4, ArrayView3, Axis, s};
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
+use ndarray::{Array3, Array4, Axis, s};
 use serde::{Deserialize, Serialize};
 
 /// The long help of `csgn classifier train`.
@@ -69,202 +64,6 @@ pub enum ClassifierCommand {
 pub fn run_classifier(command: &ClassifierCommand) -> Result<()> {
     match command {
         ClassifierCommand::Train(args) => run_classifier_train(args),
-    }
-}
-
-/// Labelled data for the classifier: `synthetic`, `ntu:DIR` or `npy:FILE`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub enum DataSpec {
-    /// The embedded synthetic NTU-25 actions.
-    Synthetic,
-    /// An ST-GCN-style folder (`val_data.npy`, `val_label.pkl`).
-    Ntu(PathBuf),
-    /// `PREFIX_data.npy` with `PREFIX_label.pkl` beside it.
-    Npy(PathBuf),
-}
-
-impl FromStr for DataSpec {
-    type Err = String;
-
-    fn from_str(text: &str) -> std::result::Result<DataSpec, String> {
-        if text == "synthetic" {
-            return Ok(DataSpec::Synthetic);
-        }
-        match text.split_once(':') {
-            Some(("ntu", path)) if !path.is_empty() => Ok(DataSpec::Ntu(PathBuf::from(path))),
-            Some(("npy", path)) if !path.is_empty() => Ok(DataSpec::Npy(PathBuf::from(path))),
-            _ => Err(format!("`{text}` is not one of synthetic, ntu:DIR, npy:FILE")),
-        }
-    }
-}
-
-impl std::fmt::Display for DataSpec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            DataSpec::Synthetic => write!(f, "synthetic"),
-            DataSpec::Ntu(path) => write!(f, "ntu:{}", path.display()),
-            DataSpec::Npy(path) => write!(f, "npy:{}", path.display()),
-        }
-    }
-}
-
-/// How a [`DataSpec`] is split: its seed and, for the synthetic data, its size.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct SplitSettings {
-    /// The seed of the synthetic data and of the held-out choice.
-    pub seed: u64,
-    /// Synthetic training clips (a quarter as many, at least 24, are held out).
-    pub clips: usize,
-    /// Frames per synthetic clip.
-    pub frames: usize,
-}
-
-/// The classifier's training clips and held-out clips of a [`DataSpec`].
-#[derive(Debug, Clone)]
-pub struct ClassifierSplit {
-    /// What the classifier trains on.
-    pub train: ClipDataset,
-    /// What its accuracy is measured on, and what the real FID statistics come from.
-    pub held_out: ClipDataset,
-}
-
-/// Synthetic clip indices of the classifier (as `csgn data synth --role classifier`) and its held-out set.
-const CLASSIFIER_OFFSET: u64 = 1 << 40;
-const HELD_OUT_OFFSET: u64 = (1 << 40) + (1 << 39);
-
-fn synthetic_set(name: &str, settings: &SplitSettings, offset: u64, n_clips: usize) -> Result<ClipDataset> {
-    let generator = SynthGenerator::new(SynthConfig::default(), settings.seed);
-    let clips: Vec<_> =
-        (0..n_clips as u64).map(|i| generator.clip_with_len(offset + i, settings.frames)).collect();
-    Ok(ClipDataset::new(
-        name,
-        clips.iter().map(|c| c.data.clone()).collect(),
-        clips.iter().map(|c| c.label).collect(),
-        SynthAction::COUNT,
-    )?)
-}
-
-/// Splits labelled clips into training and held-out sets: a seeded fifth (at least one) is held out.
-fn hold_out_fifth(
-    name: &str,
-    clips: Vec<Array3<f32>>,
-    labels: Vec<usize>,
-    seed: u64,
-) -> Result<ClassifierSplit> {
-    if clips.len() < 3 {
-        bail!("{name}: {} usable sequences; the classifier needs at least 3", clips.len());
-    }
-    let n_classes = labels.iter().max().map_or(0, |&l| l + 1);
-    let mut order: Vec<usize> = (0..clips.len()).collect();
-    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6e1d_0f57));
-    let n_held = (clips.len() / 5).max(1);
-    let mut held = order[..n_held].to_vec();
-    let mut train = order[n_held..].to_vec();
-    held.sort_unstable();
-    train.sort_unstable();
-    let pick = |indices: &[usize]| -> (Vec<Array3<f32>>, Vec<usize>) {
-        indices.iter().map(|&i| (clips[i].clone(), labels[i])).unzip()
-    };
-    let (train_clips, train_labels) = pick(&train);
-    let (held_clips, held_labels) = pick(&held);
-    Ok(ClassifierSplit {
-        train: ClipDataset::new(format!("{name}/train"), train_clips, train_labels, n_classes)?,
-        held_out: ClipDataset::new(format!("{name}/held-out"), held_clips, held_labels, n_classes)?,
-    })
-}
-
-/// The label file beside `PREFIX_data.npy`: `PREFIX_label.pkl`.
-fn label_path_of(data: &Path) -> Result<PathBuf> {
-    let name = data.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let Some(prefix) = name.strip_suffix("_data.npy") else {
-        bail!("{}: expected a file named PREFIX_data.npy with PREFIX_label.pkl beside it", data.display());
-    };
-    Ok(data.with_file_name(format!("{prefix}_label.pkl")))
-}
-
-/// Reads `PREFIX_data.npy` ((N, C, T, V) or (N, C, T, V, M), body 0) into sequences without their zero
-/// padding, with the labels of `PREFIX_label.pkl`.
-fn read_labelled_npy(path: &Path) -> Result<(Vec<Array3<f32>>, Vec<usize>)> {
-    let labels_path = label_path_of(path)?;
-    let (shape, values) = npy::read_npy(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let (n, c, t, v, m) = match shape[..] {
-        [n, c, t, v] => (n, c, t, v, 1),
-        [n, c, t, v, m] => (n, c, t, v, m),
-        _ => bail!("{}: shape {shape:?} is not (N, C, T, V) or (N, C, T, V, M)", path.display()),
-    };
-    let all = ndarray::Array5::from_shape_vec((n, c, t, v, m), values)
-        .with_context(|| format!("{}: shape {shape:?}", path.display()))?;
-    let (_, labels) = npy::read_stgcn_labels(&labels_path)
-        .with_context(|| format!("cannot read the labels {}", labels_path.display()))?;
-    if labels.len() != n {
-        bail!(
-            "{}: {} labels for the {n} sequences of {}",
-            labels_path.display(),
-            labels.len(),
-            path.display()
-        );
-    }
-    let labels = labels
-        .into_iter()
-        .map(|l| usize::try_from(l).with_context(|| format!("{}: negative label {l}", labels_path.display())))
-        .collect::<Result<Vec<_>>>()?;
-    let sequences = (0..n)
-        .map(|i| {
-            let body = all.slice(s![i, .., .., .., 0]);
-            let valid = csgn_data::preprocess::valid_frames(body);
-            body.slice(s![.., ..valid, ..]).to_owned()
-        })
-        .collect();
-    Ok((sequences, labels))
-}
-
-/// The classifier's training and held-out clips of `spec` (see `csgn classifier train --help`).
-pub fn classifier_split(
-    spec: &DataSpec,
-    settings: &SplitSettings,
-    snippet_len: usize,
-) -> Result<ClassifierSplit> {
-    match spec {
-        DataSpec::Synthetic => {
-            if settings.frames < snippet_len {
-                bail!(
-                    "--frames {} is shorter than the classifier's {snippet_len}-frame input",
-                    settings.frames
-                );
-            }
-            let held = (settings.clips / 4).max(24);
-            Ok(ClassifierSplit {
-                train: synthetic_set("synthetic/classifier", settings, CLASSIFIER_OFFSET, settings.clips)?,
-                held_out: synthetic_set("synthetic/held-out", settings, HELD_OUT_OFFSET, held)?,
-            })
-        }
-        DataSpec::Ntu(dir) => {
-            let dataset = StgcnDataset::open_part(dir, Part::Val)
-                .with_context(|| format!("cannot open the val part of {}", dir.display()))?;
-            let mut clips = Vec::with_capacity(dataset.len());
-            let mut labels = Vec::with_capacity(dataset.len());
-            for idx in 0..dataset.len() {
-                let body = dataset.body(idx, 0)?;
-                if body.shape()[1] >= snippet_len {
-                    clips.push(body);
-                    labels.push(dataset.labels()[idx]);
-                }
-            }
-            hold_out_fifth(&spec.to_string(), clips, labels, settings.seed)
-        }
-        DataSpec::Npy(path) => {
-            let (sequences, labels) = read_labelled_npy(path)?;
-            let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|s| s.view()).collect();
-            let n_classes = labels.iter().max().map_or(0, |&l| l + 1);
-            let halves = ClipDataset::second_halves(spec.to_string(), &views, labels, n_classes)?;
-            let (clips, labels): (Vec<_>, Vec<_>) = halves
-                .clips
-                .into_iter()
-                .zip(halves.labels)
-                .filter(|(clip, _)| clip.shape()[1] >= snippet_len)
-                .unzip();
-            hold_out_fifth(&spec.to_string(), clips, labels, settings.seed)
-        }
     }
 }
 

@@ -103,6 +103,27 @@ pub enum TrainError {
         /// What is wrong.
         message: String,
     },
+    /// A data file could not be read: what was being done, then csgn-data's error.
+    #[error("{context}: {source}")]
+    Data {
+        /// What was being done (`cannot read FILE`).
+        context: String,
+        /// The underlying error.
+        #[source]
+        source: csgn_data::DataError,
+    },
+    /// A data file could not be read (csgn-data's error, which names the file).
+    #[error(transparent)]
+    DataFile(csgn_data::DataError),
+    /// The evaluation classifier's clips could not be made (csgn-metrics' error).
+    #[error(transparent)]
+    Metrics(#[from] csgn_metrics::MetricsError),
+    /// The evaluation classifier's data cannot be split as asked ([`crate::classifier_data`]).
+    #[error("{message}")]
+    ClassifierData {
+        /// What is wrong, naming the data.
+        message: String,
+    },
 }
 
 impl From<csgn_fs::WriteError> for TrainError {

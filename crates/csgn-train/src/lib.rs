@@ -11,6 +11,7 @@
 //!   critic steps, GP latents, the cycle-consistency loss of `H`, JSON-lines logs, atomic checkpoints
 //!   and bitwise-exact resume.
 //! - [`checkpoint`]: the checkpoint file format.
+//! - [`classifier_data`]: the evaluation classifier's training and held-out clips of a data spec.
 //! - [`diagnostics`]: bone-length consistency, joint speed and range of samples against the data.
 //! - [`generate`]: [`generate::Model`], a trained run for sampling (any length, windowed), prediction,
 //!   completion (eqs. 4 and 5) and interpolation.
@@ -32,6 +33,7 @@
 
 pub mod baselines;
 pub mod checkpoint;
+pub mod classifier_data;
 pub mod config;
 pub mod data;
 pub mod diagnostics;

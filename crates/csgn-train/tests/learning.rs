@@ -28,10 +28,11 @@ mod common;
 
 use anyhow::Result;
 use common::TempDir;
-use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
+use csgn_data::synth::{SynthAction, SynthConfig};
 use csgn_graph::Skeleton;
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, centre_crops};
 use csgn_metrics::{ClipDataset, EvalConfig, StgcnConfig, evaluate, real_stats, train_classifier};
+use csgn_train::classifier_data::synthetic_clip_set;
 use csgn_train::data::DataSource;
 use csgn_train::trainer::Trainer;
 
@@ -46,14 +47,7 @@ const BONE_RATIO: f64 = 0.7;
 const FID_RATIO: f64 = 0.6;
 
 fn clips(name: &str, seed: u64, n_clips: usize) -> Result<ClipDataset> {
-    let generator = SynthGenerator::new(SynthConfig::default(), seed);
-    let clips: Vec<_> = (0..n_clips as u64).map(|i| generator.clip_with_len(i, 44)).collect();
-    Ok(ClipDataset::new(
-        name,
-        clips.iter().map(|c| c.data.clone()).collect(),
-        clips.iter().map(|c| c.label).collect(),
-        SynthAction::COUNT,
-    )?)
+    Ok(synthetic_clip_set(name, SynthConfig::default(), seed, 0, n_clips, 44)?)
 }
 
 #[test]
