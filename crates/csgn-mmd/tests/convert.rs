@@ -58,13 +58,19 @@ fn a_folder_of_motions_becomes_named_sequences_with_an_index() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
-#[test]
-fn the_index_gives_the_forward_kinematics_of_the_model_it_came_from() {
-    let out = temp_dir("index-fk");
+/// The committed motions converted on the committed model into a fresh folder: (folder, model, index).
+fn converted_fixtures(tag: &str) -> (std::path::PathBuf, std::path::PathBuf, DatasetIndex) {
+    let out = temp_dir(tag);
     let model = std::path::Path::new(DATA).join("mei.pmd");
     let index =
         convert_motion_folder(&model, DATA.as_ref(), &out, &EvalOptions::default(), &mut |_, _, _| {})
             .unwrap();
+    (out, model, index)
+}
+
+#[test]
+fn the_index_gives_the_forward_kinematics_of_the_model_it_came_from() {
+    let (out, model, index) = converted_fixtures("index-fk");
     let rig = Mmd46Rig::new(&PmdModel::read_file(&model).unwrap()).unwrap();
     let motion = index.load(&out, &index.sequences[0]).unwrap();
     let (q, centre) = (motion.quaternions.view(), motion.centre.view());
@@ -173,11 +179,7 @@ fn motions_that_do_not_fit_the_model_are_reported() {
 /// them before the change of layout.
 #[test]
 fn sampled_arrays_are_frames_before_joints_and_the_files_joints_before_frames() {
-    let out = temp_dir("layout");
-    let model = std::path::Path::new(DATA).join("mei.pmd");
-    let index =
-        convert_motion_folder(&model, DATA.as_ref(), &out, &EvalOptions::default(), &mut |_, _, _| {})
-            .unwrap();
+    let (out, model, index) = converted_fixtures("layout");
     let entry = index.sequences.iter().find(|e| e.name == "mei_bye").unwrap();
     let motion = index.load(&out, entry).unwrap();
     assert_eq!(motion.quaternions.shape(), &[4, 71, MMD46_N_JOINTS]);
