@@ -15,7 +15,7 @@ use rand::SeedableRng;
 #[command(
     long_about = "Build ERD, acLSTM, HP-GAN and Two-Stage GAN at a preset (paper, small, tiny) for frames of \
 C x V values and print each network's parameter count; at the paper preset the counts of the original \
-papers (from BASELINES.md, on their own frame sizes) are printed beside them. Train one with \
+papers (on their own frame sizes; docs/baselines.md) are printed beside them. Train one with \
 `csgn train --model erd --preset small` (synthetic data) or `csgn train --model erd --config FILE`; \
 `csgn train --model erd --print-example-config` prints a configuration to start from.\n\nExample:\n\n  \
 csgn baselines --preset paper"
@@ -32,7 +32,7 @@ pub struct BaselinesArgs {
     pub joints: usize,
 }
 
-/// What BASELINES.md gives for the original models (frame size of the original in brackets).
+/// The original models' parameter counts, with the frame size of the original (docs/baselines.md).
 fn reference(kind: BaselineKind) -> &'static str {
     match kind {
         BaselineKind::Erd => "17.4M (99-d angles)",

@@ -28,7 +28,7 @@ becomes NaN or infinite, training stops and the last good checkpoint is kept; lo
 RUN_DIR/config.toml and continue with `csgn resume RUN_DIR` (from step 0 if no checkpoint was written). \
 With --restart, a run folder that holds no checkpoint yet is started over with the given configuration.\n\n\
 The baselines of the paper's Table 2 train with --model erd|aclstm|hpgan|two-stage, each with its own \
-recipe (BASELINES.md). Without --config, --preset tiny|small|paper trains on 512 synthetic clips into \
+recipe (docs/baselines.md). Without --config, --preset tiny|small|paper trains on 512 synthetic clips into \
 runs/<model>-<preset>; with --config FILE the file is a baseline configuration:\n\n  \
 csgn train --model erd --print-example-config > erd.toml\n  \
 csgn train --model erd --config erd.toml\n  \

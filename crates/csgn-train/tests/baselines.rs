@@ -110,7 +110,7 @@ fn invalid_fields_are_named() {
     assert!(err.to_string().contains("ac.toml") && err.to_string().contains("layerz"), "{err}");
 }
 
-/// Parameter counts at paper size on each original's frame size against BASELINES.md, and the small
+/// Parameter counts at paper size on each original's frame size against the originals (docs/baselines.md), and the small
 /// presets on NTU-25 positions.
 #[test]
 fn paper_and_small_sizes_match_the_reference() {

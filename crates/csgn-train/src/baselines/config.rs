@@ -1,7 +1,7 @@
 //! The TOML configuration of a baseline run ([`BaselineConfig`]): the shared `[run]`, `[skeleton]` and
 //! `[data]` sections of CSGN's configuration, a `[model]` table tagged by `kind` with the network sizes
 //! and the model's own recipe, and a `[training]` table with the schedule. Presets `paper`, `small`
-//! and `tiny` follow `shared/reference/BASELINES.md`.
+//! and `tiny` follow `docs/baselines.md` (the four papers and their public code).
 
 use std::path::{Path, PathBuf};
 
@@ -433,7 +433,7 @@ impl BaselineConfig {
             1,
         )?;
         Ok(format!(
-            "# csgn baseline configuration: {kind}, preset `{preset}` (sizes from BASELINES.md).\n\
+            "# csgn baseline configuration: {kind}, preset `{preset}` (sizes from docs/baselines.md).\n\
              # Train with `csgn train --model {kind} --config FILE`. [run], [skeleton] and [data] are as in\n\
              # CSGN's configuration (data.seq_len is the training window); [model] holds the sizes and the\n\
              # model's own recipe; schedule fractions are fractions of training.steps.\n\n{}",

@@ -126,7 +126,7 @@ impl BaselineModel {
     }
 
     /// `n` seeds `(n, C, seed_len, V)` in data units: the first `seed_len` frames of training clips
-    /// drawn uniformly (with replacement) with `seed` (the comparison protocol of BASELINES.md).
+    /// drawn uniformly (with replacement) with `seed` (the comparison protocol of docs/baselines.md).
     pub fn seed_clips(&self, n: usize, seed: u64) -> Result<Array4<f32>> {
         let seed_len = self.seed_len();
         let window = self.config.data.seq_len.max(seed_len);
