@@ -508,13 +508,15 @@ impl Trainer {
         let critic_model = ModelConfig {
             out_channels: model.out_channels * per_clip * config.training.pack,
             output: OutputHead::Coordinates,
-            critic_minibatch_std: config.training.critic_minibatch_std,
             ..model.clone()
         };
         let critic = Encoder::new(
             &critic_model,
             &pyramid,
-            EncoderHead::Critic { seq_len: config.data.seq_len },
+            EncoderHead::Critic {
+                seq_len: config.data.seq_len,
+                minibatch_group: config.training.critic_minibatch_std,
+            },
             &mut init_rng,
         )?;
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut init_rng)?;

@@ -55,7 +55,9 @@ fn the_critic_and_the_inverse_follow_the_pyramid_down() {
     let pyramid = ntu();
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let config = ModelConfig::preset("tiny").unwrap();
-    let critic = Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 64 }, &mut rng).unwrap();
+    let critic =
+        Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 64, minibatch_group: 0 }, &mut rng)
+            .unwrap();
     let inverse = Encoder::new(&config, &pyramid, EncoderHead::Inverse, &mut rng).unwrap();
     let x = Tensor::<f32>::randn(&[2, 3, 64, 25], &mut rng);
     assert_eq!(critic.forward(&x).shape(), &[2]);
@@ -67,7 +69,10 @@ fn the_critic_and_the_inverse_follow_the_pyramid_down() {
     let both = critic.forward(&x).to_vec();
     let first = critic.forward(&x.slice(0, 0, 1, 1)).to_vec();
     assert!((both[0] - first[0]).abs() < 1e-5);
-    assert!(Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 40 }, &mut rng).is_err());
+    assert!(
+        Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 40, minibatch_group: 0 }, &mut rng)
+            .is_err()
+    );
 }
 
 #[test]

@@ -286,9 +286,10 @@ fn a_packed_critic_reads_pairs_of_clips_and_trains() -> Result<()> {
 fn a_minibatch_std_critic_scores_each_input_with_its_groups_spread() -> Result<()> {
     use csgn_train::model::{Encoder, EncoderHead};
     let pyramid = GraphPyramid::build(&Skeleton::ntu25());
-    let config = ModelConfig { critic_minibatch_std: 2, ..ModelConfig::preset("tiny").unwrap() };
+    let config = ModelConfig::preset("tiny").unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let critic = Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 32 }, &mut rng)?;
+    let head = EncoderHead::Critic { seq_len: 32, minibatch_group: 2 };
+    let critic = Encoder::new(&config, &pyramid, head, &mut rng)?;
     let x = Tensor::<f32>::randn(&[4, 3, 32, 25], &mut rng);
     let before = critic.forward(&x).to_array();
     // Groups of 2: samples 0 and 2 share a group, 1 and 3 the other. Changing sample 2 moves the
@@ -299,12 +300,8 @@ fn a_minibatch_std_critic_scores_each_input_with_its_groups_spread() -> Result<(
     assert_ne!(before[0], after[0]);
     assert_eq!((before[1], before[3]), (after[1], after[3]));
     // The last layer reads one more channel per temporal position.
-    let plain = Encoder::new(
-        &ModelConfig::preset("tiny").unwrap(),
-        &pyramid,
-        EncoderHead::Critic { seq_len: 32 },
-        &mut rng,
-    )?;
+    let plain =
+        Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 32, minibatch_group: 0 }, &mut rng)?;
     let fc_inputs =
         |e: &Encoder| e.parameters().into_iter().find(|(n, _)| n == "fc.weight").unwrap().1.shape()[1];
     assert_eq!(fc_inputs(&critic), fc_inputs(&plain) + 2, "2 temporal positions at 32 frames");

@@ -18,6 +18,9 @@ pub enum EncoderHead {
     Critic {
         /// The training sequence length `T`.
         seq_len: usize,
+        /// Inputs per minibatch-standard-deviation group (csgn-nn's `minibatch_stddev`, appended
+        /// before the fully connected layer; `training.critic_minibatch_std`); 0: none, the paper.
+        minibatch_group: usize,
     },
     /// The inverse mapping `H`: the last block outputs the latent `(C0, T / 16)` directly (no
     /// activation), for any `T` that is a multiple of 16.
@@ -48,7 +51,7 @@ struct EncoderBlock {
 /// let pyramid = GraphPyramid::build(&Skeleton::ntu25());
 /// let config = ModelConfig::preset("tiny").unwrap();
 /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-/// let critic = Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 32 }, &mut rng).unwrap();
+/// let critic = Encoder::new(&config, &pyramid, EncoderHead::Critic { seq_len: 32, minibatch_group: 0 }, &mut rng).unwrap();
 /// let inverse = Encoder::new(&config, &pyramid, EncoderHead::Inverse, &mut rng).unwrap();
 /// let x = Tensor::<f32>::randn(&[2, 3, 32, 25], &mut rng);
 /// assert_eq!(critic.forward(&x).shape(), &[2]);
@@ -63,7 +66,6 @@ pub struct Encoder {
     slope: f32,
     factor: usize,
     in_channels: usize,
-    minibatch_group: usize,
 }
 
 impl Encoder {
@@ -76,7 +78,7 @@ impl Encoder {
     ) -> Result<Encoder> {
         config.validate()?;
         let factor = config.temporal_factor();
-        if let EncoderHead::Critic { seq_len } = head
+        if let EncoderHead::Critic { seq_len, .. } = head
             && (seq_len == 0 || !seq_len.is_multiple_of(factor))
         {
             return Err(TrainError::config(
@@ -123,12 +125,8 @@ impl Encoder {
             };
             blocks.push(EncoderBlock { conv, coarsen, activation: !(last && head == EncoderHead::Inverse) });
         }
-        let minibatch_group = match head {
-            EncoderHead::Critic { .. } => config.critic_minibatch_std,
-            EncoderHead::Inverse => 0,
-        };
         let fc = match head {
-            EncoderHead::Critic { seq_len } => {
+            EncoderHead::Critic { seq_len, minibatch_group } => {
                 let features = widths[n_blocks - 1] + usize::from(minibatch_group > 0);
                 Some(Linear::new(features * (seq_len / factor), 1, true, rng))
             }
@@ -142,7 +140,6 @@ impl Encoder {
             slope: config.leaky_slope as f32,
             factor,
             in_channels: config.out_channels,
-            minibatch_group,
         })
     }
 
@@ -177,15 +174,15 @@ impl Encoder {
             }
         }
         match (&self.fc, self.head) {
-            (Some(fc), EncoderHead::Critic { seq_len }) => {
+            (Some(fc), EncoderHead::Critic { seq_len, minibatch_group }) => {
                 assert_eq!(
                     t_len,
                     seq_len,
                     "Encoder::forward: the critic takes {seq_len} frames, got {:?}",
                     x.shape()
                 );
-                if self.minibatch_group > 0 {
-                    h = minibatch_stddev(&h, self.minibatch_group);
+                if minibatch_group > 0 {
+                    h = minibatch_stddev(&h, minibatch_group);
                 }
                 let flat: usize = h.shape()[1..].iter().product();
                 fc.forward(&h.reshape(&[n_batch, flat])).reshape(&[n_batch])

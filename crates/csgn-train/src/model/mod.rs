@@ -182,14 +182,6 @@ pub struct ModelConfig {
     /// How G's last layer becomes joint positions.
     #[serde(default)]
     pub output: OutputHead,
-    /// Minibatch-standard-deviation group of the critic (csgn-nn's `minibatch_stddev` before its last
-    /// layer); 0: none, the paper. Set from `training.critic_minibatch_std`.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub critic_minibatch_std: usize,
-}
-
-fn is_zero(value: &usize) -> bool {
-    *value == 0
 }
 
 /// The names accepted by [`ModelConfig::preset`].
@@ -221,7 +213,6 @@ impl ModelConfig {
             critic_conv: SpatialConvKind::Shared,
             coarsening: Coarsening::Select,
             output: OutputHead::Coordinates,
-            critic_minibatch_std: 0,
         };
         Ok(match name {
             "paper-ntu" => paper(3),
