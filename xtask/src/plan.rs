@@ -116,10 +116,9 @@ pub const fn equal_frames_steps(
 pub const SNIPPET_LEN: usize = 32;
 
 impl ScaleSettings {
-    /// The settings of `scale`. The default scale's step count comes from per-step times measured on
-    /// the 2-core development machine by `cargo xtask reproduce --dry-run` (2026-12-12, load average
-    /// about 10: 0.4 to 1.3 s per tiny CSGN step with 5 critic steps, 19 runs), so that every table fits
-    /// in an hour.
+    /// The settings of `scale`. The default scale's recipe and budget come from the learning-curve
+    /// study (`cargo xtask learning-curve`; BENCHMARKS.md, csgn-train, "Learning curves"): 1000 steps of
+    /// 8 clips of 128 frames, about 1100 CPU-seconds per CSGN run on the 2-core development machine.
     pub fn of(scale: Scale) -> ScaleSettings {
         match scale {
             // The full recipe (5 critic steps, batch 16) for 100 steps: a smoke run of every phase.
