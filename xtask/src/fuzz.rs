@@ -32,7 +32,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 
 /// The fuzz targets, each a library parser and what consumes its output.
-pub const TARGETS: [&str; 8] = ["npy", "bvh", "ntu", "vmd", "pmd", "pkl", "config", "checkpoint"];
+pub const TARGETS: [&str; 9] = ["npy", "bvh", "ntu", "vmd", "pmd", "pkl", "config", "checkpoint", "skeleton"];
 
 /// The live-heap bytes allowed per byte of input, on top of the fixed `--max-mib`.
 const HEAP_PER_INPUT_BYTE: usize = 64;
@@ -281,7 +281,7 @@ const BINARY_U32: [u32; 10] =
 
 /// Whether a target's files are text (line mutations apply) or binary.
 fn is_text(target: &str) -> bool {
-    matches!(target, "bvh" | "ntu" | "config")
+    matches!(target, "bvh" | "ntu" | "config" | "skeleton")
 }
 
 /// The spans of the numeric tokens of `bytes` (ASCII digits with an optional sign, point, exponent).
@@ -437,6 +437,7 @@ fn mutate_structure(target: &str, data: &mut Vec<u8>, rng: &mut Rng) {
         "npy" => rewrite_npy_shape(data, rng),
         "config" => mutate_config(data, rng),
         "checkpoint" => mutate_npz(data, rng),
+        "skeleton" => *data = generated_skeleton_spec(rng),
         "bvh" => {
             // Nested or repeated joints.
             let Some(at) = find(data, b"JOINT") else { return };
@@ -844,9 +845,95 @@ pub fn seeds(target: &str, root: &Path) -> Result<Vec<Vec<u8>>> {
             out.push(stored);
             out.push(npz_archive(&entries, false, None).context("fuzz: cannot deflate the seed checkpoint")?);
         }
+        "skeleton" => {
+            // Small hand-written specs first (an edge list with a cycle and mixed references, a
+            // parent list with `null`), then the built-in skeletons as `csgn data convert-*` writes them.
+            out.push(SMALL_EDGE_SPEC.as_bytes().to_vec());
+            out.push(SMALL_PARENT_SPEC.as_bytes().to_vec());
+            for skeleton in [
+                csgn_graph::Skeleton::ntu25(),
+                csgn_graph::Skeleton::ntu25_stgcn_hands(),
+                csgn_mmd::mmd46_skeleton(),
+            ] {
+                out.push(skeleton.to_json_string()?.into_bytes());
+                out.push(skeleton.to_toml_string()?.into_bytes());
+            }
+        }
         other => bail!("fuzz: unknown target `{other}`; the targets are {}", TARGETS.join(", ")),
     }
     Ok(out)
+}
+
+/// A TOML skeleton spec with an edge list (a cycle, references by name and by index).
+const SMALL_EDGE_SPEC: &str = r#"name = "fuzz-ring"
+joints = ["pelvis", "chest", "head", "left_hand", "right_hand"]
+edges = [["pelvis", "chest"], ["chest", "head"], ["chest", "left_hand"], [1, 4], ["left_hand", "right_hand"]]
+centre = "chest"
+"#;
+
+/// A JSON skeleton spec with a parent list (`null` and `-1` roots are both written somewhere).
+const SMALL_PARENT_SPEC: &str = r#"{
+  "name": "fuzz-tree",
+  "joints": ["pelvis", "chest", "head", "left_knee", "left_foot"],
+  "parents": [null, "pelvis", 1, 0, "left_knee"],
+  "centre": 1
+}"#;
+
+/// A generated skeleton spec: a chain, a star, a random tree, a grid (cycles) or a complete graph
+/// of up to 60,000 joints, as JSON or TOML, by edges or parents, by names or indices.
+fn generated_skeleton_spec(rng: &mut Rng) -> Vec<u8> {
+    let n = *rng.pick(&[1usize, 2, 3, 40, 600, 1025, 5000, 60_000]);
+    let shape = rng.below(5);
+    let mut edges: Vec<(usize, usize)> = Vec::new();
+    match shape {
+        0 => edges.extend((1..n).map(|j| (j - 1, j))),
+        1 => edges.extend((1..n).map(|j| (0, j))),
+        2 => edges.extend((1..n).map(|j| (rng.below(j), j))),
+        3 => {
+            let width = ((n as f64).sqrt() as usize).max(1);
+            for j in 0..n {
+                if j % width + 1 < width && j + 1 < n {
+                    edges.push((j, j + 1));
+                }
+                if j + width < n {
+                    edges.push((j, j + width));
+                }
+            }
+        }
+        _ => {
+            let n = n.min(300);
+            for a in 0..n {
+                edges.extend((a + 1..n).map(|b| (a, b)));
+            }
+        }
+    }
+    let n = if shape == 4 { n.min(300) } else { n };
+    let json = rng.below(2) == 0;
+    let by_name = rng.below(2) == 0;
+    let name = |j: usize| format!("\"j{j}\"");
+    let reference = |j: usize| if by_name { name(j) } else { j.to_string() };
+    let joints: Vec<String> = (0..n).map(name).collect();
+    let tree = shape <= 2 && rng.below(2) == 0;
+    let bones = if tree {
+        let mut parents = vec!["-1".to_string(); n];
+        for &(p, c) in &edges {
+            parents[c] = reference(p);
+        }
+        format!("\"parents\"{} [{}]", if json { ":" } else { " =" }, parents.join(", "))
+    } else {
+        let pairs: Vec<String> =
+            edges.iter().map(|&(a, b)| format!("[{}, {}]", reference(a), reference(b))).collect();
+        format!("\"edges\"{} [{}]", if json { ":" } else { " =" }, pairs.join(", "))
+    };
+    let centre = reference(rng.below(n));
+    let text = if json {
+        format!("{{\"name\": \"fuzz\", \"joints\": [{}], {bones}, \"centre\": {centre}}}", joints.join(", "))
+    } else {
+        format!("name = \"fuzz\"\njoints = [{}]\n{bones}\ncentre = {centre}\n", joints.join(", "))
+    };
+    let mut bytes = text.into_bytes();
+    bytes.truncate(MAX_INPUT);
+    bytes
 }
 
 /// The trainer of a miniature CSGN run (the committed `tiny.toml` seed with four channels per block
@@ -1014,8 +1101,37 @@ fn exercise(target: &str, input: &[u8], context: &mut TargetContext) -> std::res
                     .map_err(|e| e.to_string());
             first_error(resumed, sampled)?;
         }
+        "skeleton" => exercise_skeleton(input)?,
         other => return Err(format!("unknown target {other}")),
     }
+    Ok(())
+}
+
+/// A skeleton spec read as `[skeleton] name = "FILE"` reads it (JSON when it starts with `{`, else
+/// TOML), then what training builds from it: the memory estimate of the tiny preset, the graph
+/// pyramid with every level's partition and the resampling matrices between levels, and the spec
+/// written back and read again.
+fn exercise_skeleton(input: &[u8]) -> std::result::Result<(), String> {
+    use csgn_graph::{GraphPyramid, HopCompat, PartitionStrategy, Skeleton};
+    let text = std::str::from_utf8(input).map_err(|e| format!("fuzz-input: not UTF-8 text ({e})"))?;
+    let json = text.trim_start().starts_with('{');
+    let skeleton = if json { Skeleton::from_json_str(text) } else { Skeleton::from_toml_str(text) }
+        .map_err(|e| e.to_string())?;
+    let config = csgn_train::config::TrainConfig::example();
+    let model = config.model.resolve().map_err(|e| e.to_string())?;
+    config.check_resources(&model, skeleton.n_joints()).map_err(|e| e.to_string())?;
+    let pyramid = GraphPyramid::build(&skeleton);
+    for level in pyramid.levels() {
+        let _ = level.partition(PartitionStrategy::Spatial, HopCompat::TrueDistance);
+    }
+    for fine in 0..pyramid.n_levels() - 1 {
+        let _ = pyramid.upsample_matrix(fine);
+        let _ = pyramid.downsample_matrix(fine, csgn_graph::DownsampleMode::MeanPool);
+        let _ = pyramid.cross_level_neighbourhoods(fine + 1);
+    }
+    let again = Skeleton::from_json_str(&skeleton.to_json_string().map_err(|e| e.to_string())?)
+        .map_err(|e| format!("an accepted skeleton does not read back: {e}"))?;
+    assert_eq!(again, skeleton, "the skeleton round-trips through JSON");
     Ok(())
 }
 

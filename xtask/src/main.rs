@@ -63,7 +63,8 @@ NaN and infinite numbers in count fields, duplicated lines, nested joints, rewri
 through the library parser and what consumes its output under catch_unwind, a wall-time bound and a \
 live-heap bound. Any panic, slow input, allocation over the bound or malformed error message is saved \
 to target/fuzz/<target>/ and makes the command fail.\n\n\
-Targets: npy, bvh, ntu, vmd, pmd, pkl, config (training configurations), checkpoint (checkpoint .npz files).\n\n\
+Targets: npy, bvh, ntu, vmd, pmd, pkl, config (training configurations), checkpoint (checkpoint .npz files), \
+skeleton (JSON and TOML skeleton spec files).\n\n\
 Examples:\n\n  cargo xtask fuzz --inputs 20000\n  nice -n 19 cargo xtask fuzz --target bvh --inputs 1000000 --seed 7"
     )]
     Fuzz(FuzzArgs),
@@ -71,7 +72,8 @@ Examples:\n\n  cargo xtask fuzz --inputs 20000\n  nice -n 19 cargo xtask fuzz --
 
 #[derive(Debug, clap::Args)]
 struct FuzzArgs {
-    /// The target (default: all of npy, bvh, ntu, vmd, pmd, pkl, config, checkpoint), or a comma-separated list.
+    /// The target (default: all of npy, bvh, ntu, vmd, pmd, pkl, config, checkpoint, skeleton), or a
+    /// comma-separated list.
     #[arg(long, value_name = "TARGET")]
     target: Option<String>,
     /// Inputs per target.

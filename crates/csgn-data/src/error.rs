@@ -82,51 +82,7 @@ impl DataError {
     }
 }
 
-/// The most characters of a file's token that an error message quotes.
-pub const MAX_QUOTED_CHARS: usize = 80;
-
-/// `token` as error messages quote it: control characters escaped (`\u{0}`) so that the message stays
-/// on one line, and whole when that takes at most [`MAX_QUOTED_CHARS`] characters, otherwise cut to at
-/// most [`MAX_QUOTED_CHARS`] characters followed by `...` and the token's length in bytes, so that a
-/// corrupt file cannot put a megabyte token (or a few hundred escaped control bytes) into a message.
-pub fn excerpt(token: &str) -> String {
-    let mut out = String::new();
-    let mut written = 0;
-    for (at, c) in token.char_indices() {
-        let shown: String = if c.is_control() { c.escape_default().collect() } else { c.to_string() };
-        let width = shown.chars().count();
-        if written + width > MAX_QUOTED_CHARS {
-            debug_assert!(at < token.len());
-            out.push_str(&format!("... ({} bytes)", token.len()));
-            return out;
-        }
-        out.push_str(&shown);
-        written += width;
-    }
-    out
-}
+pub use csgn_fs::{MAX_QUOTED_CHARS, excerpt};
 
 /// The result type of csgn-data.
 pub type Result<T> = std::result::Result<T, DataError>;
-
-#[cfg(test)]
-mod tests {
-    use super::{MAX_QUOTED_CHARS, excerpt};
-
-    #[test]
-    fn excerpts_stay_within_the_quoted_length_after_escaping() {
-        assert_eq!(excerpt("12x"), "12x");
-        let plain = "a".repeat(MAX_QUOTED_CHARS);
-        assert_eq!(excerpt(&plain), plain, "exactly the limit is quoted whole");
-        let long = "b".repeat(1000);
-        assert_eq!(excerpt(&long), format!("{}... (1000 bytes)", "b".repeat(MAX_QUOTED_CHARS)));
-        // 400 NUL bytes escape to 6 characters each: at most 80 of them are quoted.
-        let nuls = "\0".repeat(400);
-        let quoted = excerpt(&nuls);
-        let shown = quoted.split("...").next().unwrap();
-        assert!(shown.chars().count() <= MAX_QUOTED_CHARS, "{quoted}");
-        assert!(shown.starts_with("\\u{0}") && quoted.ends_with("... (400 bytes)"), "{quoted}");
-        assert!(!quoted.contains('\0') && !quoted.contains('\n'));
-        assert_eq!(excerpt("a\nb"), "a\\nb");
-    }
-}

@@ -1,4 +1,5 @@
-//! Atomic file output, the one writer of csgn-rs.
+//! Atomic file output, the one writer of csgn-rs, and the one way to quote a file's tokens in an
+//! error message ([`excerpt`], [`shorten_tokens`], [`located_message`]).
 //!
 //! Every file the workspace writes goes through [`AtomicFile`] (streamed output) or [`write_atomic`]
 //! (a whole buffer): the bytes go to a temporary file `.NAME.tmp.PID.N` in the target's folder, the
@@ -28,6 +29,10 @@
 //! assert_eq!(std::fs::read_to_string(dir.join("b.txt")).unwrap(), "streamed");
 //! std::fs::remove_dir_all(&dir).unwrap();
 //! ```
+
+mod text;
+
+pub use text::{MAX_QUOTED_CHARS, excerpt, located_message, shorten_tokens};
 
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};

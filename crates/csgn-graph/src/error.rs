@@ -6,13 +6,13 @@
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum GraphError {
     /// The skeleton has no joints.
-    #[error("skeleton `{skeleton}`: it has no joints")]
+    #[error("skeleton `{sk}`: it has no joints", sk = csgn_fs::excerpt(.skeleton))]
     Empty {
         /// Name of the skeleton.
         skeleton: String,
     },
     /// A per-joint list (the parent list) does not have one entry per joint.
-    #[error("skeleton `{skeleton}`: `{what}` has {found} entries, expected {expected} (one per joint)")]
+    #[error("skeleton `{sk}`: `{what}` has {found} entries, expected {expected} (one per joint)", sk = csgn_fs::excerpt(.skeleton))]
     LengthMismatch {
         /// Name of the skeleton.
         skeleton: String,
@@ -25,8 +25,7 @@ pub enum GraphError {
     },
     /// A joint index is not smaller than the number of joints.
     #[error(
-        "skeleton `{skeleton}`: {context} refers to joint index {index}, but there are only {n_joints} joints"
-    )]
+        "skeleton `{sk}`: {context} refers to joint index {index}, but there are only {n_joints} joints", sk = csgn_fs::excerpt(.skeleton))]
     JointOutOfRange {
         /// Name of the skeleton.
         skeleton: String,
@@ -38,7 +37,7 @@ pub enum GraphError {
         n_joints: usize,
     },
     /// A joint name used in a spec is not among the joint names.
-    #[error("skeleton `{skeleton}`: {context} refers to unknown joint `{name}`")]
+    #[error("skeleton `{sk}`: {context} refers to unknown joint `{nm}`", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
     UnknownJoint {
         /// Name of the skeleton.
         skeleton: String,
@@ -48,7 +47,7 @@ pub enum GraphError {
         name: String,
     },
     /// Two joints have the same name.
-    #[error("skeleton `{skeleton}`: joints {first} and {second} are both named `{name}`")]
+    #[error("skeleton `{sk}`: joints {first} and {second} are both named `{nm}`", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
     DuplicateJoint {
         /// Name of the skeleton.
         skeleton: String,
@@ -60,7 +59,7 @@ pub enum GraphError {
         second: usize,
     },
     /// A joint has an empty name.
-    #[error("skeleton `{skeleton}`: joint {index} has an empty name")]
+    #[error("skeleton `{sk}`: joint {index} has an empty name", sk = csgn_fs::excerpt(.skeleton))]
     EmptyJointName {
         /// Name of the skeleton.
         skeleton: String,
@@ -68,7 +67,7 @@ pub enum GraphError {
         index: usize,
     },
     /// An edge joins a joint to itself (or a joint is its own parent).
-    #[error("skeleton `{skeleton}`: {context} joins joint {joint} (`{name}`) to itself")]
+    #[error("skeleton `{sk}`: {context} joins joint {joint} (`{nm}`) to itself", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
     SelfLoop {
         /// Name of the skeleton.
         skeleton: String,
@@ -80,7 +79,7 @@ pub enum GraphError {
         name: String,
     },
     /// The same undirected edge is given twice.
-    #[error("skeleton `{skeleton}`: {context} joins joints {a} and {b}, which {first_context} already joins")]
+    #[error("skeleton `{sk}`: {context} joins joints {a} and {b}, which {first_context} already joins", sk = csgn_fs::excerpt(.skeleton))]
     DuplicateEdge {
         /// Name of the skeleton.
         skeleton: String,
@@ -95,9 +94,8 @@ pub enum GraphError {
     },
     /// Some joint cannot be reached from joint 0.
     #[error(
-        "skeleton `{skeleton}`: the graph is disconnected: joint {joint} (`{name}`) cannot be reached from joint 0 \
-         ({n_reached} of {n_joints} joints reached)"
-    )]
+        "skeleton `{sk}`: the graph is disconnected: joint {joint} (`{nm}`) cannot be reached from joint 0 \
+         ({n_reached} of {n_joints} joints reached)", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
     Disconnected {
         /// Name of the skeleton.
         skeleton: String,
@@ -111,7 +109,7 @@ pub enum GraphError {
         n_joints: usize,
     },
     /// The centre joint is not a joint of the skeleton.
-    #[error("skeleton `{skeleton}`: centre `{centre}` is not a joint (there are {n_joints} joints)")]
+    #[error("skeleton `{sk}`: centre `{ce}` is not a joint (there are {n_joints} joints)", sk = csgn_fs::excerpt(.skeleton), ce = csgn_fs::excerpt(.centre))]
     CentreNotAJoint {
         /// Name of the skeleton.
         skeleton: String,
@@ -121,7 +119,7 @@ pub enum GraphError {
         n_joints: usize,
     },
     /// A parent list does not have exactly one root.
-    #[error("skeleton `{skeleton}`: the parent list has {n_roots} roots, a tree has exactly one")]
+    #[error("skeleton `{sk}`: the parent list has {n_roots} roots, a tree has exactly one", sk = csgn_fs::excerpt(.skeleton))]
     RootCount {
         /// Name of the skeleton.
         skeleton: String,
@@ -130,8 +128,7 @@ pub enum GraphError {
     },
     /// A spec's parent entry is a negative number other than -1.
     #[error(
-        "skeleton `{skeleton}`: parent of joint {joint} is {value}; use -1 (or null in JSON) for the root"
-    )]
+        "skeleton `{sk}`: parent of joint {joint} is {value}; use -1 (or null in JSON) for the root", sk = csgn_fs::excerpt(.skeleton))]
     BadParent {
         /// Name of the skeleton.
         skeleton: String,
@@ -141,21 +138,50 @@ pub enum GraphError {
         value: i64,
     },
     /// A spec gives both `edges` and `parents`.
-    #[error("skeleton `{skeleton}`: the spec gives both `edges` and `parents`; give exactly one of them")]
+    #[error("skeleton `{sk}`: the spec gives both `edges` and `parents`; give exactly one of them", sk = csgn_fs::excerpt(.skeleton))]
     EdgesAndParents {
         /// Name of the skeleton.
         skeleton: String,
+    },
+    /// The skeleton has more joints than [`crate::MAX_JOINTS`].
+    #[error(
+        "skeleton `{sk}`: it has {n_joints} joints, more than the {max} a skeleton may have (the graph \
+         convolutions hold dense joint-by-joint matrices)",
+        sk = csgn_fs::excerpt(.skeleton)
+    )]
+    TooManyJoints {
+        /// Name of the skeleton.
+        skeleton: String,
+        /// The number of joints given.
+        n_joints: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// The skeleton has more bones than [`crate::MAX_EDGES`].
+    #[error(
+        "skeleton `{sk}`: it has {n_edges} bones, more than the {max} a skeleton may have (a body's \
+         graph is sparse: a tree of N joints has N - 1 bones)",
+        sk = csgn_fs::excerpt(.skeleton)
+    )]
+    TooManyEdges {
+        /// Name of the skeleton.
+        skeleton: String,
+        /// The number of edges given.
+        n_edges: usize,
+        /// The limit.
+        max: usize,
     },
     /// A spec string is not valid JSON or TOML, or does not have the spec's fields.
     #[error("cannot parse skeleton spec as {format}: {message}")]
     Parse {
         /// "JSON" or "TOML".
         format: &'static str,
-        /// The parser's message, with line and column.
+        /// The parser's message on one line, with the line (and for JSON the column), its quoted
+        /// tokens cut by [`csgn_fs::shorten_tokens`].
         message: String,
     },
     /// A skeleton could not be written as JSON or TOML.
-    #[error("cannot write skeleton `{skeleton}` as {format}: {message}")]
+    #[error("cannot write skeleton `{sk}` as {format}: {message}", sk = csgn_fs::excerpt(.skeleton))]
     Write {
         /// Name of the skeleton.
         skeleton: String,

@@ -49,7 +49,7 @@ use ndarray::{Array, Dimension};
 pub use error::GraphError;
 pub use partition::{HopCompat, PartitionStrategy};
 pub use pyramid::{DownsampleMode, GraphPyramid, PyramidLevel};
-pub use skeleton::{NTU25_CENTRE, NTU25_JOINT_NAMES, NTU25_PARENTS_1BASED, Skeleton};
+pub use skeleton::{MAX_EDGES, MAX_JOINTS, NTU25_CENTRE, NTU25_JOINT_NAMES, NTU25_PARENTS_1BASED, Skeleton};
 pub use spec::{JointRef, ParentRef, SkeletonSpec};
 
 /// Converts an operator (any dimension) from `f64` to `f32`, e.g. for the training code.

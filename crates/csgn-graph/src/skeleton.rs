@@ -260,10 +260,28 @@ fn ntu25_names() -> Vec<String> {
     NTU25_JOINT_NAMES.iter().map(|s| s.to_string()).collect()
 }
 
+/// The most joints a skeleton may have. Every pyramid level holds dense `K x V x V` partition
+/// matrices and the resampling matrices between levels are dense too, so memory and time grow with
+/// the square of the joint count: at 1024 joints one level's partition takes 25 MB. Body skeletons
+/// have 15-150 joints (NTU RGB+D 25, a BVH with fingers about 70, the MMD rig 46).
+pub const MAX_JOINTS: usize = 1024;
+
+/// The most bones (edges) a skeleton may have: twice [`MAX_JOINTS`]. A body's graph is sparse (a tree
+/// of N joints has N - 1 bones); a dense graph makes every coarsening step of the pyramid join
+/// cliques, which takes time of the cube of the joint count.
+pub const MAX_EDGES: usize = 2 * MAX_JOINTS;
+
 /// Non-empty joint list with unique, non-empty names.
 pub(crate) fn check_names(skeleton: &str, joint_names: &[String]) -> Result<(), GraphError> {
     if joint_names.is_empty() {
         return Err(GraphError::Empty { skeleton: skeleton.to_string() });
+    }
+    if joint_names.len() > MAX_JOINTS {
+        return Err(GraphError::TooManyJoints {
+            skeleton: skeleton.to_string(),
+            n_joints: joint_names.len(),
+            max: MAX_JOINTS,
+        });
     }
     let mut seen: HashMap<&str, usize> = HashMap::with_capacity(joint_names.len());
     for (index, joint_name) in joint_names.iter().enumerate() {
@@ -293,6 +311,13 @@ fn check_graph(
     centre: usize,
 ) -> Result<(Vec<(usize, usize)>, Vec<Vec<usize>>), GraphError> {
     let n_joints = joint_names.len();
+    if edges.len() > MAX_EDGES {
+        return Err(GraphError::TooManyEdges {
+            skeleton: skeleton.to_string(),
+            n_edges: edges.len(),
+            max: MAX_EDGES,
+        });
+    }
     let mut first_seen: HashMap<(usize, usize), &str> = HashMap::with_capacity(edges.len());
     let mut normalised = Vec::with_capacity(edges.len());
     for (context, a, b) in edges {

@@ -84,12 +84,18 @@ pub struct SkeletonSpec {
 impl SkeletonSpec {
     /// Parses a spec from a JSON string (no validation beyond the format; see [`Self::to_skeleton`]).
     pub fn from_json_str(s: &str) -> Result<SkeletonSpec, GraphError> {
-        serde_json::from_str(s).map_err(|e| GraphError::Parse { format: "JSON", message: e.to_string() })
+        serde_json::from_str(s).map_err(|e| GraphError::Parse {
+            format: "JSON",
+            message: csgn_fs::shorten_tokens(&e.to_string()),
+        })
     }
 
     /// Parses a spec from a TOML string (no validation beyond the format; see [`Self::to_skeleton`]).
     pub fn from_toml_str(s: &str) -> Result<SkeletonSpec, GraphError> {
-        toml::from_str(s).map_err(|e| GraphError::Parse { format: "TOML", message: e.to_string() })
+        toml::from_str(s).map_err(|e| GraphError::Parse {
+            format: "TOML",
+            message: csgn_fs::located_message(s, e.span().map(|r| r.start), e.message()),
+        })
     }
 
     /// The spec as pretty-printed JSON.

@@ -241,3 +241,59 @@ fn deserialising_an_invalid_level_fails() {
     let err = serde_json::from_value::<GraphPyramid>(value).unwrap_err();
     assert!(err.to_string().contains("invalid pyramid level 1: edge (0, 0)"), "{err}");
 }
+
+#[test]
+fn parse_errors_are_one_line_and_quote_tokens_short() {
+    // Found by `cargo xtask fuzz --target skeleton`: TOML's message spanned several lines and
+    // quoted the whole source line (a megabyte of joint names).
+    let joints: Vec<String> = (0..20_000).map(|v| format!("\"j{v}\"")).collect();
+    let toml = format!("name = \"s\"\njoints = [{}, \ncentre = 0\n", joints.join(", "));
+    let message = Skeleton::from_toml_str(&toml).unwrap_err().to_string();
+    assert!(!message.contains('\n') && message.len() < 300, "{message}");
+    assert!(message.starts_with("cannot parse skeleton spec as TOML: line "), "{message}");
+    let long_key = format!("name = \"s\"\njoints = [\"a\"]\ncentre = 0\n{} = 1\n", "k".repeat(5000));
+    let message = Skeleton::from_toml_str(&long_key).unwrap_err().to_string();
+    assert!(!message.contains('\n') && message.len() < 400 && message.contains("line 4"), "{message}");
+    let json = format!(r#"{{"name": "s", "joints": ["a"], "centre": 0, "{}": 1}}"#, "k".repeat(5000));
+    let message = Skeleton::from_json_str(&json).unwrap_err().to_string();
+    assert!(!message.contains('\n') && message.len() < 400 && message.contains("line 1"), "{message}");
+}
+
+#[test]
+fn names_in_messages_are_cut() {
+    let long = "n".repeat(10_000);
+    let err = Skeleton::from_edges(&long, vec!["a".into(), "a".into()], vec![(0, 1)], 0).unwrap_err();
+    let message = err.to_string();
+    assert!(message.len() < 200 && message.contains("... (10000 bytes)"), "{message}");
+    let joint = "j".repeat(10_000);
+    let err = Skeleton::from_edges("s", vec![joint.clone(), joint], vec![(0, 1)], 0).unwrap_err();
+    assert!(err.to_string().len() < 200, "{err}");
+}
+
+#[test]
+fn joint_and_edge_counts_are_bounded() {
+    // A 60,000-joint spec made the dense partition matrices abort the process, and a complete graph
+    // of 300 joints took minutes to coarsen.
+    let n = csgn_graph::MAX_JOINTS + 1;
+    let chain: Vec<(usize, usize)> = (1..n).map(|j| (j - 1, j)).collect();
+    let err = Skeleton::from_edges("big", names(n), chain.clone(), 0).unwrap_err();
+    assert_eq!(
+        err,
+        GraphError::TooManyJoints { skeleton: "big".into(), n_joints: n, max: csgn_graph::MAX_JOINTS }
+    );
+    assert!(err.to_string().contains(&format!("{n} joints")), "{err}");
+    let parents = (0..n).map(|j| j.checked_sub(1)).collect();
+    assert!(matches!(
+        Skeleton::from_parents("big", names(n), parents, 0).unwrap_err(),
+        GraphError::TooManyJoints { .. }
+    ));
+    // The largest chain accepted builds its pyramid.
+    let n = csgn_graph::MAX_JOINTS;
+    let skeleton = Skeleton::from_edges("chain", names(n), chain[..n - 1].to_vec(), 0).expect("valid");
+    assert_eq!(GraphPyramid::build(&skeleton).sizes()[0], n);
+    // A complete graph of 65 joints has 2080 bones, more than MAX_EDGES.
+    let complete: Vec<(usize, usize)> = (0..65).flat_map(|a| (a + 1..65).map(move |b| (a, b))).collect();
+    assert!(complete.len() > csgn_graph::MAX_EDGES);
+    let err = Skeleton::from_edges("dense", names(65), complete, 0).unwrap_err();
+    assert!(matches!(err, GraphError::TooManyEdges { n_edges: 2080, .. }), "{err}");
+}

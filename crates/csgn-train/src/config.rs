@@ -396,37 +396,9 @@ pub(crate) fn utf8_config<'a>(bytes: &'a [u8], origin: &Path) -> Result<&'a str>
 }
 
 /// A TOML error on one line: `line L: message` (the parser's own text spans several lines and
-/// quotes the source), with every quoted token and long word cut by [`shorten_tokens`].
+/// quotes the source), by [`csgn_fs::located_message`].
 pub(crate) fn toml_message(text: &str, error: &toml::de::Error) -> String {
-    let message = shorten_tokens(&error.message().split_whitespace().collect::<Vec<_>>().join(" "));
-    match error.span() {
-        Some(span) => {
-            let line =
-                text.as_bytes()[..span.start.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1;
-            format!("line {line}: {message}")
-        }
-        None => message,
-    }
-}
-
-/// `message` with each token it quotes in backticks or double quotes, and each word outside them,
-/// cut to [`csgn_data::error::excerpt`]'s length: serde quotes a configuration's unknown keys and
-/// wrong-typed strings whole, and prints a float such as `1e308` with all of its 309 digits.
-pub(crate) fn shorten_tokens(message: &str) -> String {
-    let words = |text: &str| text.split(' ').map(csgn_data::error::excerpt).collect::<Vec<_>>().join(" ");
-    let mut out = String::new();
-    let mut rest = message;
-    while let Some(open) = rest.find(['`', '"']) {
-        let quote = rest[open..].chars().next().expect("a quote was found");
-        let Some(close) = rest[open + 1..].find(quote) else { break };
-        out.push_str(&words(&rest[..open]));
-        out.push(quote);
-        out.push_str(&csgn_data::error::excerpt(&rest[open + 1..open + 1 + close]));
-        out.push(quote);
-        rest = &rest[open + 1 + close + 1..];
-    }
-    out.push_str(&words(rest));
-    out
+    csgn_fs::located_message(text, error.span().map(|span| span.start), error.message())
 }
 
 /// The whole configuration file.
@@ -851,8 +823,6 @@ mod tests {
             assert!(message.split(' ').all(|w| w.chars().count() <= 100), "{message}");
             assert!(message.starts_with("bad.toml: cannot parse the TOML configuration: line "), "{message}");
         }
-        assert_eq!(shorten_tokens("unknown field `a`, expected `b`"), "unknown field `a`, expected `b`");
-        assert_eq!(shorten_tokens("an `unclosed quote"), "an `unclosed quote");
     }
 
     #[test]

@@ -148,10 +148,7 @@ impl TrainError {
     /// An [`TrainError::InvalidConfig`] for `field`; quoted tokens and words of the message are cut
     /// to 80 characters (values come from the file).
     pub fn config(field: impl Into<String>, message: impl Into<String>) -> TrainError {
-        TrainError::InvalidConfig {
-            field: field.into(),
-            message: crate::config::shorten_tokens(&message.into()),
-        }
+        TrainError::InvalidConfig { field: field.into(), message: csgn_fs::shorten_tokens(&message.into()) }
     }
 
     /// An [`TrainError::Io`] from an operating-system error.
