@@ -40,6 +40,7 @@ pub mod diagnostics;
 pub mod error;
 pub mod generate;
 pub mod model;
+mod penalty;
 pub mod progress;
 pub mod staging;
 pub mod trainer;

@@ -24,7 +24,7 @@ use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Adam, AdamConfig, Optimizer};
-use csgn_nn::{Tensor, grad, no_grad};
+use csgn_nn::{Tensor, no_grad};
 use ndarray::{Array3, Array4, ArrayD, IxDyn};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,6 +36,7 @@ use crate::data::{ClipPool, Normalizer};
 use crate::diagnostics::{DataReference, SampleDiagnostics};
 use crate::error::{Result, TrainError};
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig, OutputHead};
+use crate::penalty::critic_objective;
 
 /// File names inside a run folder.
 pub mod files {
@@ -698,23 +699,14 @@ impl Trainer {
         let one_minus = eps.mapv(|e| 1.0 - e);
         let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
         let x_hat = Tensor::parameter(mixed.to_array());
-        let d_real = self.critic.forward(&self.critic_input(&real)).mean_all();
-        let d_fake = self.critic.forward(&self.critic_input(&fake)).mean_all();
-        let d_hat = self.critic.forward(&self.critic_input(&x_hat));
-        let gradient = grad(&[d_hat.sum_all()], std::slice::from_ref(&x_hat), None, true)[0]
-            .clone()
-            .expect("the critic depends on its input");
-        let batch = groups;
-        let norms = gradient.reshape(&[batch, x_hat.len() / batch]).norm2(&[1], false);
-        let penalty = norms.sub_scalar(gp_target).square().mean_all().mul_scalar(gp_weight);
-        let loss = d_fake.sub(&d_real).add(&penalty);
+        let critic = |x: &Tensor<f32>| self.critic.forward(&self.critic_input(x));
+        let objective = critic_objective(&critic, &real, &fake, &x_hat, groups, gp_target, gp_weight);
         let step = self.step + 1;
-        let loss_value = finite(step, "critic loss", scalar(&loss), &self.last_checkpoint)?;
-        let grads = loss.backward_wrt(&self.critic.parameter_tensors());
+        let loss_value = finite(step, "critic loss", scalar(&objective.loss), &self.last_checkpoint)?;
+        let grads = objective.loss.backward_wrt(&self.critic.parameter_tensors());
         self.opt_d.step(&grads);
-        let w = scalar(&d_real) - scalar(&d_fake);
-        let mean_norm = norms.to_vec().iter().map(|&n| f64::from(n)).sum::<f64>() / batch as f64;
-        Ok((loss_value, w, scalar(&penalty), mean_norm))
+        let w = scalar(&objective.d_real) - scalar(&objective.d_fake);
+        Ok((loss_value, w, scalar(&objective.penalty), objective.mean_norm()))
     }
 
     /// One update of H from the cycle losses on `(z, G(z))` and a real batch; returns `L_H`.

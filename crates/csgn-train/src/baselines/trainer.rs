@@ -28,7 +28,7 @@ use std::time::Instant;
 
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Optimizer, clip_grad_norm};
-use csgn_nn::{Tensor, grad, no_grad};
+use csgn_nn::{Tensor, no_grad};
 use ndarray::{Array3, ArrayD, Axis, IxDyn, s};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,6 +44,7 @@ use crate::baselines::{
 };
 use crate::data::{ClipPool, Normalizer, raw_clips};
 use crate::error::{Result, TrainError};
+use crate::penalty::critic_objective;
 use crate::trainer::{
     ResumeReport, clear_run_without_checkpoint, create_run_folder, files, finite, load_newest_intact,
     read_normalizer, remove_stale_temporaries, scalar, unix_now_s, with_run_advice, write_json,
@@ -245,27 +246,21 @@ fn critic_update(
     let eps = Array3::from_shape_vec((batch, 1, 1), eps).expect("eps fills its shape");
     let mixed = &real * &eps + &fake * &eps.mapv(|e| 1.0 - e);
     let x_hat = Tensor::parameter(mixed.into_dyn());
-    let d_real = critic(&constant(real)).mean_all();
-    let d_fake = critic(&constant(fake)).mean_all();
-    let d_hat = critic(&x_hat);
-    let gradient = grad(&[d_hat.sum_all()], std::slice::from_ref(&x_hat), None, true)[0]
-        .clone()
-        .expect("the critic depends on its input");
-    let norms = match mode {
-        PenaltyMode::PerSample => gradient.reshape(&[batch, len * dim]).norm2(&[1], false),
-        PenaltyMode::PerFrame => gradient.reshape(&[batch * len, dim]).norm2(&[1], false),
+    let rows = match mode {
+        PenaltyMode::PerSample => batch,
+        PenaltyMode::PerFrame => batch * len,
     };
-    let penalty = norms.sub_scalar(1.0).square().mean_all().mul_scalar(gp_weight as f32);
-    let loss = d_fake.sub(&d_real).add(&penalty);
-    let loss_value = finite(step, "critic loss", scalar(&loss), last)?;
-    let grads = loss.backward_wrt(params);
+    debug_assert_eq!(x_hat.len(), batch * len * dim);
+    let objective =
+        critic_objective(critic, &constant(real), &constant(fake), &x_hat, rows, 1.0, gp_weight as f32);
+    let loss_value = finite(step, "critic loss", scalar(&objective.loss), last)?;
+    let grads = objective.loss.backward_wrt(params);
     opt.step(&grads);
-    let norm_values = norms.to_vec();
     Ok(CriticStats {
         loss: loss_value,
-        wasserstein: scalar(&d_real) - scalar(&d_fake),
-        penalty: scalar(&penalty),
-        grad_norm: norm_values.iter().map(|&n| f64::from(n)).sum::<f64>() / norm_values.len() as f64,
+        wasserstein: scalar(&objective.d_real) - scalar(&objective.d_fake),
+        penalty: scalar(&objective.penalty),
+        grad_norm: objective.mean_norm(),
     })
 }
 
