@@ -42,6 +42,7 @@ pub mod generate;
 pub mod model;
 mod penalty;
 pub mod progress;
+mod run_loop;
 pub mod staging;
 pub mod trainer;
 

@@ -925,40 +925,46 @@ impl Trainer {
     /// milestone.
     pub fn run_until(&mut self, target: u64, progress: bool) -> Result<Vec<StepLog>> {
         let total = self.config.training.steps.min(target);
-        let bar = crate::progress::Progress::new("csgn train", "steps", total, progress);
-        bar.set_position(self.step);
-        let mut logs = Vec::new();
-        while self.step < total {
-            let log = self
-                .train_step()
-                .map_err(|e| with_run_advice(e, self.run_dir.as_deref(), files::CONFIG, "training.lr"))?;
-            if let Some(dir) = &self.run_dir {
-                append_line(&dir.join(files::LOG), &serde_json::to_string(&log).expect("serialises"))?;
-            }
-            bar.set_message(format!(
-                "W {:.4}  GP {:.4}  G {:.4}",
-                log.wasserstein, log.gradient_penalty, log.generator_loss
-            ));
-            bar.inc(1);
-            let every = self.config.training.diagnostics_every;
-            if every > 0 && self.step.is_multiple_of(every) && self.run_dir.is_some() {
-                let diagnostics = self.diagnostics()?;
-                let line = DiagnosticsLog { step: self.step, diagnostics };
-                let dir = self.run_dir.as_ref().expect("checked");
-                append_line(
-                    &dir.join(files::DIAGNOSTICS),
-                    &serde_json::to_string(&line).expect("serialises"),
-                )?;
-            }
-            if self.run_dir.is_some()
-                && (self.step.is_multiple_of(self.config.training.checkpoint_every) || self.step == total)
-            {
-                self.save_checkpoint()?;
-            }
-            logs.push(log);
+        crate::run_loop::run_steps(self, total, total, progress)
+    }
+}
+
+impl crate::run_loop::StepTrainer for Trainer {
+    type Log = StepLog;
+
+    fn steps_done(&self) -> u64 {
+        self.step
+    }
+
+    fn train_one(&mut self) -> Result<StepLog> {
+        self.train_step()
+            .map_err(|e| with_run_advice(e, self.run_dir.as_deref(), files::CONFIG, "training.lr"))
+    }
+
+    fn folder(&self) -> Option<&Path> {
+        self.run_dir.as_deref()
+    }
+
+    fn message(log: &StepLog) -> String {
+        format!("W {:.4}  GP {:.4}  G {:.4}", log.wasserstein, log.gradient_penalty, log.generator_loss)
+    }
+
+    fn after_step(&mut self) -> Result<()> {
+        let every = self.config.training.diagnostics_every;
+        let Some(dir) = self.run_dir.clone() else { return Ok(()) };
+        if every > 0 && self.step.is_multiple_of(every) {
+            let line = DiagnosticsLog { step: self.step, diagnostics: self.diagnostics()? };
+            append_line(&dir.join(files::DIAGNOSTICS), &serde_json::to_string(&line).expect("serialises"))?;
         }
-        bar.finish();
-        Ok(logs)
+        Ok(())
+    }
+
+    fn checkpoint_every(&self) -> u64 {
+        self.config.training.checkpoint_every
+    }
+
+    fn checkpoint(&mut self) -> Result<()> {
+        self.save_checkpoint().map(|_| ())
     }
 }
 

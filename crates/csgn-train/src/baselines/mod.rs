@@ -160,4 +160,4 @@ pub(crate) fn concat_time(parts: &[Array3<f32>]) -> Array3<f32> {
 
 // The run-folder file helpers and the stream seeds are CSGN's own (`trainer.rs`), shared so that
 // baseline and CSGN runs write the same files the same way.
-pub(crate) use crate::trainer::{append_line, prune_checkpoints, stream_seed, truncate_log, write_atomic};
+pub(crate) use crate::trainer::{prune_checkpoints, stream_seed, truncate_log, write_atomic};

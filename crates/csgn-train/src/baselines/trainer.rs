@@ -39,8 +39,8 @@ use crate::baselines::config::{BaselineConfig, HpGanSpec, ModelSpec, PenaltyMode
 use crate::baselines::nets::{Recurrent, detach_state};
 use crate::baselines::state::{self, AnyOptimizer, Nets};
 use crate::baselines::{
-    BaselineKind, append_line, concat_time, files as baseline_files, prune_checkpoints, stream_seed,
-    to_frames, truncate_log, write_atomic,
+    BaselineKind, concat_time, files as baseline_files, prune_checkpoints, stream_seed, to_frames,
+    truncate_log, write_atomic,
 };
 use crate::data::{ClipPool, Normalizer, raw_clips};
 use crate::error::{Result, TrainError};
@@ -728,42 +728,51 @@ impl BaselineTrainer {
     pub fn run_steps(&mut self, n: u64, show_progress: bool) -> Result<Vec<BaselineStepLog>> {
         let total = self.config.training.steps;
         let stop = (self.step + n).min(total);
-        let bar = crate::progress::Progress::new("csgn train", "steps", total, show_progress);
-        bar.set_position(self.step);
-        let mut logs = Vec::new();
-        while self.step < stop {
-            let log = self.train_step().map_err(|e| {
-                with_run_advice(
-                    e,
-                    self.run_dir.as_deref(),
-                    baseline_files::BASELINE_CONFIG,
-                    "the model's lr fields",
-                )
-            })?;
-            if let Some(dir) = &self.run_dir {
-                append_line(&dir.join(files::LOG), &serde_json::to_string(&log).expect("serialises"))?;
-            }
-            let message = match (log.loss, log.wasserstein, log.generator_loss) {
-                (Some(loss), _, _) => format!("{} loss {loss:.5}", log.stage),
-                (None, Some(w), Some(g)) => format!("{} W {w:.4}  G {g:.4}", log.stage),
-                _ => log.stage.clone(),
-            };
-            bar.set_message(message);
-            bar.inc(1);
-            if self.run_dir.is_some()
-                && (self.step.is_multiple_of(self.config.training.checkpoint_every) || self.step == stop)
-            {
-                self.save_checkpoint()?;
-            }
-            logs.push(log);
-        }
-        bar.finish();
-        Ok(logs)
+        crate::run_loop::run_steps(self, stop, total, show_progress)
     }
 
     /// The normaliser of the training data.
     pub fn normalizer(&self) -> Normalizer {
         self.pool.normalizer()
+    }
+}
+
+impl crate::run_loop::StepTrainer for BaselineTrainer {
+    type Log = BaselineStepLog;
+
+    fn steps_done(&self) -> u64 {
+        self.step
+    }
+
+    fn train_one(&mut self) -> Result<BaselineStepLog> {
+        self.train_step().map_err(|e| {
+            with_run_advice(
+                e,
+                self.run_dir.as_deref(),
+                baseline_files::BASELINE_CONFIG,
+                "the model's lr fields",
+            )
+        })
+    }
+
+    fn folder(&self) -> Option<&Path> {
+        self.run_dir.as_deref()
+    }
+
+    fn message(log: &BaselineStepLog) -> String {
+        match (log.loss, log.wasserstein, log.generator_loss) {
+            (Some(loss), _, _) => format!("{} loss {loss:.5}", log.stage),
+            (None, Some(w), Some(g)) => format!("{} W {w:.4}  G {g:.4}", log.stage),
+            _ => log.stage.clone(),
+        }
+    }
+
+    fn checkpoint_every(&self) -> u64 {
+        self.config.training.checkpoint_every
+    }
+
+    fn checkpoint(&mut self) -> Result<()> {
+        self.save_checkpoint().map(|_| ())
     }
 }
 
