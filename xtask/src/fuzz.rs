@@ -44,6 +44,9 @@ pub struct FuzzOptions {
     pub targets: Vec<String>,
     /// Inputs per target.
     pub inputs: u64,
+    /// The index of the first input (a campaign split over several sittings: inputs
+    /// `first..first + inputs` of the same seed).
+    pub first: u64,
     /// The campaign seed.
     pub seed: u64,
     /// The CPU-time bound of one input.
@@ -1272,7 +1275,7 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
         }
     }));
     let watchdog = Watchdog::start(options.timeout);
-    for index in 0..options.inputs {
+    for index in options.first..options.first.saturating_add(options.inputs) {
         let input = Arc::new(make_input(target, &seeds, options.seed, index));
         if let Ok(mut current) = CURRENT.lock() {
             *current = Some(Current {
@@ -1322,15 +1325,16 @@ pub fn run_target(target: &str, options: &FuzzOptions) -> Result<TargetReport> {
             );
             save_failure(&dir, "slow", index, &input, &why)?;
         }
-        if options.progress_every > 0 && (index + 1) % options.progress_every == 0 {
+        let done = index + 1 - options.first;
+        if options.progress_every > 0 && done.is_multiple_of(options.progress_every) {
             eprintln!(
-                "fuzz {target}: {} of {} inputs, {} accepted, {} rejected, {} panics, {:.0} inputs/s",
-                index + 1,
+                "fuzz {target}: {done} of {} inputs (up to input {index}), {} accepted, {} rejected, {} panics, \
+                 {:.0} inputs/s",
                 options.inputs,
                 report.accepted,
                 report.rejected,
                 report.panics,
-                (index + 1) as f64 / started.elapsed().as_secs_f64()
+                done as f64 / started.elapsed().as_secs_f64()
             );
         }
     }
@@ -1473,6 +1477,7 @@ mod tests {
         FuzzOptions {
             targets: vec![target.to_string()],
             inputs,
+            first: 0,
             seed: 20,
             // Generous for the unoptimised test build on a loaded CI machine (the slowest of these
             // inputs takes milliseconds when the machine is idle); a hang still trips the watchdog.

@@ -79,6 +79,9 @@ struct FuzzArgs {
     /// Inputs per target.
     #[arg(long, default_value_t = 20_000, value_name = "N")]
     inputs: u64,
+    /// Start at input I (inputs I..I+N of the campaign): a long campaign split over sittings.
+    #[arg(long, default_value_t = 0, value_name = "I")]
+    first: u64,
     /// The campaign seed (input i is a pure function of seed, target and i).
     #[arg(long, default_value_t = 1, value_name = "S")]
     seed: u64,
@@ -102,6 +105,7 @@ fn fuzz(args: FuzzArgs) -> Result<()> {
     let options = fuzz::FuzzOptions {
         targets,
         inputs: args.inputs,
+        first: args.first,
         seed: args.seed,
         timeout: std::time::Duration::from_millis(args.timeout_ms),
         max_heap: args.max_mib << 20,
