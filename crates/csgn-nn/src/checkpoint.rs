@@ -21,13 +21,14 @@ pub const BUFFER_PREFIX: &str = "buffer.";
 /// Prefix of optimizer-state arrays.
 pub const OPTIM_PREFIX: &str = "optim.";
 
-/// Writes the module's parameters and buffers, and the optimizer's state if given, to `path`.
-pub fn save_checkpoint<T: Float + NpzElement>(
-    path: impl AsRef<Path>,
+/// Adds the module's parameters and buffers, and the optimizer's state if given, to `bundle` under the
+/// names of this module's documentation (what [`save_checkpoint`] writes; a caller that stores more
+/// arrays beside them, such as its configuration, saves the bundle itself).
+pub fn insert_checkpoint<T: Float + NpzElement>(
+    bundle: &mut NpzBundle,
     module: &dyn Module<T>,
     optimizer: Option<&dyn Optimizer<T>>,
 ) -> Result<(), NpzError> {
-    let mut bundle = NpzBundle::new();
     for (name, p) in module.parameters() {
         bundle.insert(format!("{PARAM_PREFIX}{name}"), T::wrap(p.tensor().to_array()))?;
     }
@@ -39,6 +40,17 @@ pub fn save_checkpoint<T: Float + NpzElement>(
             bundle.insert(format!("{OPTIM_PREFIX}{name}"), array)?;
         }
     }
+    Ok(())
+}
+
+/// Writes the module's parameters and buffers, and the optimizer's state if given, to `path`.
+pub fn save_checkpoint<T: Float + NpzElement>(
+    path: impl AsRef<Path>,
+    module: &dyn Module<T>,
+    optimizer: Option<&dyn Optimizer<T>>,
+) -> Result<(), NpzError> {
+    let mut bundle = NpzBundle::new();
+    insert_checkpoint(&mut bundle, module, optimizer)?;
     bundle.save(path)
 }
 
@@ -51,8 +63,18 @@ pub fn load_checkpoint<T: Float + NpzElement>(
     module: &dyn Module<T>,
     optimizer: Option<&mut dyn Optimizer<T>>,
 ) -> Result<(), NpzError> {
-    let path = path.as_ref();
-    let mut bundle = NpzBundle::load(path)?;
+    restore_checkpoint(NpzBundle::load(path)?, module, optimizer)
+}
+
+/// [`load_checkpoint`] from a bundle already read, from which the caller may have taken its own
+/// arrays first: every array left must be one the module (and optimizer) expects, with the same
+/// all-or-nothing checks.
+pub fn restore_checkpoint<T: Float + NpzElement>(
+    mut bundle: NpzBundle,
+    module: &dyn Module<T>,
+    optimizer: Option<&mut dyn Optimizer<T>>,
+) -> Result<(), NpzError> {
+    let path = bundle.path().to_path_buf();
     let params = module.parameters();
     let buffers = module.buffers();
     let mut expected: BTreeSet<String> = params.iter().map(|(n, _)| format!("{PARAM_PREFIX}{n}")).collect();
@@ -61,11 +83,11 @@ pub fn load_checkpoint<T: Float + NpzElement>(
         expected.extend(opt.state().into_iter().map(|(n, _)| format!("{OPTIM_PREFIX}{n}")));
     }
     if let Some(missing) = expected.iter().find(|n| bundle.get(n).is_none()) {
-        return Err(NpzError::Missing { path: path.to_path_buf(), array: missing.clone() });
+        return Err(NpzError::Missing { path, array: missing.clone() });
     }
     let extra: Vec<String> = bundle.names().filter(|n| !expected.contains(*n)).map(str::to_string).collect();
     if !extra.is_empty() {
-        return Err(NpzError::Extra { path: path.to_path_buf(), arrays: extra });
+        return Err(NpzError::Extra { path, arrays: extra });
     }
     let param_values = params
         .iter()

@@ -121,3 +121,25 @@ fn rejects_duplicates_non_finite_values_and_non_archives() {
     assert_eq!(names, ["nan.npz", "not.npz", "taken.npz"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn texts_round_trip_as_byte_arrays_and_bad_ones_name_the_array() {
+    let dir = scratch_dir("text");
+    let path = dir.join("text.npz");
+    let mut bundle = NpzBundle::new();
+    let text = "{\"name\": \"tiny\", \"note\": \"größer\"}";
+    bundle.insert_text("config.json", text).unwrap();
+    bundle.insert("weights", NpzArray::F32(ArrayD::zeros(IxDyn(&[2])))).unwrap();
+    bundle.insert("bytes", NpzArray::I64(ArrayD::from_elem(IxDyn(&[2]), 300))).unwrap();
+    bundle.save(&path).unwrap();
+    let mut loaded = NpzBundle::load(&path).unwrap();
+    assert_eq!(loaded.take::<i64>("config.json", &[text.len()]).unwrap()[[0]], i64::from(b'{'));
+    let mut loaded = NpzBundle::load(&path).unwrap();
+    assert_eq!(loaded.take_text("config.json").unwrap(), text);
+    let err = loaded.take_text("weights").unwrap_err().to_string();
+    assert!(err.contains("text.npz") && err.contains("weights") && err.contains("float32"), "{err}");
+    let err = loaded.take_text("bytes").unwrap_err().to_string();
+    assert!(err.contains("bytes") && err.contains("0..=255"), "{err}");
+    assert!(matches!(loaded.take_text("absent"), Err(NpzError::Missing { .. })));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

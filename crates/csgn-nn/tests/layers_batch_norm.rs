@@ -5,7 +5,9 @@
 use csgn_nn::Tensor;
 use csgn_nn::gradcheck::{check_gradients, check_second_order};
 use csgn_nn::kernels::batch_norm::reference;
-use csgn_nn::nn::{BatchNorm, Module, batch_norm, batch_norm_input_grad, batch_norm_param_grad};
+use csgn_nn::nn::{
+    BatchNorm, Module, batch_norm, batch_norm_input_grad, batch_norm_param_grad, channel_affine,
+};
 use ndarray::{ArrayD, Dimension, IxDyn};
 use proptest::prelude::*;
 
@@ -95,6 +97,18 @@ proptest! {
     }
 
     #[test]
+    fn channel_affine_first_and_second_order(n in 1usize..4, c in 1usize..3, s in 1usize..4, seed in 0u64..1000) {
+        let inputs = [
+            filled(&[n, c, s], seed).mapv(|v| 2.0 * v),
+            filled(&[c], seed + 1).mapv(|v| 1.0 + 0.5 * v),
+            filled(&[c], seed + 2),
+        ];
+        let f = |xs: &[Tensor<f64>]| channel_affine(&xs[0], &xs[1], &xs[2]).tanh();
+        check_gradients(f, &inputs, 1e-6, 1e-5, 1e-7).map_err(TestCaseError::fail)?;
+        check_second_order(f, &inputs, 1e-5, 1e-4, 1e-6).map_err(TestCaseError::fail)?;
+    }
+
+    #[test]
     fn input_grad_first_and_second_order(n in 2usize..4, c in 1usize..3, s in 1usize..4, seed in 0u64..1000) {
         let inputs = [
             filled(&[n, c, s], seed).mapv(|v| 2.0 * v),
@@ -105,6 +119,31 @@ proptest! {
         check_gradients(f, &inputs, 1e-6, 1e-5, 1e-7).map_err(TestCaseError::fail)?;
         check_second_order(f, &inputs, 1e-5, 1e-4, 1e-6).map_err(TestCaseError::fail)?;
     }
+}
+
+#[test]
+fn eval_mode_is_the_running_statistics_affine_map() {
+    let mut bn = BatchNorm::<f64>::new(3);
+    bn.weight.set(filled(&[3], 4).mapv(|v| 1.0 + v));
+    bn.bias.set(filled(&[3], 5));
+    bn.running_mean.set(filled(&[3], 6));
+    bn.running_var.set(filled(&[3], 7).mapv(|v| 1.5 + v));
+    bn.set_training(false);
+    let x = filled(&[2, 3, 4, 5], 8);
+    let y = bn.forward(&Tensor::from_array(x.clone()));
+    assert_eq!(y.op_name(), Some("channel_affine"), "one fused pass, differentiable in gamma and beta");
+    let (gamma, beta, mean, var) = (
+        bn.weight.tensor().to_array(),
+        bn.bias.tensor().to_array(),
+        bn.running_mean.get(),
+        bn.running_var.get(),
+    );
+    let expected = ArrayD::from_shape_fn(x.raw_dim(), |i| {
+        let c = i[1];
+        gamma[c] * (x[&i] - mean[c]) / (var[c] + EPS).sqrt() + beta[c]
+    });
+    assert!(close(&y.to_array(), &expected, 1e-12));
+    assert_eq!(bn.running_mean.get(), mean, "eval mode leaves the statistics alone");
 }
 
 /// A batch norm whose input gradient is penalised (second order), in f32, large enough for the

@@ -172,6 +172,11 @@ impl NpzBundle {
         self.arrays.is_empty()
     }
 
+    /// The file the arrays were read from (empty for a bundle made in memory).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Names of the arrays, sorted.
     pub fn names(&self) -> impl Iterator<Item = &str> {
         self.arrays.keys().map(String::as_str)
@@ -223,6 +228,40 @@ impl NpzBundle {
             return Err(NpzError::NonFinite { path: self.path.clone(), array: name.to_string(), index });
         }
         Ok(array)
+    }
+
+    /// Adds a text (a JSON configuration, say) as a 1-D `int64` array of its UTF-8 bytes, which NumPy
+    /// reads back with `bytes(a.astype("u1")).decode()`; fails if the name is taken.
+    pub fn insert_text(&mut self, name: impl Into<String>, text: &str) -> Result<(), NpzError> {
+        let bytes: Vec<i64> = text.bytes().map(i64::from).collect();
+        let array = ArrayD::from_shape_vec(IxDyn(&[bytes.len()]), bytes).expect("one value per byte");
+        self.insert(name, NpzArray::I64(array))
+    }
+
+    /// Removes and returns the text stored by [`NpzBundle::insert_text`] as `name`; fails naming the
+    /// file and the array if it is missing, not a 1-D `int64` array, holds a value outside `0..=255`
+    /// or is not UTF-8.
+    pub fn take_text(&mut self, name: &str) -> Result<String, NpzError> {
+        let format = |path: &Path, message: String| NpzError::Format {
+            path: path.to_path_buf(),
+            array: excerpt(name),
+            message,
+        };
+        let len = match self.get(name) {
+            Some(array) if array.shape().len() == 1 => array.shape()[0],
+            Some(array) => {
+                let message = format!("a text is a 1-D array of bytes, found shape {:?}", array.shape());
+                return Err(format(&self.path, message));
+            }
+            None => return Err(NpzError::Missing { path: self.path.clone(), array: name.to_string() }),
+        };
+        let values = self.take::<i64>(name, &[len])?;
+        let bytes = values
+            .iter()
+            .map(|&v| u8::try_from(v))
+            .collect::<Result<Vec<u8>, _>>()
+            .map_err(|_| format(&self.path, "a text byte is outside 0..=255".to_string()))?;
+        String::from_utf8(bytes).map_err(|e| format(&self.path, format!("the text is not UTF-8: {e}")))
     }
 
     /// Removes and returns the array `name` whatever its type and shape.

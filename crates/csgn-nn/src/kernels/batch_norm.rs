@@ -12,6 +12,10 @@
 //!   and `gamma`), shape `(2, C)`;
 //! - [`batch_norm_input_grad`]: `gx = gamma r (g - mean(g) - xhat mean(g xhat))`.
 //!
+//! Eval mode (running statistics) folds the normalisation into one affine map per channel,
+//! [`channel_affine`]: `y = a_c x + b_c` with `a_c = gamma_c / sqrt(var_c + eps)` and
+//! `b_c = beta_c - a_c mu_c`, one pass.
+//!
 //! Every per-channel sum is taken by one thread in a fixed order (rows of a channel in sample order,
 //! eight accumulators per row, rows combined in `f64`), and the elementwise passes split their work at
 //! shape-fixed boundaries, so results are bitwise the same for any thread count.
@@ -190,6 +194,28 @@ pub fn batch_norm_forward<T: Float>(
     y
 }
 
+/// `y[n, c, s] = scale[c] x[n, c, s] + shift[c]` for `x` `(N, C, ...)`: batch normalisation in eval
+/// mode as one affine map per channel, one pass.
+///
+/// Panics naming the shapes if `scale` or `shift` does not have one entry per channel.
+pub fn channel_affine<T: Float>(x: ArrayViewD<'_, T>, scale: &[T], shift: &[T]) -> ArrayD<T> {
+    let (_, n_channels, row_len) = dims("channel_affine", x.shape());
+    check_channels("channel_affine", "scale", scale.len(), n_channels);
+    check_channels("channel_affine", "shift", shift.len(), n_channels);
+    let coefficients: Vec<[T; 3]> = scale.iter().zip(shift).map(|(&a, &b)| [a, T::zero(), b]).collect();
+    let x = standard_cow(x);
+    // Every element is written, so a pooled buffer's stale values are all overwritten.
+    let mut y = crate::pool::for_overwrite(x.shape(), T::zero());
+    affine_pass(
+        y.as_slice_mut().expect("fresh array"),
+        x.as_slice().expect("standard layout"),
+        None,
+        (n_channels, row_len),
+        &coefficients,
+    );
+    y
+}
+
 /// Per-channel `(sum g, sum g (x - mu))` in `f64`.
 fn grad_sums<T: Float>(
     xs: &[T],
@@ -321,6 +347,16 @@ pub mod reference {
         y
     }
 
+    /// `y = scale_c x + shift_c`.
+    pub fn channel_affine(x: ArrayViewD<'_, f64>, scale: &[f64], shift: &[f64]) -> ArrayD<f64> {
+        let mut y = x.to_owned();
+        for (index, v) in y.indexed_iter_mut() {
+            let c = channel_of(&index);
+            *v = scale[c] * *v + shift[c];
+        }
+        y
+    }
+
     /// `(sum g, sum g xhat)` per channel, shape `(2, C)`.
     pub fn param_sums(x: ArrayViewD<'_, f64>, g: ArrayViewD<'_, f64>, eps: f64) -> Array2<f64> {
         let (mean, var) = stats(x.view());
@@ -407,6 +443,8 @@ mod tests {
             assert!(gx.iter().zip(&gx_ref).all(|(a, b)| (a - b).abs() < 1e-11), "input grad {shape:?}");
             let gx_with = batch_norm_input_grad(x.view(), &gamma, g.view(), &stats, Some(sums.view()));
             assert!(gx_with.iter().zip(&gx).all(|(a, b)| (a - b).abs() < 1e-12), "input grad with sums");
+            let affine = channel_affine(x.view(), &gamma, &beta);
+            assert_eq!(affine, reference::channel_affine(x.view(), &gamma, &beta), "affine {shape:?}");
         }
     }
 }

@@ -4,7 +4,7 @@ use ndarray::{ArrayD, IxDyn};
 use rand::Rng;
 
 use crate::autograd::no_grad;
-use crate::nn::functional::batch_norm_with_stats;
+use crate::nn::functional::{batch_norm_with_stats, channel_affine};
 use crate::nn::module::{Buffer, Init, Module, Parameter, default_uniform};
 use crate::tensor::{Float, Tensor};
 
@@ -64,7 +64,8 @@ impl<T: Float> Module<T> for Linear<T> {
 /// Training mode normalises with the batch mean and biased variance and updates the running
 /// statistics with `running = (1 - momentum) running + momentum batch` (the running variance takes the
 /// unbiased batch variance); eval mode normalises with the running statistics. Training mode runs on
-/// the fused primitive [`crate::nn::functional::batch_norm`] (one pass forward, two backward).
+/// the fused primitive [`crate::nn::functional::batch_norm`] (one pass forward, two backward), eval
+/// mode on [`crate::nn::functional::channel_affine`] (one pass).
 #[derive(Debug, Clone)]
 pub struct BatchNorm<T: Float = f32> {
     /// Scale `gamma` `(C)`, initialised to 1.
@@ -127,18 +128,13 @@ impl<T: Float> BatchNorm<T> {
             });
             return y;
         }
-        let mut stat_shape = vec![1; x.ndim()];
-        stat_shape[1] = n_channels;
+        // Eval mode: `y = a x + b` per channel with `a = gamma / sqrt(var + eps)` and
+        // `b = beta - a mean`, one pass (differentiable in x, gamma and beta).
         let eps = T::from_f64(self.eps);
-        let mean = Tensor::from_array(
-            self.running_mean.get().into_shape_with_order(IxDyn(&stat_shape)).expect("stat shape"),
-        );
-        let scale = self.running_var.get().mapv(|v| T::one() / (v + eps).sqrt());
-        let scale = Tensor::from_array(scale.into_shape_with_order(IxDyn(&stat_shape)).expect("stat shape"));
-        x.sub(&mean)
-            .mul(&scale)
-            .mul(&self.weight.tensor().reshape(&stat_shape))
-            .add(&self.bias.tensor().reshape(&stat_shape))
+        let std = Tensor::from_array(self.running_var.get().mapv(|v| (v + eps).sqrt()));
+        let scale = self.weight.tensor().div(&std);
+        let shift = self.bias.tensor().sub(&scale.mul(&Tensor::from_array(self.running_mean.get())));
+        channel_affine(x, &scale, &shift)
     }
 }
 

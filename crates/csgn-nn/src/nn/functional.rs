@@ -548,6 +548,43 @@ pub fn batch_norm_input_grad<T: Float>(
     input_grad_with(x, gamma, g, &stats, eps, None)
 }
 
+struct ChannelAffineOp;
+
+impl<T: Float> BackwardOp<T> for ChannelAffineOp {
+    fn name(&self) -> &'static str {
+        "channel_affine"
+    }
+
+    fn backward_needed(
+        &self,
+        inputs: &[Tensor<T>],
+        _output: &Tensor<T>,
+        grad_output: &Tensor<T>,
+        needs_grad: &[bool],
+    ) -> Vec<Option<Tensor<T>>> {
+        let (x, scale) = (&inputs[0], &inputs[1]);
+        let axes = non_channel_axes(x);
+        let g_x = needs_grad[0].then(|| channel_affine(grad_output, scale, &scale.zeros_like()));
+        let g_scale = needs_grad[1].then(|| grad_output.mul(x).sum(&axes, false));
+        let g_shift = needs_grad[2].then(|| grad_output.sum(&axes, false));
+        vec![g_x, g_scale, g_shift]
+    }
+}
+
+/// One affine map per channel (fused primitive; batch normalisation in eval mode): for `x` of shape
+/// `(N, C, ...)` and `(C)` tensors `scale`, `shift`, `y[n, c, ...] = scale[c] x[n, c, ...] + shift[c]`
+/// in one pass. Rules: `x`: `channel_affine(g, scale, 0)`; `scale`: `sum(g x)`; `shift`: `sum(g)`
+/// (sums over every axis but 1).
+///
+/// Panics naming the shapes if `scale` or `shift` does not have one entry per channel of `x`.
+pub fn channel_affine<T: Float>(x: &Tensor<T>, scale: &Tensor<T>, shift: &Tensor<T>) -> Tensor<T> {
+    assert!(x.ndim() >= 2, "channel_affine: expected an (N, C, ...) input, got {:?}", x.shape());
+    let scale_values = channel_values("channel_affine", "scale", scale, x);
+    let shift_values = channel_values("channel_affine", "shift", shift, x);
+    let value = bn_kernels::channel_affine(x.view(), &scale_values, &shift_values);
+    Tensor::from_op(value, ChannelAffineOp, vec![x.clone(), scale.clone(), shift.clone()])
+}
+
 /// The minibatch standard deviation of Karras et al. ("Progressive Growing of GANs", ICLR 2018,
 /// section 3), composed: the batch of `x` `(N, C, ...)` is split into `N / g` groups of `g` samples,
 /// sample `n` in group `n mod (N / g)`, where `g` is the largest divisor of `N` not above `group`;
