@@ -109,7 +109,14 @@ pub fn classifier_seed(seed: u64) -> u64 {
 /// number of repeats of the generators).
 pub fn spec(data: &PreparedData, settings: &ScaleSettings, seed: u64) -> Result<ClassifierSpec> {
     let config = classifier_config(settings, data.classifier_train.n_classes, classifier_seed(seed))?;
-    let hash = config_hash(&(&config, &data.classifier_train.name, data.classifier_train.len(), &data.key));
+    // The checkpoint format is part of the key, so a cache of an earlier format is retrained, not read.
+    let hash = config_hash(&(
+        csgn_metrics::checkpoint::FORMAT,
+        &config,
+        &data.classifier_train.name,
+        data.classifier_train.len(),
+        &data.key,
+    ));
     Ok(ClassifierSpec { config, hash })
 }
 
@@ -124,7 +131,7 @@ pub fn prepare(
     let config = spec.config.clone();
     let dir = out.join("classifier").join(&spec.hash);
     fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let (weights, record) = (dir.join("classifier.bin"), dir.join("classifier.json"));
+    let (weights, record) = (dir.join("classifier.npz"), dir.join("classifier.json"));
     let (classifier, info, cached) = if weights.exists()
         && let Ok(text) = fs::read_to_string(&record)
         && let Ok(info) = serde_json::from_str::<ClassifierInfo>(&text)
@@ -150,9 +157,15 @@ pub fn prepare(
             train_seconds,
             fingerprint: outcome.classifier.fingerprint(),
         };
-        outcome.classifier.save(&weights)?;
+        let mut classifier = outcome.classifier;
+        if let Some(training) = classifier.training_mut() {
+            // `csgn eval` cannot rebuild this data split; it needs --real with this file.
+            training.source =
+                serde_json::json!({ "trained_by": "cargo xtask reproduce", "data_key": data.key });
+        }
+        classifier.save(&weights)?;
         write_atomic(&record, &serde_json::to_string_pretty(&info)?)?;
-        (outcome.classifier, info, false)
+        (classifier, info, false)
     };
     progress.println(&format!(
         "[reproduce] evaluation classifier: held-out top-1 {:.1}%, top-5 {:.1}% on {} clips",

@@ -31,10 +31,11 @@ ntu:DIR    an ST-GCN-style folder (e.g. data/ntu/xsub from `csgn data convert-nt
 the paper does for NTU; a seeded fifth of it is held out\n  \
 npy:FILE   PREFIX_data.npy with PREFIX_label.pkl beside it (as `csgn data synth` writes): the second \
 half of every sequence (the generator uses the first); a seeded fifth of the sequences is held out\n\n\
-Writes the checkpoint CK (the classifier's own binary format, written atomically) and CK.json (the \
-data, seed and held-out accuracy), which `csgn eval` reads to find the real data.\n\n\
-Examples:\n\n  csgn classifier train --data synthetic --preset tiny --out runs/classifier.ck\n  \
-csgn classifier train --data ntu:data/ntu/xsub --preset full --epochs 80 --lr-steps 10,50 --batch-size 64 --out ntu.ck";
+Writes the checkpoint CK (a NumPy .npz file, written atomically: the weights, the configuration, \
+and the data, split, seed and held-out accuracy, which `csgn eval` reads to find the real data) and \
+CK.json (the same record, for reading).\n\n\
+Examples:\n\n  csgn classifier train --data synthetic --preset tiny --out runs/classifier.npz\n  \
+csgn classifier train --data ntu:data/ntu/xsub --preset full --epochs 80 --lr-steps 10,50 --batch-size 64 --out ntu.npz";
 
 /// The long help of `csgn eval`.
 pub const EVAL_HELP: &str = "Score generated sequences with the paper's FID and IS (section 6.1): every \
@@ -45,12 +46,13 @@ classifier's 32 frames; the short protocol scores the first snippet of each sequ
 (eq. 7) averages over snippet positions the scores across sequences, and mean-time (eq. 8) averages \
 over sequences the scores across one sequence's snippets. FID is computed in f64 against the real \
 statistics, which come from the held-out real clips the classifier's accuracy was measured on, cut \
-into back-to-back snippets; they are computed once and cached next to the classifier (keyed by the \
-data and the classifier's fingerprint).\n\n\
+into back-to-back snippets (the data and split recorded in the classifier file; --real for a \
+classifier that records none, such as the one `cargo xtask reproduce` trains); they are computed \
+once and cached next to the classifier (keyed by the data and the classifier's fingerprint).\n\n\
 Prints a Markdown table like the paper's Table 2 and, with --json, writes the full report (FID and IS \
 with their standard deviations over groups).\n\n\
-Examples:\n\n  csgn eval --classifier runs/classifier.ck --samples samples.npy\n  \
-csgn eval --classifier ntu.ck --samples long.npy --protocol ensemble,time --snippet-stride 16 --json report.json";
+Examples:\n\n  csgn eval --classifier runs/classifier.npz --samples samples.npy\n  \
+csgn eval --classifier ntu.npz --samples long.npy --protocol ensemble,time --snippet-stride 16 --json report.json";
 
 /// The `csgn classifier` subcommands.
 #[derive(Debug, Subcommand)]
@@ -77,10 +79,11 @@ pub fn skeleton_by_name(name: &str) -> Result<Skeleton> {
     })
 }
 
-/// What `csgn classifier train` writes next to the checkpoint (`CK.json`).
+/// What `csgn classifier train` records of its data, inside the checkpoint (the
+/// [`csgn_metrics::TrainingRecord::source`]) and next to it (`CK.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassifierInfo {
-    /// Always `csgn-classifier/1`.
+    /// The checkpoint format ([`csgn_metrics::checkpoint::FORMAT`]).
     pub format: String,
     /// The data spec (`synthetic`, `ntu:DIR`, `npy:FILE`).
     pub data: String,
@@ -185,7 +188,7 @@ fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
     })
     .with_context(|| format!("training the classifier on {}", args.data))?;
     bar.finish_and_clear();
-    let classifier = outcome.classifier;
+    let mut classifier = outcome.classifier;
     let held = accuracy(&classifier, &split.held_out, 256)?;
     println!(
         "held-out top-1 {:.1}%, top-5 {:.1}% on {} clips",
@@ -193,9 +196,8 @@ fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
         held.top5 * 100.0,
         held.n_clips
     );
-    classifier.save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
     let info = ClassifierInfo {
-        format: "csgn-classifier/1".to_string(),
+        format: csgn_metrics::checkpoint::FORMAT.to_string(),
         data: args.data.to_string(),
         split: settings,
         skeleton: args.skeleton.clone(),
@@ -205,6 +207,10 @@ fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
         held_out: held,
         fingerprint: classifier.fingerprint(),
     };
+    if let Some(record) = classifier.training_mut() {
+        record.source = serde_json::to_value(&info)?;
+    }
+    classifier.save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
     let info_file = info_path(&args.out);
     csgn_fs::write_atomic(&info_file, serde_json::to_string_pretty(&info)?)?;
     println!("wrote {} and {}", args.out.display(), info_file.display());
@@ -214,7 +220,8 @@ fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
 /// Arguments of `csgn eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// The classifier checkpoint (from `csgn classifier train`).
+    /// The classifier checkpoint (from `csgn classifier train`, or `cargo xtask reproduce`'s
+    /// `classifier/HASH/classifier.npz` with --real).
     #[arg(long, value_name = "CK")]
     pub classifier: PathBuf,
     /// The generated sequences: float32 (N, C, T, V) in data units.
@@ -345,24 +352,15 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
             )
         })?;
     }
-    let info_file = info_path(&args.classifier);
-    let info: Option<ClassifierInfo> = if info_file.is_file() {
-        let text = std::fs::read_to_string(&info_file)
-            .with_context(|| format!("cannot read {}", info_file.display()))?;
-        Some(
-            serde_json::from_str(&text)
-                .with_context(|| format!("{}: not a classifier info file", info_file.display()))?,
-        )
-    } else {
-        None
-    };
+    let info: Option<ClassifierInfo> =
+        classifier.training().and_then(|record| serde_json::from_value(record.source.clone()).ok());
     let real_spec = match (&args.real, &info) {
         (Some(spec), _) => spec.clone(),
         (None, Some(info)) => info.data.parse().map_err(anyhow::Error::msg)?,
         (None, None) => bail!(
-            "no real data: give --real SPEC ({} has no {} beside it)",
+            "no real data: give --real SPEC ({} records no data `csgn classifier train` split{})",
             args.classifier.display(),
-            info_file.display()
+            classifier.training().map_or(String::new(), |t| format!("; it was trained on {}", t.data))
         ),
     };
     let settings = info.as_ref().map_or(SplitSettings { seed: 1, clips: 600, frames: 44 }, |i| i.split);

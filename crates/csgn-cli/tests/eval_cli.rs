@@ -23,7 +23,7 @@ fn classifier() -> &'static Path {
     static CLASSIFIER: OnceLock<(TempDir, PathBuf)> = OnceLock::new();
     let (_, path) = CLASSIFIER.get_or_init(|| {
         let dir = TempDir::new("eval-cli-classifier");
-        let ck = dir.0.join("classifier.ck");
+        let ck = dir.0.join("classifier.npz");
         let output = csgn(&[
             "classifier",
             "train",
@@ -176,7 +176,7 @@ fn eval_names_the_file_and_the_problem_of_bad_samples() {
     let twenty = samples.slice(ndarray::s![.., .., .., ..20]).to_owned();
     type Case<'a> = (&'a str, Option<Array4<f32>>, &'a [&'a str]);
     let cases: [Case; 4] = [
-        ("twenty_joints.npy", Some(twenty), &["[4, 3, 64, 20]", "(N, 3, T >= 32, 25)", "classifier.ck"]),
+        ("twenty_joints.npy", Some(twenty), &["[4, 3, 64, 20]", "(N, 3, T >= 32, 25)", "classifier.npz"]),
         (
             "quaternions.npy",
             Some(Array4::from_elem((3, 4, 64, 25), 0.5)),
@@ -219,6 +219,40 @@ fn eval_names_a_missing_classifier() {
     let (_, stderr) = text(&output);
     assert!(!output.status.success());
     assert!(stderr.contains("cannot load the classifier") && stderr.contains("missing.ck"), "{stderr}");
+}
+
+#[test]
+fn eval_reads_the_data_from_the_checkpoint_and_names_the_old_format() {
+    let dir = TempDir::new("eval-cli-moved");
+    // The checkpoint alone, without CK.json beside it: the data and split are recorded inside it.
+    let moved = dir.0.join("moved.npz");
+    std::fs::copy(classifier(), &moved).unwrap();
+    let samples = write_samples(&dir.0, "samples.npy", &synthetic_samples(4, 64, 12));
+    let cache = dir.0.join("cache");
+    let output = csgn(&[
+        "eval",
+        "--classifier",
+        moved.to_str().unwrap(),
+        "--samples",
+        samples.to_str().unwrap(),
+        "--cache-dir",
+        cache.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = text(&output);
+    assert!(output.status.success(), "eval failed:\n{stdout}\n{stderr}");
+    assert!(stderr.contains("real statistics of synthetic"), "{stderr}");
+    // A classifier file of the retired binary format: one line saying what to do.
+    let old = dir.0.join("old.clf");
+    std::fs::write(&old, b"CSGNCLF1\x10\0\0\0\0\0\0\0{\"config\": null}").unwrap();
+    let output =
+        csgn(&["eval", "--classifier", old.to_str().unwrap(), "--samples", samples.to_str().unwrap()]);
+    let (_, stderr) = text(&output);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("old.clf") && stderr.contains("CSGNCLF1") && stderr.contains("csgn classifier train"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
 }
 
 /// The stdout of a successful `csgn eval` of `samples` (named `name`), and its stderr.

@@ -2,7 +2,7 @@
 //! optionally saves a checkpoint.
 //!
 //! ```text
-//! cargo run --release -p csgn-metrics --example train_synth -- tiny 10 600 240 [out.clf]
+//! cargo run --release -p csgn-metrics --example train_synth -- tiny 10 600 240 [out.npz]
 //! ```
 //! Arguments: configuration (`full`, `small`, `tiny`), epochs, training clips, held-out clips, and an
 //! optional checkpoint path. Clips are 44 frames; training uses random 32-frame crops, held-out

@@ -1,151 +1,146 @@
 //! Classifier checkpoints and the classifier fingerprint.
 //!
-//! # File format (`.clf`, version 1, little-endian)
-//! | bytes | content |
-//! |---|---|
-//! | 8 | magic `CSGNCLF1` |
-//! | 8 | `u64` header length `H` |
-//! | `H` | header, UTF-8 JSON: `{"config": StgcnConfig, "skeleton": name, "centre_joint": index, "partition_shape": [K, V, V], "tensors": [[name, shape], ...]}` |
-//! | rest | `f32` values: the partition `A_k`, then every tensor of `tensors` in order (parameters, then BN running statistics) |
+//! # File format
+//! A NumPy `.npz` archive written by csgn-nn ([`csgn_nn::checkpoint::insert_checkpoint`]; `np.load`
+//! reads it), holding
+//! - `param.<name>` and `buffer.<name>` for every parameter and running statistic of the network
+//!   (names as [`csgn_nn::nn::Module::parameters`] gives them: `param.blocks.0.gcn.weight`, ...);
+//! - `partition`: the spatial partition `A_k`, `(K, V, V)` float32;
+//! - `classifier.json`: a JSON text (an int64 array of its UTF-8 bytes,
+//!   [`csgn_nn::io::NpzBundle::insert_text`]) with `format` ([`FORMAT`]), `config`
+//!   ([`StgcnConfig`]), `skeleton` (its name), `centre_joint`, and `training` (a
+//!   [`TrainingRecord`]: the recipe, the training data's name and fingerprint, and what the trainer
+//!   added about its data, such as the data spec `csgn eval` rebuilds its real clips from), or null.
 //!
-//! The fingerprint used in cache keys is the FNV-1a hash of these bytes, so two classifiers with the
-//! same architecture, graph and weights share cached real-data statistics, and any change of weights
-//! invalidates them.
+//! Reading checks the whole file (every array present, nothing extra, shapes, dtypes, finite values,
+//! a partition that fits the configuration) before a classifier is made. The earlier binary format
+//! (magic `CSGNCLF1`) is recognised and refused with a message saying how to get a new file.
+//!
+//! The fingerprint used in cache keys hashes architecture, graph and weights (not the training
+//! record), so two classifiers with the same architecture, graph and weights share cached real-data
+//! statistics, and any change of weights invalidates them.
 
 use std::path::Path;
 
+use csgn_nn::io::NpzBundle;
+use csgn_nn::nn::Module;
 use ndarray::Array3;
 use serde::{Deserialize, Serialize};
 
-use crate::cache::{fnv1a64, write_atomically};
+use crate::cache::Fnv1a;
 use crate::error::{MetricsError, Result};
 use crate::stgcn::{StgcnClassifier, StgcnConfig};
+use crate::train::TrainingRecord;
 
-const MAGIC: &[u8; 8] = b"CSGNCLF1";
+/// The `format` field of a checkpoint's `classifier.json`.
+pub const FORMAT: &str = "csgn-classifier/2";
 
+/// The name of the JSON description inside a checkpoint.
+const META: &str = "classifier.json";
+/// The name of the partition tensor inside a checkpoint.
+const PARTITION: &str = "partition";
+/// The magic bytes of the retired binary format.
+const OLD_MAGIC: &[u8; 8] = b"CSGNCLF1";
+
+/// The JSON description of a checkpoint.
 #[derive(Serialize, Deserialize)]
-struct Header {
+struct Meta {
+    format: String,
     config: StgcnConfig,
     skeleton: String,
     centre_joint: usize,
-    partition_shape: Vec<usize>,
-    tensors: Vec<(String, Vec<usize>)>,
+    #[serde(default)]
+    training: Option<TrainingRecord>,
 }
 
 impl StgcnClassifier {
-    /// The checkpoint bytes (see the module documentation).
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let params = self.params.named();
-        let buffers = self.buffers.named();
-        let mut tensors: Vec<(String, Vec<usize>)> =
-            params.iter().map(|(name, shape, _)| (name.clone(), shape.clone())).collect();
-        tensors.extend(buffers.iter().map(|(name, values)| (name.clone(), vec![values.len()])));
-        let header = Header {
-            config: self.config.clone(),
-            skeleton: self.skeleton_name.clone(),
-            centre_joint: self.centre_joint,
-            partition_shape: self.partition.shape().to_vec(),
-            tensors,
+    /// The checkpoint's arrays (see the module documentation).
+    pub fn to_bundle(&self) -> Result<NpzBundle> {
+        let meta = Meta {
+            format: FORMAT.to_string(),
+            config: self.config().clone(),
+            skeleton: self.skeleton_name().to_string(),
+            centre_joint: self.centre_joint(),
+            training: self.training().cloned(),
         };
-        let header = serde_json::to_vec(&header).expect("the header serialises");
-        let mut bytes = Vec::new();
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&(header.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&header);
-        let values = self
-            .partition
-            .iter()
-            .chain(params.iter().flat_map(|(_, _, v)| v.iter()))
-            .chain(buffers.iter().flat_map(|(_, v)| v.iter()));
-        for value in values {
-            bytes.extend_from_slice(&value.to_le_bytes());
-        }
-        bytes
+        let mut bundle = NpzBundle::new();
+        bundle
+            .insert_text(META, &serde_json::to_string_pretty(&meta).expect("the description serialises"))?;
+        bundle.insert(PARTITION, self.partition().clone().into_dyn())?;
+        csgn_nn::checkpoint::insert_checkpoint(&mut bundle, self, None)?;
+        Ok(bundle)
     }
 
-    /// A 16-hex-digit fingerprint of architecture, graph and weights (FNV-1a of [`StgcnClassifier::to_bytes`]).
+    /// A 16-hex-digit fingerprint of architecture, graph and weights: FNV-1a of the configuration,
+    /// skeleton name and centre joint (as JSON), the partition, and every parameter and running
+    /// statistic (name, shape, little-endian values) in order.
     pub fn fingerprint(&self) -> String {
-        format!("{:016x}", fnv1a64(&self.to_bytes()))
+        let mut hash = Fnv1a::new();
+        let identity = (self.config(), self.skeleton_name(), self.centre_joint());
+        hash.write(&serde_json::to_vec(&identity).expect("the configuration serialises"));
+        let arrays = std::iter::once((PARTITION.to_string(), self.partition().clone().into_dyn()))
+            .chain(self.parameters().into_iter().map(|(name, p)| (name, p.tensor().to_array())))
+            .chain(self.buffers().into_iter().map(|(name, b)| (name, b.get())));
+        for (name, values) in arrays {
+            hash.write(name.as_bytes());
+            for &d in values.shape() {
+                hash.write(&(d as u64).to_le_bytes());
+            }
+            for value in values.iter() {
+                hash.write(&value.to_le_bytes());
+            }
+        }
+        hash.hex()
     }
 
-    /// Writes a checkpoint atomically.
+    /// Writes a checkpoint atomically (csgn-nn's `.npz` writer: temporary file, sync, rename).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        write_atomically(path.as_ref(), &self.to_bytes())
+        Ok(self.to_bundle()?.save(path)?)
     }
 
     /// Reads a checkpoint written by [`StgcnClassifier::save`].
+    ///
+    /// Errors name the file: unreadable, not an `.npz` checkpoint of this format (a `CSGNCLF1` file
+    /// of an earlier version says so), or arrays that do not fit its configuration.
     pub fn load(path: impl AsRef<Path>) -> Result<StgcnClassifier> {
         let path = path.as_ref();
         let bytes = std::fs::read(path).map_err(|e| MetricsError::io("read checkpoint", path, e))?;
-        StgcnClassifier::from_bytes(&bytes, path)
+        StgcnClassifier::from_bytes(bytes, path)
     }
 
     /// Parses checkpoint bytes; `path` names the source in errors.
-    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<StgcnClassifier> {
+    pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<StgcnClassifier> {
         let bad = |message: String| MetricsError::format(path, message);
-        if bytes.len() < 16 || &bytes[..8] != MAGIC {
-            return Err(bad("not a csgn classifier checkpoint (magic CSGNCLF1 missing)".into()));
+        if bytes.starts_with(OLD_MAGIC) {
+            return Err(bad(
+                "a CSGNCLF1 classifier of an earlier csgn-rs; that format was replaced by .npz checkpoints: \
+                 retrain with `csgn classifier train` (`cargo xtask reproduce` retrains its own)"
+                    .to_string(),
+            ));
         }
-        let header_len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-        let header_bytes = bytes
-            .get(16..16 + header_len)
-            .ok_or_else(|| bad(format!("file ends inside the {header_len}-byte header")))?;
-        let header: Header = serde_json::from_slice(header_bytes).map_err(|e| bad(format!("header: {e}")))?;
-        let data = &bytes[16 + header_len..];
-        if !data.len().is_multiple_of(4) {
-            return Err(bad(format!("data section of {} bytes is not a whole number of f32", data.len())));
+        let mut bundle = NpzBundle::from_bytes(bytes, path)?;
+        let text = bundle.take_text(META)?;
+        let meta: Meta = serde_json::from_str(&text).map_err(|e| bad(format!("{META}: {e}")))?;
+        if meta.format != FORMAT {
+            return Err(bad(format!("{META}: format {:?}, expected {FORMAT:?}", meta.format)));
         }
-        let values: Vec<f32> =
-            data.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect();
-        let [k, v, w] = header.partition_shape[..] else {
-            return Err(bad(format!("partition_shape {:?} is not (K, V, V)", header.partition_shape)));
+        let shape = bundle.get(PARTITION).map(|a| a.shape().to_vec()).unwrap_or_default();
+        let [k, v, w] = shape[..] else {
+            return Err(match bundle.get(PARTITION) {
+                None => bad(format!("array '{PARTITION}' is missing")),
+                Some(_) => bad(format!("array '{PARTITION}' has shape {shape:?}, expected (K, V, V)")),
+            });
         };
-        if v != w {
-            return Err(bad(format!(
-                "partition_shape {:?} is not square in the joints",
-                header.partition_shape
-            )));
+        let partition = bundle.take_finite::<f32>(PARTITION, &[k, v, w])?;
+        let partition: Array3<f32> = partition.into_dimensionality().expect("three axes");
+        if partition.iter().any(|&a| a < 0.0) {
+            return Err(bad(format!("array '{PARTITION}' holds a negative value")));
         }
-        let partition_len = k * v * v;
-        if values.len() < partition_len {
-            return Err(bad("data section ends inside the partition".into()));
-        }
-        let partition =
-            Array3::from_shape_vec((k, v, v), values[..partition_len].to_vec()).expect("length checked");
-        // Rebuild the structure from the configuration, then fill every tensor in order.
-        let mut classifier = StgcnClassifier::with_partition(
-            header.config.clone(),
-            header.skeleton.clone(),
-            partition,
-            header.centre_joint,
-            0,
-        )
-        .map_err(|e| bad(format!("header: {e}")))?;
-        let expected: Vec<(String, Vec<usize>)> = {
-            let mut t: Vec<(String, Vec<usize>)> =
-                classifier.params.named().iter().map(|(n, s, _)| (n.clone(), s.clone())).collect();
-            t.extend(classifier.buffers.named().iter().map(|(n, v)| (n.clone(), vec![v.len()])));
-            t
-        };
-        if expected != header.tensors {
-            return Err(bad("the tensor list in the header does not match the configuration".into()));
-        }
-        let mut offset = partition_len;
-        let total: usize = expected.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
-        if values.len() != partition_len + total {
-            return Err(bad(format!(
-                "data section holds {} values, the header describes {}",
-                values.len(),
-                partition_len + total
-            )));
-        }
-        for slice in classifier.params.slices_mut().into_iter().chain(classifier.buffers.slices_mut()) {
-            slice.copy_from_slice(&values[offset..offset + slice.len()]);
-            offset += slice.len();
-        }
-        if let Some(index) = values.iter().position(|x| !x.is_finite()) {
-            return Err(bad(format!("value {index} of the data section is not finite")));
-        }
+        let mut classifier =
+            StgcnClassifier::with_partition(meta.config, meta.skeleton, partition, meta.centre_joint, 0)
+                .map_err(|e| bad(format!("{META}: {e}")))?;
+        csgn_nn::checkpoint::restore_checkpoint(bundle, &classifier, None)?;
+        classifier.set_training_record(meta.training);
         Ok(classifier)
     }
 }

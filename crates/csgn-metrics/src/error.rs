@@ -68,6 +68,10 @@ pub enum MetricsError {
         #[source]
         source: std::io::Error,
     },
+    /// A classifier checkpoint (`.npz`) could not be read or written; the message names the file and
+    /// the array.
+    #[error(transparent)]
+    Checkpoint(#[from] csgn_nn::NnError),
     /// A file does not have the expected format.
     #[error("{path}: {message}")]
     Format {

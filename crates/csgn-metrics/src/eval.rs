@@ -107,7 +107,7 @@ impl SnippetModel for RandomProjection {
         let mut features = csgn_linalg::matmul(flat.view(), self.projection.t());
         features.par_mapv_inplace(f32::tanh);
         let logits = csgn_linalg::matmul(features.view(), self.head.t());
-        Ok(Inference { probabilities: crate::stgcn::softmax_rows(&logits), features })
+        Ok(Inference { probabilities: crate::stgcn::softmax_rows(&logits), logits, features })
     }
 }
 

@@ -5,15 +5,16 @@
 //!   (IS) with splits (Heusel et al., NeurIPS 2017; Salimans et al., NeurIPS 2016).
 //! - [`protocol`]: cutting `(N, C, T, V)` sequences into snippets and the three protocols.
 //! - [`stgcn`]: the ST-GCN classifier (Yan et al., AAAI 2018) for any skeleton, with the full 10-block
-//!   configuration and small ones; batched no-grad inference.
-//! - [`train`]: training with the reference recipe (SGD momentum 0.9, lr 0.1 step decay, weight decay
-//!   1e-4, random 32-frame crops) and top-1/top-5 accuracy.
+//!   configuration and small ones, built from csgn-nn's layers; batched no-grad inference.
+//! - [`train`]: training with the reference recipe (csgn-nn's SGD, momentum 0.9, lr 0.1 step decay,
+//!   weight decay 1e-4, random 32-frame crops) and top-1/top-5 accuracy.
 //! - [`eval`]: [`evaluate`] generated sequences into a [`Report`] (Markdown like Table 2, JSON), in two
 //!   halves: [`snippet_features`] (the classifier) and [`score_features`] (the protocols).
 //! - [`bootstrap`]: percentile bootstrap intervals of every protocol's FID and IS over the generated
 //!   sequences, and the bias-corrected FID_inf of Chong and Forsyth (CVPR 2020).
 //! - [`cache`]: real-data statistics cached in a file keyed by dataset and classifier;
-//!   [`checkpoint`]: classifier checkpoints and fingerprints.
+//!   [`checkpoint`]: classifier checkpoints (`.npz`, with the configuration and training record
+//!   inside) and fingerprints.
 //!
 //! ```
 //! use csgn_metrics::stats::{FeatureStats, frechet_distance, inception_score};
@@ -50,7 +51,6 @@ pub mod cache;
 pub mod checkpoint;
 pub mod error;
 pub mod eval;
-mod kernels;
 pub mod protocol;
 pub mod stats;
 pub mod stgcn;
@@ -69,4 +69,6 @@ pub use stats::{
     FeatureStats, FrechetReference, InceptionScore, fid_from_features, frechet_distance, inception_score,
 };
 pub use stgcn::{BlockSpec, Inference, StgcnClassifier, StgcnConfig};
-pub use train::{Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, accuracy, train_classifier};
+pub use train::{
+    Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, TrainingRecord, accuracy, train_classifier,
+};

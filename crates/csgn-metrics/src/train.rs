@@ -1,15 +1,21 @@
 //! Training the ST-GCN classifier with ST-GCN's own NTU recipe (`config/st_gcn/ntu-xsub/train.yaml` in
 //! github.com/yysijie/st-gcn): SGD with momentum 0.9,
 //! learning rate 0.1 decayed by 0.1 at chosen epochs, weight decay 1e-4, random 32-frame crops.
+//! The gradients come from csgn-nn's autodiff of the mean cross-entropy, the updates from csgn-nn's
+//! [`Sgd`] (PyTorch's rule).
 
+use csgn_nn::grad;
+use csgn_nn::nn::Module;
+use csgn_nn::optim::{Optimizer, Sgd, SgdConfig};
 use ndarray::{Array3, Array4, ArrayView3, Axis, s};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::cache::Fnv1a;
 use crate::error::{MetricsError, Result, first_non_finite};
-use crate::stgcn::{StgcnClassifier, StgcnConfig, softmax_rows};
+use crate::stgcn::{StgcnClassifier, StgcnConfig};
 
 /// Labelled clips `(C, T_i, V)` of any lengths `T_i` at least one snippet long.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,6 +99,23 @@ impl ClipDataset {
     /// Whether there are no clips.
     pub fn is_empty(&self) -> bool {
         self.clips.is_empty()
+    }
+
+    /// A 16-hex-digit fingerprint of the data (FNV-1a of the class count, then every clip's shape,
+    /// values and label, in order; the name is left out).
+    pub fn fingerprint(&self) -> String {
+        let mut hash = Fnv1a::new();
+        hash.write(&(self.n_classes as u64).to_le_bytes());
+        for (clip, &label) in self.clips.iter().zip(&self.labels) {
+            for &d in clip.shape() {
+                hash.write(&(d as u64).to_le_bytes());
+            }
+            for &value in clip.iter() {
+                hash.write(&value.to_le_bytes());
+            }
+            hash.write(&(label as u64).to_le_bytes());
+        }
+        hash.hex()
     }
 
     fn check_for(&self, classifier: &StgcnClassifier, op: &'static str) -> Result<()> {
@@ -225,10 +248,29 @@ pub struct EpochReport {
     pub validation: Option<Accuracy>,
 }
 
+/// What a classifier records of its training, stored in its checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingRecord {
+    /// The recipe.
+    pub recipe: TrainConfig,
+    /// The training data's name ([`ClipDataset::name`]).
+    pub data: String,
+    /// [`ClipDataset::fingerprint`] of the training data.
+    pub data_fingerprint: String,
+    /// Training clips.
+    pub n_clips: usize,
+    /// Epochs run (fewer than the recipe's when the progress callback stopped training).
+    pub epochs_run: usize,
+    /// What the caller adds about the data (`csgn classifier train`: the data spec and split, which
+    /// `csgn eval` rebuilds its real clips from); JSON null when nothing was added.
+    #[serde(default)]
+    pub source: serde_json::Value,
+}
+
 /// The classifier and its training history.
 #[derive(Debug, Clone)]
 pub struct TrainOutcome {
-    /// The trained classifier.
+    /// The trained classifier (in eval mode, with its [`TrainingRecord`]).
     pub classifier: StgcnClassifier,
     /// One report per epoch.
     pub history: Vec<EpochReport>,
@@ -258,11 +300,22 @@ pub fn train_classifier(
     }
     let snippet_len = config.model.snippet_len;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_c1a5_5f1e_u64);
-    let mut velocity = classifier.params.zeros_like();
+    // PyTorch's SGD, which ST-GCN trains with: g = grad + wd w, v = mu v + g, w -= lr v.
+    let mut sgd = Sgd::new(
+        classifier.parameters(),
+        SgdConfig {
+            lr: f64::from(config.learning_rate),
+            momentum: f64::from(config.momentum),
+            dampening: 0.0,
+            weight_decay: f64::from(config.weight_decay),
+            nesterov: false,
+        },
+    );
     let mut history = Vec::new();
     let mut order: Vec<usize> = (0..train.len()).collect();
     for epoch in 0..config.epochs {
         let learning_rate = config.learning_rate_at(epoch);
+        sgd.set_lr(f64::from(learning_rate));
         order.shuffle(&mut rng);
         let (mut loss_sum, mut correct, mut seen) = (0.0f64, 0usize, 0usize);
         // Batches of one clip would make batch normalisation degenerate; the last short batch is
@@ -271,6 +324,7 @@ pub fn train_classifier(
         if batches.len() > 1 && batches.last().is_some_and(|b| b.len() < 2) {
             batches.pop();
         }
+        classifier.set_training(true);
         for indices in batches {
             let starts: Vec<usize> = indices
                 .iter()
@@ -278,19 +332,9 @@ pub fn train_classifier(
                 .collect();
             let batch = train.batch(indices, &starts, snippet_len);
             let labels: Vec<usize> = indices.iter().map(|&i| train.labels[i]).collect();
-            let (logits, cache) = classifier.forward_train(batch.view(), &mut rng);
-            let probabilities = softmax_rows(&logits);
-            let batch_len = indices.len() as f32;
-            let mut d_logits = probabilities.clone();
-            for (row, &label) in labels.iter().enumerate() {
-                loss_sum -= f64::from(probabilities[[row, label]].max(1e-30).ln());
-                d_logits[[row, label]] -= 1.0;
-                if argmax(probabilities.row(row).as_slice().expect("contiguous")) == label {
-                    correct += 1;
-                }
-            }
-            seen += indices.len();
-            d_logits.mapv_inplace(|g| g / batch_len);
+            let (_, logits) = classifier.forward(batch.view(), Some(&mut rng));
+            let loss = logits.cross_entropy(&labels).expect("the dataset checks its labels");
+            loss_sum += f64::from(loss.item()) * indices.len() as f64;
             if !loss_sum.is_finite() {
                 return Err(MetricsError::invalid(
                     OP,
@@ -298,9 +342,23 @@ pub fn train_classifier(
                     format!("diverged at epoch {epoch}: non-finite loss"),
                 ));
             }
-            let grads = classifier.backward(&d_logits, &cache);
-            sgd_step(&mut classifier, &grads, &mut velocity, learning_rate, config);
+            let logit_values = logits.view();
+            for (row, &label) in labels.iter().enumerate() {
+                let row = logit_values.index_axis(Axis(0), row);
+                if argmax(row.as_slice().expect("contiguous logits")) == label {
+                    correct += 1;
+                }
+            }
+            seen += indices.len();
+            let parameters = classifier.parameter_tensors();
+            let grads: Vec<_> = grad(&[loss], &parameters, None, false)
+                .into_iter()
+                .zip(&parameters)
+                .map(|(g, p)| g.unwrap_or_else(|| csgn_nn::Tensor::zeros(p.shape())))
+                .collect();
+            sgd.step(&grads);
         }
+        classifier.set_training(false);
         let validation = validation.map(|v| accuracy(&classifier, v, 256)).transpose()?;
         let report = EpochReport {
             epoch,
@@ -315,37 +373,15 @@ pub fn train_classifier(
             break;
         }
     }
+    classifier.set_training_record(Some(TrainingRecord {
+        recipe: config.clone(),
+        data: train.name.clone(),
+        data_fingerprint: train.fingerprint(),
+        n_clips: train.len(),
+        epochs_run: history.len(),
+        source: serde_json::Value::Null,
+    }));
     Ok(TrainOutcome { classifier, history })
-}
-
-/// PyTorch's SGD: `g = grad + wd w`, `v = mu v + g`, `w -= lr v`. Edge importance is left at 1 when it
-/// is switched off.
-fn sgd_step(
-    classifier: &mut StgcnClassifier,
-    grads: &crate::stgcn::Params,
-    velocity: &mut crate::stgcn::Params,
-    learning_rate: f32,
-    config: &TrainConfig,
-) {
-    let frozen: Vec<bool> = classifier
-        .params
-        .named()
-        .iter()
-        .map(|(name, _, _)| !config.model.edge_importance && name.ends_with(".importance"))
-        .collect();
-    let grad_slices: Vec<Vec<f32>> = grads.named().into_iter().map(|(_, _, g)| g.to_vec()).collect();
-    for (((w, v), g), frozen) in
-        classifier.params.slices_mut().into_iter().zip(velocity.slices_mut()).zip(&grad_slices).zip(frozen)
-    {
-        if frozen {
-            continue;
-        }
-        for ((w, v), &g) in w.iter_mut().zip(v.iter_mut()).zip(g) {
-            let g = g + config.weight_decay * *w;
-            *v = config.momentum * *v + g;
-            *w -= learning_rate * *v;
-        }
-    }
 }
 
 fn argmax(values: &[f32]) -> usize {

@@ -7,8 +7,8 @@ use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
 use csgn_graph::Skeleton;
 use csgn_metrics::train::centre_crops;
 use csgn_metrics::{
-    ClipDataset, EvalConfig, MetricsError, Protocol, StgcnClassifier, StgcnConfig, TrainConfig, accuracy,
-    evaluate, frechet_distance, real_stats, train_classifier,
+    ClipDataset, EvalConfig, Protocol, StgcnClassifier, StgcnConfig, TrainConfig, accuracy, evaluate,
+    frechet_distance, real_stats, train_classifier,
 };
 use ndarray::Array4;
 use rand::SeedableRng;
@@ -81,20 +81,36 @@ fn tiny_classifier_reaches_90_percent_on_held_out_clips() {
 fn checkpoints_round_trip_and_fingerprints_track_weights() {
     let classifier = &trained().classifier;
     let dir = std::env::temp_dir().join(format!("csgn-metrics-ckpt-{}", std::process::id()));
-    let path = dir.join("tiny.clf");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("tiny.npz");
     classifier.save(&path).unwrap();
     let loaded = StgcnClassifier::load(&path).unwrap();
-    assert_eq!(&loaded, classifier);
     assert_eq!(loaded.fingerprint(), classifier.fingerprint());
+    assert_eq!(loaded.config(), classifier.config());
+    let record = loaded.training().expect("a trained classifier records its training");
+    assert_eq!(record, classifier.training().unwrap());
+    assert_eq!((record.n_clips, record.epochs_run, record.data.as_str()), (600, 8, "synth-train"));
+    assert_eq!(record.data_fingerprint, dataset("synth-train", 100, 600).fingerprint());
+    assert_ne!(record.data_fingerprint, dataset("synth-train", 101, 600).fingerprint());
+    let x = centre_crops(&trained().held_out.clips.iter().map(|c| c.view()).collect::<Vec<_>>(), 32).unwrap();
+    assert_eq!(loaded.infer(x.view()).unwrap(), classifier.infer(x.view()).unwrap());
     let fresh = StgcnClassifier::new(StgcnConfig::tiny(SynthAction::COUNT), &Skeleton::ntu25(), 1).unwrap();
     assert_ne!(fresh.fingerprint(), classifier.fingerprint());
-    // Truncated and foreign files are format errors naming the file.
+    // Truncated and foreign files are one-line errors naming the file.
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() - 8]).unwrap();
     let err = StgcnClassifier::load(&path).unwrap_err();
-    assert!(matches!(err, MetricsError::Format { .. }) && err.to_string().contains("tiny.clf"), "{err}");
+    assert!(err.to_string().contains("tiny.npz") && !err.to_string().contains('\n'), "{err}");
     std::fs::write(&path, b"not a checkpoint at all").unwrap();
-    assert!(StgcnClassifier::load(&path).unwrap_err().to_string().contains("magic"));
+    let err = StgcnClassifier::load(&path).unwrap_err().to_string();
+    assert!(err.contains("tiny.npz") && err.contains("zip"), "{err}");
+    // A checkpoint of another network is refused naming the array.
+    fresh.save(&path).unwrap();
+    let mut bundle = csgn_nn::io::NpzBundle::load(&path).unwrap();
+    bundle.take_any("param.fc.bias").unwrap();
+    bundle.save(&path).unwrap();
+    let err = StgcnClassifier::load(&path).unwrap_err().to_string();
+    assert!(err.contains("tiny.npz") && err.contains("param.fc.bias") && err.contains("missing"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
