@@ -39,6 +39,9 @@ pub const FORMAT: &str = "csgn-classifier/2";
 const META: &str = "classifier.json";
 /// The name of the partition tensor inside a checkpoint.
 const PARTITION: &str = "partition";
+/// How many more values than a file holds its configuration may ask for before the arrays are
+/// checked one by one (which names a missing one).
+const SLACK_VALUES: u64 = 1 << 20;
 /// The magic bytes of the retired binary format.
 const OLD_MAGIC: &[u8; 8] = b"CSGNCLF1";
 
@@ -135,6 +138,20 @@ impl StgcnClassifier {
         let partition: Array3<f32> = partition.into_dimensionality().expect("three axes");
         if partition.iter().any(|&a| a < 0.0) {
             return Err(bad(format!("array '{PARTITION}' holds a negative value")));
+        }
+        // The configuration may not need far more values than the file holds (a missing array is
+        // named below; this bounds what is allocated before that check).
+        let in_file: u64 = bundle
+            .names()
+            .filter_map(|name| bundle.get(name))
+            .map(|array| array.shape().iter().product::<usize>() as u64)
+            .sum();
+        let needed = meta.config.tensor_values(k, v);
+        if needed.is_none_or(|needed| needed > in_file.saturating_add(SLACK_VALUES)) {
+            return Err(bad(format!(
+                "{META}: the configuration needs {} values, far more than the {in_file} the file holds",
+                needed.map_or("more than 2^64".to_string(), |n| n.to_string())
+            )));
         }
         let mut classifier =
             StgcnClassifier::with_partition(meta.config, meta.skeleton, partition, meta.centre_joint, 0)

@@ -153,6 +153,33 @@ impl StgcnConfig {
         self.blocks.last().map_or(self.in_channels, |b| b.out_channels)
     }
 
+    /// The number of values (parameters and running statistics) of a classifier of this
+    /// configuration on a partition of `n_subsets` subsets of `n_joints` joints, or `None` if it does
+    /// not fit in a `u64` (a checkpoint reader compares it with the file before building anything).
+    pub fn tensor_values(&self, n_subsets: usize, n_joints: usize) -> Option<u64> {
+        let (k, v) = (n_subsets as u64, n_joints as u64);
+        let mul = |a: u64, b: u64| a.checked_mul(b);
+        let importance = if self.edge_importance { mul(mul(k, v)?, v)? } else { 0 };
+        let mut total = mul(4, mul(v, self.in_channels as u64)?)?;
+        let mut c_in = self.in_channels as u64;
+        for block in &self.blocks {
+            let c_out = block.out_channels as u64;
+            let gcn = mul(mul(k, c_out)?, c_in.checked_add(1)?)?;
+            let tcn = mul(mul(self.temporal_kernel as u64, c_out)?, c_out)?;
+            let residual = if block.residual && (c_in != c_out || block.stride != 1) {
+                mul(c_out, c_in.checked_add(4)?)?
+            } else {
+                0
+            };
+            let block_total = [gcn, importance, tcn, residual, mul(8, c_out)?]
+                .into_iter()
+                .try_fold(0u64, |acc, x| acc.checked_add(x))?;
+            total = total.checked_add(block_total)?;
+            c_in = c_out;
+        }
+        total.checked_add(mul(self.n_classes as u64, c_in.checked_add(1)?)?)
+    }
+
     /// Checks the configuration.
     pub fn validate(&self) -> Result<()> {
         const OP: &str = "StgcnConfig::validate";
@@ -737,5 +764,7 @@ mod tests {
         // Parameters of ST-GCN (without the temporal biases, which BN cancels): ~3.1 M for 60 classes.
         let n = model.n_parameters();
         assert!((3_000_000..3_200_000).contains(&n), "{n} parameters");
+        let buffers: usize = model.buffers().iter().map(|(_, b)| b.shape().iter().product::<usize>()).sum();
+        assert_eq!(model.config().tensor_values(3, 25), Some((n + buffers) as u64));
     }
 }

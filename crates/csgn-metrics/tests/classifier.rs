@@ -111,6 +111,16 @@ fn checkpoints_round_trip_and_fingerprints_track_weights() {
     bundle.save(&path).unwrap();
     let err = StgcnClassifier::load(&path).unwrap_err().to_string();
     assert!(err.contains("tiny.npz") && err.contains("param.fc.bias") && err.contains("missing"), "{err}");
+    // A configuration far larger than the file is refused before anything is allocated.
+    fresh.save(&path).unwrap();
+    let mut bundle = csgn_nn::io::NpzBundle::load(&path).unwrap();
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&bundle.take_text("classifier.json").unwrap()).unwrap();
+    meta["config"]["blocks"][0]["out_channels"] = serde_json::json!(1u64 << 40);
+    bundle.insert_text("classifier.json", &meta.to_string()).unwrap();
+    bundle.save(&path).unwrap();
+    let err = StgcnClassifier::load(&path).unwrap_err().to_string();
+    assert!(err.contains("tiny.npz") && err.contains("needs") && err.contains("far more than"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
