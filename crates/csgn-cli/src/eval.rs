@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use csgn_data::npy;
 use csgn_graph::Skeleton;
 use csgn_metrics::cache::cached_real_stats;
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
@@ -250,50 +249,6 @@ pub struct EvalArgs {
     pub cache_dir: Option<PathBuf>,
 }
 
-/// Reads samples `(N, C, T, V)` from a float32 or float64 `.npy` file, with a note on what was done
-/// to a file of another layout. An `(N, C, T, V, M)` file (ST-GCN's layout, as `csgn data
-/// convert-ntu` writes it) gives body 0 of every sample without its zero padding, all cut to the
-/// shortest such length of at least `min_frames`; samples shorter than `min_frames` are left out.
-pub fn read_samples(path: &Path, min_frames: usize) -> Result<(Array4<f32>, Option<String>)> {
-    if !path.is_file() {
-        bail!("samples file {} does not exist", path.display());
-    }
-    let (shape, values) =
-        npy::read_npy(path).with_context(|| format!("cannot read the samples {}", path.display()))?;
-    match shape[..] {
-        [n, c, t, v] => Ok((Array4::from_shape_vec((n, c, t, v), values)?, None)),
-        [n, c, t, v, m] => {
-            let all = ndarray::Array5::from_shape_vec((n, c, t, v, m), values)?;
-            let bodies: Vec<Array3<f32>> = csgn_data::stgcn::bodies_of(all.view(), 0)?
-                .into_iter()
-                .filter(|b| b.shape()[1] >= min_frames)
-                .collect();
-            let Some(len) = bodies.iter().map(|b| b.shape()[1]).min() else {
-                bail!(
-                    "{}: no sample of shape {shape:?} has {min_frames} frames in body 0 after its zero padding",
-                    path.display()
-                );
-            };
-            let mut out = Array4::zeros((bodies.len(), c, len, v));
-            for (k, body) in bodies.iter().enumerate() {
-                out.slice_mut(ndarray::s![k, .., .., ..]).assign(&body.slice(ndarray::s![.., ..len, ..]));
-            }
-            let note = format!(
-                "{} is (N, C, T, V, M) = {shape:?}: scoring body 0 of {} samples, zero padding removed and \
-                 cut to {len} frames each ({} samples shorter than {min_frames} frames left out)",
-                path.display(),
-                bodies.len(),
-                n - bodies.len()
-            );
-            Ok((out, Some(note)))
-        }
-        _ => bail!(
-            "{}: samples have shape {shape:?}, expected (N, C, T, V) or (N, C, T, V, M)",
-            path.display()
-        ),
-    }
-}
-
 /// Cuts clips `(C, T_i, V)` into back-to-back snippets of `snippet_len` frames `(S, C, L, V)`.
 fn clip_snippets(clips: &[Array3<f32>], snippet_len: usize) -> Result<Array4<f32>> {
     let mut views = Vec::new();
@@ -314,7 +269,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
     let classifier = StgcnClassifier::load(&args.classifier)
         .with_context(|| format!("cannot load the classifier {}", args.classifier.display()))?;
     let config = classifier.config().clone();
-    let (samples, note) = read_samples(&args.samples, config.snippet_len)?;
+    let (samples, note) = csgn_data::stgcn::read_samples(&args.samples, config.snippet_len)?;
     if let Some(note) = note {
         eprintln!("csgn eval: {note}");
     }

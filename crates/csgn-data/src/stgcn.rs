@@ -138,6 +138,51 @@ impl StgcnDataset {
     }
 }
 
+/// Samples `(N, C, T, V)` read from a float32 or float64 `.npy` file, with a note on what was done to a
+/// file of another layout: an `(N, C, T, V, M)` file (ST-GCN's layout, as `csgn data convert-ntu`
+/// writes it) gives body 0 of every sample without its zero padding, all cut to the shortest such
+/// length of at least `min_frames`; samples shorter than `min_frames` are left out. What `csgn eval`
+/// scores.
+pub fn read_samples(path: &Path, min_frames: usize) -> Result<(Array4<f32>, Option<String>)> {
+    if !path.is_file() {
+        return Err(DataError::format(path, "the samples file does not exist"));
+    }
+    let (shape, values) = npy::read_npy(path)?;
+    let wrong = |e: ndarray::ShapeError| DataError::format(path, format!("shape {shape:?}: {e}"));
+    match shape[..] {
+        [n, c, t, v] => Ok((Array4::from_shape_vec((n, c, t, v), values).map_err(wrong)?, None)),
+        [n, c, t, v, m] => {
+            let all = ndarray::Array5::from_shape_vec((n, c, t, v, m), values).map_err(wrong)?;
+            let bodies: Vec<Array3<f32>> =
+                bodies_of(all.view(), 0)?.into_iter().filter(|b| b.shape()[1] >= min_frames).collect();
+            let Some(len) = bodies.iter().map(|b| b.shape()[1]).min() else {
+                return Err(DataError::format(
+                    path,
+                    format!(
+                        "no sample of shape {shape:?} has {min_frames} frames in body 0 after its zero padding"
+                    ),
+                ));
+            };
+            let mut out = Array4::zeros((bodies.len(), c, len, v));
+            for (k, body) in bodies.iter().enumerate() {
+                out.slice_mut(s![k, .., .., ..]).assign(&body.slice(s![.., ..len, ..]));
+            }
+            let note = format!(
+                "{} is (N, C, T, V, M) = {shape:?}: scoring body 0 of {} samples, zero padding removed and \
+                 cut to {len} frames each ({} samples shorter than {min_frames} frames left out)",
+                path.display(),
+                bodies.len(),
+                n - bodies.len()
+            );
+            Ok((out, Some(note)))
+        }
+        _ => Err(DataError::format(
+            path,
+            format!("samples have shape {shape:?}, expected (N, C, T, V) or (N, C, T, V, M)"),
+        )),
+    }
+}
+
 /// Body slot `body` of every sample of an `(N, C, T, V, M)` array (the layout of ST-GCN's data
 /// files), each cut after its last non-zero frame (ST-GCN's zero padding removed), as
 /// [`StgcnDataset::body`] reads one sample. Fails when `body` is not a slot.

@@ -214,3 +214,35 @@ fn bvh_files_feed_the_loader() {
     assert!(loader.epoch(0).next().unwrap().is_err());
     assert!(csgn_data::loader::samples_from_bvh_files(&[dir.join("missing.bvh")], 1.0).is_err());
 }
+
+#[test]
+fn read_samples_takes_body_0_of_the_stgcn_layout_without_its_padding() {
+    let dir = std::env::temp_dir().join(format!("csgn-data-read-samples-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Two samples (N, C, T, V, M) = (2, 3, 10, 25, 2): 8 and 6 frames of motion in body 0, then zeros.
+    let (n, c, t, v, m) = (2, 3, 10, 25, 2);
+    let mut data = ndarray::Array5::<f32>::zeros((n, c, t, v, m));
+    for (sample, frames) in [(0, 8), (1, 6)] {
+        for f in 0..frames {
+            data.slice_mut(s![sample, .., f, .., 0]).fill(1.0 + f as f32);
+        }
+    }
+    let five = dir.join("five.npy");
+    csgn_data::npy::write_array(&five, &data).unwrap();
+    let (samples, note) = stgcn::read_samples(&five, 4).unwrap();
+    assert_eq!(samples.shape(), &[2, 3, 6, 25], "cut to the shortest body of at least 4 frames");
+    assert_eq!(samples[[0, 0, 5, 0]], 6.0);
+    assert!(note.unwrap().contains("body 0 of 2 samples"));
+    let (samples, note) = stgcn::read_samples(&five, 7).unwrap();
+    assert_eq!(samples.shape(), &[1, 3, 8, 25], "the 6-frame sample is left out");
+    assert!(note.unwrap().contains("1 samples shorter than 7 frames left out"));
+    let message = stgcn::read_samples(&five, 9).unwrap_err().to_string();
+    assert!(message.contains("five.npy") && message.contains("9 frames"), "{message}");
+    let four = dir.join("four.npy");
+    csgn_data::npy::write_array(&four, &ndarray::Array4::<f32>::ones((2, 3, 5, 25))).unwrap();
+    let (samples, note) = stgcn::read_samples(&four, 1).unwrap();
+    assert_eq!((samples.shape(), note), (&[2, 3, 5, 25][..], None));
+    let message = stgcn::read_samples(&dir.join("none.npy"), 1).unwrap_err().to_string();
+    assert!(message.contains("none.npy") && message.contains("does not exist"), "{message}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
