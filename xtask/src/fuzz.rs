@@ -887,6 +887,8 @@ const SMALL_PARENT_SPEC: &str = r#"{
 fn generated_skeleton_spec(rng: &mut Rng) -> Vec<u8> {
     let n = *rng.pick(&[1usize, 2, 3, 40, 600, 1025, 5000, 60_000]);
     let shape = rng.below(5);
+    // A complete graph of n joints has n (n - 1) / 2 edges: at most 300 joints keep it in MAX_INPUT.
+    let n = if shape == 4 { n.min(300) } else { n };
     let mut edges: Vec<(usize, usize)> = Vec::new();
     match shape {
         0 => edges.extend((1..n).map(|j| (j - 1, j))),
@@ -904,13 +906,11 @@ fn generated_skeleton_spec(rng: &mut Rng) -> Vec<u8> {
             }
         }
         _ => {
-            let n = n.min(300);
             for a in 0..n {
                 edges.extend((a + 1..n).map(|b| (a, b)));
             }
         }
     }
-    let n = if shape == 4 { n.min(300) } else { n };
     let json = rng.below(2) == 0;
     let by_name = rng.below(2) == 0;
     let name = |j: usize| format!("\"j{j}\"");

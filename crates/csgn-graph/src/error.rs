@@ -12,7 +12,10 @@ pub enum GraphError {
         skeleton: String,
     },
     /// A per-joint list (the parent list) does not have one entry per joint.
-    #[error("skeleton `{sk}`: `{what}` has {found} entries, expected {expected} (one per joint)", sk = csgn_fs::excerpt(.skeleton))]
+    #[error(
+        "skeleton `{sk}`: `{what}` has {found} entries, expected {expected} (one per joint)",
+        sk = csgn_fs::excerpt(.skeleton),
+    )]
     LengthMismatch {
         /// Name of the skeleton.
         skeleton: String,
@@ -25,7 +28,9 @@ pub enum GraphError {
     },
     /// A joint index is not smaller than the number of joints.
     #[error(
-        "skeleton `{sk}`: {context} refers to joint index {index}, but there are only {n_joints} joints", sk = csgn_fs::excerpt(.skeleton))]
+        "skeleton `{sk}`: {context} refers to joint index {index}, but there are only {n_joints} joints",
+        sk = csgn_fs::excerpt(.skeleton),
+    )]
     JointOutOfRange {
         /// Name of the skeleton.
         skeleton: String,
@@ -37,7 +42,11 @@ pub enum GraphError {
         n_joints: usize,
     },
     /// A joint name used in a spec is not among the joint names.
-    #[error("skeleton `{sk}`: {context} refers to unknown joint `{nm}`", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
+    #[error(
+        "skeleton `{sk}`: {context} refers to unknown joint `{nm}`",
+        sk = csgn_fs::excerpt(.skeleton),
+        nm = csgn_fs::excerpt(.name),
+    )]
     UnknownJoint {
         /// Name of the skeleton.
         skeleton: String,
@@ -47,7 +56,11 @@ pub enum GraphError {
         name: String,
     },
     /// Two joints have the same name.
-    #[error("skeleton `{sk}`: joints {first} and {second} are both named `{nm}`", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
+    #[error(
+        "skeleton `{sk}`: joints {first} and {second} are both named `{nm}`",
+        sk = csgn_fs::excerpt(.skeleton),
+        nm = csgn_fs::excerpt(.name),
+    )]
     DuplicateJoint {
         /// Name of the skeleton.
         skeleton: String,
@@ -67,7 +80,11 @@ pub enum GraphError {
         index: usize,
     },
     /// An edge joins a joint to itself (or a joint is its own parent).
-    #[error("skeleton `{sk}`: {context} joins joint {joint} (`{nm}`) to itself", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
+    #[error(
+        "skeleton `{sk}`: {context} joins joint {joint} (`{nm}`) to itself",
+        sk = csgn_fs::excerpt(.skeleton),
+        nm = csgn_fs::excerpt(.name),
+    )]
     SelfLoop {
         /// Name of the skeleton.
         skeleton: String,
@@ -79,7 +96,10 @@ pub enum GraphError {
         name: String,
     },
     /// The same undirected edge is given twice.
-    #[error("skeleton `{sk}`: {context} joins joints {a} and {b}, which {first_context} already joins", sk = csgn_fs::excerpt(.skeleton))]
+    #[error(
+        "skeleton `{sk}`: {context} joins joints {a} and {b}, which {first_context} already joins",
+        sk = csgn_fs::excerpt(.skeleton),
+    )]
     DuplicateEdge {
         /// Name of the skeleton.
         skeleton: String,
@@ -95,7 +115,10 @@ pub enum GraphError {
     /// Some joint cannot be reached from joint 0.
     #[error(
         "skeleton `{sk}`: the graph is disconnected: joint {joint} (`{nm}`) cannot be reached from joint 0 \
-         ({n_reached} of {n_joints} joints reached)", sk = csgn_fs::excerpt(.skeleton), nm = csgn_fs::excerpt(.name))]
+         ({n_reached} of {n_joints} joints reached)",
+        sk = csgn_fs::excerpt(.skeleton),
+        nm = csgn_fs::excerpt(.name),
+    )]
     Disconnected {
         /// Name of the skeleton.
         skeleton: String,
@@ -109,7 +132,11 @@ pub enum GraphError {
         n_joints: usize,
     },
     /// The centre joint is not a joint of the skeleton.
-    #[error("skeleton `{sk}`: centre `{ce}` is not a joint (there are {n_joints} joints)", sk = csgn_fs::excerpt(.skeleton), ce = csgn_fs::excerpt(.centre))]
+    #[error(
+        "skeleton `{sk}`: centre `{ce}` is not a joint (there are {n_joints} joints)",
+        sk = csgn_fs::excerpt(.skeleton),
+        ce = csgn_fs::excerpt(.centre),
+    )]
     CentreNotAJoint {
         /// Name of the skeleton.
         skeleton: String,
@@ -119,7 +146,10 @@ pub enum GraphError {
         n_joints: usize,
     },
     /// A parent list does not have exactly one root.
-    #[error("skeleton `{sk}`: the parent list has {n_roots} roots, a tree has exactly one", sk = csgn_fs::excerpt(.skeleton))]
+    #[error(
+        "skeleton `{sk}`: the parent list has {n_roots} roots, a tree has exactly one",
+        sk = csgn_fs::excerpt(.skeleton),
+    )]
     RootCount {
         /// Name of the skeleton.
         skeleton: String,
@@ -128,7 +158,9 @@ pub enum GraphError {
     },
     /// A spec's parent entry is a negative number other than -1.
     #[error(
-        "skeleton `{sk}`: parent of joint {joint} is {value}; use -1 (or null in JSON) for the root", sk = csgn_fs::excerpt(.skeleton))]
+        "skeleton `{sk}`: parent of joint {joint} is {value}; use -1 (or null in JSON) for the root",
+        sk = csgn_fs::excerpt(.skeleton),
+    )]
     BadParent {
         /// Name of the skeleton.
         skeleton: String,
@@ -138,7 +170,10 @@ pub enum GraphError {
         value: i64,
     },
     /// A spec gives both `edges` and `parents`.
-    #[error("skeleton `{sk}`: the spec gives both `edges` and `parents`; give exactly one of them", sk = csgn_fs::excerpt(.skeleton))]
+    #[error(
+        "skeleton `{sk}`: the spec gives both `edges` and `parents`; give exactly one of them",
+        sk = csgn_fs::excerpt(.skeleton),
+    )]
     EdgesAndParents {
         /// Name of the skeleton.
         skeleton: String,

@@ -951,12 +951,12 @@ impl crate::run_loop::StepTrainer for Trainer {
 
     fn after_step(&mut self) -> Result<()> {
         let every = self.config.training.diagnostics_every;
-        let Some(dir) = self.run_dir.clone() else { return Ok(()) };
-        if every > 0 && self.step.is_multiple_of(every) {
-            let line = DiagnosticsLog { step: self.step, diagnostics: self.diagnostics()? };
-            append_line(&dir.join(files::DIAGNOSTICS), &serde_json::to_string(&line).expect("serialises"))?;
+        if every == 0 || !self.step.is_multiple_of(every) || self.run_dir.is_none() {
+            return Ok(());
         }
-        Ok(())
+        let line = DiagnosticsLog { step: self.step, diagnostics: self.diagnostics()? };
+        let path = self.run_dir.as_ref().expect("checked").join(files::DIAGNOSTICS);
+        append_line(&path, &serde_json::to_string(&line).expect("serialises"))
     }
 
     fn checkpoint_every(&self) -> u64 {

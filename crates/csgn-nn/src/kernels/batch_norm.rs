@@ -171,27 +171,13 @@ pub fn batch_norm_forward<T: Float>(
     beta: &[T],
     stats: &BatchStats<T>,
 ) -> ArrayD<T> {
-    let (_, n_channels, row_len) = dims("batch_norm_forward", x.shape());
+    let (_, n_channels, _) = dims("batch_norm_forward", x.shape());
     check_channels("batch_norm_forward", "gamma", gamma.len(), n_channels);
     check_channels("batch_norm_forward", "beta", beta.len(), n_channels);
     check_channels("batch_norm_forward", "the statistics", stats.mean.len(), n_channels);
-    let coefficients: Vec<[T; 3]> = (0..n_channels)
-        .map(|c| {
-            let scale = gamma[c] * stats.rstd[c];
-            [scale, T::zero(), beta[c] - scale * stats.mean[c]]
-        })
-        .collect();
-    let x = standard_cow(x);
-    // Every element is written, so a pooled buffer's stale values are all overwritten.
-    let mut y = crate::pool::for_overwrite(x.shape(), T::zero());
-    affine_pass(
-        y.as_slice_mut().expect("fresh array"),
-        x.as_slice().expect("standard layout"),
-        None,
-        (n_channels, row_len),
-        &coefficients,
-    );
-    y
+    let scale: Vec<T> = (0..n_channels).map(|c| gamma[c] * stats.rstd[c]).collect();
+    let shift: Vec<T> = (0..n_channels).map(|c| beta[c] - scale[c] * stats.mean[c]).collect();
+    channel_affine(x, &scale, &shift)
 }
 
 /// `y[n, c, s] = scale[c] x[n, c, s] + shift[c]` for `x` `(N, C, ...)`: batch normalisation in eval
