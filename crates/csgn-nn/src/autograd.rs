@@ -2,7 +2,7 @@
 //!
 //! The engine walks the graph from the outputs to the inputs in decreasing tensor id (a reverse
 //! topological order, because every op's inputs are older than its output), calls each op's
-//! [`BackwardOp`] rule, un-broadcasts the returned gradients to the input shapes with a differentiable
+//! [`BackwardOp::vjp`] rule, un-broadcasts the returned gradients to the input shapes with a differentiable
 //! `sum_to`, and accumulates the gradients of tensors used several times. The order of all of this is
 //! fixed by the ids, so the same computation gives bitwise the same gradients.
 //!
@@ -15,41 +15,123 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 
 use crate::tensor::{Float, Tensor};
 
-/// The backward rule of a recorded op.
+/// The backward rule of a recorded op: its name and its vector-Jacobian product.
 ///
 /// Rules are written only in [`Tensor`] ops (never on raw arrays), so that they are themselves
 /// recorded when the engine runs with `create_graph = true`; second-order gradients then work by
 /// construction. A rule returns one entry per input: `None` for an input that gets no gradient.
 /// Elementwise rules may return a gradient in the (broadcast) output shape: the engine reduces it to
-/// the input's shape with [`Tensor::sum_to`].
+/// the input's shape with [`Tensor::sum_to`]. The engine's own primitives declare their rules with
+/// the crate's `rules!` macro, as formulas; a primitive defined elsewhere implements this trait by
+/// hand and records itself with [`Tensor::from_op`].
 pub trait BackwardOp<T: Float>: Send + Sync {
     /// The op's name, used in panic messages and [`Tensor::op_name`].
     fn name(&self) -> &'static str;
 
-    /// Gradients with respect to `inputs`, given the op's `output`, the gradient `grad_output` of the
-    /// differentiated quantity with respect to `output`, and which inputs need a gradient in this pass
-    /// (`needs_grad[i]`). A rule may skip the work for inputs that do not need one (the engine ignores
-    /// entries whose `needs_grad` is false), so each op has this one backward rule.
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>>;
+    /// The gradients with respect to the op's inputs, given what [`Vjp`] holds. A rule may skip the
+    /// work for an input that does not need a gradient ([`Vjp::grad`]); the engine ignores the
+    /// entries of such inputs.
+    fn vjp(&self, ctx: &Vjp<'_, T>) -> Vec<Option<Tensor<T>>>;
+}
 
-    /// [`BackwardOp::backward_needed`] for every input that requires a gradient (a convenience for
-    /// calling a rule by hand; the engine calls `backward_needed`).
-    fn backward(
-        &self,
-        inputs: &[Tensor<T>],
-        output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-    ) -> Vec<Option<Tensor<T>>> {
-        let needs_grad: Vec<bool> = inputs.iter().map(Tensor::requires_grad).collect();
-        self.backward_needed(inputs, output, grad_output, &needs_grad)
+/// What a backward rule sees: the op's inputs and output, the gradient `g` of the differentiated
+/// quantity with respect to the output, and which inputs need a gradient in this pass.
+pub struct Vjp<'a, T: Float> {
+    inputs: &'a [Tensor<T>],
+    output: &'a Tensor<T>,
+    grad_output: &'a Tensor<T>,
+    needs_grad: &'a [bool],
+}
+
+impl<'a, T: Float> Vjp<'a, T> {
+    /// The context of one rule call; `needs_grad` has one entry per input.
+    pub(crate) fn new(
+        inputs: &'a [Tensor<T>],
+        output: &'a Tensor<T>,
+        grad_output: &'a Tensor<T>,
+        needs_grad: &'a [bool],
+    ) -> Self {
+        debug_assert_eq!(inputs.len(), needs_grad.len(), "one needs_grad flag per input");
+        Self { inputs, output, grad_output, needs_grad }
+    }
+
+    /// Input `i` of the op.
+    pub fn input(&self, i: usize) -> &'a Tensor<T> {
+        &self.inputs[i]
+    }
+
+    /// Every input of the op, in order.
+    pub fn inputs(&self) -> &'a [Tensor<T>] {
+        self.inputs
+    }
+
+    /// The op's output.
+    pub fn out(&self) -> &'a Tensor<T> {
+        self.output
+    }
+
+    /// The gradient `g` of the differentiated quantity with respect to the output.
+    pub fn g(&self) -> &'a Tensor<T> {
+        self.grad_output
+    }
+
+    /// Whether input `i` needs a gradient in this pass.
+    pub fn needs(&self, i: usize) -> bool {
+        self.needs_grad[i]
+    }
+
+    /// `Some(gradient())` when input `i` needs a gradient; otherwise `None`, and `gradient` is not run.
+    pub fn grad(&self, i: usize, gradient: impl FnOnce() -> Tensor<T>) -> Option<Tensor<T>> {
+        self.needs(i).then(gradient)
     }
 }
+
+/// Declares backward rules: for each, an op struct (a unit struct or one with fields), its
+/// [`BackwardOp`] name and its rule, plus a `const` listing the names the block declares (for
+/// [`crate::ops::primitive_names`]; an unlisted block is dead code, which the lints reject).
+///
+/// A rule reads `Name { fields } = "name", |op, c| formula;` (`Name<T> { .. }` when a field holds a
+/// `T`), where `op` binds the struct (its fields) and `c` the [`Vjp`] context, and the type parameter
+/// `T` (a [`Float`]) is in scope. For example, the rule of `exp`, whose derivative is its output:
+/// `ExpOp = "exp", |_, c| vec![Some(c.g().mul(c.out()))];`.
+macro_rules! rules {
+    (
+        $(#[$list_attr:meta])*
+        const $list:ident;
+        $(
+            $(#[$attr:meta])*
+            $name:ident $(<$param:ident>)? $({ $($field:ident: $ty:ty),* $(,)? })? = $op_name:literal,
+            |$op:pat_param, $ctx:ident| $rule:expr;
+        )*
+    ) => {
+        $(#[$list_attr])*
+        pub(crate) const $list: &[&str] = &[$($op_name),*];
+        $(
+            $crate::autograd::rules!(@struct $(#[$attr])* $name $(<$param>)? $({ $($field: $ty),* })?);
+            impl<T: $crate::tensor::Float> $crate::autograd::BackwardOp<T> for $name $(<$param>)? {
+                fn name(&self) -> &'static str {
+                    $op_name
+                }
+                fn vjp(
+                    &self,
+                    $ctx: &$crate::autograd::Vjp<'_, T>,
+                ) -> Vec<Option<$crate::tensor::Tensor<T>>> {
+                    let $op = self;
+                    $rule
+                }
+            }
+        )*
+    };
+    (@struct $(#[$attr:meta])* $name:ident) => {
+        $(#[$attr])*
+        struct $name;
+    };
+    (@struct $(#[$attr:meta])* $name:ident $(<$param:ident>)? { $($field:ident: $ty:ty),* }) => {
+        $(#[$attr])*
+        struct $name $(<$param>)? { $($field: $ty),* }
+    };
+}
+pub(crate) use rules;
 
 thread_local! {
     static GRAD_ENABLED: Cell<bool> = const { Cell::new(true) };
@@ -183,7 +265,7 @@ pub fn grad<T: Float>(
         if !needs_grad.iter().any(|&need| need) {
             continue;
         }
-        let input_grads = node.op.backward_needed(&node.inputs, tensor, &grad_output, &needs_grad);
+        let input_grads = node.op.vjp(&Vjp::new(&node.inputs, tensor, &grad_output, &needs_grad));
         assert_eq!(
             input_grads.len(),
             node.inputs.len(),

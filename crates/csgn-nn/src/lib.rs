@@ -33,7 +33,9 @@ pub mod optim;
 pub mod pool;
 pub mod tensor;
 
-pub use autograd::{BackwardOp, GradModeGuard, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard};
+pub use autograd::{
+    BackwardOp, GradModeGuard, Vjp, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard,
+};
 pub use cpu_time::process_cpu_seconds;
 pub use error::NnError;
 pub use pool::{pooled_bytes, release_pooled_buffers};

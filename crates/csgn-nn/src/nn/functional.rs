@@ -27,7 +27,7 @@ use std::sync::Arc;
 
 use ndarray::{Ix2, Ix3, Ix4, Ix5};
 
-use crate::autograd::BackwardOp;
+use crate::autograd::rules;
 use crate::kernels::ConvGeometry;
 use crate::kernels::batch_norm::{self as bn_kernels, BatchStats};
 use crate::kernels::graph_agg;
@@ -46,73 +46,30 @@ fn as3<'a, T: Float>(op: &str, t: &'a Tensor<T>) -> ndarray::ArrayView3<'a, T> {
         .unwrap_or_else(|_| panic!("{op}: expected a (C_out, C_in, K_t) weight, got {:?}", t.shape()))
 }
 
-struct TemporalConvOp {
-    geom: ConvGeometry,
-}
-
-impl<T: Float> BackwardOp<T> for TemporalConvOp {
-    fn name(&self) -> &'static str {
-        "temporal_conv"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (x, w) = (&inputs[0], &inputs[1]);
-        let gx = needs_grad[0].then(|| temporal_conv_transpose(grad_output, w, self.geom, x.shape()[2]));
-        let gw = needs_grad[1].then(|| temporal_conv_weight_grad(x, grad_output, self.geom));
+rules! {
+    /// The temporal-convolution primitives.
+    const TEMPORAL_CONV_RULES;
+    /// `conv(x, w)`; rule: `(conv_transpose(g, w), weight_grad(x, g))`.
+    TemporalConvOp { geom: ConvGeometry } = "temporal_conv", |op, c| {
+        let (x, w, g) = (c.input(0), c.input(1), c.g());
+        let gx = c.grad(0, || temporal_conv_transpose(g, w, op.geom, x.shape()[2]));
+        let gw = c.grad(1, || temporal_conv_weight_grad(x, g, op.geom));
         vec![gx, gw]
-    }
-}
-
-struct TemporalConvTransposeOp {
-    geom: ConvGeometry,
-}
-
-impl<T: Float> BackwardOp<T> for TemporalConvTransposeOp {
-    fn name(&self) -> &'static str {
-        "temporal_conv_transpose"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (gy, w) = (&inputs[0], &inputs[1]);
-        let g_gy = needs_grad[0].then(|| temporal_conv(grad_output, w, self.geom));
-        let g_w = needs_grad[1].then(|| temporal_conv_weight_grad(grad_output, gy, self.geom));
+    };
+    /// `conv_transpose(gy, w)`; rule: `(conv(g, w), weight_grad(g, gy))`.
+    TemporalConvTransposeOp { geom: ConvGeometry } = "temporal_conv_transpose", |op, c| {
+        let (gy, w, g) = (c.input(0), c.input(1), c.g());
+        let g_gy = c.grad(0, || temporal_conv(g, w, op.geom));
+        let g_w = c.grad(1, || temporal_conv_weight_grad(g, gy, op.geom));
         vec![g_gy, g_w]
-    }
-}
-
-struct TemporalConvWeightGradOp {
-    geom: ConvGeometry,
-}
-
-impl<T: Float> BackwardOp<T> for TemporalConvWeightGradOp {
-    fn name(&self) -> &'static str {
-        "temporal_conv_weight_grad"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (x, gy) = (&inputs[0], &inputs[1]);
-        let g_x = needs_grad[0].then(|| temporal_conv_transpose(gy, grad_output, self.geom, x.shape()[2]));
-        let g_gy = needs_grad[1].then(|| temporal_conv(x, grad_output, self.geom));
+    };
+    /// `weight_grad(x, gy)`; rule: `(conv_transpose(gy, g), conv(x, g))`.
+    TemporalConvWeightGradOp { geom: ConvGeometry } = "temporal_conv_weight_grad", |op, c| {
+        let (x, gy, g) = (c.input(0), c.input(1), c.g());
+        let g_x = c.grad(0, || temporal_conv_transpose(gy, g, op.geom, x.shape()[2]));
+        let g_gy = c.grad(1, || temporal_conv(x, g, op.geom));
         vec![g_x, g_gy]
-    }
+    };
 }
 
 /// Temporal convolution (fused primitive): `x` is `(N, C_in, T, V)`, `w` is `(C_out, C_in, K_t)`, the
@@ -189,67 +146,30 @@ fn as5<'a, T: Float>(op: &str, t: &'a Tensor<T>) -> ndarray::ArrayView5<'a, T> {
         .unwrap_or_else(|_| panic!("{op}: expected an (N, K, C, T, V) tensor, got {:?}", t.shape()))
 }
 
-struct GraphAggregateOp;
-
-impl<T: Float> BackwardOp<T> for GraphAggregateOp {
-    fn name(&self) -> &'static str {
-        "graph_aggregate"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (h, a) = (&inputs[0], &inputs[1]);
-        let g_h = needs_grad[0].then(|| graph_aggregate_transpose(grad_output, a));
-        let g_a = needs_grad[1].then(|| graph_aggregate_weight_grad(h, grad_output));
+rules! {
+    /// The graph-aggregation primitives.
+    const GRAPH_AGGREGATE_RULES;
+    /// `agg(h, a)`; rule: `(agg_transpose(g, a), agg_weight_grad(h, g))`.
+    GraphAggregateOp = "graph_aggregate", |_, c| {
+        let (h, a, g) = (c.input(0), c.input(1), c.g());
+        let g_h = c.grad(0, || graph_aggregate_transpose(g, a));
+        let g_a = c.grad(1, || graph_aggregate_weight_grad(h, g));
         vec![g_h, g_a]
-    }
-}
-
-struct GraphAggregateTransposeOp;
-
-impl<T: Float> BackwardOp<T> for GraphAggregateTransposeOp {
-    fn name(&self) -> &'static str {
-        "graph_aggregate_transpose"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (gy, a) = (&inputs[0], &inputs[1]);
-        let g_gy = needs_grad[0].then(|| graph_aggregate(grad_output, a));
-        let g_a = needs_grad[1].then(|| graph_aggregate_weight_grad(grad_output, gy));
+    };
+    /// `agg_transpose(gy, a)`; rule: `(agg(g, a), agg_weight_grad(g, gy))`.
+    GraphAggregateTransposeOp = "graph_aggregate_transpose", |_, c| {
+        let (gy, a, g) = (c.input(0), c.input(1), c.g());
+        let g_gy = c.grad(0, || graph_aggregate(g, a));
+        let g_a = c.grad(1, || graph_aggregate_weight_grad(g, gy));
         vec![g_gy, g_a]
-    }
-}
-
-struct GraphAggregateWeightGradOp;
-
-impl<T: Float> BackwardOp<T> for GraphAggregateWeightGradOp {
-    fn name(&self) -> &'static str {
-        "graph_aggregate_weight_grad"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (h, gy) = (&inputs[0], &inputs[1]);
-        let g_h = needs_grad[0].then(|| graph_aggregate_transpose(gy, grad_output));
-        let g_gy = needs_grad[1].then(|| graph_aggregate(h, grad_output));
+    };
+    /// `agg_weight_grad(h, gy)`; rule: `(agg_transpose(gy, g), agg(h, g))`.
+    GraphAggregateWeightGradOp = "graph_aggregate_weight_grad", |_, c| {
+        let (h, gy, g) = (c.input(0), c.input(1), c.g());
+        let g_h = c.grad(0, || graph_aggregate_transpose(gy, g));
+        let g_gy = c.grad(1, || graph_aggregate(h, g));
         vec![g_h, g_gy]
-    }
+    };
 }
 
 /// Graph aggregation (fused primitive; the vertex contraction of ST-GCN's graph convolution, paper
@@ -327,92 +247,46 @@ fn non_channel_axes<T: Float>(x: &Tensor<T>) -> Vec<usize> {
     (0..x.ndim()).filter(|&a| a != 1).collect()
 }
 
-struct BatchNormOp<T> {
-    stats: Arc<BatchStats<T>>,
-    eps: f64,
-}
-
-impl<T: Float> BackwardOp<T> for BatchNormOp<T> {
-    fn name(&self) -> &'static str {
-        "batch_norm"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (x, gamma) = (&inputs[0], &inputs[1]);
+rules! {
+    /// The batch-normalisation primitives.
+    const BATCH_NORM_RULES;
+    /// `bn(x, gamma, beta)`; rule: `(bn_input_grad(x, gamma, g), sum g xhat, sum g)`, the sums being
+    /// the rows of `bn_param_grad(x, g)`.
+    BatchNormOp<T> { stats: Arc<BatchStats<T>>, eps: f64 } = "batch_norm", |op, c| {
+        let (x, gamma, g) = (c.input(0), c.input(1), c.g());
         // The sums serve the parameter gradients and save the input gradient a pass.
-        let sums = param_grad_with(x, grad_output, &self.stats, self.eps);
-        let g_x =
-            needs_grad[0].then(|| input_grad_with(x, gamma, grad_output, &self.stats, self.eps, Some(&sums)));
-        let g_gamma = needs_grad[1].then(|| sums_row(&sums, 1));
-        let g_beta = needs_grad[2].then(|| sums_row(&sums, 0));
+        let sums = param_grad_with(x, g, &op.stats, op.eps);
+        let g_x = c.grad(0, || input_grad_with(x, gamma, g, &op.stats, op.eps, Some(&sums)));
+        let g_gamma = c.grad(1, || sums_row(&sums, 1));
+        let g_beta = c.grad(2, || sums_row(&sums, 0));
         vec![g_x, g_gamma, g_beta]
-    }
-}
-
-struct BatchNormParamGradOp<T> {
-    stats: Arc<BatchStats<T>>,
-    eps: f64,
-}
-
-impl<T: Float> BackwardOp<T> for BatchNormParamGradOp<T> {
-    fn name(&self) -> &'static str {
-        "batch_norm_param_grad"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (x, g) = (&inputs[0], &inputs[1]);
-        let (w_beta, w_gamma) = (sums_row(grad_output, 0), sums_row(grad_output, 1));
-        let g_x = needs_grad[0].then(|| input_grad_with(x, &w_gamma, g, &self.stats, self.eps, None));
-        let g_g = needs_grad[1].then(|| batch_norm_with(x, &w_gamma, &w_beta, &self.stats, self.eps));
-        vec![g_x, g_g]
-    }
-}
-
-struct BatchNormInputGradOp<T> {
-    stats: Arc<BatchStats<T>>,
-    eps: f64,
-}
-
-impl<T: Float> BackwardOp<T> for BatchNormInputGradOp<T> {
-    fn name(&self) -> &'static str {
-        "batch_norm_input_grad"
-    }
-
-    /// With `S = <u, gx>`, `a_u = mean(u xhat)`, `a_g = mean(g xhat)` and
+    };
+    /// `bn_param_grad(x, gy)`; rule, with the rows `(w_beta, w_gamma)` of `g`:
+    /// `(bn_input_grad(x, w_gamma, gy), bn(x, w_gamma, w_beta))`.
+    BatchNormParamGradOp<T> { stats: Arc<BatchStats<T>>, eps: f64 } = "batch_norm_param_grad", |op, c| {
+        let (x, gy) = (c.input(0), c.input(1));
+        let (w_beta, w_gamma) = (sums_row(c.g(), 0), sums_row(c.g(), 1));
+        let g_x = c.grad(0, || input_grad_with(x, &w_gamma, gy, &op.stats, op.eps, None));
+        let g_gy = c.grad(1, || batch_norm_with(x, &w_gamma, &w_beta, &op.stats, op.eps));
+        vec![g_x, g_gy]
+    };
+    /// `bn_input_grad(x, gamma, g)` differentiated along `u` (the output gradient): with
+    /// `S = <u, gx>`, `a_u = mean(u xhat)`, `a_g = mean(g xhat)` and
     /// `q = mean(u g) - mean(u) mean(g) - a_u a_g` per channel:
     /// `dS/dg = gx(x, gamma, u)`, `dS/dgamma = M r q` and
     /// `dS/dx = -gamma r^2 (xhat (q - 2 a_u a_g) + a_g (u - mean(u)) + a_u (g - mean(g)))`,
     /// composed from the closed set and elementwise ops, so every order stays differentiable.
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (x, gamma, g) = (&inputs[0], &inputs[1], &inputs[2]);
-        let u = grad_output;
-        let g_g = needs_grad[2].then(|| input_grad_with(x, gamma, u, &self.stats, self.eps, None));
-        if !needs_grad[0] && !needs_grad[1] {
+    BatchNormInputGradOp<T> { stats: Arc<BatchStats<T>>, eps: f64 } = "batch_norm_input_grad", |op, c| {
+        let (x, gamma, g, u) = (c.input(0), c.input(1), c.input(2), c.g());
+        let g_g = c.grad(2, || input_grad_with(x, gamma, u, &op.stats, op.eps, None));
+        if !c.needs(0) && !c.needs(1) {
             return vec![None, None, g_g];
         }
         let axes = non_channel_axes(x);
         let shape = channel_shape(x);
-        let inv_count = T::one() / T::from_f64(self.stats.count.max(1) as f64);
-        let sums_u = param_grad_with(x, u, &self.stats, self.eps);
-        let sums_g = param_grad_with(x, g, &self.stats, self.eps);
+        let inv_count = T::one() / T::from_f64(op.stats.count.max(1) as f64);
+        let sums_u = param_grad_with(x, u, &op.stats, op.eps);
+        let sums_g = param_grad_with(x, g, &op.stats, op.eps);
         let mean_u = sums_row(&sums_u, 0).mul_scalar(inv_count);
         let mean_g = sums_row(&sums_g, 0).mul_scalar(inv_count);
         let a_u = sums_row(&sums_u, 1).mul_scalar(inv_count);
@@ -421,13 +295,13 @@ impl<T: Float> BackwardOp<T> for BatchNormInputGradOp<T> {
         let q = u.mul(g).mean(&axes, false).sub(&mean_u.mul(&mean_g)).sub(&a_ug);
         // r = (var + eps)^(-1/2) as a differentiable function of x.
         let centred = x.sub(&x.mean(&axes, true));
-        let r = centred.square().mean(&axes, false).add_scalar(T::from_f64(self.eps)).pow(T::from_f64(-0.5));
-        let g_gamma = needs_grad[1].then(|| r.mul(&q).mul_scalar(T::from_f64(self.stats.count as f64)));
-        let g_x = needs_grad[0].then(|| {
+        let r = centred.square().mean(&axes, false).add_scalar(T::from_f64(op.eps)).pow(T::from_f64(-0.5));
+        let g_gamma = c.grad(1, || r.mul(&q).mul_scalar(T::from_f64(op.stats.count as f64)));
+        let g_x = c.grad(0, || {
             let n_channels = x.shape()[1];
             let ones = Tensor::ones(&[n_channels]);
             let zeros = Tensor::zeros(&[n_channels]);
-            let xhat = batch_norm_with(x, &ones, &zeros, &self.stats, self.eps);
+            let xhat = batch_norm_with(x, &ones, &zeros, &op.stats, op.eps);
             let coef = q.sub(&a_ug.mul_scalar(T::from_f64(2.0)));
             let term = xhat
                 .mul(&coef.reshape(&shape))
@@ -436,7 +310,17 @@ impl<T: Float> BackwardOp<T> for BatchNormInputGradOp<T> {
             term.mul(&gamma.mul(&r).mul(&r).neg().reshape(&shape))
         });
         vec![g_x, g_gamma, g_g]
-    }
+    };
+    /// `channel_affine(x, scale, shift)`; rule: `(channel_affine(g, scale, 0), sum g x, sum g)`, the
+    /// sums over every axis but 1.
+    ChannelAffineOp = "channel_affine", |_, c| {
+        let (x, scale, g) = (c.input(0), c.input(1), c.g());
+        let axes = non_channel_axes(x);
+        let g_x = c.grad(0, || channel_affine(g, scale, &scale.zeros_like()));
+        let g_scale = c.grad(1, || g.mul(x).sum(&axes, false));
+        let g_shift = c.grad(2, || g.sum(&axes, false));
+        vec![g_x, g_scale, g_shift]
+    };
 }
 
 fn batch_norm_with<T: Float>(
@@ -546,29 +430,6 @@ pub fn batch_norm_input_grad<T: Float>(
     assert!(x.ndim() >= 2, "batch_norm_input_grad: expected an (N, C, ...) input, got {:?}", x.shape());
     let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
     input_grad_with(x, gamma, g, &stats, eps, None)
-}
-
-struct ChannelAffineOp;
-
-impl<T: Float> BackwardOp<T> for ChannelAffineOp {
-    fn name(&self) -> &'static str {
-        "channel_affine"
-    }
-
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _output: &Tensor<T>,
-        grad_output: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (x, scale) = (&inputs[0], &inputs[1]);
-        let axes = non_channel_axes(x);
-        let g_x = needs_grad[0].then(|| channel_affine(grad_output, scale, &scale.zeros_like()));
-        let g_scale = needs_grad[1].then(|| grad_output.mul(x).sum(&axes, false));
-        let g_shift = needs_grad[2].then(|| grad_output.sum(&axes, false));
-        vec![g_x, g_scale, g_shift]
-    }
 }
 
 /// One affine map per channel (fused primitive; batch normalisation in eval mode): for `x` of shape

@@ -1,234 +1,55 @@
 //! Elementwise primitives (with NumPy broadcasting) and the elementwise ops composed from them.
 
-use crate::autograd::BackwardOp;
+use crate::autograd::{BackwardOp, rules};
 use crate::ops::arrays::{map_binary, map_unary};
 use crate::tensor::{Float, Tensor};
 
-fn needs(needs_grad: &[bool], i: usize) -> bool {
-    needs_grad.get(i).copied().unwrap_or(true)
-}
-
-/// `a + b`; rule: `(g, g)`.
-struct AddOp;
-impl<T: Float> BackwardOp<T> for AddOp {
-    fn name(&self) -> &'static str {
-        "add"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.clone()), Some(g.clone())]
-    }
-}
-
-/// `a - b`; rule: `(g, -g)`.
-struct SubOp;
-impl<T: Float> BackwardOp<T> for SubOp {
-    fn name(&self) -> &'static str {
-        "sub"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.clone()), needs(needs_grad, 1).then(|| g.neg())]
-    }
-}
-
-/// `a * b`; rule: `(g b, g a)`.
-struct MulOp;
-impl<T: Float> BackwardOp<T> for MulOp {
-    fn name(&self) -> &'static str {
-        "mul"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![needs(needs_grad, 0).then(|| g.mul(&inputs[1])), needs(needs_grad, 1).then(|| g.mul(&inputs[0]))]
-    }
-}
-
-/// `a / b`; rule: `(g / b, -(g / b) (a / b))`.
-struct DivOp;
-impl<T: Float> BackwardOp<T> for DivOp {
-    fn name(&self) -> &'static str {
-        "div"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        out: &Tensor<T>,
-        g: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let g_over_b = g.div(&inputs[1]);
-        let grad_b = needs(needs_grad, 1).then(|| g_over_b.mul(out).neg());
-        vec![needs(needs_grad, 0).then_some(g_over_b), grad_b]
-    }
-}
-
-/// `-a`; rule: `-g`.
-struct NegOp;
-impl<T: Float> BackwardOp<T> for NegOp {
-    fn name(&self) -> &'static str {
-        "neg"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.neg())]
-    }
-}
-
-/// `exp(a)`; rule: `g exp(a)` (the output).
-struct ExpOp;
-impl<T: Float> BackwardOp<T> for ExpOp {
-    fn name(&self) -> &'static str {
-        "exp"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.mul(out))]
-    }
-}
-
-/// `ln(a)`; rule: `g / a`.
-struct LogOp;
-impl<T: Float> BackwardOp<T> for LogOp {
-    fn name(&self) -> &'static str {
-        "log"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.div(&inputs[0]))]
-    }
-}
-
-/// `sqrt(a)`; rule: `g / (2 sqrt(a))`.
-struct SqrtOp;
-impl<T: Float> BackwardOp<T> for SqrtOp {
-    fn name(&self) -> &'static str {
-        "sqrt"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.div(out).mul_scalar(T::from_f64(0.5)))]
-    }
-}
-
-/// `a^p` for a constant `p`; rule: `g p a^(p-1)`.
-struct PowScalarOp<T> {
-    exponent: T,
-}
-impl<T: Float> BackwardOp<T> for PowScalarOp<T> {
-    fn name(&self) -> &'static str {
-        "pow"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let p = self.exponent;
+rules! {
+    /// The elementwise primitives.
+    const RULES;
+    /// `a + b`; rule: `(g, g)`.
+    AddOp = "add", |_, c| vec![Some(c.g().clone()), Some(c.g().clone())];
+    /// `a - b`; rule: `(g, -g)`.
+    SubOp = "sub", |_, c| vec![Some(c.g().clone()), c.grad(1, || c.g().neg())];
+    /// `a * b`; rule: `(g b, g a)`.
+    MulOp = "mul", |_, c| vec![c.grad(0, || c.g().mul(c.input(1))), c.grad(1, || c.g().mul(c.input(0)))];
+    /// `a / b`; rule: `(g / b, -(g / b) (a / b))`, with `a / b` the output.
+    DivOp = "div", |_, c| {
+        let g_over_b = c.g().div(c.input(1));
+        let grad_b = c.grad(1, || g_over_b.mul(c.out()).neg());
+        vec![c.needs(0).then_some(g_over_b), grad_b]
+    };
+    /// `-a`; rule: `-g`.
+    NegOp = "neg", |_, c| vec![Some(c.g().neg())];
+    /// `exp(a)`; rule: `g exp(a)` (the output).
+    ExpOp = "exp", |_, c| vec![Some(c.g().mul(c.out()))];
+    /// `ln(a)`; rule: `g / a`.
+    LogOp = "log", |_, c| vec![Some(c.g().div(c.input(0)))];
+    /// `sqrt(a)`; rule: `g / (2 sqrt(a))`, as `(g / out) 0.5`.
+    SqrtOp = "sqrt", |_, c| vec![Some(c.g().div(c.out()).mul_scalar(T::from_f64(0.5)))];
+    /// `a^p` for a constant `p`; rule: `g p a^(p-1)` (`0` for `p = 0`, `g` for `p = 1`, `g a p` for
+    /// `p = 2`).
+    PowScalarOp<T> { exponent: T } = "pow", |op, c| {
+        let (p, g, a) = (op.exponent, c.g(), c.input(0));
         let grad = if p == T::zero() {
             g.zeros_like()
         } else if p == T::one() {
             g.clone()
         } else if p == T::from_f64(2.0) {
-            g.mul(&inputs[0]).mul_scalar(p)
+            g.mul(a).mul_scalar(p)
         } else {
-            g.mul(&inputs[0].pow(p - T::one())).mul_scalar(p)
+            g.mul(&a.pow(p - T::one())).mul_scalar(p)
         };
         vec![Some(grad)]
-    }
-}
-
-/// `tanh(a)`; rule: `g (1 - tanh(a)^2)`.
-struct TanhOp;
-impl<T: Float> BackwardOp<T> for TanhOp {
-    fn name(&self) -> &'static str {
-        "tanh"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let one_minus_sq = out.mul(out).neg().add_scalar(T::one());
-        vec![Some(g.mul(&one_minus_sq))]
-    }
-}
-
-/// `leaky_relu(a)`; rule: `leaky_relu_mask(g, a)`.
-struct LeakyReluOp<T> {
-    slope: T,
-}
-impl<T: Float> BackwardOp<T> for LeakyReluOp<T> {
-    fn name(&self) -> &'static str {
-        "leaky_relu"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.leaky_relu_mask(&inputs[0], self.slope))]
-    }
-}
-
-/// `leaky_relu_mask(a, m)`; rule: `(leaky_relu_mask(g, m), None)` (zero almost everywhere in `m`).
-struct LeakyReluMaskOp<T> {
-    slope: T,
-}
-impl<T: Float> BackwardOp<T> for LeakyReluMaskOp<T> {
-    fn name(&self) -> &'static str {
-        "leaky_relu_mask"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.leaky_relu_mask(&inputs[1], self.slope)), None]
-    }
+    };
+    /// `tanh(a)`; rule: `g (1 - tanh(a)^2)`, with `tanh(a)` the output.
+    TanhOp = "tanh", |_, c| vec![Some(c.g().mul(&c.out().mul(c.out()).neg().add_scalar(T::one())))];
+    /// `leaky_relu(a)`; rule: `leaky_relu_mask(g, a)`.
+    LeakyReluOp<T> { slope: T } = "leaky_relu",
+        |op, c| vec![Some(c.g().leaky_relu_mask(c.input(0), op.slope))];
+    /// `leaky_relu_mask(a, m)`; rule: `(leaky_relu_mask(g, m), None)` (zero almost everywhere in `m`).
+    LeakyReluMaskOp<T> { slope: T } = "leaky_relu_mask",
+        |op, c| vec![Some(c.g().leaky_relu_mask(c.input(1), op.slope)), None];
 }
 
 fn unary<T: Float>(

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use ndarray::Axis;
 use rayon::prelude::*;
 
-use crate::autograd::BackwardOp;
+use crate::autograd::rules;
 use crate::tensor::{Float, Tensor};
 
 /// Elements per parallel task of the row-wise gather and scatter (whole outer rows, at least one).
@@ -69,45 +69,15 @@ fn scatter_rows<T: Float>(src: &[T], dst: &mut [T], indices: &[usize], output_le
     }
 }
 
-/// `out[.., i, ..] = x[.., indices[i], ..]`; rule: `scatter_add` of `g` into the input length.
-struct IndexSelectOp {
-    axis: usize,
-    indices: Arc<[usize]>,
-    input_len: usize,
-}
-impl<T: Float> BackwardOp<T> for IndexSelectOp {
-    fn name(&self) -> &'static str {
-        "index_select"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.scatter_add_shared(self.axis, Arc::clone(&self.indices), self.input_len))]
-    }
-}
-
-/// `out[.., indices[i], ..] += x[.., i, ..]`; rule: `index_select` of `g`.
-struct ScatterAddOp {
-    axis: usize,
-    indices: Arc<[usize]>,
-}
-impl<T: Float> BackwardOp<T> for ScatterAddOp {
-    fn name(&self) -> &'static str {
-        "scatter_add"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.index_select_shared(self.axis, Arc::clone(&self.indices)))]
-    }
+rules! {
+    /// The gather and scatter primitives.
+    const RULES;
+    /// `out[.., i, ..] = x[.., indices[i], ..]`; rule: `scatter_add` of `g` into the input length.
+    IndexSelectOp { axis: usize, indices: Arc<[usize]>, input_len: usize } = "index_select",
+        |op, c| vec![Some(c.g().scatter_add_shared(op.axis, Arc::clone(&op.indices), op.input_len))];
+    /// `out[.., indices[i], ..] += x[.., i, ..]`; rule: `index_select` of `g`.
+    ScatterAddOp { axis: usize, indices: Arc<[usize]> } = "scatter_add",
+        |op, c| vec![Some(c.g().index_select_shared(op.axis, Arc::clone(&op.indices)))];
 }
 
 fn check_indices(op: &str, axis: usize, shape: &[usize], indices: &[usize], len: usize) {

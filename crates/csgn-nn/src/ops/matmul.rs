@@ -3,29 +3,21 @@
 use ndarray::{ArrayD, ArrayView2, ArrayViewD, ArrayViewMut2, Axis, Ix2, IxDyn};
 use rayon::prelude::*;
 
-use crate::autograd::BackwardOp;
+use crate::autograd::rules;
 use crate::ops::arrays::{broadcast_shape, to_standard};
 use crate::tensor::{Float, Tensor};
 
 /// Multiply-adds per batch below which batches run in parallel with one thread each.
 const SMALL_PRODUCT: usize = 1 << 16;
 
-/// `a @ b` over the last two axes; rule: `(g @ b^T, a^T @ g)`, un-broadcast by the engine.
-struct MatMulOp;
-impl<T: Float> BackwardOp<T> for MatMulOp {
-    fn name(&self) -> &'static str {
-        "matmul"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let (a, b) = (&inputs[0], &inputs[1]);
-        let grad_a = needs_grad[0].then(|| g.matmul(&b.transpose_last()));
-        let grad_b = needs_grad[1].then(|| {
+rules! {
+    /// The matrix product primitive.
+    const RULES;
+    /// `a @ b` over the last two axes; rule: `(g @ b^T, a^T @ g)`, un-broadcast by the engine.
+    MatMulOp = "matmul", |_, c| {
+        let (a, b, g) = (c.input(0), c.input(1), c.g());
+        let grad_a = c.grad(0, || g.matmul(&b.transpose_last()));
+        let grad_b = c.grad(1, || {
             if b.ndim() == 2 && a.ndim() > 2 {
                 // Summed over the batch in one product: [k, batch * m] @ [batch * m, n].
                 let rows = a.ndim() - 2;
@@ -35,7 +27,7 @@ impl<T: Float> BackwardOp<T> for MatMulOp {
             }
         });
         vec![grad_a, grad_b]
-    }
+    };
 }
 
 fn batch_matrix<'a, T>(view: &ArrayViewD<'a, T>, batch_index: &[usize]) -> ArrayView2<'a, T> {

@@ -3,47 +3,19 @@
 
 use ndarray::{ArrayD, Axis, IxDyn};
 
-use crate::autograd::BackwardOp;
+use crate::autograd::rules;
 use crate::ops::arrays::{broadcasts_to, map_unary, sum_axes_keepdim};
 use crate::tensor::{Float, Tensor};
 
-/// Sum over axes; rule: reshape `g` to the kept-dimension shape, then `broadcast_to` the input shape.
-struct SumOp {
-    keepdim_shape: Vec<usize>,
-    input_shape: Vec<usize>,
-}
-impl<T: Float> BackwardOp<T> for SumOp {
-    fn name(&self) -> &'static str {
-        "sum"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.reshape(&self.keepdim_shape).broadcast_to(&self.input_shape))]
-    }
-}
-
-/// Broadcast to a larger shape; rule: `sum_to` the input shape.
-struct BroadcastToOp {
-    input_shape: Vec<usize>,
-}
-impl<T: Float> BackwardOp<T> for BroadcastToOp {
-    fn name(&self) -> &'static str {
-        "broadcast_to"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.sum_to(&self.input_shape))]
-    }
+rules! {
+    /// The reduction primitives.
+    const RULES;
+    /// Sum over axes; rule: reshape `g` to the kept-dimension shape, then `broadcast_to` the input shape.
+    SumOp { keepdim_shape: Vec<usize>, input_shape: Vec<usize> } = "sum",
+        |op, c| vec![Some(c.g().reshape(&op.keepdim_shape).broadcast_to(&op.input_shape))];
+    /// Broadcast to a larger shape; rule: `sum_to` the input shape.
+    BroadcastToOp { input_shape: Vec<usize> } = "broadcast_to",
+        |op, c| vec![Some(c.g().sum_to(&op.input_shape))];
 }
 
 /// Sorted, distinct axes, each checked against `ndim`.

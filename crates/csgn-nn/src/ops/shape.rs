@@ -3,121 +3,30 @@
 
 use ndarray::{Axis, IxDyn, Slice};
 
-use crate::autograd::BackwardOp;
+use crate::autograd::rules;
 use crate::ops::arrays::to_standard;
 use crate::tensor::{Float, Tensor};
 
-/// Reshape; rule: reshape `g` back.
-struct ReshapeOp {
-    input_shape: Vec<usize>,
-}
-impl<T: Float> BackwardOp<T> for ReshapeOp {
-    fn name(&self) -> &'static str {
-        "reshape"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.reshape(&self.input_shape))]
-    }
-}
-
-/// Axis permutation; rule: the inverse permutation of `g`.
-struct PermuteOp {
-    inverse: Vec<usize>,
-}
-impl<T: Float> BackwardOp<T> for PermuteOp {
-    fn name(&self) -> &'static str {
-        "permute"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.permute(&self.inverse))]
-    }
-}
-
-/// Strided slice along one axis; rule: `embed` `g` back at the sliced positions (zeros elsewhere).
-struct SliceOp {
-    axis: usize,
-    start: usize,
-    step: usize,
-    input_len: usize,
-}
-impl<T: Float> BackwardOp<T> for SliceOp {
-    fn name(&self) -> &'static str {
-        "slice"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        vec![Some(g.embed(self.axis, self.input_len, self.start, self.step))]
-    }
-}
-
-/// Placement at strided positions of a zero tensor; rule: the matching strided `slice` of `g`.
-struct EmbedOp {
-    axis: usize,
-    start: usize,
-    step: usize,
-    input_len: usize,
-}
-impl<T: Float> BackwardOp<T> for EmbedOp {
-    fn name(&self) -> &'static str {
-        "embed"
-    }
-    fn backward_needed(
-        &self,
-        _inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        _needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        let end =
-            if self.input_len == 0 { self.start } else { self.start + (self.input_len - 1) * self.step + 1 };
-        vec![Some(g.slice(self.axis, self.start, end, self.step))]
-    }
-}
-
-/// Concatenation along an axis; rule: the slice of `g` that each input filled.
-struct ConcatOp {
-    axis: usize,
-    offsets: Vec<usize>,
-}
-impl<T: Float> BackwardOp<T> for ConcatOp {
-    fn name(&self) -> &'static str {
-        "concat"
-    }
-    fn backward_needed(
-        &self,
-        inputs: &[Tensor<T>],
-        _out: &Tensor<T>,
-        g: &Tensor<T>,
-        needs_grad: &[bool],
-    ) -> Vec<Option<Tensor<T>>> {
-        inputs
-            .iter()
-            .enumerate()
-            .map(|(i, input)| {
-                needs_grad[i].then(|| {
-                    let start = self.offsets[i];
-                    g.slice(self.axis, start, start + input.shape()[self.axis], 1)
-                })
-            })
-            .collect()
-    }
+rules! {
+    /// The shape primitives.
+    const RULES;
+    /// Reshape; rule: reshape `g` back.
+    ReshapeOp { input_shape: Vec<usize> } = "reshape", |op, c| vec![Some(c.g().reshape(&op.input_shape))];
+    /// Axis permutation; rule: the inverse permutation of `g`.
+    PermuteOp { inverse: Vec<usize> } = "permute", |op, c| vec![Some(c.g().permute(&op.inverse))];
+    /// Strided slice along one axis; rule: `embed` `g` back at the sliced positions (zeros elsewhere).
+    SliceOp { axis: usize, start: usize, step: usize, input_len: usize } = "slice",
+        |op, c| vec![Some(c.g().embed(op.axis, op.input_len, op.start, op.step))];
+    /// Placement at strided positions of a zero tensor; rule: the matching strided `slice` of `g`.
+    EmbedOp { axis: usize, start: usize, step: usize, input_len: usize } = "embed", |op, c| {
+        let end = if op.input_len == 0 { op.start } else { op.start + (op.input_len - 1) * op.step + 1 };
+        vec![Some(c.g().slice(op.axis, op.start, end, op.step))]
+    };
+    /// Concatenation along an axis; rule: the slice of `g` that each input filled.
+    ConcatOp { axis: usize, offsets: Vec<usize> } = "concat", |op, c| {
+        let filled = |i: usize, len: usize| c.g().slice(op.axis, op.offsets[i], op.offsets[i] + len, 1);
+        c.inputs().iter().enumerate().map(|(i, x)| c.grad(i, || filled(i, x.shape()[op.axis]))).collect()
+    };
 }
 
 impl<T: Float> Tensor<T> {
