@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{DataError, Result, excerpt};
 
-const MAGIC: &[u8] = b"\x93NUMPY";
+use csgn_fs::npy_header::{MAGIC, screen_header};
 
 /// The element type of an `.npy` file this crate reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,17 +30,10 @@ impl NpyDtype {
     }
 }
 
-/// The largest header an `.npy` file may declare, in bytes. NumPy's own `np.load` refuses headers
-/// over 10,000 bytes by default (`max_header_size`); real skeleton arrays have headers of 128 bytes.
-pub const MAX_HEADER_LEN: usize = 10_000;
+pub use csgn_fs::npy_header::MAX_HEADER_LEN;
 
 /// The largest number of dimensions read (NumPy 1's `NPY_MAXDIMS`); a larger rank is an error.
 pub const MAX_RANK: usize = 32;
-
-/// The deepest nesting of brackets allowed in a header. A supported header (a dict holding a shape
-/// tuple) has depth 2; npyz's parser (py_literal, a backtracking PEG) overflows the stack on
-/// `[[[[...` and takes seconds to minutes on 15 nested `{` (found by `cargo xtask fuzz`).
-const MAX_HEADER_DEPTH: usize = 4;
 
 /// The parsed header of an `.npy` file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -131,110 +124,6 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<NpyHeader> {
         return Err(bad(&format!("header field 'shape': the row size of {:?} overflows", header.shape)));
     }
     Ok(header)
-}
-
-/// The checks of [`parse_header`] that come before npyz may see a header, for every reader of
-/// `.npy` bytes that hands them to npyz (csgn-nn's `.npz` entries too): the magic, a format version
-/// of 1, 2 or 3, a declared header length within [`MAX_HEADER_LEN`] and within `bytes`, and
-/// [`screen_header_text`]. Returns the byte range of the header text; the error says what is wrong
-/// and at which byte.
-pub fn screen_header(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
-    if bytes.len() < 10 || &bytes[..6] != MAGIC {
-        return Err("missing the \\x93NUMPY magic at byte 0".to_string());
-    }
-    let major = bytes[6];
-    let (header_len, start) = match major {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 => {
-            if bytes.len() < 12 {
-                return Err("truncated header length at byte 8".to_string());
-            }
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
-        }
-        v => return Err(format!("format version {v} at byte 6 (versions 1, 2 and 3 are read)")),
-    };
-    if header_len > MAX_HEADER_LEN {
-        return Err(format!(
-            "header length {header_len} at byte 8 exceeds the limit of {MAX_HEADER_LEN} bytes"
-        ));
-    }
-    let end = start + header_len;
-    if bytes.len() < end {
-        return Err(format!(
-            "truncated header: it declares {header_len} bytes from byte {start}, the file has {}",
-            bytes.len()
-        ));
-    }
-    screen_header_text(&bytes[start..end], start)?;
-    Ok((start, end))
-}
-
-/// Checks the header text before npyz parses it: bracket depth, identifiers (only `True`, `False`
-/// and `None` outside strings) and the product of its non-zero integers (at most `u64::MAX`).
-/// `offset` is the byte offset of the text in the file, for the message.
-fn screen_header_text(text: &[u8], offset: usize) -> std::result::Result<(), String> {
-    let mut depth = 0usize;
-    let mut quote: Option<u8> = None;
-    let mut product: u64 = 1;
-    let mut i = 0;
-    while i < text.len() {
-        let b = text[i];
-        if let Some(q) = quote {
-            if b == b'\\' {
-                i += 1;
-            } else if b == q {
-                quote = None;
-            }
-            i += 1;
-            continue;
-        }
-        match b {
-            b'\'' | b'"' => quote = Some(b),
-            b'(' | b'[' | b'{' => {
-                depth += 1;
-                if depth > MAX_HEADER_DEPTH {
-                    return Err(format!(
-                        "header nests brackets deeper than {MAX_HEADER_DEPTH} at byte {}",
-                        offset + i
-                    ));
-                }
-            }
-            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
-            b'0'..=b'9' => {
-                let first = i;
-                while i < text.len() && text[i].is_ascii_digit() {
-                    i += 1;
-                }
-                let digits = std::str::from_utf8(&text[first..i]).unwrap_or_default();
-                let value: u64 = digits.parse().map_err(|_| {
-                    format!("header integer {} at byte {} exceeds 64 bits", excerpt(digits), offset + first)
-                })?;
-                if value != 0 {
-                    product = product.checked_mul(value).ok_or_else(|| {
-                        format!(
-                            "header field 'shape': the dimensions up to {value} at byte {} multiply past 64 bits",
-                            offset + first
-                        )
-                    })?;
-                }
-                continue;
-            }
-            b'A'..=b'Z' | b'a'..=b'z' | b'_' => {
-                let first = i;
-                while i < text.len() && (text[i].is_ascii_alphanumeric() || text[i] == b'_') {
-                    i += 1;
-                }
-                let word = std::str::from_utf8(&text[first..i]).unwrap_or_default();
-                if !matches!(word, "True" | "False" | "None") {
-                    return Err(format!("header holds `{}` at byte {}", excerpt(word), offset + first));
-                }
-                continue;
-            }
-            _ => {}
-        }
-        i += 1;
-    }
-    Ok(())
 }
 
 /// The header bytes of a C-order `<f4` array of `shape` (format version 1, padded to 64 bytes).

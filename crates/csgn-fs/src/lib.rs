@@ -1,5 +1,6 @@
-//! Atomic file output, the one writer of csgn-rs, and the one way to quote a file's tokens in an
-//! error message ([`excerpt`], [`shorten_tokens`], [`located_message`]).
+//! Atomic file output, the one writer of csgn-rs, the one way to quote a file's tokens in an error
+//! message ([`excerpt`], [`shorten_tokens`], [`located_message`]), and the screening of `.npy`
+//! headers ([`npy_header`]) that every `.npy` reader runs before its parser.
 //!
 //! Every file the workspace writes goes through [`AtomicFile`] (streamed output) or [`write_atomic`]
 //! (a whole buffer): the bytes go to a temporary file `.NAME.tmp.PID.N` in the target's folder, the
@@ -30,6 +31,7 @@
 //! std::fs::remove_dir_all(&dir).unwrap();
 //! ```
 
+pub mod npy_header;
 mod text;
 
 pub use text::{MAX_QUOTED_CHARS, excerpt, located_message, shorten_tokens};

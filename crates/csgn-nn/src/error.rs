@@ -138,10 +138,9 @@ pub enum NnError {
     },
 }
 
-/// At most five names, each cut as [`csgn_data::error::excerpt`] cuts a token, and how many more.
+/// At most five names, each cut as [`csgn_fs::excerpt`] cuts a token, and how many more.
 fn list_names(names: &[String]) -> String {
-    let shown: Vec<String> =
-        names.iter().take(5).map(|n| format!("'{}'", csgn_data::error::excerpt(n))).collect();
+    let shown: Vec<String> = names.iter().take(5).map(|n| format!("'{}'", csgn_fs::excerpt(n))).collect();
     match names.len().saturating_sub(shown.len()) {
         0 => shown.join(", "),
         more => format!("{} and {more} more", shown.join(", ")),

@@ -16,7 +16,7 @@ use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, ZipArchive, ZipWriter};
 
 use crate::error::NnError;
-use csgn_data::error::excerpt;
+use csgn_fs::excerpt;
 
 /// The error of reading or writing `.npz` files: csgn-nn's one error type, [`NnError`], whose `.npz`
 /// variants (`Io`, `Format`, `Missing`, `Extra`, `WrongShape`, `WrongDType`, `Duplicate`,
@@ -140,7 +140,7 @@ pub const MAX_EXPANSION: usize = 16;
 pub const MIN_EXPANSION_BUDGET: usize = 1 << 20;
 
 /// A message from a parser, on one line and with no long token: each word cut as
-/// [`csgn_data::error::excerpt`] cuts a token.
+/// [`csgn_fs::excerpt`] cuts a token.
 fn excerpt_message(message: &str) -> String {
     message.split_whitespace().map(excerpt).collect::<Vec<_>>().join(" ")
 }
@@ -292,9 +292,9 @@ impl NpzBundle {
     /// Bounded by the bytes given: the entries may decompress to at most [`MAX_EXPANSION`] times
     /// `bytes.len()` (at least [`MIN_EXPANSION_BUDGET`]) in all, checked against each entry's
     /// declared size before it is read and while it is read; each `.npy` header is screened by
-    /// [`csgn_data::npy::screen_header`] before npyz parses it, and its shape must fit the entry's
+    /// [`csgn_fs::npy_header::screen_header`] before npyz parses it, and its shape must fit the entry's
     /// bytes before any value is allocated. Names from the file are quoted as
-    /// [`csgn_data::error::excerpt`] quotes a token.
+    /// [`csgn_fs::excerpt`] quotes a token.
     pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<Self, NpzError> {
         let format = |array: &str, message: String| NpzError::Format {
             path: path.to_path_buf(),
@@ -400,7 +400,7 @@ fn encode_npy(array: &NpzArray) -> io::Result<Vec<u8>> {
 
 fn parse_npy(bytes: &[u8]) -> Result<NpzArray, String> {
     let (_, data_offset) =
-        csgn_data::npy::screen_header(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
+        csgn_fs::npy_header::screen_header(bytes).map_err(|e| format!("bad .npy header: {e}"))?;
     // npyz's syntax errors span several lines and quote the header: one excerpt of them.
     let npy = npyz::NpyFile::new(bytes)
         .map_err(|e| format!("bad .npy header: {}", excerpt(&excerpt_message(&e.to_string()))))?;
