@@ -14,7 +14,6 @@ use csgn_metrics::{
 };
 use csgn_train::classifier_data::{DataSpec, SplitSettings, classifier_split};
 use csgn_train::progress::Progress;
-use ndarray::{Array3, Array4, Axis, s};
 use serde::{Deserialize, Serialize};
 
 /// The long help of `csgn classifier train`.
@@ -249,21 +248,6 @@ pub struct EvalArgs {
     pub cache_dir: Option<PathBuf>,
 }
 
-/// Cuts clips `(C, T_i, V)` into back-to-back snippets of `snippet_len` frames `(S, C, L, V)`.
-fn clip_snippets(clips: &[Array3<f32>], snippet_len: usize) -> Result<Array4<f32>> {
-    let mut views = Vec::new();
-    for clip in clips {
-        let n_frames = clip.shape()[1];
-        for start in (0..n_frames.saturating_sub(snippet_len - 1)).step_by(snippet_len) {
-            views.push(clip.slice(s![.., start..start + snippet_len, ..]));
-        }
-    }
-    if views.is_empty() {
-        bail!("no real clip holds a whole {snippet_len}-frame snippet");
-    }
-    Ok(ndarray::stack(Axis(0), &views)?)
-}
-
 /// Runs `csgn eval`.
 pub fn run_eval(args: &EvalArgs) -> Result<()> {
     let classifier = StgcnClassifier::load(&args.classifier)
@@ -334,8 +318,8 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
     let (real, cached) = cached_real_stats(&cache_dir, &dataset_key, &classifier.fingerprint(), || {
         let split = classifier_split(&real_spec, &settings, config.snippet_len)
             .map_err(|e| csgn_metrics::MetricsError::invalid("csgn eval", "real data", format!("{e:#}")))?;
-        let snippets = clip_snippets(&split.held_out.clips, config.snippet_len)
-            .map_err(|e| csgn_metrics::MetricsError::invalid("csgn eval", "real data", format!("{e:#}")))?;
+        let clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
+        let snippets = csgn_metrics::back_to_back_snippets(&clips, config.snippet_len)?;
         real_stats(&classifier, snippets.view(), 256)
     })
     .with_context(|| format!("real statistics of {real_spec}"))?;

@@ -1,14 +1,12 @@
 //! `csgn export`: mmd46 quaternion sequences (generated or real) as MikuMikuDance VMD motions or BVH.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csgn_data::npy;
-use csgn_mmd::{
-    BvhOptions, MMD46_N_JOINTS, Mmd46Rig, PmdModel, mmd46_to_bvh, mmd46_to_vmd, transpose_layout,
-};
-use ndarray::{Array2, Array3};
+use csgn_mmd::{BvhOptions, Mmd46Rig, PmdModel, mmd46_to_bvh, mmd46_to_vmd};
+use ndarray::Array2;
 
 /// The long help of `csgn export`.
 const EXPORT_HELP: &str = "Write mmd46 quaternion sequences as files MikuMikuDance and Blender load.\n\n\
@@ -64,47 +62,12 @@ pub struct ExportArgs {
     pub scale: f64,
 }
 
-/// The sequences of `path` as `(4, T, 46)` quaternion arrays.
-pub fn read_mmd46_sequences(path: &Path) -> Result<Vec<Array3<f32>>> {
-    if !path.is_file() {
-        bail!("input file {} does not exist", path.display());
-    }
-    let (shape, values) = npy::read_npy(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let sequences = match shape[..] {
-        [4, MMD46_N_JOINTS, t] => {
-            vec![transpose_layout(Array3::from_shape_vec((4, MMD46_N_JOINTS, t), values)?.view())]
-        }
-        [n, 4, t, MMD46_N_JOINTS] => {
-            let all = ndarray::Array4::from_shape_vec((n, 4, t, MMD46_N_JOINTS), values)?;
-            all.outer_iter().map(|seq| seq.to_owned()).collect()
-        }
-        _ => bail!(
-            "{}: shape {shape:?} is neither (N, 4, T, 46) (csgn sample) nor (4, 46, T) (csgn data convert-mmd)",
-            path.display()
-        ),
-    };
-    for (seq_idx, seq) in sequences.iter().enumerate() {
-        for frame in 0..seq.shape()[1] {
-            for joint_idx in 0..MMD46_N_JOINTS {
-                let norm2: f32 = (0..4).map(|c| seq[[c, frame, joint_idx]].powi(2)).sum();
-                if !norm2.is_finite() || norm2 < 1e-8 {
-                    bail!(
-                        "{}: sequence {seq_idx}, joint {joint_idx}, frame {frame}: quaternion of squared length {norm2} cannot be normalised",
-                        path.display()
-                    );
-                }
-            }
-        }
-    }
-    Ok(sequences)
-}
-
 /// Runs `csgn export`.
 pub fn run_export(args: &ExportArgs) -> Result<()> {
     let model = PmdModel::read_file(&args.model)?;
     let rig = Mmd46Rig::new(&model)
         .with_context(|| format!("binding the mmd46 joints to {}", args.model.display()))?;
-    let sequences = read_mmd46_sequences(&args.input)?;
+    let sequences = csgn_mmd::read_mmd46_sequences(&args.input)?;
     let chosen: Vec<usize> = match args.index {
         Some(index) if index >= sequences.len() => {
             bail!("--index {index}: {} holds {} sequences", args.input.display(), sequences.len())

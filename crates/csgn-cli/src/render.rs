@@ -1,19 +1,17 @@
 //! `csgn render`: animated GIFs, frame strips and HTML players of skeleton sequences (csgn-viz).
 
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use super::eval::skeleton_by_name;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use csgn_data::{npy, stgcn};
-use csgn_graph::Skeleton;
-use csgn_mmd::{MMD46_N_JOINTS, Mmd46Rig, PmdModel, transpose_layout};
+use csgn_mmd::read_positions;
 use csgn_viz::gif::{GifOptions, write_gif};
 use csgn_viz::html::{PlayerOptions, write_player};
 use csgn_viz::strip::{StripOptions, write_strip_png};
 use csgn_viz::{Camera, Panel, Projection, UpAxis, ViewMode};
-use ndarray::{Array3, Array4};
+use ndarray::Array3;
 
 /// The long help of `csgn render`.
 pub const RENDER_HELP: &str = "Draw skeleton sequences: an animated GIF of a grid of panels, a PNG strip of \
@@ -165,86 +163,6 @@ fn parse_camera(text: &str) -> Result<(f64, f64)> {
     Ok((az, el))
 }
 
-/// Reads the positions `(3, T, V)` of up to `n` sequences of `path` for `skeleton`, converting mmd46
-/// quaternions with `rig`.
-pub fn read_positions(
-    path: &Path,
-    n: usize,
-    skeleton: &Skeleton,
-    model: Option<&Path>,
-    rig: &mut Option<Mmd46Rig>,
-) -> Result<Vec<Array3<f32>>> {
-    if !path.is_file() {
-        bail!("input file {} does not exist", path.display());
-    }
-    let (shape, values) = npy::read_npy(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let n_joints = skeleton.n_joints();
-    let file = path.display();
-    let sequences: Vec<(usize, Array3<f32>)> = match shape[..] {
-        // (4, 46, T) and (3, 46, T) from `csgn data convert-mmd`: joints before frames.
-        [c @ (3 | 4), MMD46_N_JOINTS, t] if n_joints == MMD46_N_JOINTS && t != MMD46_N_JOINTS => {
-            vec![(c, transpose_layout(Array3::from_shape_vec((c, MMD46_N_JOINTS, t), values)?.view()))]
-        }
-        [c, t, v] => vec![(c, Array3::from_shape_vec((c, t, v), values)?)],
-        [n_file, c, t, v] => {
-            let all = Array4::from_shape_vec((n_file, c, t, v), values)?;
-            all.outer_iter().take(n).map(|seq| (c, seq.to_owned())).collect()
-        }
-        // ST-GCN's layout, as `csgn data convert-ntu` writes it: the first body slot (the main actor
-        // unless --body-order file), without the zero padding.
-        [n_file, c, t, v, m] => {
-            eprintln!(
-                "csgn render: {file} is (N, C, T, V, M) = {shape:?}: drawing body 0 of each sample, zero \
-                 padding removed"
-            );
-            let all = ndarray::Array5::from_shape_vec((n_file, c, t, v, m), values)?;
-            let bodies = stgcn::bodies_of(all.slice(ndarray::s![..n.min(n_file), .., .., .., ..]), 0)?;
-            bodies.into_iter().map(|seq| (c, seq)).collect()
-        }
-        _ => bail!("{file}: shape {shape:?} is neither (N, C, T, V), (N, C, T, V, M) nor (C, T, V)"),
-    };
-    let mut out = Vec::new();
-    for (seq_idx, (channels, seq)) in sequences.into_iter().enumerate() {
-        let (n_frames, v) = (seq.shape()[1], seq.shape()[2]);
-        if v != n_joints {
-            bail!(
-                "{file}: sequence {seq_idx} has V = {v} joints, skeleton {} has {n_joints}",
-                skeleton.name()
-            );
-        }
-        if n_frames == 0 {
-            bail!("{file}: sequence {seq_idx} has no frames");
-        }
-        match channels {
-            3 => out.push(seq),
-            4 => {
-                if n_joints != MMD46_N_JOINTS || skeleton.name() != csgn_mmd::mmd46_skeleton().name() {
-                    bail!("{file}: C = 4 (mmd46 quaternions) needs --skeleton mmd46");
-                }
-                if rig.is_none() {
-                    let Some(model) = model else {
-                        bail!(
-                            "{file}: C = 4 holds mmd46 quaternions; give the model with --model M.pmd (e.g. mei.pmd)"
-                        );
-                    };
-                    let pmd = PmdModel::read_file(model)?;
-                    *rig = Some(
-                        Mmd46Rig::new(&pmd)
-                            .with_context(|| format!("binding the mmd46 joints to {}", model.display()))?,
-                    );
-                }
-                let rig = rig.as_ref().expect("set above");
-                let positions = rig
-                    .positions_with_rest_centre(seq.view())
-                    .with_context(|| format!("{file}: sequence {seq_idx}: forward kinematics"))?;
-                out.push(positions);
-            }
-            c => bail!("{file}: C = {c} channels; expected 3 (positions) or 4 (mmd46 quaternions)"),
-        }
-    }
-    Ok(out)
-}
-
 /// `view auto: follow 1, per-panel 3`: the requested view and how many panels got each.
 fn views_line(requested: ViewMode, views: &[ViewMode]) -> String {
     let counts: Vec<String> = ViewMode::ALL
@@ -274,8 +192,11 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             None => path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
         };
         let read = read_positions(path, args.n, &skeleton, args.model.as_deref(), &mut rig)?;
-        let several = read.len() > 1;
-        for (seq_idx, positions) in read.into_iter().enumerate() {
+        if let Some(note) = &read.note {
+            eprintln!("csgn render: {note}");
+        }
+        let several = read.sequences.len() > 1;
+        for (seq_idx, positions) in read.sequences.into_iter().enumerate() {
             let label = if several { format!("{base} #{seq_idx}") } else { base.clone() };
             sequences.push((label, positions));
         }

@@ -70,5 +70,6 @@ pub use stats::{
 };
 pub use stgcn::{BlockSpec, Inference, StgcnClassifier, StgcnConfig};
 pub use train::{
-    Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, TrainingRecord, accuracy, train_classifier,
+    Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, TrainingRecord, accuracy,
+    back_to_back_snippets, train_classifier,
 };

@@ -8,13 +8,16 @@ use std::path::{Path, PathBuf};
 use ndarray::{Array2, Array3, ArrayD, ArrayView2, ArrayView3, IxDyn};
 use serde::{Deserialize, Serialize};
 
+use csgn_data::DataError;
 use csgn_fs::write_atomic;
 use csgn_graph::Skeleton;
 
 use crate::error::MmdError;
 use crate::eval::{EvalOptions, ModelEvaluator, MotionMatch};
 use crate::math::Vec3;
-use crate::mmd46::{MMD46_JOINTS, Mmd46Motion, Mmd46Rig, QUAT_CHANNELS, mmd46_forward_kinematics};
+use crate::mmd46::{
+    MMD46_JOINTS, MMD46_N_JOINTS, Mmd46Motion, Mmd46Rig, QUAT_CHANNELS, mmd46_forward_kinematics,
+};
 use crate::pmd::PmdModel;
 use crate::vmd::{VMD_FPS, VmdMotion};
 
@@ -163,7 +166,7 @@ pub fn write_npy_f32(
         writer.finish()
     };
     write().map_err(|e| match e {
-        csgn_data::DataError::Io { path, op, source } => MmdError::io(path.display().to_string(), op, source),
+        DataError::Io { path, op, source } => MmdError::io(path.display().to_string(), op, source),
         other => MmdError::io(
             path.display().to_string(),
             "write",
@@ -174,25 +177,62 @@ pub fn write_npy_f32(
 
 /// Reads a float32 `.npy` file, checking its shape.
 pub fn read_npy_f32(path: &Path, expected_shape: &[usize]) -> Result<ArrayD<f32>, MmdError> {
-    let label = path.display().to_string();
-    let file = File::open(path).map_err(|e| MmdError::io(label.clone(), "open", e))?;
-    let npy = npyz::NpyFile::new(BufReader::new(file)).map_err(|e| MmdError::io(label.clone(), "read", e))?;
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let (shape, values) = csgn_data::npy::read_npy(path)?;
     if shape != expected_shape {
         return Err(MmdError::Shape {
             op: "read_npy_f32",
             what: "array",
             found: shape,
-            expected: format!("{expected_shape:?} in {label}"),
+            expected: format!("{expected_shape:?} in {}", path.display()),
         });
     }
-    let values: Vec<f32> = npy.into_vec().map_err(|e| MmdError::io(label.clone(), "read", e))?;
-    ArrayD::from_shape_vec(IxDyn(&shape), values).map_err(|e| MmdError::Shape {
-        op: "read_npy_f32",
-        what: "array",
-        found: shape.clone(),
-        expected: format!("{} values in {label}: {e}", shape.iter().product::<usize>()),
-    })
+    Ok(ArrayD::from_shape_vec(IxDyn(&shape), values)
+        .expect("read_npy returns as many values as its shape holds"))
+}
+
+/// The number of quaternion channels (x, y, z, w).
+const N_QUAT: usize = QUAT_CHANNELS.len();
+
+/// The mmd46 quaternion sequences of `path`, each `(4, T, 46)`: the `(N, 4, T, 46)` that `csgn sample`
+/// writes for a model trained on MMD data, or one converted motion's `(4, 46, T)` quaternion file.
+/// Every quaternion must have a finite squared length of at least 1e-8, so that it can be normalised;
+/// the error names the sequence, joint and frame of the first that does not.
+pub fn read_mmd46_sequences(path: &Path) -> Result<Vec<Array3<f32>>, MmdError> {
+    let bad = |message: String| MmdError::Data(DataError::format(path, message));
+    if !path.is_file() {
+        return Err(bad("the input file does not exist".into()));
+    }
+    let (shape, values) = csgn_data::npy::read_npy(path)?;
+    let sequences = match shape[..] {
+        [N_QUAT, MMD46_N_JOINTS, t] => {
+            let stored = Array3::from_shape_vec((N_QUAT, MMD46_N_JOINTS, t), values)
+                .expect("read_npy returns as many values as its shape holds");
+            vec![transpose_layout(stored.view())]
+        }
+        [n, N_QUAT, t, MMD46_N_JOINTS] => {
+            let all = ndarray::Array4::from_shape_vec((n, N_QUAT, t, MMD46_N_JOINTS), values)
+                .expect("read_npy returns as many values as its shape holds");
+            all.outer_iter().map(|seq| seq.to_owned()).collect()
+        }
+        _ => {
+            return Err(bad(format!(
+                "shape {shape:?} is neither (N, 4, T, 46) (csgn sample) nor (4, 46, T) (csgn data convert-mmd)"
+            )));
+        }
+    };
+    for (seq_idx, seq) in sequences.iter().enumerate() {
+        for frame in 0..seq.shape()[1] {
+            for joint_idx in 0..MMD46_N_JOINTS {
+                let norm2: f32 = (0..N_QUAT).map(|c| seq[[c, frame, joint_idx]].powi(2)).sum();
+                if !norm2.is_finite() || norm2 < 1e-8 {
+                    return Err(bad(format!(
+                        "sequence {seq_idx}, joint {joint_idx}, frame {frame}: quaternion of squared length {norm2} cannot be normalised"
+                    )));
+                }
+            }
+        }
+    }
+    Ok(sequences)
 }
 
 /// The `.vmd` files (extension in any case) of `dir`, sorted by file name.

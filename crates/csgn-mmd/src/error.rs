@@ -129,6 +129,9 @@ pub enum MmdError {
     /// The mmd46 skeleton could not be built (a model whose bones do not form the expected tree).
     #[error("mmd46 skeleton: {0}")]
     Graph(#[from] csgn_graph::GraphError),
+    /// An array file could not be read, or holds no usable mmd46 sequences (the message names it).
+    #[error(transparent)]
+    Data(#[from] csgn_data::DataError),
 }
 
 impl From<csgn_fs::WriteError> for MmdError {

@@ -66,11 +66,12 @@ pub mod math;
 mod mmd46;
 mod name;
 mod pmd;
+mod positions;
 mod vmd;
 
 pub use convert::{
     DATASET_FORMAT, DatasetIndex, INDEX_FILE, SKELETON_FILE, SequenceEntry, convert_motion_folder,
-    list_motions, match_motion_folder, read_npy_f32, transpose_layout, write_npy_f32,
+    list_motions, match_motion_folder, read_mmd46_sequences, read_npy_f32, transpose_layout, write_npy_f32,
 };
 pub use curve::bezier_ease;
 pub use error::MmdError;
@@ -82,6 +83,7 @@ pub use mmd46::{
 };
 pub use name::MmdName;
 pub use pmd::{BoneType, MAX_IK_ITERATIONS, MIN_IK_STEP, PmdBone, PmdIkChain, PmdModel, bone_depths};
+pub use positions::{PositionSequences, read_positions};
 pub use vmd::{
     LINEAR_INTERPOLATION, VMD_BONE_NAME_LEN, VMD_FPS, VMD_IK_NAME_LEN, VMD_MAGIC, VMD_MODEL_NAME_LEN,
     VmdBoneKey, VmdCameraKey, VmdIkKey, VmdLightKey, VmdMorphKey, VmdMotion, VmdShadowKey,
