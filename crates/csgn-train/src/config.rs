@@ -35,7 +35,8 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
                                # "rest-bones" (the same around the data's mean pose)
 
 [data]
-source = "synthetic"           # or "npy" with path = "clips.npy" holding float32 (N, C, T, V), or
+source = "synthetic"           # or "npy" with path = "clips.npy" holding (N, C, T, V) or the
+                               # (N, C, T, V, M) of `csgn data convert-ntu` (body 0), or
                                # "synthetic-long": windows of choreographies in which the action
                                # changes (add choreography_frames = 256)
 n_clips = 512

@@ -317,26 +317,38 @@ fn windows(sequences: &[ArrayView3<'_, f32>], seq_len: usize, what: &str) -> Res
     Ok(out)
 }
 
-/// Reads `(N, C, T, V)` `float32` clips from a `.npy` file, cut into windows of `seq_len` frames.
+/// Reads clips from a float32 or float64 `.npy` file, `(N, C, T, V)` or ST-GCN's `(N, C, T, V, M)`
+/// (body 0 of each sample, without its zero padding), cut into windows of `seq_len` frames.
 pub fn npy_clips(path: &Path, seq_len: usize) -> Result<Array4<f32>> {
-    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read", &e))?;
     let bad = |message: String| TrainError::BadData {
         op: "data.path",
         message: format!("{}: {message}", path.display()),
     };
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("not a .npy file: {e}")))?;
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-    if shape.len() != 4 {
-        return Err(bad(format!("expected 4 axes (N, C, T, V), found shape {shape:?}")));
+    let (shape, values) = csgn_data::npy::read_npy(path).map_err(|e| data_error("data.path", e))?;
+    let exact = "read_npy returns as many values as its shape holds";
+    let sequences: Vec<Array3<f32>> = match shape[..] {
+        [n, c, t, v] => {
+            let all = Array4::from_shape_vec((n, c, t, v), values).expect(exact);
+            all.outer_iter().map(|sample| sample.to_owned()).collect()
+        }
+        // ST-GCN's layout, as `csgn data convert-ntu` writes it: body 0 of every sample (the main
+        // actor), without its zero padding.
+        [n, c, t, v, m] => {
+            let all = ndarray::Array5::from_shape_vec((n, c, t, v, m), values).expect(exact);
+            csgn_data::stgcn::bodies_of(all.view(), 0).map_err(|e| data_error("data.path", e))?
+        }
+        _ => {
+            return Err(bad(format!(
+                "expected (N, C, T, V) or ST-GCN's (N, C, T, V, M), found shape {shape:?}"
+            )));
+        }
+    };
+    for (index, sequence) in sequences.iter().enumerate() {
+        if let Some(value) = csgn_data::preprocess::first_bad_value(sequence.view()) {
+            return Err(bad(format!("sample {index} holds {value}")));
+        }
     }
-    let values: Vec<f32> = npy.into_vec().map_err(|e| bad(format!("expected float32 values: {e}")))?;
-    let all = Array4::from_shape_vec((shape[0], shape[1], shape[2], shape[3]), values)
-        .map_err(|e| bad(format!("bad shape: {e}")))?;
-    if shape[2] < seq_len {
-        return Err(bad(format!("clips have {} frames, fewer than data.seq_len = {seq_len}", shape[2])));
-    }
-    check_values(all.view(), |i| format!("{}: sample {i}", path.display()))?;
-    let views: Vec<ArrayView3<'_, f32>> = all.outer_iter().collect();
+    let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|sequence| sequence.view()).collect();
     windows(&views, seq_len, &path.display().to_string())
 }
 

@@ -502,23 +502,22 @@ pub fn write_npy<D: ndarray::Dimension>(path: &Path, x: &ndarray::Array<f32, D>)
 /// Reads one sequence `(C, T, V)` from a `.npy` file of shape `(C, T, V)` or `(N, C, T, V)` (taking
 /// sequence `index`).
 pub fn read_sequence_npy(path: &Path, index: usize) -> Result<Array3<f32>> {
-    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, "read", &e))?;
     let bad = |message: String| TrainError::BadData {
         op: "read_sequence_npy",
         message: format!("{}: {message}", path.display()),
     };
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("not a .npy file: {e}")))?;
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-    let values: Vec<f32> = npy.into_vec().map_err(|e| bad(format!("expected float32 values: {e}")))?;
-    match shape.as_slice() {
-        [c, t, v] => Ok(Array3::from_shape_vec((*c, *t, *v), values).map_err(|e| bad(e.to_string()))?),
+    let (shape, values) = csgn_data::npy::read_npy(path)
+        .map_err(|e| TrainError::BadData { op: "read_sequence_npy", message: e.to_string() })?;
+    let exact = "read_npy returns as many values as its shape holds";
+    match shape[..] {
+        [c, t, v] => Ok(Array3::from_shape_vec((c, t, v), values).expect(exact)),
         [n, c, t, v] => {
-            if index >= *n {
+            if index >= n {
                 return Err(bad(format!("sequence {index} asked for, the file holds {n}")));
             }
-            let all = Array4::from_shape_vec((*n, *c, *t, *v), values).map_err(|e| bad(e.to_string()))?;
+            let all = Array4::from_shape_vec((n, c, t, v), values).expect(exact);
             Ok(all.index_axis_move(Axis(0), index))
         }
-        other => Err(bad(format!("expected shape (C, T, V) or (N, C, T, V), found {other:?}"))),
+        _ => Err(bad(format!("expected shape (C, T, V) or (N, C, T, V), found {shape:?}"))),
     }
 }
