@@ -1,7 +1,7 @@
 //! The `csgn` command line of csgn-rs (Convolutional Sequence Generation Network, ICCV 2019): one
 //! module per subcommand group, each parsing its arguments (clap), calling the library crates
 //! (csgn-data, csgn-mmd, csgn-train, csgn-metrics, csgn-viz) and printing what they return. The
-//! binary `csgn` is [`Cli::parse`], [`run`] and, on an error, [`error_line`].
+//! binary `csgn` is [`main`]: [`Cli::parse`], [`run`] and, on an error, [`error_line`].
 //!
 //! New subcommands add a variant to [`Command`] and a module of their own beside [`data`].
 //!
@@ -27,6 +27,8 @@ pub mod generate;
 pub mod plot;
 pub mod render;
 pub mod train;
+
+use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -124,6 +126,20 @@ pub fn run(cli: &Cli) -> Result<()> {
         Command::Classifier(c) => eval::run_classifier(c),
         Command::Eval(a) => eval::run_eval(a),
         Command::Export(a) => export::run_export(a),
+    }
+}
+
+/// The `csgn` program: parses the process's arguments (clap prints help, version and usage errors
+/// and exits itself), runs the command, and prints an error as one `error: ...` line on standard
+/// error with exit status 1.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {}", error_line(&error));
+            ExitCode::FAILURE
+        }
     }
 }
 

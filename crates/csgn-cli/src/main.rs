@@ -2,17 +2,6 @@
 //!
 //! Run `csgn --help` for the commands and `csgn <command> --help` for each one's options and examples.
 
-use std::process::ExitCode;
-
-use clap::Parser;
-
-fn main() -> ExitCode {
-    let args = csgn_cli::Cli::parse();
-    match csgn_cli::run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("error: {}", csgn_cli::error_line(&error));
-            ExitCode::FAILURE
-        }
-    }
+fn main() -> std::process::ExitCode {
+    csgn_cli::main()
 }

@@ -1,0 +1,157 @@
+//! Every `csgn` subcommand through the program, as data: one table of happy paths on tiny data (each
+//! with a line it must print) and one table of error paths (each with what its one `error:` line must
+//! say). The NTU, MMD and evaluation commands run in `pipeline.rs` on committed data.
+
+mod common;
+
+use common::{TempDir, fails, head, npy_shape, ok, repo, tiny_config, write_config};
+use csgn_train::data::DataSource;
+
+/// A command line and a piece of text its output (standard output and error together) must hold.
+struct Expect {
+    line: String,
+    says: &'static str,
+}
+
+fn expect(line: impl Into<String>, says: &'static str) -> Expect {
+    Expect { line: line.into(), says }
+}
+
+impl Expect {
+    fn args(&self) -> Vec<&str> {
+        self.line.split_whitespace().collect()
+    }
+}
+
+#[test]
+fn every_subcommand_has_a_working_path_and_a_clear_error() {
+    let tmp = TempDir::new("cli");
+    let source = DataSource::Synthetic { n_clips: 32, seed: 7, noise: false };
+    let config = write_config(&tmp, "tiny.toml", &tiny_config(&tmp.0, "run", source, 32, 4, 2));
+    let (bvh_in, bad_npy, bad_toml) = (tmp.path("bvh"), tmp.path("bad.npy"), tmp.path("bad.toml"));
+    std::fs::create_dir_all(&bvh_in).unwrap();
+    let jacks = repo("crates/csgn-data/tests/data/cmu_jumping_jacks.bvh");
+    std::fs::copy(&jacks, format!("{bvh_in}/jacks.bvh")).unwrap();
+    std::fs::write(&bad_npy, b"garbage").unwrap();
+    std::fs::write(&bad_toml, "{not toml").unwrap();
+    let run = tmp.path("run");
+    let p = |name: &str| tmp.path(name);
+
+    let happy = [
+        expect(format!("train --config {config} --no-progress"), "done at step 2"),
+        expect(format!("resume {run} --no-progress"), "continuing"),
+        expect(
+            format!("sample {run} --n 2 --frames 40 --seed 1 --out {}", p("s.npy")),
+            "wrote 2 sequences of 40 frames",
+        ),
+        expect(
+            format!(
+                "predict {run} --synthetic-clip 2 --synthetic-frames 32 --frames 64 --k 2 --out {}",
+                p("p.npy")
+            ),
+            "2 continuations of 64 frames",
+        ),
+        expect(
+            format!("complete {run} --synthetic-clip 2 --keep 0:16 --keep 48:64 --k 2 --out {}", p("c.npy")),
+            "2 completions",
+        ),
+        expect(
+            format!(
+                "interpolate {run} --a-synthetic 0 --b-synthetic 1 --synthetic-frames 32 --steps 3 --out {}",
+                p("i.npy")
+            ),
+            "3 sequences",
+        ),
+        expect(format!("plot curves {run} --out {}", p("curves.svg")), "curves"),
+        expect(format!("plot pyramid --out {}", p("pyramid.svg")), "levels of [25, 11, 5, 1] vertices"),
+        expect(
+            format!("data synth --output {} --clips 4 --frames 32 --no-progress", p("synth")),
+            "wrote 4 clips of 32 frames",
+        ),
+        expect(
+            format!("data convert-bvh --input {bvh_in} --output {}", p("bvh-out")),
+            "converted 1 BVH files",
+        ),
+        expect(format!("data inspect {}", p("s.npy")), "(N, C, T, V)"),
+        expect("params", "CSGN-GC"),
+        expect("baselines --preset tiny", "HP-GAN"),
+        expect("--version", "0.1.0"),
+    ];
+    for case in &happy {
+        let (stdout, stderr) = ok(&case.args());
+        assert!(
+            stdout.contains(case.says) || stderr.contains(case.says),
+            "csgn {}: no {:?} in\n{stdout}\n{stderr}",
+            case.line,
+            case.says
+        );
+    }
+    assert_eq!(npy_shape(&p("p.npy"))[1..], [3, 64, 25]);
+    assert_eq!(npy_shape(&p("synth/train_data.npy")), [4, 3, 32, 25, 1]);
+    assert_eq!(head(&p("pyramid.svg"), 4), b"<svg");
+
+    let missing = p("missing");
+    let errors = [
+        expect(format!("train --config {config} --no-progress"), "csgn resume"),
+        expect(
+            format!("train --config {bad_toml} --no-progress"),
+            "bad.toml: cannot parse the TOML configuration: line 1",
+        ),
+        expect(format!("resume {missing} --no-progress"), "holds no run (no config.toml)"),
+        expect(format!("sample {missing} --out {}", p("x.npy")), "csgn train --config"),
+        expect(format!("sample {run} --n 0 --out {}", p("x.npy")), "--n and --frames must be at least 1"),
+        expect(
+            format!(
+                "predict {run} --synthetic-clip 2 --synthetic-frames 32 --frames 16 --out {}",
+                p("x.npy")
+            ),
+            "a total length beyond them",
+        ),
+        expect(format!("complete {run} --synthetic-clip 2 --keep 5-9 --out {}", p("x.npy")), "START:END"),
+        expect(
+            format!("interpolate {missing} --a-synthetic 0 --b-synthetic 1 --out {}", p("x.npy")),
+            "holds no run",
+        ),
+        expect(
+            format!("render --input {bad_npy} --out {}", p("x.png")),
+            "missing the \\x93NUMPY magic at byte 0",
+        ),
+        expect(format!("plot curves {missing} --out {}", p("x.svg")), "log.jsonl does not exist"),
+        expect(
+            format!("plot pyramid --skeleton {missing} --out {}", p("x.svg")),
+            "not ntu25, ntu25-stgcn-hands, mmd46 or a readable spec file",
+        ),
+        expect(format!("data synth --output {} --clips 0", p("x")), "--clips and --frames must be positive"),
+        expect(
+            format!("data convert-ntu --input {missing} --output {} --no-progress", p("x")),
+            "list directory",
+        ),
+        expect(
+            format!(
+                "data convert-mmd --model {missing}.pmd --motions {bvh_in} --out {} --no-progress",
+                p("x")
+            ),
+            "missing.pmd",
+        ),
+        expect(format!("data convert-bvh --input {missing} --output {}", p("x")), "missing"),
+        expect(format!("data inspect {bad_npy}"), "bad.npy: not a supported .npy file"),
+        expect("baselines --preset nope", "unknown preset `nope`"),
+        expect(
+            format!("classifier train --data npy:{bad_npy} --out {} --no-progress", p("k.npz")),
+            "expected a file named PREFIX_data.npy",
+        ),
+        expect(format!("eval --classifier {missing}.npz --samples {bad_npy}"), "cannot load the classifier"),
+        expect(
+            format!("export --to vmd --input {bad_npy} --model {missing}.pmd --out {}", p("x")),
+            "missing.pmd",
+        ),
+    ];
+    for case in &errors {
+        let error = fails(&case.args());
+        assert!(error.contains(case.says), "csgn {}: no {:?} in {error:?}", case.line, case.says);
+    }
+    // The partial outputs of failed commands are not left behind.
+    for name in ["x.npy", "x.png", "x.svg", "k.npz"] {
+        assert!(!tmp.0.join(name).exists(), "{name} was written by a failed command");
+    }
+}
