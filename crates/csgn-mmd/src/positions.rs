@@ -109,7 +109,9 @@ pub fn read_positions(
                 out.push(positions);
             }
             c => {
-                return Err(bad(format!("C = {c} channels; expected 3 (positions) or 4 (mmd46 quaternions)")));
+                return Err(bad(format!(
+                    "C = {c} channels; expected 3 (positions) or 4 (mmd46 quaternions)"
+                )));
             }
         }
     }
