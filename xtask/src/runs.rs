@@ -7,7 +7,6 @@
 //! (`Trainer::resume`, bitwise exact), and starts over only when no checkpoint was written yet.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -20,7 +19,7 @@ use csgn_train::baselines::{BaselineConfig, BaselineModel, BaselineTrainer};
 use csgn_train::config::{InverseSchedule, TrainConfig};
 use csgn_train::diagnostics::SampleDiagnostics;
 use csgn_train::generate::{Model, write_npy};
-use csgn_train::trainer::{DiagnosticsLog, StepLog, Trainer, files, latest_checkpoint};
+use csgn_train::trainer::{StepLog, Trainer, files, latest_checkpoint};
 use ndarray::{Array4, Axis, s, stack};
 use serde::{Deserialize, Serialize};
 
@@ -129,15 +128,6 @@ pub enum TrainStatus {
         /// The step training resumed from, when it resumed.
         resumed_from: Option<u64>,
     },
-}
-
-fn append_line(path: &Path, line: &str) -> Result<()> {
-    let mut file = fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .with_context(|| format!("cannot open {}", path.display()))?;
-    writeln!(file, "{line}").with_context(|| format!("cannot append to {}", path.display()))
 }
 
 /// Writes `text` to `path` atomically ([`csgn_fs::write_atomic`]: a temporary file in the same
@@ -314,41 +304,33 @@ pub fn ensure_trained(
     progress.start_phase(&format!("{label}: training"), total);
     progress.set_phase_position(trainer.step());
     progress.skip(trainer.step() as f64 * step_seconds);
-    let log_path = dir.join(files::LOG);
-    let diagnostics_path = dir.join(files::DIAGNOSTICS);
     let mut trained_now = 0;
-    let mut last_saved = trainer.step();
     let mut cpu = CpuMeter::start(&dir, resumed_from.is_none());
+    let every = config.training.checkpoint_every.max(1);
     while trainer.step() < total {
-        if budget.is_some_and(|b| b == 0) {
-            if last_saved != trainer.step() {
-                trainer.save_checkpoint()?;
-            }
-            cpu.record()?;
-            return Ok(TrainStatus::Interrupted { at_step: trainer.step(), trained_now, resumed_from });
-        }
-        let log = trainer.train_step()?;
-        append_line(&log_path, &serde_json::to_string(&log)?)?;
+        // csgn-train's one loop trains up to the next checkpoint (logs, diagnostics, the checkpoint),
+        // so a budget that runs out between checkpoints stops on a checkpoint too.
         let step = trainer.step();
-        let every = config.training.diagnostics_every;
-        if every > 0 && step.is_multiple_of(every) {
-            let line = DiagnosticsLog { step, diagnostics: trainer.diagnostics()? };
-            append_line(&diagnostics_path, &serde_json::to_string(&line)?)?;
-        }
-        if step.is_multiple_of(config.training.checkpoint_every) || step == total {
-            trainer.save_checkpoint()?;
+        let next_checkpoint = (step / every + 1) * every;
+        let chunk_end = next_checkpoint.min(total).min(step.saturating_add(budget.unwrap_or(u64::MAX)));
+        if chunk_end == step {
             cpu.record()?;
-            last_saved = step;
+            return Ok(TrainStatus::Interrupted { at_step: step, trained_now, resumed_from });
         }
-        trained_now += 1;
+        let logs = trainer.run_until(chunk_end, false)?;
+        cpu.record()?;
+        let done = trainer.step() - step;
+        trained_now += done;
         if let Some(b) = budget.as_mut() {
-            *b -= 1;
+            *b -= done;
         }
-        progress.set_message(format!(
-            "W {:.4}  G {:.4}  {:.2} s/step",
-            log.wasserstein, log.generator_loss, log.step_time_s
-        ));
-        progress.advance(1, step_seconds);
+        if let Some(log) = logs.last() {
+            progress.set_message(format!(
+                "W {:.4}  G {:.4}  {:.2} s/step",
+                log.wasserstein, log.generator_loss, log.step_time_s
+            ));
+        }
+        progress.advance(done, done as f64 * step_seconds);
     }
     let cpu_seconds = cpu.record()?;
     let logs = read_log(&dir)?;
