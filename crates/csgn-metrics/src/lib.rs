@@ -64,12 +64,13 @@ pub use eval::{
     EvalConfig, RandomProjection, Report, SnippetFeatures, SnippetModel, class_shares, classes_covered,
     evaluate, infer_batched, real_stats, score_features, snippet_features,
 };
-pub use protocol::{Protocol, ProtocolScores, SnippetConfig, cut_snippets, score_protocol};
+pub use protocol::{
+    Protocol, ProtocolScores, SnippetConfig, back_to_back_snippets, cut_snippets, score_protocol,
+};
 pub use stats::{
     FeatureStats, FrechetReference, InceptionScore, fid_from_features, frechet_distance, inception_score,
 };
 pub use stgcn::{BlockSpec, Inference, StgcnClassifier, StgcnConfig};
 pub use train::{
-    Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, TrainingRecord, accuracy,
-    back_to_back_snippets, train_classifier,
+    Accuracy, ClipDataset, EpochReport, TrainConfig, TrainOutcome, TrainingRecord, accuracy, train_classifier,
 };

@@ -118,6 +118,32 @@ impl SnippetConfig {
     }
 }
 
+/// Back-to-back snippets `(S, C, L, V)` of `snippet_len` frames cut from every clip `(C, T_i, V)` of
+/// any length, in clip order, at [`SnippetConfig::starts`] with stride `snippet_len` (a clip shorter
+/// than one snippet gives none): the real snippets of `csgn eval`.
+pub fn back_to_back_snippets(clips: &[ArrayView3<'_, f32>], snippet_len: usize) -> Result<Array4<f32>> {
+    const OP: &str = "back_to_back_snippets";
+    let config = SnippetConfig { snippet_len, stride: snippet_len };
+    let mut views = Vec::new();
+    for clip in clips {
+        let n_frames = clip.shape()[1];
+        if n_frames < snippet_len.max(1) {
+            continue;
+        }
+        for start in config.starts(n_frames)? {
+            views.push(clip.slice(s![.., start..start + snippet_len, ..]));
+        }
+    }
+    if views.is_empty() {
+        return Err(MetricsError::invalid(
+            OP,
+            "clips",
+            format!("no clip holds a whole {snippet_len}-frame snippet"),
+        ));
+    }
+    ndarray::stack(Axis(0), &views).map_err(|e| MetricsError::invalid(OP, "clip shape", e.to_string()))
+}
+
 /// Cuts sequences `(N, C, T, V)` into snippets `(N * M, C, snippet_len, V)`, sequence-major (snippet
 /// `m` of sequence `n` is row `n * M + m`). Only the first `max_snippets` of each sequence are kept
 /// when it is `Some`.
@@ -240,4 +266,31 @@ pub fn score_protocol<F: Copy + Into<f64> + Sync>(
         mean(&mut groups.iter().map(|g| (g.1 - inception).powi(2))).sqrt()
     };
     Ok(ProtocolScores { protocol, fid, fid_std, inception, inception_std, n_groups, group_size })
+}
+
+#[cfg(test)]
+mod back_to_back_tests {
+    use super::*;
+    use ndarray::Array3;
+
+    #[test]
+    fn back_to_back_snippets_cut_whole_snippets_in_clip_order() {
+        // Clip 0 has 7 frames (two snippets of 3, frame 6 left out), clip 1 has 2 (none), clip 2 has 3.
+        let clip = |t: usize, offset: f32| {
+            Array3::from_shape_fn((2, t, 4), |(c, f, v)| offset + (100 * c + 10 * f + v) as f32)
+        };
+        let clips = [clip(7, 0.0), clip(2, 1000.0), clip(3, 2000.0)];
+        let views: Vec<_> = clips.iter().map(|c| c.view()).collect();
+        let snippets = back_to_back_snippets(&views, 3).unwrap();
+        assert_eq!(snippets.shape(), &[3, 2, 3, 4]);
+        assert_eq!(snippets[[0, 1, 2, 3]], 123.0);
+        assert_eq!(snippets[[1, 0, 0, 0]], 30.0);
+        assert_eq!(snippets[[2, 1, 2, 1]], 2121.0);
+        let err = back_to_back_snippets(&views[1..2], 3).unwrap_err().to_string();
+        assert!(err.contains("no clip holds a whole 3-frame snippet"), "{err}");
+        assert!(back_to_back_snippets(&views, 0).is_err());
+        let mismatched = [clip(3, 0.0), Array3::zeros((3, 3, 4))];
+        let views: Vec<_> = mismatched.iter().map(|c| c.view()).collect();
+        assert!(back_to_back_snippets(&views, 3).unwrap_err().to_string().contains("clip shape"));
+    }
 }

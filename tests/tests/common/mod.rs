@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use csgn_train::config::TrainConfig;
 use csgn_train::data::DataSource;
@@ -17,29 +16,16 @@ pub fn repo(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(relative)
 }
 
-static COUNTER: AtomicUsize = AtomicUsize::new(0);
+#[path = "../../../crates/csgn-train/tests/common/mod.rs"]
+mod train;
 
-/// A fresh folder under the system's temporary folder, removed when dropped.
-pub struct TempDir(pub PathBuf);
+/// csgn-train's temporary folder of its tests, removed when dropped.
+pub use train::TempDir;
 
 impl TempDir {
-    pub fn new(tag: &str) -> TempDir {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!("csgn-tests-{tag}-{}-{n}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create a temporary folder");
-        TempDir(dir)
-    }
-
     /// A path inside the folder, as the `&str` a command line takes.
     pub fn path(&self, name: &str) -> String {
         self.0.join(name).to_str().expect("a UTF-8 temporary path").to_string()
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
