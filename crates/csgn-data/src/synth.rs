@@ -752,6 +752,29 @@ impl SynthGenerator {
         self.clip_of(self.clip_action(index), index, n_frames)
     }
 
+    /// Clips `first .. first + n_clips`, each with exactly `n_frames` frames, as positions and their
+    /// labels: the labelled clip set that classifiers train and are tested on.
+    ///
+    /// ```
+    /// use csgn_data::synth::{SynthConfig, SynthGenerator};
+    /// let (clips, labels) = SynthGenerator::new(SynthConfig::default(), 7).labelled_clips(0, 3, 40);
+    /// assert_eq!((clips.len(), clips[2].shape()), (3, &[3, 40, 25][..]));
+    /// assert_eq!(labels, [0, 1, 2]);
+    /// ```
+    pub fn labelled_clips(
+        &self,
+        first: u64,
+        n_clips: usize,
+        n_frames: usize,
+    ) -> (Vec<Array3<f32>>, Vec<usize>) {
+        (first..first + n_clips as u64)
+            .map(|index| {
+                let clip = self.clip_with_len(index, n_frames);
+                (clip.data, clip.label)
+            })
+            .unzip()
+    }
+
     /// Clip `index` of a chosen class with exactly `n_frames` frames.
     pub fn clip_of(&self, action: SynthAction, index: u64, n_frames: usize) -> SynthClip {
         let mut rng = self.rng(2, index);

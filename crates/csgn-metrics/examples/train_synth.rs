@@ -15,14 +15,8 @@ use csgn_graph::Skeleton;
 use csgn_metrics::{ClipDataset, StgcnConfig, TrainConfig, accuracy, train_classifier};
 
 fn dataset(name: &str, seed: u64, n_clips: usize) -> anyhow::Result<ClipDataset> {
-    let generator = SynthGenerator::new(SynthConfig::default(), seed);
-    let clips: Vec<_> = (0..n_clips as u64).map(|i| generator.clip_with_len(i, 44)).collect();
-    Ok(ClipDataset::new(
-        name,
-        clips.iter().map(|c| c.data.clone()).collect(),
-        clips.iter().map(|c| c.label).collect(),
-        SynthAction::COUNT,
-    )?)
+    let (clips, labels) = SynthGenerator::new(SynthConfig::default(), seed).labelled_clips(0, n_clips, 44);
+    Ok(ClipDataset::new(name, clips, labels, SynthAction::COUNT)?)
 }
 
 fn main() -> anyhow::Result<()> {

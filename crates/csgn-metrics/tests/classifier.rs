@@ -18,15 +18,9 @@ use rand_distr::{Distribution, StandardNormal};
 const CLIP_FRAMES: usize = 44;
 
 fn dataset(name: &str, seed: u64, n_clips: usize) -> ClipDataset {
-    let generator = SynthGenerator::new(SynthConfig::default(), seed);
-    let clips: Vec<_> = (0..n_clips as u64).map(|i| generator.clip_with_len(i, CLIP_FRAMES)).collect();
-    ClipDataset::new(
-        name,
-        clips.iter().map(|c| c.data.clone()).collect(),
-        clips.iter().map(|c| c.label).collect(),
-        SynthAction::COUNT,
-    )
-    .unwrap()
+    let (clips, labels) =
+        SynthGenerator::new(SynthConfig::default(), seed).labelled_clips(0, n_clips, CLIP_FRAMES);
+    ClipDataset::new(name, clips, labels, SynthAction::COUNT).unwrap()
 }
 
 fn train_config() -> TrainConfig {

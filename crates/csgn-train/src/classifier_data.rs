@@ -111,15 +111,8 @@ pub fn synthetic_clip_set(
     n_clips: usize,
     n_frames: usize,
 ) -> Result<ClipDataset> {
-    let generator = SynthGenerator::new(config, seed);
-    let clips: Vec<_> =
-        (0..n_clips as u64).map(|i| generator.clip_with_len(first_clip + i, n_frames)).collect();
-    Ok(ClipDataset::new(
-        name,
-        clips.iter().map(|c| c.data.clone()).collect(),
-        clips.iter().map(|c| c.label).collect(),
-        SynthAction::COUNT,
-    )?)
+    let (clips, labels) = SynthGenerator::new(config, seed).labelled_clips(first_clip, n_clips, n_frames);
+    Ok(ClipDataset::new(name, clips, labels, SynthAction::COUNT)?)
 }
 
 /// The synthetic clips of a [`SplitSettings`] (the default synthetic configuration).
