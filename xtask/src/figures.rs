@@ -93,7 +93,7 @@ pub fn write_figures(plan: &Plan, space: &EvalSpace, out: &Path) -> Result<Figur
         figures.rows.push(Figure { caption, path: relative(out, &path) });
     }
     for spec in &plan.runs {
-        let log = runs::run_dir(spec).join(csgn_train::trainer::files::LOG);
+        let log = runs::run_dir(spec).join(csgn_train::run_folder::files::LOG);
         let series = read_jsonl_series(&log, "step")?;
         let curve_options = CurveOptions {
             title: format!("training curves of {}", spec.folder_name()),

@@ -19,7 +19,8 @@ use csgn_train::baselines::{BaselineConfig, BaselineModel, BaselineTrainer};
 use csgn_train::config::{InverseSchedule, TrainConfig};
 use csgn_train::diagnostics::SampleDiagnostics;
 use csgn_train::generate::{Model, write_npy};
-use csgn_train::trainer::{StepLog, Trainer, files, latest_checkpoint};
+use csgn_train::run_folder::{files, latest_checkpoint};
+use csgn_train::trainer::{StepLog, Trainer};
 use ndarray::{Array4, Axis, s, stack};
 use serde::{Deserialize, Serialize};
 

@@ -6,7 +6,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use csgn_graph::GraphPyramid;
 use csgn_mmd::{Mmd46Rig, PmdModel};
-use csgn_train::trainer::files;
+use csgn_train::run_folder::files;
 use csgn_viz::curves::{CurveOptions, read_jsonl_series, write_curves_svg};
 use csgn_viz::layout::{ntu25_rest_pose_2d, tree_layout};
 use csgn_viz::pyramid::{PyramidOptions, write_pyramid_svg};

@@ -9,7 +9,8 @@ use csgn_nn::nn::Module;
 use csgn_train::baselines::{BaselineConfig, BaselineKind, BaselineTrainer, is_baseline_run};
 use csgn_train::config::{EXAMPLE_CONFIG, TrainConfig};
 use csgn_train::model::{Generator, table4_variants};
-use csgn_train::trainer::{ResumeReport, Trainer};
+use csgn_train::run_folder::ResumeReport;
+use csgn_train::trainer::Trainer;
 use rand::SeedableRng;
 
 /// Train a CSGN model (generator, critic and inverse mapping) with WGAN-GP.

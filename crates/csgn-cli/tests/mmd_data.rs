@@ -16,7 +16,8 @@ use csgn_train::config::TrainConfig;
 use csgn_train::data::{Centring, ClipPool, DataSource, FIT_MARGIN, mmd_clips, mmd_sequences, mmd_skeleton};
 use csgn_train::generate::{Model, write_npy};
 use csgn_train::model::{Generator, ModelConfig, plan_blocks};
-use csgn_train::trainer::{Trainer, latest_checkpoint};
+use csgn_train::run_folder::latest_checkpoint;
+use csgn_train::trainer::Trainer;
 use ndarray::{Axis, s, stack};
 use rand::SeedableRng;
 

@@ -8,7 +8,8 @@ use std::fs;
 use anyhow::Result;
 use common::{TempDir, csgn, csgn_ok, run_killed_before_its_first_checkpoint, tiny_config};
 use csgn_train::generate::Model;
-use csgn_train::trainer::{Trainer, files, latest_checkpoint};
+use csgn_train::run_folder::{files, latest_checkpoint};
+use csgn_train::trainer::Trainer;
 
 #[test]
 fn resume_and_sample_fall_back_to_the_newest_intact_checkpoint() -> Result<()> {

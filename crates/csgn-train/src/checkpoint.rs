@@ -19,6 +19,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::error::Result;
 
+/// The checkpoint prefix of the moving average of G's weights (`g_ema`).
+pub const G_EMA: &str = "g_ema";
+
 /// One network with its optimizer, as stored in a checkpoint.
 pub struct NetState<'a> {
     /// Short name (`g`, `d`, `h`; a baseline's own names).
@@ -119,19 +122,9 @@ pub fn restore_with<O: Optimizer<f32> + Clone>(
     plain: &[PlainNet<'_>],
 ) -> Result<Restored> {
     use rand::SeedableRng;
-    let mut staged_params = Vec::new();
-    let mut staged_buffers = Vec::new();
-    let modules = nets.iter().map(|(prefix, module, _)| (*prefix, *module)).chain(plain.iter().copied());
-    for (prefix, module) in modules.collect::<Vec<_>>() {
-        for (name, p) in module.parameters() {
-            let value = bundle.take_finite::<f32>(&format!("{prefix}.param.{name}"), &p.shape())?;
-            staged_params.push((p, value));
-        }
-        for (name, b) in module.buffers() {
-            let value = bundle.take_finite::<f32>(&format!("{prefix}.buffer.{name}"), &b.shape())?;
-            staged_buffers.push((b, value));
-        }
-    }
+    let modules: Vec<PlainNet<'_>> =
+        nets.iter().map(|(prefix, module, _)| (*prefix, *module)).chain(plain.iter().copied()).collect();
+    let staged = stage_modules(&mut bundle, &modules)?;
     // Optimizer states are validated into clones first, so that a bad file changes nothing.
     let mut staged_optims = Vec::new();
     for (prefix, _, optimizer) in nets.iter() {
@@ -151,14 +144,58 @@ pub fn restore_with<O: Optimizer<f32> + Clone>(
     let mut rng = ChaCha8Rng::from_seed(seed);
     rng.set_stream(stream);
     rng.set_word_pos((u128::from(pos[[0]] as u64) << 64) | u128::from(pos[[1]] as u64));
-    for (p, value) in staged_params {
-        p.set(value);
-    }
-    for (b, value) in staged_buffers {
-        b.set(value);
-    }
+    staged.apply();
     for ((_, _, optimizer), staged) in nets.iter_mut().zip(staged_optims) {
         **optimizer = staged;
     }
     Ok(Restored { step, rng })
+}
+
+/// Parameter and buffer values read and checked, not yet written into their networks.
+struct StagedModules {
+    params: Vec<(csgn_nn::nn::Parameter<f32>, ArrayD<f32>)>,
+    buffers: Vec<(csgn_nn::nn::Buffer<f32>, ArrayD<f32>)>,
+}
+
+impl StagedModules {
+    fn apply(self) {
+        for (p, value) in self.params {
+            p.set(value);
+        }
+        for (b, value) in self.buffers {
+            b.set(value);
+        }
+    }
+}
+
+/// Takes the arrays `<prefix>.param.<name>` and `<prefix>.buffer.<name>` of every module out of
+/// `bundle`, each checked for presence, shape and finite values, without changing any module.
+fn stage_modules(bundle: &mut NpzBundle, modules: &[PlainNet<'_>]) -> Result<StagedModules> {
+    let mut staged = StagedModules { params: Vec::new(), buffers: Vec::new() };
+    for &(prefix, module) in modules {
+        for (name, p) in module.parameters() {
+            let value = bundle.take_finite::<f32>(&format!("{prefix}.param.{name}"), &p.shape())?;
+            staged.params.push((p, value));
+        }
+        for (name, b) in module.buffers() {
+            let value = bundle.take_finite::<f32>(&format!("{prefix}.buffer.{name}"), &b.shape())?;
+            staged.buffers.push((b, value));
+        }
+    }
+    Ok(staged)
+}
+
+/// The prefix of the generator that sampling runs from a checkpoint: the moving average of its
+/// weights ([`G_EMA`]) when the run kept one, else `g`.
+pub fn sampling_generator_prefix(bundle: &NpzBundle) -> &'static str {
+    if bundle.names().any(|n| n.starts_with(&format!("{G_EMA}."))) { G_EMA } else { "g" }
+}
+
+/// Reads the parameters and buffers of `modules` `(prefix, network)` from a checkpoint's arrays,
+/// every one checked (present, shape, finite) before any network changes, so that a failed read
+/// changes nothing. The checkpoint's other arrays (other networks, optimizer states, the random
+/// generator) are left unread: sampling reads only the networks it runs.
+pub fn restore_modules(bundle: &mut NpzBundle, modules: &[PlainNet<'_>]) -> Result<()> {
+    stage_modules(bundle, modules)?.apply();
+    Ok(())
 }

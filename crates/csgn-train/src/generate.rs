@@ -34,11 +34,13 @@ use ndarray::{Array2, Array3, Array4, ArrayView3, Axis, s};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::checkpoint;
 use crate::config::TrainConfig;
 use crate::data::Normalizer;
 use crate::error::{Result, TrainError};
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
-use crate::trainer::{EMA_PREFIX, load_newest_intact, read_normalizer};
+use crate::run_folder::{load_newest_intact, read_normalizer, run_config};
+use crate::trainer::{preflight, stream_seed};
 
 /// Latent steps per window core in windowed generation.
 pub const WINDOW_CORE: usize = 64;
@@ -83,13 +85,6 @@ pub struct Conditioned {
     pub observed_error_normalized: f64,
 }
 
-fn stream_seed(seed: u64, stream: u64) -> u64 {
-    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// Reads G (its moving average when the checkpoint holds one) and H from the checkpoint at `path`;
 /// every array is checked before any parameter changes, so a failed load changes nothing.
 fn load_networks(path: &Path, generator: &Generator, inverse: &Encoder) -> Result<()> {
@@ -97,28 +92,11 @@ fn load_networks(path: &Path, generator: &Generator, inverse: &Encoder) -> Resul
 }
 
 /// What sampling reads of a checkpoint already read: G (its moving average when the checkpoint
-/// holds one) and H, every array checked before any parameter changes.
+/// holds one) and H, every array checked before any parameter changes
+/// ([`checkpoint::restore_modules`]).
 pub fn restore_networks(mut bundle: NpzBundle, generator: &Generator, inverse: &Encoder) -> Result<()> {
-    // Sampling uses the moving average of G's weights when the run kept one.
-    let g = if bundle.names().any(|n| n.starts_with(&format!("{EMA_PREFIX}."))) { EMA_PREFIX } else { "g" };
-    let mut staged = Vec::new();
-    for (name, p) in generator.parameters() {
-        staged.push((p.clone(), bundle.take_finite::<f32>(&format!("{g}.param.{name}"), &p.shape())?));
-    }
-    for (name, p) in inverse.parameters() {
-        staged.push((p.clone(), bundle.take_finite::<f32>(&format!("h.param.{name}"), &p.shape())?));
-    }
-    let mut buffers = Vec::new();
-    for (name, b) in generator.buffers() {
-        buffers.push((b.clone(), bundle.take_finite::<f32>(&format!("{g}.buffer.{name}"), &b.shape())?));
-    }
-    for (p, v) in staged {
-        p.set(v);
-    }
-    for (b, v) in buffers {
-        b.set(v);
-    }
-    Ok(())
+    let g = checkpoint::sampling_generator_prefix(&bundle);
+    checkpoint::restore_modules(&mut bundle, &[(g, generator), ("h", inverse)])
 }
 
 impl Model {
@@ -128,10 +106,10 @@ impl Model {
     /// [`TrainError::NoCheckpoint`], one whose checkpoints are all unreadable with
     /// [`TrainError::NoIntactCheckpoint`].
     pub fn load(run_dir: &Path, checkpoint: Option<&Path>) -> Result<Model> {
-        let config = crate::trainer::run_config(run_dir)?;
+        let config = run_config(run_dir)?;
         let normalizer = read_normalizer(run_dir)?;
         let model = config.model.resolve()?;
-        let skeleton = crate::trainer::preflight(&config)?;
+        let skeleton = preflight(&config)?;
         let pyramid = GraphPyramid::build(&skeleton);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let generator = Generator::new(&model, &pyramid, &mut rng)?;

@@ -11,6 +11,8 @@
 //!   critic steps, GP latents, the cycle-consistency loss of `H`, JSON-lines logs, atomic checkpoints
 //!   and bitwise-exact resume.
 //! - [`checkpoint`]: the checkpoint file format.
+//! - [`run_folder`]: a run folder's files, logs, checkpoint pointer and pruning, and recovery from
+//!   interrupted writes (CSGN and the baselines alike).
 //! - [`classifier_data`]: the evaluation classifier's training and held-out clips of a data spec.
 //! - [`diagnostics`]: bone-length consistency, joint speed and range of samples against the data.
 //! - [`generate`]: [`generate::Model`], a trained run for sampling (any length, windowed), prediction,
@@ -42,6 +44,7 @@ pub mod generate;
 pub mod model;
 mod penalty;
 pub mod progress;
+pub mod run_folder;
 mod run_loop;
 pub mod staging;
 pub mod trainer;

@@ -10,7 +10,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::Result;
-use crate::trainer::{append_line, files};
+use crate::run_folder::{append_line, files};
 
 /// A trainer as the loop drives it.
 pub(crate) trait StepTrainer {

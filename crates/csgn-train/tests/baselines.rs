@@ -19,7 +19,7 @@ use csgn_train::baselines::{from_frames, to_frames};
 use csgn_train::config::SkeletonSection;
 use csgn_train::data::DataSource;
 use csgn_train::diagnostics::{DataReference, SampleDiagnostics};
-use csgn_train::trainer::files;
+use csgn_train::run_folder::files;
 use ndarray::{Array2, Array3, Axis, s};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

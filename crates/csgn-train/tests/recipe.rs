@@ -10,7 +10,8 @@ use csgn_nn::Tensor;
 use csgn_nn::nn::Module;
 use csgn_train::diagnostics::{bone_mean_directions, bone_mean_lengths};
 use csgn_train::model::{Generator, ModelConfig, OutputHead, bone_parents};
-use csgn_train::trainer::{Trainer, files, latest_checkpoint};
+use csgn_train::run_folder::{files, latest_checkpoint};
+use csgn_train::trainer::Trainer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

@@ -11,7 +11,8 @@ use common::{TempDir, run_killed_before_its_first_checkpoint, tiny_config};
 use csgn_nn::nn::Module;
 use csgn_train::config::TrainConfig;
 use csgn_train::error::TrainError;
-use csgn_train::trainer::{Trainer, files, is_temporary_name};
+use csgn_train::run_folder::{files, is_temporary_name};
+use csgn_train::trainer::Trainer;
 
 #[test]
 fn a_run_without_a_checkpoint_resumes_from_step_0_and_cleans_its_temporary_files() -> Result<()> {

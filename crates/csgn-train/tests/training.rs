@@ -9,7 +9,8 @@ use common::{TempDir, tiny_config};
 use csgn_nn::nn::Module;
 use csgn_train::TrainError;
 use csgn_train::config::TrainConfig;
-use csgn_train::trainer::{Trainer, files, latest_checkpoint};
+use csgn_train::run_folder::{files, latest_checkpoint};
+use csgn_train::trainer::Trainer;
 
 fn all_values(trainer: &Trainer) -> Vec<(String, Vec<u32>)> {
     let mut out = Vec::new();

@@ -124,7 +124,7 @@ impl FromStr for BaselineKind {
 }
 
 /// File names inside a baseline run folder (the log, checkpoint and normaliser names are CSGN's,
-/// [`crate::trainer::files`]).
+/// [`crate::run_folder::files`]).
 pub mod files {
     /// The resolved baseline configuration; its presence marks a baseline run.
     pub const BASELINE_CONFIG: &str = "baseline.toml";
@@ -158,6 +158,6 @@ pub(crate) fn concat_time(parts: &[Array3<f32>]) -> Array3<f32> {
     ndarray::concatenate(Axis(1), &views).expect("frame sequences share batch and frame size")
 }
 
-// The run-folder file helpers and the stream seeds are CSGN's own (`trainer.rs`), shared so that
-// baseline and CSGN runs write the same files the same way.
-pub(crate) use crate::trainer::{prune_checkpoints, stream_seed, truncate_log, write_atomic};
+// The stream seeds are CSGN's own (`trainer.rs`), shared so that baseline runs derive their random
+// streams the same way.
+pub(crate) use crate::trainer::stream_seed;

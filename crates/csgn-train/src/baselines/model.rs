@@ -34,7 +34,7 @@ use crate::baselines::{
 };
 use crate::data::{ClipPool, Normalizer, raw_clips};
 use crate::error::{Result, TrainError};
-use crate::trainer::{load_newest_intact, read_normalizer};
+use crate::run_folder::{load_newest_intact, read_normalizer};
 
 /// Sequences generated together in one batch.
 const CHUNK: usize = 64;

@@ -38,17 +38,15 @@ use serde::{Deserialize, Serialize};
 use crate::baselines::config::{BaselineConfig, HpGanSpec, ModelSpec, PenaltyMode, TwoStageSpec};
 use crate::baselines::nets::{Recurrent, detach_state};
 use crate::baselines::state::{self, AnyOptimizer, Nets};
-use crate::baselines::{
-    BaselineKind, concat_time, files as baseline_files, prune_checkpoints, stream_seed, to_frames,
-    truncate_log, write_atomic,
-};
-use crate::data::{ClipPool, Normalizer, raw_clips};
+use crate::baselines::{BaselineKind, concat_time, files as baseline_files, stream_seed, to_frames};
+use crate::data::{ClipPool, Normalizer};
 use crate::error::{Result, TrainError};
 use crate::penalty::critic_objective;
-use crate::trainer::{
-    ResumeReport, clear_run_without_checkpoint, create_run_folder, files, finite, load_newest_intact,
-    read_normalizer, remove_stale_temporaries, scalar, unix_now_s, with_run_advice, write_json,
+use crate::run_folder::{
+    ResumeReport, clear_run_without_checkpoint, commit_checkpoint, create_run_folder, files,
+    load_newest_intact, remove_stale_temporaries, resume_pool, truncate_log, unix_now_s, write_json,
 };
+use crate::trainer::{finite, scalar, with_run_advice};
 
 /// What one training step measured (a line of `log.jsonl`); absent fields do not apply to the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -337,13 +335,7 @@ impl BaselineTrainer {
     pub fn resume(run_dir: &Path) -> Result<BaselineTrainer> {
         let config = BaselineConfig::load(&run_dir.join(baseline_files::BASELINE_CONFIG))?;
         let removed_temporaries = remove_stale_temporaries(run_dir)?;
-        let raw = raw_clips(&config.data.source, config.data.seq_len)?;
-        let pool = if run_dir.join(files::NORMALIZER).exists() {
-            ClipPool::with_normalizer(raw, read_normalizer(run_dir)?)?
-        } else {
-            let centring = config.data.source.centring(raw.shape()[1]);
-            ClipPool::from_raw_with(raw, centring)?
-        };
+        let pool = resume_pool(run_dir, &config.data.source, config.data.seq_len)?;
         let mut trainer = BaselineTrainer::build(config, Some(run_dir.to_path_buf()), pool)?;
         let (checkpoint, skipped) = load_newest_intact(run_dir, |path| trainer.load_checkpoint(path))?;
         if checkpoint.is_none() {
@@ -695,14 +687,11 @@ impl BaselineTrainer {
         let dir = self.run_dir.clone().ok_or_else(|| {
             TrainError::config("run", "this trainer has no run folder to write checkpoints to")
         })?;
-        let path = dir.join(files::CHECKPOINTS).join(format!("step-{:08}.npz", self.step));
-        state::save(&path, &self.nets, &self.rng, self.step)?;
-        write_atomic(
-            &dir.join(files::LATEST),
-            &format!("{}\n", path.file_name().expect("named").to_string_lossy()),
-        )?;
+        let keep = self.config.training.keep_checkpoints;
+        let path = commit_checkpoint(&dir, self.step, keep, |path| {
+            state::save(path, &self.nets, &self.rng, self.step)
+        })?;
         self.last_checkpoint = Some(path.clone());
-        prune_checkpoints(&dir.join(files::CHECKPOINTS), self.config.training.keep_checkpoints)?;
         Ok(path)
     }
 

@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use csgn_train::baselines::{BaselineConfig, BaselineKind};
 use csgn_train::config::{SkeletonSection, TrainConfig};
 use csgn_train::data::DataSource;
-use csgn_train::trainer::{Trainer, files};
+use csgn_train::run_folder::files;
+use csgn_train::trainer::Trainer;
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
