@@ -207,27 +207,35 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
     // Repeats differ only in their seed: each configuration is timed once.
     let mut measured: Vec<(String, f64)> = Vec::new();
     for spec in &plan.runs {
-        let seconds = if let (true, Some(config)) = (measure, runs::csgn_config(spec)) {
-            let mut unseeded = config.clone();
-            unseeded.run.seed = 0;
-            unseeded.run.name = String::new();
-            unseeded.run.out_dir = Default::default();
-            let key = plan::config_hash(&unseeded);
+        if measure {
+            // Runs are timed by configuration without seed, name and folder: repeats, and rows
+            // that share a model, are timed once.
+            let key = match &spec.kind {
+                plan::RunKind::Csgn(config) => {
+                    let mut unseeded = config.clone();
+                    unseeded.run.seed = 0;
+                    unseeded.run.name = String::new();
+                    unseeded.run.out_dir = Default::default();
+                    plan::config_hash(&unseeded)
+                }
+                plan::RunKind::Baseline(config) => {
+                    let mut unseeded = config.clone();
+                    unseeded.run.seed = 0;
+                    unseeded.run.name = String::new();
+                    unseeded.run.out_dir = Default::default();
+                    plan::config_hash(&unseeded)
+                }
+            };
             if let Some((_, seconds)) = measured.iter().find(|(k, _)| *k == key) {
                 step_seconds.push(*seconds);
                 continue;
             }
-            let mut probe = config.clone();
-            probe.training.steps = 3;
-            let mut trainer = Trainer::new(probe, None, &[])?;
-            trainer.train_step()?;
-            let started = Instant::now();
-            trainer.train_step()?;
-            trainer.train_step()?;
-            let seconds = started.elapsed().as_secs_f64() / 2.0;
+            let seconds = time_two_steps(&spec.kind)?;
             measured.push((key, seconds));
-            seconds
-        } else if runs::csgn_config(spec).is_some() {
+            step_seconds.push(seconds);
+            continue;
+        }
+        let seconds = if runs::csgn_config(spec).is_some() {
             if s.preset == "tiny" { TINY_STEP_SECONDS * scale_factor } else { PAPER_STEP_SECONDS }
         } else if s.preset != "tiny" {
             PAPER_STEP_SECONDS
@@ -249,6 +257,28 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
     let eval_seconds = 1e-4 * preset_factor * (s.n_sequences * s.n_frames()) as f64 + 1.0;
     let params_seconds = if plan.tables.contains(&TableId::Table4) { 5.0 } else { 0.0 };
     Ok(Estimate { step_seconds, classifier_seconds, eval_seconds, params_seconds, measured: measure })
+}
+
+/// Seconds per training step of a run's model on this machine, in memory: the mean of two steps
+/// after one warm-up step (a Two-Stage baseline is timed in its first, pose stage).
+fn time_two_steps(kind: &plan::RunKind) -> Result<f64> {
+    let mut step: Box<dyn FnMut() -> Result<()>> = match kind {
+        plan::RunKind::Csgn(config) => {
+            let mut probe = (**config).clone();
+            probe.training.steps = 3;
+            let mut trainer = Trainer::new(probe, None, &[])?;
+            Box::new(move || trainer.train_step().map(|_| ()).map_err(Into::into))
+        }
+        plan::RunKind::Baseline(config) => {
+            let mut trainer = csgn_train::baselines::BaselineTrainer::in_memory((**config).clone())?;
+            Box::new(move || trainer.train_step().map(|_| ()).map_err(Into::into))
+        }
+    };
+    step()?;
+    let started = Instant::now();
+    step()?;
+    step()?;
+    Ok(started.elapsed().as_secs_f64() / 2.0)
 }
 
 fn duration_text(seconds: f64) -> String {

@@ -32,8 +32,9 @@ generate N long sequences from each, score the short, mean-ensemble and mean-tim
 REPORT.md, the tables as CSV and JSON, and the figures into OUT.\n\n\
 Every run is cached in OUT/runs/<name>-<hash of its configuration>: running the command again skips \
 finished work and resumes unfinished training from its last checkpoint.\n\n\
-Scales: `quick` (a smoke run on a reduced table set, a few minutes), `default` (every table within an \
-hour on 2 cores), `paper` (the paper's model size, epochs and N = M = 1000; prints its estimated duration \
+Scales: `quick` (a smoke run on a reduced table set, a few minutes), `default` (the tiny preset trained \
+for the learning-curve study's budget: about 4 hours for all three tables on 2 cores; --dry-run prints \
+the estimate for this machine), `paper` (the paper's model size, epochs and N = M = 1000; prints its estimated duration \
 and needs --yes).\n\n\
 Examples:\n\n  cargo xtask reproduce\n  cargo xtask reproduce --scale quick --table 2\n  \
 cargo xtask reproduce --dataset ntu:/data/nturgbd/xsub --table 2,4\n  \

@@ -137,7 +137,8 @@ impl fmt::Display for DatasetArg {
 pub enum Scale {
     /// A smoke run for CI on a reduced table set (a few minutes).
     Quick,
-    /// The README's main job: every table within an hour on a 2-core machine.
+    /// The README's main job: the tiny preset at the learning-curve study's budget (about 4 hours
+    /// for Tables 2 to 4 on a 2-core machine).
     Default,
     /// The paper's model size, epochs and N = M = 1000 (days to weeks on a CPU).
     Paper,
