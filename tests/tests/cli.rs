@@ -100,6 +100,7 @@ fn every_subcommand_has_a_working_path_and_a_clear_error() {
         expect(format!("resume {missing} --no-progress"), "holds no run (no config.toml)"),
         expect(format!("sample {missing} --out {}", p("x.npy")), "csgn train --config"),
         expect(format!("sample {run} --n 0 --out {}", p("x.npy")), "--n and --frames must be at least 1"),
+        expect(format!("sample {run} --class wave --out {}", p("x.npy")), "is an unconditional model"),
         expect(
             format!(
                 "predict {run} --synthetic-clip 2 --synthetic-frames 32 --frames 16 --out {}",
@@ -154,4 +155,36 @@ fn every_subcommand_has_a_working_path_and_a_clear_error() {
     for name in ["x.npy", "x.png", "x.svg", "k.npz"] {
         assert!(!tmp.0.join(name).exists(), "{name} was written by a failed command");
     }
+}
+
+#[test]
+fn a_conditional_run_samples_a_class_and_follows_a_script() {
+    let tmp = TempDir::new("cli-conditional");
+    let source = DataSource::SyntheticLong { n_clips: 16, seed: 7, noise: false, choreography_frames: 256 };
+    let mut config = tiny_config(&tmp.0, "run", source, 32, 4, 2);
+    config.model.classes = Some(12);
+    let config = write_config(&tmp, "conditional.toml", &config);
+    let run = tmp.path("run");
+    ok(&["train", "--config", &config, "--no-progress"]);
+
+    let waves = tmp.path("waves.npy");
+    let (_, said) = ok(&["sample", &run, "--class", "wave", "--n", "3", "--frames", "40", "--out", &waves]);
+    assert!(said.contains("wrote 3 sequences of 40 frames"), "{said}");
+    assert_eq!(npy_shape(&waves), [3, 3, 40, 25]);
+    assert_eq!(std::fs::read_to_string(tmp.path("waves.labels.txt")).unwrap(), "wave\nwave\nwave\n");
+
+    let scripted = tmp.path("scripted.npy");
+    let script = "wave:1s,squat:20,jump:0.5s";
+    let (_, said) = ok(&["sample", &run, "--script", script, "--n", "2", "--fps", "30", "--out", &scripted]);
+    assert!(said.contains("wrote 2 sequences of 65 frames"), "{said}");
+    assert_eq!(npy_shape(&scripted), [2, 3, 65, 25]);
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path("scripted.script.json")).unwrap()).unwrap();
+    let starts: Vec<u64> =
+        record["segments"].as_array().unwrap().iter().map(|s| s["start"].as_u64().unwrap()).collect();
+    assert_eq!(starts, [0, 30, 50]);
+
+    let error = fails(&["sample", &run, "--script", "wave:1s,fly:2s", "--out", &tmp.path("x.npy")]);
+    assert!(error.contains("unknown class \"fly\""), "{error}");
+    assert!(!std::path::Path::new(&tmp.path("x.npy")).exists(), "a refused script leaves no output");
 }

@@ -1101,6 +1101,7 @@ fn exercise(target: &str, input: &[u8], context: &mut TargetContext) -> std::res
             let resumed = trainer.restore_checkpoint(bundle.clone(), path).map_err(|e| e.to_string());
             let sampled =
                 csgn_train::generate::restore_networks(bundle, trainer.generator(), trainer.inverse())
+                    .map(|_| ())
                     .map_err(|e| e.to_string());
             first_error(resumed, sampled)?;
         }

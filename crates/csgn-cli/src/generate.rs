@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use csgn_data::synth::{SynthConfig, SynthGenerator};
-use csgn_train::generate::{DEFAULT_EDGE_MARGIN, Model, read_sequence_npy, write_npy};
+use csgn_train::generate::{DEFAULT_EDGE_MARGIN, Model, Request, read_sequence_npy, write_npy};
+use csgn_train::script::Script;
 use ndarray::Array3;
 
 /// Where a given sequence comes from.
@@ -55,8 +56,13 @@ pub struct EdgeMarginArg {
     long_about = "Generate N sequences of any length from the GP latent prior through the trained generator, \
 in data units (metres for NTU, relative to the first frame's spine base), written as a float32 .npy of \
 shape (N, C, T, V). Long sequences are generated in overlapping windows, so memory stays bounded (five \
-minutes at 30 fps is --frames 9000). The same --seed gives the same sequences.\n\nExample:\n\n  \
-csgn sample runs/tiny-synthetic --n 8 --frames 9000 --seed 3 --out samples.npy"
+minutes at 30 fps is --frames 9000). The same --seed gives the same sequences.\n\nA conditional model \
+(trained with model.classes) generates a requested action (--class) or follows a script of actions \
+(--script), and writes each sequence's class beside the output (<out>.labels.txt) or the script's \
+segments in frames (<out>.script.json).\n\nExamples:\n\n  \
+csgn sample runs/tiny-synthetic --n 8 --frames 9000 --seed 3 --out samples.npy\n  \
+csgn sample runs/conditional --class wave --n 8 --frames 300 --out waves.npy\n  \
+csgn sample runs/conditional --script \"wave:5s,squat:3s,jump:4s\" --n 4 --out scripted.npy"
 )]
 pub struct SampleArgs {
     /// The run folder.
@@ -68,7 +74,7 @@ pub struct SampleArgs {
     /// Number of sequences.
     #[arg(long, default_value_t = 4)]
     pub n: usize,
-    /// Frames per sequence.
+    /// Frames per sequence (a --script sets its own length).
     #[arg(long, default_value_t = 128)]
     pub frames: usize,
     /// Seed of the latent draws.
@@ -77,6 +83,20 @@ pub struct SampleArgs {
     /// The edge margin.
     #[command(flatten)]
     pub margin: EdgeMarginArg,
+    /// Conditional models: the action every sequence shows, by name or label (default: sequence i
+    /// shows class i mod K).
+    #[arg(long, value_name = "CLASS", conflicts_with = "script")]
+    pub class: Option<String>,
+    /// Conditional models: a script of actions, `wave:5s,squat:3s,jump:4s` (seconds at --fps, or
+    /// frame counts without the `s`), or a JSON file `[{"class": "wave", "seconds": 5}, ...]`.
+    #[arg(long, value_name = "SCRIPT")]
+    pub script: Option<String>,
+    /// Frame rate of the script's seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Latent steps (16 frames each) over which each transition of a script is blended.
+    #[arg(long, value_name = "STEPS", default_value_t = 2)]
+    pub blend: usize,
     /// Output .npy file.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -206,11 +226,58 @@ pub fn run_sample(args: &SampleArgs) -> Result<()> {
     if args.frames == 0 || args.n == 0 {
         bail!("--n and --frames must be at least 1");
     }
+    let request = sample_request(&model, args)?;
     let bar = csgn_train::progress::Progress::new("csgn sample", "sequences", args.n as u64, true);
-    model.sample_to_npy(&args.out, args.n, args.frames, args.seed, |done| bar.set_position(done as u64))?;
+    model.sample_requested_to_npy(&args.out, args.n, args.frames, args.seed, &request, |done| {
+        bar.set_position(done as u64)
+    })?;
     bar.finish();
-    eprintln!("csgn sample: wrote {} sequences of {} frames to {}", args.n, args.frames, args.out.display());
+    let frames = match &request {
+        Request::Script { script, .. } => script.frames(),
+        Request::Any | Request::Class(_) => args.frames,
+    };
+    eprintln!("csgn sample: wrote {} sequences of {frames} frames to {}", args.n, args.out.display());
+    if let Some(labels) = model.requested_labels(args.n, &request) {
+        let path = args.out.with_extension("labels.txt");
+        let text: String = labels.iter().map(|&l| format!("{}\n", model.classes()[l])).collect();
+        csgn_fs::write_atomic(&path, &text)?;
+        eprintln!("csgn sample: the class of every sequence is in {}", path.display());
+    }
+    if let Request::Script { script, blend_steps } = &request {
+        let path = args.out.with_extension("script.json");
+        let segments: Vec<_> = script
+            .segments
+            .iter()
+            .zip(script.starts())
+            .map(|(s, start)| serde_json::json!({"class": s.class, "label": s.label, "start": start, "frames": s.frames}))
+            .collect();
+        let record = serde_json::json!({"segments": segments, "blend_steps": blend_steps, "fps": args.fps});
+        csgn_fs::write_atomic(&path, &serde_json::to_string_pretty(&record)?)?;
+        eprintln!("csgn sample: the script's segments (in frames) are in {}", path.display());
+    }
     Ok(())
+}
+
+/// What `csgn sample` asks the model for: a class, a script (its text or a JSON file), or any motion.
+fn sample_request(model: &Model, args: &SampleArgs) -> Result<Request> {
+    if (args.class.is_some() || args.script.is_some()) && !model.is_conditional() {
+        bail!(
+            "{} is an unconditional model: --class and --script need one trained with model.classes",
+            args.run_dir.display()
+        );
+    }
+    if let Some(class) = &args.class {
+        return Ok(Request::Class(csgn_train::script::class_label(class, model.classes())?));
+    }
+    let Some(script) = &args.script else { return Ok(Request::Any) };
+    let path = Path::new(script);
+    let text = if script.trim_start().starts_with('[') || !path.is_file() {
+        script.clone()
+    } else {
+        std::fs::read_to_string(path).with_context(|| format!("cannot read the script {}", path.display()))?
+    };
+    let script = Script::parse(&text, args.fps, model.classes())?;
+    Ok(Request::Script { script, blend_steps: args.blend })
 }
 
 /// `csgn sample` on a baseline run: seeds are the first frames of training clips drawn with --seed;

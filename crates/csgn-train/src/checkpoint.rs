@@ -19,6 +19,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::error::Result;
 
+/// The array holding a conditional model's class names, by label, as JSON text.
+pub const CLASSES: &str = "meta.classes";
+
 /// The checkpoint prefix of the moving average of G's weights (`g_ema`).
 pub const G_EMA: &str = "g_ema";
 
@@ -54,18 +57,24 @@ fn insert_module(bundle: &mut NpzBundle, prefix: &str, module: &dyn Module<f32>)
 
 /// Writes a checkpoint atomically.
 pub fn save(path: &Path, nets: &[NetState<'_>], rng: &ChaCha8Rng, step: u64) -> Result<()> {
-    save_with(path, nets, &[], rng, step)
+    save_with(path, nets, &[], &[], rng, step)
 }
 
-/// Writes a checkpoint atomically, with networks that have no optimizer (`plain`) besides `nets`.
+/// Writes a checkpoint atomically, with networks that have no optimizer (`plain`) besides `nets`
+/// and, for a conditional model, the names of its action classes (`classes`, by label; empty:
+/// unconditional, nothing written).
 pub fn save_with(
     path: &Path,
     nets: &[NetState<'_>],
     plain: &[PlainNet<'_>],
+    classes: &[String],
     rng: &ChaCha8Rng,
     step: u64,
 ) -> Result<()> {
     let mut bundle = NpzBundle::new();
+    if !classes.is_empty() {
+        bundle.insert_text(CLASSES, &serde_json::to_string(classes).expect("names serialise"))?;
+    }
     for &(prefix, module) in plain {
         insert_module(&mut bundle, prefix, module)?;
     }
@@ -94,6 +103,21 @@ pub struct Restored {
     pub step: u64,
     /// The training random generator, at the position it had.
     pub rng: ChaCha8Rng,
+    /// The action classes of a conditional model, by label (empty: unconditional).
+    pub classes: Vec<String>,
+}
+
+/// The action class names a checkpoint records, by label (empty for an unconditional model); a
+/// malformed record is an error naming the array.
+pub fn class_names(bundle: &mut NpzBundle) -> Result<Vec<String>> {
+    if bundle.get(CLASSES).is_none() {
+        return Ok(Vec::new());
+    }
+    let text = bundle.take_text(CLASSES)?;
+    serde_json::from_str(&text).map_err(|e| crate::error::TrainError::BadData {
+        op: "checkpoint",
+        message: format!("{}: {CLASSES} is not a list of class names: {e}", bundle.path().display()),
+    })
 }
 
 /// Reads a checkpoint into the networks and optimizers `(prefix, network, optimizer)`. Every array is
@@ -112,14 +136,17 @@ pub fn load_with<O: Optimizer<f32> + Clone>(
     nets: &mut [(&'static str, &dyn Module<f32>, &mut O)],
     plain: &[PlainNet<'_>],
 ) -> Result<Restored> {
-    restore_with(NpzBundle::load(path)?, nets, plain)
+    restore_with(NpzBundle::load(path)?, nets, plain, &[])
 }
 
-/// [`load_with`] from a bundle already read (by [`NpzBundle::load`] or [`NpzBundle::from_bytes`]).
+/// [`load_with`] from a bundle already read (by [`NpzBundle::load`] or [`NpzBundle::from_bytes`]),
+/// for a model of the action classes `classes` (empty: unconditional); a checkpoint of other classes
+/// is refused, like every other mismatch, before anything changes.
 pub fn restore_with<O: Optimizer<f32> + Clone>(
     mut bundle: NpzBundle,
     nets: &mut [(&'static str, &dyn Module<f32>, &mut O)],
     plain: &[PlainNet<'_>],
+    classes: &[String],
 ) -> Result<Restored> {
     use rand::SeedableRng;
     let modules: Vec<PlainNet<'_>> =
@@ -131,6 +158,16 @@ pub fn restore_with<O: Optimizer<f32> + Clone>(
         let mut clone = (**optimizer).clone();
         clone.load_state(&mut bundle, &format!("{prefix}.optim."))?;
         staged_optims.push(clone);
+    }
+    let recorded = class_names(&mut bundle)?;
+    if recorded != classes {
+        return Err(crate::error::TrainError::BadData {
+            op: "checkpoint",
+            message: format!(
+                "{} was written for the action classes {recorded:?}, the model has {classes:?}",
+                bundle.path().display()
+            ),
+        });
     }
     let step = bundle.take::<i64>("step", &[1])?[[0]].max(0) as u64;
     let seed_words = bundle.take::<i64>("rng.seed", &[4])?;
@@ -148,7 +185,7 @@ pub fn restore_with<O: Optimizer<f32> + Clone>(
     for ((_, _, optimizer), staged) in nets.iter_mut().zip(staged_optims) {
         **optimizer = staged;
     }
-    Ok(Restored { step, rng })
+    Ok(Restored { step, rng, classes: recorded })
 }
 
 /// Parameter and buffer values read and checked, not yet written into their networks.

@@ -33,6 +33,9 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
 # output = "coordinates"       # G's head: "coordinates" (the paper) or "bones" (forward kinematics
                                # with the data's bone lengths; exact bones, positions only) or
                                # "rest-bones" (the same around the data's mean pose)
+# classes = 12                 # action-conditioned: one label per latent step (a class embedding in
+                               # G, a projection critic); needs a labelled source (the synthetic
+                               # ones); `csgn sample --class NAME` or `--script "wave:5s,squat:3s"`
 
 [data]
 source = "synthetic"           # or "npy" with path = "clips.npy" holding (N, C, T, V) or the
@@ -161,6 +164,11 @@ pub struct ModelSection {
     /// configuration when unset, so that run hashes of older configurations do not change.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<OutputHead>,
+    /// Action conditioning: the number of action classes of the data, one label per latent step
+    /// ([`crate::model::LabelEmbedding`]). Unset: unconditional, the paper. Left out of the
+    /// serialised configuration when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub classes: Option<usize>,
 }
 
 impl ModelSection {
@@ -202,6 +210,9 @@ impl ModelSection {
         }
         if let Some(v) = self.output {
             m.output = v;
+        }
+        if let Some(v) = self.classes {
+            m.classes = v;
         }
         m.validate()?;
         Ok(m)

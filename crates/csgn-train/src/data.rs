@@ -18,10 +18,10 @@
 use std::path::{Path, PathBuf};
 
 pub use csgn_data::preprocess::{Centring, Normalizer};
-use csgn_data::synth::{SynthConfig, SynthGenerator};
+use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
 use csgn_graph::Skeleton;
 use csgn_mmd::DatasetIndex;
-use ndarray::{Array3, Array4, ArrayView3, ArrayView4, Axis, s};
+use ndarray::{Array2, Array3, Array4, ArrayView3, ArrayView4, Axis, s};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -163,6 +163,16 @@ fn check_values(clips: ArrayView4<'_, f32>, name: impl Fn(usize) -> String) -> R
 pub struct ClipPool {
     clips: Array4<f32>,
     normalizer: Normalizer,
+    labels: Option<FrameLabels>,
+}
+
+/// The action label of every frame of every clip, for conditional training.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameLabels {
+    /// Class indices `(N, T)`.
+    pub labels: Array2<usize>,
+    /// The class names, indexed by label.
+    pub classes: Vec<String>,
 }
 
 impl ClipPool {
@@ -205,7 +215,7 @@ impl ClipPool {
                 normalizer.normalize(clip.view()).map_err(|e| data_error("Normalizer::normalize", e))?;
             clip.assign(&normalized);
         }
-        Ok(ClipPool { clips, normalizer })
+        Ok(ClipPool { clips, normalizer, labels: None })
     }
 
     /// The clips `(N, C, T, V)` in network units.
@@ -230,9 +240,73 @@ impl ClipPool {
 
     /// A batch of `batch` clips drawn uniformly with replacement.
     pub fn sample_batch<R: Rng + ?Sized>(&self, batch: usize, rng: &mut R) -> Array4<f32> {
-        let indices: Vec<usize> = (0..batch).map(|_| rng.random_range(0..self.len())).collect();
-        self.clips.select(Axis(0), &indices)
+        self.sample_labelled_batch(batch, rng).0
     }
+
+    /// [`ClipPool::sample_batch`] with the frame labels `(batch, T)` of the clips drawn, when the pool
+    /// has labels; the same random draws as `sample_batch`.
+    pub fn sample_labelled_batch<R: Rng + ?Sized>(
+        &self,
+        batch: usize,
+        rng: &mut R,
+    ) -> (Array4<f32>, Option<Array2<usize>>) {
+        let indices: Vec<usize> = (0..batch).map(|_| rng.random_range(0..self.len())).collect();
+        let labels = self.labels.as_ref().map(|l| l.labels.select(Axis(0), &indices));
+        (self.clips.select(Axis(0), &indices), labels)
+    }
+
+    /// The pool with the frame labels of its clips (`(N, T)`, one per clip and frame).
+    pub fn with_labels(mut self, labels: FrameLabels) -> Result<ClipPool> {
+        let expected = (self.clips.shape()[0], self.clips.shape()[2]);
+        if labels.labels.dim() != expected {
+            return Err(TrainError::BadData {
+                op: "labels",
+                message: format!(
+                    "{:?} frame labels for {} clips of {} frames",
+                    labels.labels.dim(),
+                    expected.0,
+                    expected.1
+                ),
+            });
+        }
+        if let Some(&bad) = labels.labels.iter().find(|&&l| l >= labels.classes.len()) {
+            return Err(TrainError::BadData {
+                op: "labels",
+                message: format!("label {bad} is not below the {} classes", labels.classes.len()),
+            });
+        }
+        self.labels = Some(labels);
+        Ok(self)
+    }
+
+    /// The frame labels, when the pool has them.
+    pub fn labels(&self) -> Option<&FrameLabels> {
+        self.labels.as_ref()
+    }
+}
+
+/// The action label of every frame of the clips of `source` (as [`raw_clips`] cuts them), for
+/// conditional training: the synthetic clips' actions and the synthetic choreographies' current
+/// action per frame. `None` for sources without labels (files).
+pub fn frame_labels(source: &DataSource, seq_len: usize) -> Result<Option<FrameLabels>> {
+    let classes = || SynthAction::ALL.iter().map(|a| a.name().to_string()).collect();
+    match source {
+        DataSource::Synthetic { n_clips, seed, noise } => {
+            let generator = SynthGenerator::new(synth_config(*noise), *seed);
+            let labels =
+                Array2::from_shape_fn((*n_clips, seq_len), |(i, _)| generator.clip_action(i as u64).label());
+            Ok(Some(FrameLabels { labels, classes: classes() }))
+        }
+        DataSource::SyntheticLong { n_clips, seed, noise, choreography_frames } => {
+            let (_, labels) = choreography_windows(*n_clips, *seed, *noise, *choreography_frames, seq_len)?;
+            Ok(Some(FrameLabels { labels, classes: classes() }))
+        }
+        DataSource::Npy { .. } | DataSource::Mmd { .. } => Ok(None),
+    }
+}
+
+fn synth_config(noise: bool) -> SynthConfig {
+    if noise { SynthConfig::default() } else { SynthConfig::clean() }
 }
 
 /// `n_clips` synthetic NTU-25 clips of `seq_len` frames, `(N, 3, T, 25)` in metres.
@@ -254,6 +328,17 @@ pub fn synthetic_choreography_windows(
     choreography_frames: usize,
     seq_len: usize,
 ) -> Result<Array4<f32>> {
+    Ok(choreography_windows(n_clips, seed, noise, choreography_frames, seq_len)?.0)
+}
+
+/// [`synthetic_choreography_windows`] with the action label of every frame `(N, T)`.
+fn choreography_windows(
+    n_clips: usize,
+    seed: u64,
+    noise: bool,
+    choreography_frames: usize,
+    seq_len: usize,
+) -> Result<(Array4<f32>, Array2<usize>)> {
     if seq_len == 0 || choreography_frames < seq_len {
         return Err(TrainError::config(
             "data.choreography_frames",
@@ -262,18 +347,23 @@ pub fn synthetic_choreography_windows(
     }
     let per_choreography = choreography_frames / seq_len;
     let n_choreographies = n_clips.div_ceil(per_choreography);
-    let config = if noise { SynthConfig::default() } else { SynthConfig::clean() };
-    let generator = SynthGenerator::new(config, seed);
-    let sequences: Vec<Array3<f32>> = (0..n_choreographies as u64)
+    let generator = SynthGenerator::new(synth_config(noise), seed);
+    let sequences: Vec<_> = (0..n_choreographies as u64)
         .into_par_iter()
-        .map(|i| generator.sequence(i, per_choreography * seq_len).data)
+        .map(|i| generator.sequence(i, per_choreography * seq_len))
         .collect();
-    let mut out = Array4::zeros((n_clips, 3, seq_len, sequences.first().map_or(25, |s| s.dim().2)));
-    for (slot, mut clip) in out.outer_iter_mut().enumerate() {
+    let n_joints = sequences.first().map_or(25, |s| s.data.dim().2);
+    let mut out = Array4::zeros((n_clips, 3, seq_len, n_joints));
+    let mut labels = Array2::zeros((n_clips, seq_len));
+    for (slot, (mut clip, mut clip_labels)) in out.outer_iter_mut().zip(labels.outer_iter_mut()).enumerate() {
         let (sequence, window) = (slot / per_choreography, slot % per_choreography);
-        clip.assign(&sequences[sequence].slice(s![.., window * seq_len..(window + 1) * seq_len, ..]));
+        let frames = window * seq_len..(window + 1) * seq_len;
+        clip.assign(&sequences[sequence].data.slice(s![.., frames.clone(), ..]));
+        for (slot_label, &label) in clip_labels.iter_mut().zip(&sequences[sequence].labels[frames]) {
+            *slot_label = label;
+        }
     }
-    Ok(out)
+    Ok((out, labels))
 }
 
 /// Cuts sequences `(C, T_i, V)` into consecutive windows of `seq_len` frames (a remainder shorter than

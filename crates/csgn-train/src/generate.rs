@@ -30,7 +30,7 @@ use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
 use csgn_nn::{Tensor, no_grad};
-use ndarray::{Array2, Array3, Array4, ArrayView3, Axis, s};
+use ndarray::{Array2, Array3, Array4, ArrayView2, ArrayView3, Axis, s};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -40,6 +40,7 @@ use crate::data::Normalizer;
 use crate::error::{Result, TrainError};
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
 use crate::run_folder::{load_newest_intact, read_normalizer, run_config};
+use crate::script::Script;
 use crate::trainer::{preflight, stream_seed};
 
 /// Latent steps per window core in windowed generation.
@@ -63,12 +64,30 @@ pub struct Model {
     normalizer: Normalizer,
     edge_margin: usize,
     skipped: Vec<(PathBuf, String)>,
+    classes: Vec<String>,
 }
 
 impl std::fmt::Debug for Model {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Model").field("model", &self.model).finish_non_exhaustive()
     }
+}
+
+/// What the sampled sequences show.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Request {
+    /// Any motion: a draw of the prior (a conditional model: sequence `i` of class `i mod K`).
+    Any,
+    /// One class throughout (conditional models).
+    Class(usize),
+    /// A script of actions, its transitions blended over `blend_steps` latent steps (conditional
+    /// models).
+    Script {
+        /// The script.
+        script: Script,
+        /// Latent steps over which each transition is blended.
+        blend_steps: usize,
+    },
 }
 
 /// The result of a prediction or completion.
@@ -87,16 +106,34 @@ pub struct Conditioned {
 
 /// Reads G (its moving average when the checkpoint holds one) and H from the checkpoint at `path`;
 /// every array is checked before any parameter changes, so a failed load changes nothing.
-fn load_networks(path: &Path, generator: &Generator, inverse: &Encoder) -> Result<()> {
+fn load_networks(path: &Path, generator: &Generator, inverse: &Encoder) -> Result<Vec<String>> {
     restore_networks(NpzBundle::load(path)?, generator, inverse)
 }
 
 /// What sampling reads of a checkpoint already read: G (its moving average when the checkpoint
 /// holds one) and H, every array checked before any parameter changes
-/// ([`checkpoint::restore_modules`]).
-pub fn restore_networks(mut bundle: NpzBundle, generator: &Generator, inverse: &Encoder) -> Result<()> {
+/// ([`checkpoint::restore_modules`]); returns the action classes a conditional model's checkpoint
+/// records (empty for an unconditional model; a conditional model without them is an error).
+pub fn restore_networks(
+    mut bundle: NpzBundle,
+    generator: &Generator,
+    inverse: &Encoder,
+) -> Result<Vec<String>> {
+    let classes = checkpoint::class_names(&mut bundle)?;
+    let expected = generator.config().classes;
+    if classes.len() != expected {
+        return Err(TrainError::BadData {
+            op: "checkpoint",
+            message: format!(
+                "{} records {} action classes, the run's model has {expected}",
+                bundle.path().display(),
+                classes.len()
+            ),
+        });
+    }
     let g = checkpoint::sampling_generator_prefix(&bundle);
-    checkpoint::restore_modules(&mut bundle, &[(g, generator), ("h", inverse)])
+    checkpoint::restore_modules(&mut bundle, &[(g, generator), ("h", inverse)])?;
+    Ok(classes)
 }
 
 impl Model {
@@ -114,21 +151,24 @@ impl Model {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let generator = Generator::new(&model, &pyramid, &mut rng)?;
         let inverse = Encoder::new(&model, &pyramid, EncoderHead::Inverse, &mut rng)?;
+        let mut classes = Vec::new();
         let skipped = match checkpoint {
             Some(path) => {
-                load_networks(path, &generator, &inverse)?;
+                classes = load_networks(path, &generator, &inverse)?;
                 Vec::new()
             }
             None => {
-                let (loaded, skipped) =
-                    load_newest_intact(run_dir, |path| load_networks(path, &generator, &inverse))?;
+                let (loaded, skipped) = load_newest_intact(run_dir, |path| {
+                    classes = load_networks(path, &generator, &inverse)?;
+                    Ok(())
+                })?;
                 if loaded.is_none() {
                     return Err(TrainError::NoCheckpoint { dir: run_dir.to_path_buf() });
                 }
                 skipped
             }
         };
-        let mut loaded = Model::from_parts(config, skeleton, generator, inverse, normalizer)?;
+        let mut loaded = Model::from_parts(config, skeleton, generator, inverse, normalizer, classes)?;
         loaded.skipped = skipped;
         Ok(loaded)
     }
@@ -138,15 +178,23 @@ impl Model {
         &self.skipped
     }
 
-    /// Builds a model from networks in memory (a trainer's), for tests and in-process use.
+    /// Builds a model from networks in memory (a trainer's), for tests and in-process use, with the
+    /// names of its action classes by label (empty for an unconditional model).
     pub fn from_parts(
         config: TrainConfig,
         skeleton: Skeleton,
         mut generator: Generator,
         inverse: Encoder,
         normalizer: Normalizer,
+        classes: Vec<String>,
     ) -> Result<Model> {
         let model = config.model.resolve()?;
+        if classes.len() != model.classes {
+            return Err(TrainError::config(
+                "model.classes",
+                format!("the model has {} action classes, {} names were given", model.classes, classes.len()),
+            ));
+        }
         generator.set_training(false);
         let prior = GpPrior::new(model.latent_channels, config.training.length_scale_rule())?;
         Ok(Model {
@@ -159,6 +207,7 @@ impl Model {
             normalizer,
             edge_margin: DEFAULT_EDGE_MARGIN,
             skipped: Vec::new(),
+            classes,
         })
     }
 
@@ -196,13 +245,26 @@ impl Model {
         self.model.temporal_kernel + 1
     }
 
-    /// `G(z)` for one latent `(C0, T0)`, `(C, T, V)` in network units, computed in overlapping windows.
+    /// `G(z)` for latents `(N, C0, T0)`, `(N, C, T, V)` in network units, computed in overlapping
+    /// windows. A conditional model makes the mean of its classes (uniform label weights); see
+    /// [`Model::decode_labelled`].
     pub fn decode(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
+        let weights = self.uniform_weights(z.shape()[0], z.shape()[2]);
+        self.decode_labelled(z, weights.as_ref().map(|w| w.view()))
+    }
+
+    /// [`Model::decode`] with the label weights `(N, K, T0)` of every latent step of a conditional
+    /// model (one-hot for one class; blended across a transition).
+    pub fn decode_labelled(
+        &self,
+        z: ArrayView3<'_, f32>,
+        weights: Option<ArrayView3<'_, f32>>,
+    ) -> Array4<f32> {
         let (n, _, t0) = z.dim();
         let factor = self.factor();
         let halo = self.halo();
         if t0 <= WINDOW_CORE + 2 * halo {
-            return self.decode_whole(z);
+            return self.decode_window(z, weights);
         }
         let channels = self.model.out_channels;
         let n_joints = self.skeleton.n_joints();
@@ -211,7 +273,10 @@ impl Model {
         while start < t0 {
             let end = (start + WINDOW_CORE).min(t0);
             let (lo, hi) = (start.saturating_sub(halo), (end + halo).min(t0));
-            let window = self.decode_whole(z.slice(s![.., .., lo..hi]));
+            let window = self.decode_window(
+                z.slice(s![.., .., lo..hi]),
+                weights.as_ref().map(|w| w.slice(s![.., .., lo..hi])),
+            );
             let core = window.slice(s![.., .., (start - lo) * factor..(end - lo) * factor, ..]);
             out.slice_mut(s![.., .., start * factor..end * factor, ..]).assign(&core);
             start = end;
@@ -219,10 +284,37 @@ impl Model {
         out
     }
 
-    /// `G(z)` for latents `(N, C0, T0)` in one pass, `(N, C, T, V)` in network units.
+    /// `G(z)` for latents `(N, C0, T0)` in one pass, `(N, C, T, V)` in network units (a conditional
+    /// model: the mean of its classes, as [`Model::decode`]).
     pub fn decode_whole(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
-        let x = no_grad(|| self.generator.forward(&Tensor::from_array(z.to_owned().into_dyn())));
+        let weights = self.uniform_weights(z.shape()[0], z.shape()[2]);
+        self.decode_window(z, weights.as_ref().map(|w| w.view()))
+    }
+
+    /// Uniform label weights `(n, K, t0)` of a conditional model (`None` for an unconditional one).
+    fn uniform_weights(&self, n: usize, t0: usize) -> Option<Array3<f32>> {
+        let k = self.classes.len();
+        self.is_conditional().then(|| Array3::from_elem((n, k, t0), 1.0 / k as f32))
+    }
+
+    /// `G(z)` (or `G(z, y)` with label weights `(N, K, T0)`) for latents `(N, C0, T0)` in one pass.
+    fn decode_window(&self, z: ArrayView3<'_, f32>, weights: Option<ArrayView3<'_, f32>>) -> Array4<f32> {
+        let z = Tensor::from_array(z.to_owned().into_dyn());
+        let x = no_grad(|| match weights {
+            Some(w) => self.generator.forward_labelled(&z, &Tensor::from_array(w.to_owned().into_dyn())),
+            None => self.generator.forward(&z),
+        });
         x.to_array().into_dimensionality().expect("the generator returns (N, C, T, V)")
+    }
+
+    /// Whether the model generates a requested action ([`Model::classes`]).
+    pub fn is_conditional(&self) -> bool {
+        !self.classes.is_empty()
+    }
+
+    /// The action classes of a conditional model, by label (empty for an unconditional one).
+    pub fn classes(&self) -> &[String] {
+        &self.classes
     }
 
     /// `H(x)` for sequences `(N, C, T, V)` in network units (`T` a multiple of the factor): `(N, C0, T0)`.
@@ -233,14 +325,78 @@ impl Model {
 
     /// Sequence `index` of a sampling run with `seed`: `(C, n_frames, V)` in data units. Any length
     /// works: the latent covers `ceil(n_frames / 16)` steps plus the edge margin on each side, and the
-    /// output is the `n_frames` frames after the leading margin.
+    /// output is the `n_frames` frames after the leading margin. A conditional model makes class
+    /// `index mod K` throughout ([`Model::sample_class`] asks for one).
     pub fn sample_one(&self, seed: u64, index: u64, n_frames: usize) -> Result<Array3<f32>> {
+        if self.is_conditional() {
+            let label = (index % self.classes.len() as u64) as usize;
+            return self.sample_class(seed, index, n_frames, label);
+        }
+        self.sample_weighted(seed, index, n_frames, None)
+    }
+
+    /// [`Model::sample_one`] of a conditional model asked for the class `label` at every step.
+    pub fn sample_class(&self, seed: u64, index: u64, n_frames: usize, label: usize) -> Result<Array3<f32>> {
+        let k = self.require_conditional()?;
+        if label >= k {
+            return Err(TrainError::BadData {
+                op: "class",
+                message: format!("label {label} is not below the {k} classes"),
+            });
+        }
+        let t0 = n_frames.div_ceil(self.factor()).max(1);
+        let mut weights = Array2::zeros((k, t0));
+        weights.row_mut(label).fill(1.0);
+        self.sample_weighted(seed, index, n_frames, Some(weights.view()))
+    }
+
+    /// Sequence `index` following `script` (its frames long) with transitions blended over
+    /// `blend_steps` latent steps ([`Script::step_weights`]): `(C, frames, V)` in data units.
+    pub fn sample_script(
+        &self,
+        seed: u64,
+        index: u64,
+        script: &Script,
+        blend_steps: usize,
+    ) -> Result<Array3<f32>> {
+        let k = self.require_conditional()?;
+        let weights = script.step_weights(k, self.factor(), blend_steps);
+        self.sample_weighted(seed, index, script.frames(), Some(weights.view()))
+    }
+
+    fn require_conditional(&self) -> Result<usize> {
+        if self.is_conditional() {
+            Ok(self.classes.len())
+        } else {
+            Err(TrainError::config(
+                "model.classes",
+                "this run's model is unconditional: it takes no class or script (train one with model.classes)",
+            ))
+        }
+    }
+
+    /// One sequence from latent `index` of `seed`, with label weights `(K, ceil(n_frames / 16))`
+    /// for a conditional model (extended over the edge margin by repeating the first and last step).
+    fn sample_weighted(
+        &self,
+        seed: u64,
+        index: u64,
+        n_frames: usize,
+        weights: Option<ArrayView2<'_, f32>>,
+    ) -> Result<Array3<f32>> {
         let t0 = n_frames.div_ceil(self.factor()).max(1);
         let margin = self.edge_margin;
         let z = self.sampler.sample_f32_batch(1, t0 + 2 * margin, stream_seed(seed, index))?;
+        let padded = weights.map(|w| {
+            Array3::from_shape_fn((1, w.nrows(), t0 + 2 * margin), |(_, c, j)| {
+                w[[c, j.saturating_sub(margin).min(w.ncols() - 1)]]
+            })
+        });
         let start = margin * self.factor();
-        let mut x =
-            self.decode(z.view()).index_axis_move(Axis(0), 0).slice_move(s![.., start..start + n_frames, ..]);
+        let mut x = self
+            .decode_labelled(z.view(), padded.as_ref().map(|p| p.view()))
+            .index_axis_move(Axis(0), 0)
+            .slice_move(s![.., start..start + n_frames, ..]);
         self.normalizer.denormalize_in_place(&mut x);
         Ok(x)
     }
@@ -253,16 +409,60 @@ impl Model {
         n: usize,
         n_frames: usize,
         seed: u64,
+        on_done: impl FnMut(usize),
+    ) -> Result<()> {
+        self.sample_requested_to_npy(path, n, n_frames, seed, &Request::Any, on_done)
+    }
+
+    /// Sequence `index` of `seed` showing `request`: `(C, T, V)` in data units, `T = n_frames`
+    /// except for a script, which sets its own length.
+    pub fn sample_requested(
+        &self,
+        seed: u64,
+        index: u64,
+        n_frames: usize,
+        request: &Request,
+    ) -> Result<Array3<f32>> {
+        match request {
+            Request::Any => self.sample_one(seed, index, n_frames),
+            Request::Class(label) => self.sample_class(seed, index, n_frames, *label),
+            Request::Script { script, blend_steps } => self.sample_script(seed, index, script, *blend_steps),
+        }
+    }
+
+    /// [`Model::sample_to_npy`] showing `request` (a script sets the frame count itself).
+    pub fn sample_requested_to_npy(
+        &self,
+        path: &Path,
+        n: usize,
+        n_frames: usize,
+        seed: u64,
+        request: &Request,
         mut on_done: impl FnMut(usize),
     ) -> Result<()> {
+        let n_frames = match request {
+            Request::Script { script, .. } => script.frames(),
+            Request::Any | Request::Class(_) => n_frames,
+        };
         let (c, v) = (self.model.out_channels, self.skeleton.n_joints());
         let mut writer = NpyWriter::create(path, &[n, c, n_frames, v])?;
         for i in 0..n {
-            let x = self.sample_one(seed, i as u64, n_frames)?;
+            let x = self.sample_requested(seed, i as u64, n_frames, request)?;
             writer.extend(x.iter().copied())?;
             on_done(i + 1);
         }
         Ok(writer.finish()?)
+    }
+
+    /// The class label each of `n` sequences of `request` shows (`None` for a script, whose label
+    /// changes, and for an unconditional model).
+    pub fn requested_labels(&self, n: usize, request: &Request) -> Option<Vec<usize>> {
+        match request {
+            _ if !self.is_conditional() => None,
+            Request::Any => Some((0..n).map(|i| i % self.classes.len()).collect()),
+            Request::Class(label) => Some(vec![*label; n]),
+            Request::Script { .. } => None,
+        }
     }
 
     fn check_sequence(&self, op: &'static str, x: ArrayView3<'_, f32>) -> Result<()> {

@@ -15,6 +15,8 @@
 //!   interrupted writes (CSGN and the baselines alike).
 //! - [`classifier_data`]: the evaluation classifier's training and held-out clips of a data spec.
 //! - [`diagnostics`]: bone-length consistency, joint speed and range of samples against the data.
+//! - [`script`]: scripts of actions (`wave:5s,squat:3s`) as label weights per latent step for a
+//!   conditional model.
 //! - [`generate`]: [`generate::Model`], a trained run for sampling (any length, windowed), prediction,
 //!   completion (eqs. 4 and 5) and interpolation.
 //!
@@ -46,6 +48,7 @@ mod penalty;
 pub mod progress;
 pub mod run_folder;
 mod run_loop;
+pub mod script;
 pub mod staging;
 pub mod trainer;
 

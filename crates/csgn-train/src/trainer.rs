@@ -24,7 +24,7 @@ use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Adam, AdamConfig, Optimizer};
 use csgn_nn::{Tensor, no_grad};
-use ndarray::{Array3, Array4, ArrayD, IxDyn};
+use ndarray::{Array2, Array3, Array4, ArrayD, IxDyn};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -277,6 +277,65 @@ pub(crate) fn scalar(t: &Tensor<f32>) -> f64 {
     f64::from(t.item())
 }
 
+/// The pool with the frame labels of its data, for a conditional model of `classes` classes; an
+/// unlabelled source or a class count that differs from the data's is a configuration error.
+fn with_frame_labels(config: &TrainConfig, classes: usize, pool: ClipPool) -> Result<ClipPool> {
+    if config.training.pack != 1 {
+        return Err(TrainError::config(
+            "model.classes",
+            "a conditional model needs training.pack = 1 (packed critic inputs would mix labels)",
+        ));
+    }
+    let Some(labels) = crate::data::frame_labels(&config.data.source, config.data.seq_len)? else {
+        return Err(TrainError::config(
+            "model.classes",
+            format!(
+                "the data source {} has no action labels; conditioning needs the synthetic or \
+                 synthetic-long source",
+                config.data.source.key()
+            ),
+        ));
+    };
+    if labels.classes.len() != classes {
+        return Err(TrainError::config(
+            "model.classes",
+            format!("the data has {} action classes, the model {classes}", labels.classes.len()),
+        ));
+    }
+    pool.with_labels(labels)
+}
+
+/// The labels of a conditional model's diagnostic sequences: sequence `i` of `n` is of class
+/// `i mod classes` at each of its `steps` latent steps.
+pub fn diagnostic_step_labels(n: usize, steps: usize, classes: usize) -> Array2<usize> {
+    Array2::from_shape_fn((n, steps), |(i, _)| i % classes.max(1))
+}
+
+/// `G(z)`, or `G(z, y)` for a conditional generator with the latent-step labels `steps` `(B, T0)`,
+/// padded by `margin` steps at each end to cover the latent's edge margin.
+fn generate_with(
+    generator: &Generator,
+    z: &Tensor<f32>,
+    steps: Option<&Array2<usize>>,
+    margin: usize,
+    classes: usize,
+) -> Tensor<f32> {
+    match steps {
+        Some(steps) => {
+            let padded = pad_step_labels(steps, margin);
+            let y = crate::model::one_hot(padded.view(), classes).expect("labels are checked");
+            generator.forward_labelled(z, &y)
+        }
+        None => generator.forward(z),
+    }
+}
+
+/// Latent-step labels `(B, T0)` with `margin` more steps at each end, repeating the first and last.
+fn pad_step_labels(steps: &Array2<usize>, margin: usize) -> Array2<usize> {
+    let (b, t) = steps.dim();
+    Array2::from_shape_fn((b, t + 2 * margin), |(i, j)| steps[[i, j.saturating_sub(margin).min(t - 1)]])
+}
+
 impl Trainer {
     /// A fresh run of `config`, initialised from its seed. With `run_dir = Some(dir)` the run folder
     /// is created (it must not hold a run already) and the configuration, command, normaliser and
@@ -352,6 +411,7 @@ impl Trainer {
 
     fn build(config: TrainConfig, run_dir: Option<PathBuf>, pool: ClipPool) -> Result<Trainer> {
         let model = config.model.resolve()?;
+        let pool = if model.classes > 0 { with_frame_labels(&config, model.classes, pool)? } else { pool };
         let skeleton = config.skeleton.build()?;
         let pyramid = GraphPyramid::build(&skeleton);
         let clips = pool.clips();
@@ -525,8 +585,40 @@ impl Trainer {
         z.slice(2, margin, margin + self.latent_len(), 1)
     }
 
-    fn real_batch(&mut self, batch: usize) -> Tensor<f32> {
-        Tensor::from_array(self.pool.sample_batch(batch, &mut self.rng).into_dyn())
+    /// A real batch and, for a conditional model, the labels of its latent steps `(B, T0)`.
+    fn real_labelled_batch(&mut self, batch: usize) -> (Tensor<f32>, Option<Array2<usize>>) {
+        let (clips, frame_labels) = self.pool.sample_labelled_batch(batch, &mut self.rng);
+        let steps = frame_labels.map(|labels| {
+            crate::model::pool_labels(labels.view(), self.model.temporal_factor())
+                .expect("training clips are a whole number of latent steps")
+        });
+        (Tensor::from_array(clips.into_dyn()), steps)
+    }
+
+    /// Labels for generated clips of a conditional model: the latent-step labels of `batch` real
+    /// clips drawn at random, so that generated label sequences (transitions included) follow the
+    /// data's; `None` for an unconditional model (which draws nothing).
+    fn fake_step_labels(&mut self, batch: usize) -> Option<Array2<usize>> {
+        if !self.generator.is_conditional() {
+            return None;
+        }
+        self.real_labelled_batch(batch).1
+    }
+
+    /// `G(z)`, or `G(z, y)` with the latent-step labels `steps` `(B, T0)` (padded over the edge margin).
+    fn generate(&self, generator: &Generator, z: &Tensor<f32>, steps: Option<&Array2<usize>>) -> Tensor<f32> {
+        generate_with(generator, z, steps, self.config.training.edge_margin, self.model.classes)
+    }
+
+    /// `D(x)`, or `D(x, y)` with the latent-step labels `steps` `(B, T0)`.
+    fn critic_value(&self, x: &Tensor<f32>, steps: Option<&Array2<usize>>) -> Tensor<f32> {
+        match steps {
+            Some(steps) => {
+                let y = crate::model::one_hot(steps.view(), self.model.classes).expect("labels are checked");
+                self.critic.forward_labelled(x, &y)
+            }
+            None => self.critic.forward(x),
+        }
     }
 
     /// The critic's inputs from clips `(B, C, T, V)`: under `training.critic_velocities` each clip's
@@ -557,9 +649,10 @@ impl Trainer {
     fn critic_step(&mut self) -> Result<(f64, f64, f64, f64)> {
         let t = &self.config.training;
         let (batch, gp_weight, gp_target) = (t.batch_size, t.gp_weight as f32, t.gp_target as f32);
-        let real = self.real_batch(batch);
+        // A conditional critic judges real clips and generated ones with the same labels.
+        let (real, steps) = self.real_labelled_batch(batch);
         let z = self.latent_batch(batch)?;
-        let fake = no_grad(|| self.clip_of(self.generator.forward(&z)));
+        let fake = no_grad(|| self.clip_of(self.generate(&self.generator, &z, steps.as_ref())));
         // One critic input per pack of `training.pack` clips: the penalty's interpolation weight and
         // gradient norm are per pack, and the gradient is taken with respect to the clips.
         let pack = self.config.training.pack;
@@ -570,7 +663,7 @@ impl Trainer {
         let one_minus = eps.mapv(|e| 1.0 - e);
         let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
         let x_hat = Tensor::parameter(mixed.to_array());
-        let critic = |x: &Tensor<f32>| self.critic.forward(&self.critic_input(x));
+        let critic = |x: &Tensor<f32>| self.critic_value(&self.critic_input(x), steps.as_ref());
         let objective = critic_objective(&critic, &real, &fake, &x_hat, groups, gp_target, gp_weight);
         let step = self.step + 1;
         let loss_value = finite(step, "critic loss", scalar(&objective.loss), &self.last_checkpoint)?;
@@ -586,8 +679,16 @@ impl Trainer {
         let (w_z, w_x) = (t.cycle_weight as f32, t.data_cycle_weight as f32);
         let mut loss = self.inverse.forward(fake).sub(&self.clip_latent(z)).abs().mean_all().mul_scalar(w_z);
         if w_x > 0.0 {
-            let real = self.real_batch(self.config.training.batch_size);
-            let rebuilt = self.generator.forward(&self.inverse.forward(&real));
+            let (real, steps) = self.real_labelled_batch(self.config.training.batch_size);
+            let z_real = self.inverse.forward(&real);
+            let rebuilt = match steps {
+                Some(steps) => {
+                    let y =
+                        crate::model::one_hot(steps.view(), self.model.classes).expect("labels are checked");
+                    self.generator.forward_labelled(&z_real, &y)
+                }
+                None => self.generator.forward(&z_real),
+            };
             loss = loss.add(&rebuilt.sub(&real).abs().mean_all().mul_scalar(w_x));
         }
         let value = finite(self.step.max(1), "cycle loss", scalar(&loss), &self.last_checkpoint)?;
@@ -629,8 +730,9 @@ impl Trainer {
         }
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
-        let fake = self.clip_of(self.generator.forward(&z));
-        let loss_g = self.critic.forward(&self.critic_input(&fake)).mean_all().neg();
+        let steps = self.fake_step_labels(batch);
+        let fake = self.clip_of(self.generate(&self.generator, &z, steps.as_ref()));
+        let loss_g = self.critic_value(&self.critic_input(&fake), steps.as_ref()).mean_all().neg();
         let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
         self.opt_g.step(&grads);
@@ -661,7 +763,8 @@ impl Trainer {
     pub fn inverse_step(&mut self) -> Result<f64> {
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
-        let fake = no_grad(|| self.clip_of(self.generator.forward(&z)));
+        let steps = self.fake_step_labels(batch);
+        let fake = no_grad(|| self.clip_of(self.generate(&self.generator, &z, steps.as_ref())));
         self.inverse_step += 1;
         self.inverse_update(&z, &fake)
     }
@@ -682,11 +785,28 @@ impl Trainer {
     }
 
     /// `G(z)` with batch normalisation in evaluation mode (running statistics), no gradient.
-    /// The moving average of G's weights is used when the run keeps one.
+    /// The moving average of G's weights is used when the run keeps one. A conditional model makes
+    /// sequence `i` of class `i mod K` throughout ([`diagnostic_step_labels`]).
     pub fn generate_eval(&mut self, z: Array3<f32>) -> Array4<f32> {
+        let steps = self.generator.is_conditional().then(|| {
+            let drawn = z.shape()[2];
+            diagnostic_step_labels(
+                z.shape()[0],
+                drawn - 2 * self.config.training.edge_margin,
+                self.model.classes,
+            )
+        });
+        self.generate_eval_labelled(z, steps.as_ref())
+    }
+
+    /// [`Trainer::generate_eval`] with the labels of the clip's latent steps `(N, T0)` (without the
+    /// edge margin) for a conditional model.
+    pub fn generate_eval_labelled(&mut self, z: Array3<f32>, steps: Option<&Array2<usize>>) -> Array4<f32> {
+        let (margin, classes) = (self.config.training.edge_margin, self.model.classes);
         let generator = self.generator_ema.as_mut().unwrap_or(&mut self.generator);
         generator.set_training(false);
-        let out = no_grad(|| generator.forward(&Tensor::from_array(z.into_dyn())));
+        let out =
+            no_grad(|| generate_with(generator, &Tensor::from_array(z.into_dyn()), steps, margin, classes));
         generator.set_training(true);
         out.to_array().into_dimensionality().expect("the generator returns (N, C, T, V)")
     }
@@ -708,15 +828,23 @@ impl Trainer {
     /// (network units): this critic's Wasserstein estimate for any set of samples.
     pub fn eval_wasserstein_of(&self, samples: Array4<f32>, n_real: usize) -> f64 {
         let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.config.run.seed, 3));
-        let real = self.pool.sample_batch(n_real, &mut rng);
+        let (real, real_labels) = self.pool.sample_labelled_batch(n_real, &mut rng);
+        let factor = self.model.temporal_factor();
+        let real_steps = real_labels.map(|l| {
+            crate::model::pool_labels(l.view(), factor).expect("training clips are whole latent steps")
+        });
+        let sample_steps = self.generator.is_conditional().then(|| {
+            diagnostic_step_labels(samples.shape()[0], samples.shape()[2] / factor, self.model.classes)
+        });
         // Whole packs only (`training.pack`).
         let pack = self.config.training.pack;
-        let d = |x: Array4<f32>| {
+        let d = |x: Array4<f32>, steps: Option<Array2<usize>>| {
             let whole = x.shape()[0] / pack * pack;
             let x = Tensor::from_array(x.slice_move(ndarray::s![..whole, .., .., ..]).into_dyn());
-            no_grad(|| scalar(&self.critic.forward(&self.critic_input(&x)).mean_all()))
+            let steps = steps.map(|s| s.slice_move(ndarray::s![..whole, ..]));
+            no_grad(|| scalar(&self.critic_value(&self.critic_input(&x), steps.as_ref()).mean_all()))
         };
-        d(real) - d(samples)
+        d(real, real_steps) - d(samples, sample_steps)
     }
 
     /// Writes a checkpoint of the current state into the run folder (atomically) and prunes old ones;
@@ -740,7 +868,8 @@ impl Trainer {
         ];
         let plain: Vec<checkpoint::PlainNet<'_>> =
             self.generator_ema.iter().map(|g| (checkpoint::G_EMA, g as &dyn Module<f32>)).collect();
-        checkpoint::save_with(path, &nets, &plain, &self.rng, self.step)
+        let classes = self.pool.labels().map_or(&[][..], |l| &l.classes[..]);
+        checkpoint::save_with(path, &nets, &plain, classes, &self.rng, self.step)
     }
 
     /// Restores networks, optimizers, random generator and step from a checkpoint.
@@ -752,6 +881,7 @@ impl Trainer {
     pub fn restore_checkpoint(&mut self, bundle: NpzBundle, path: &Path) -> Result<()> {
         let plain: Vec<checkpoint::PlainNet<'_>> =
             self.generator_ema.iter().map(|g| (checkpoint::G_EMA, g as &dyn Module<f32>)).collect();
+        let classes = self.pool.labels().map_or(Vec::new(), |l| l.classes.clone());
         let restored = checkpoint::restore_with(
             bundle,
             &mut [
@@ -760,6 +890,7 @@ impl Trainer {
                 ("h", &self.inverse, &mut self.opt_h),
             ],
             &plain,
+            &classes,
         )?;
         self.step = restored.step;
         self.rng = restored.rng;

@@ -5,6 +5,7 @@ use csgn_nn::Tensor;
 use csgn_nn::nn::{Linear, Module, Parameter, VertexMap, minibatch_stddev, prefixed};
 use rand::Rng;
 
+use super::conditioning::LabelEmbedding;
 use super::generator::{GraphUp, plan_blocks};
 use super::layers::StConv;
 use super::{Coarsening, GeneratorVariant, ModelConfig};
@@ -63,6 +64,7 @@ pub struct Encoder {
     input: StConv,
     blocks: Vec<EncoderBlock>,
     fc: Option<Linear<f32>>,
+    projection: Option<LabelEmbedding>,
     slope: f32,
     factor: usize,
     in_channels: usize,
@@ -132,11 +134,22 @@ impl Encoder {
             }
             EncoderHead::Inverse => None,
         };
+        // The projection of a conditional critic is drawn last, so that an unconditional critic's
+        // weights do not depend on conditioning.
+        let projection = match head {
+            EncoderHead::Critic { seq_len, .. } if config.classes > 0 => {
+                let (channels, steps) = (widths[n_blocks - 1], seq_len / factor);
+                let std = 1.0 / ((channels * steps) as f64).sqrt();
+                Some(LabelEmbedding::new(config.classes, channels, std, rng))
+            }
+            _ => None,
+        };
         Ok(Encoder {
             head,
             input,
             blocks,
             fc,
+            projection,
             slope: config.leaky_slope as f32,
             factor,
             in_channels: config.out_channels,
@@ -153,6 +166,28 @@ impl Encoder {
     /// Panics naming the shapes if `x` does not fit (wrong channels, or a length the critic's head or
     /// the temporal factor does not accept).
     pub fn forward(&self, x: &Tensor<f32>) -> Tensor<f32> {
+        assert!(
+            self.projection.is_none(),
+            "Encoder::forward: a conditional critic needs labels (Encoder::forward_labelled)"
+        );
+        self.forward_impl(x, None)
+    }
+
+    /// The value `D(x, y)` of a conditional critic ([`ModelConfig::classes`] > 0), a projection
+    /// discriminator (Miyato and Koyama, ICLR 2018): the unconditional value plus
+    /// `sum_t <W_D y_t, mean_v phi(x)_t>`, with `phi(x)` the last block's features `(C, T / 16, V')`
+    /// and `y` the one-hot labels `(N, K, T / 16)` of the latent steps.
+    pub fn forward_labelled(&self, x: &Tensor<f32>, labels: &Tensor<f32>) -> Tensor<f32> {
+        assert!(self.projection.is_some(), "Encoder::forward_labelled: the critic is unconditional");
+        self.forward_impl(x, Some(labels))
+    }
+
+    /// Whether the critic takes labels ([`Encoder::forward_labelled`]).
+    pub fn is_conditional(&self) -> bool {
+        self.projection.is_some()
+    }
+
+    fn forward_impl(&self, x: &Tensor<f32>, labels: Option<&Tensor<f32>>) -> Tensor<f32> {
         let [n_batch, c, t_len, _]: [usize; 4] = x.shape().try_into().unwrap_or_else(|_| {
             panic!("Encoder::forward: expected an (N, C, T, V) tensor, got {:?}", x.shape())
         });
@@ -181,11 +216,29 @@ impl Encoder {
                     "Encoder::forward: the critic takes {seq_len} frames, got {:?}",
                     x.shape()
                 );
+                let projected = match (&self.projection, labels) {
+                    (Some(projection), Some(labels)) => {
+                        let features = h.mean(&[3], false);
+                        assert_eq!(
+                            labels.shape(),
+                            [n_batch, projection.n_classes(), features.shape()[2]],
+                            "Encoder::forward_labelled: labels {:?} do not fit the critic's features {:?}",
+                            labels.shape(),
+                            features.shape()
+                        );
+                        Some(projection.forward(labels).mul(&features).sum(&[1, 2], false))
+                    }
+                    _ => None,
+                };
                 if minibatch_group > 0 {
                     h = minibatch_stddev(&h, minibatch_group);
                 }
                 let flat: usize = h.shape()[1..].iter().product();
-                fc.forward(&h.reshape(&[n_batch, flat])).reshape(&[n_batch])
+                let value = fc.forward(&h.reshape(&[n_batch, flat])).reshape(&[n_batch]);
+                match projected {
+                    Some(p) => value.add(&p),
+                    None => value,
+                }
             }
             _ => {
                 let [_, c0, t0, v]: [usize; 4] = h.shape().try_into().expect("4-D");
@@ -204,6 +257,9 @@ impl Module<f32> for Encoder {
         }
         if let Some(fc) = &self.fc {
             out.extend(prefixed("fc", fc.parameters()));
+        }
+        if let Some(projection) = &self.projection {
+            out.extend(prefixed("projection", projection.parameters()));
         }
         out
     }

@@ -8,6 +8,7 @@ use csgn_nn::nn::{
 use ndarray::{Array2, ArrayD, IxDyn};
 use rand::Rng;
 
+use super::conditioning::LabelEmbedding;
 use super::layers::StConv;
 use super::{GeneratorVariant, ModelConfig, OutputHead, TemporalUpsampling};
 use crate::error::{Result, TrainError};
@@ -116,6 +117,10 @@ struct GeneratorBlock {
     bn: BatchNorm<f32>,
 }
 
+/// Standard deviation of the initial class embedding of a conditional G: that of the GP latent, so
+/// that the label weighs as much as the latent from the first step.
+const LABEL_EMBEDDING_STD: f64 = 1.0;
+
 /// The CSGN generator: a latent sequence `(N, C0, T0)` to skeleton sequences `(N, C_out, T, V)` with
 /// `T = T0 * 2^(B - 1)` (`T / 16` latent steps in Table 1), values in `(-1, 1)` (tanh).
 ///
@@ -141,6 +146,7 @@ pub struct Generator {
     blocks: Vec<GeneratorBlock>,
     out: StConv,
     bones: Option<BoneHead>,
+    labels: Option<LabelEmbedding>,
     n_joints: usize,
 }
 
@@ -299,7 +305,10 @@ impl Generator {
                 weight.set(weight.tensor().to_array().mapv(|w| w * REST_INIT_GAIN));
             }
         }
-        Ok(Generator { config: config.clone(), plans, blocks, out, bones, n_joints })
+        // Drawn last, so that an unconditional generator's weights do not depend on conditioning.
+        let labels = (config.classes > 0)
+            .then(|| LabelEmbedding::new(config.classes, config.latent_channels, LABEL_EMBEDDING_STD, rng));
+        Ok(Generator { config: config.clone(), plans, blocks, out, bones, labels, n_joints })
     }
 
     /// The configuration.
@@ -368,6 +377,35 @@ impl Generator {
     ///
     /// Panics naming the shapes if `z` does not have `C0` channels.
     pub fn forward(&self, z: &Tensor<f32>) -> Tensor<f32> {
+        assert!(
+            self.labels.is_none(),
+            "Generator::forward: a conditional generator needs labels (Generator::forward_labelled)"
+        );
+        self.forward_impl(z, None)
+    }
+
+    /// `G(z, y)` of a conditional generator ([`ModelConfig::classes`] > 0): the class embedding of
+    /// the one-hot labels `y` `(N, K, T0)` is added to the latent `z` `(N, C0, T0)` at every step
+    /// ([`LabelEmbedding`]), then as [`Generator::forward`].
+    pub fn forward_labelled(&self, z: &Tensor<f32>, labels: &Tensor<f32>) -> Tensor<f32> {
+        let embedding =
+            self.labels.as_ref().expect("Generator::forward_labelled: the generator is unconditional");
+        assert_eq!(
+            labels.shape(),
+            [z.shape()[0], embedding.n_classes(), z.shape()[2]],
+            "Generator::forward_labelled: labels {:?} do not fit the latent {:?}",
+            labels.shape(),
+            z.shape()
+        );
+        self.forward_impl(z, Some(&embedding.forward(labels)))
+    }
+
+    /// Whether the generator takes labels ([`Generator::forward_labelled`]).
+    pub fn is_conditional(&self) -> bool {
+        self.labels.is_some()
+    }
+
+    fn forward_impl(&self, z: &Tensor<f32>, label_embedding: Option<&Tensor<f32>>) -> Tensor<f32> {
         let [n_batch, c0, t0]: [usize; 3] = z.shape().try_into().unwrap_or_else(|_| {
             panic!("Generator::forward: expected a latent (N, C0, T0), got {:?}", z.shape())
         });
@@ -379,6 +417,10 @@ impl Generator {
             self.config.latent_channels
         );
         let slope = self.config.leaky_slope as f32;
+        let z = match label_embedding {
+            Some(e) => z.add(e),
+            None => z.clone(),
+        };
         let mut x = z.reshape(&[n_batch, c0, t0, 1]);
         for block in &self.blocks {
             if let Some(up) = &block.temporal_up {
@@ -420,6 +462,9 @@ impl Module<f32> for Generator {
             out.extend(prefixed(&format!("blocks.{b}.bn"), block.bn.parameters()));
         }
         out.extend(prefixed("out", self.out.parameters()));
+        if let Some(labels) = &self.labels {
+            out.extend(prefixed("labels", labels.parameters()));
+        }
         out
     }
 

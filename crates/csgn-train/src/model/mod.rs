@@ -33,12 +33,14 @@
 //! 1-to-25 vertex expansion), and our ST-SGCN gives every one of the 25 joints its own weights from
 //! block 0 on (54M; the paper's 26.2M implies a lighter first block).
 
+mod conditioning;
 mod encoder;
 mod generator;
 mod layers;
 
 use serde::{Deserialize, Serialize};
 
+pub use conditioning::{LabelEmbedding, one_hot, pool_labels};
 pub use encoder::{Encoder, EncoderHead};
 pub use generator::{BlockPlan, Generator, GraphUp, bone_parents, plan_blocks};
 pub use layers::{SpatialConv, SpatialConvKind, StConv};
@@ -182,7 +184,20 @@ pub struct ModelConfig {
     /// How G's last layer becomes joint positions.
     #[serde(default)]
     pub output: OutputHead,
+    /// Action classes `K` of a conditional model: G adds a class embedding to the latent at every
+    /// step and the critic projects its features on the label ([`LabelEmbedding`]); 0: an
+    /// unconditional model, the paper. Left out of the serialised configuration when 0, so that run
+    /// hashes of older configurations do not change.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub classes: usize,
 }
+
+fn is_zero(value: &usize) -> bool {
+    *value == 0
+}
+
+/// The most action classes a conditional model takes.
+pub const MAX_CLASSES: usize = 10_000;
 
 /// The names accepted by [`ModelConfig::preset`].
 pub const PRESET_NAMES: [&str; 5] = ["paper-ntu", "paper-miku", "narrow", "small", "tiny"];
@@ -213,6 +228,7 @@ impl ModelConfig {
             critic_conv: SpatialConvKind::Shared,
             coarsening: Coarsening::Select,
             output: OutputHead::Coordinates,
+            classes: 0,
         };
         Ok(match name {
             "paper-ntu" => paper(3),
@@ -277,6 +293,12 @@ impl ModelConfig {
         let field = |name: &str| format!("model.{name}");
         if self.latent_channels == 0 {
             return Err(TrainError::config(field("latent_channels"), "must be at least 1"));
+        }
+        if self.classes == 1 || self.classes > MAX_CLASSES {
+            return Err(TrainError::config(
+                field("classes"),
+                format!("must be 0 (unconditional) or 2 to {MAX_CLASSES}, got {}", self.classes),
+            ));
         }
         if self.channels.is_empty() || self.channels.len() > 8 {
             return Err(TrainError::config(

@@ -1,0 +1,299 @@
+//! Action conditioning: the class embedding changes G's output and is a pure function of (latent,
+//! labels); the projection critic reads the labels; an unconditional model is unchanged by the
+//! option's existence; conditional training trains, resumes exactly and refuses unlabelled data.
+
+mod common;
+
+use std::fs;
+
+use anyhow::Result;
+use common::{TempDir, tiny_config};
+use csgn_graph::{GraphPyramid, Skeleton};
+use csgn_nn::nn::Module;
+use csgn_nn::{Tensor, no_grad};
+use csgn_train::config::TrainConfig;
+use csgn_train::data::DataSource;
+use csgn_train::generate::{Model, Request};
+use csgn_train::model::{Encoder, EncoderHead, Generator, ModelConfig, one_hot, pool_labels};
+use csgn_train::run_folder::files;
+use csgn_train::script::Script;
+use csgn_train::trainer::Trainer;
+use ndarray::{Array2, array};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn conditional_model(classes: usize) -> ModelConfig {
+    ModelConfig { classes, ..ModelConfig::preset("tiny").unwrap() }
+}
+
+fn labels(n: usize, steps: usize, class: usize) -> Tensor<f32> {
+    one_hot(Array2::from_elem((n, steps), class).view(), 12).unwrap()
+}
+
+fn values(t: &Tensor<f32>) -> Vec<u32> {
+    t.to_vec().iter().map(|v| v.to_bits()).collect()
+}
+
+#[test]
+fn the_label_changes_the_motion_and_the_output_is_a_function_of_latent_and_label() {
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let mut generator =
+        Generator::new(&conditional_model(12), &pyramid, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    generator.set_training(false);
+    let z = Tensor::<f32>::randn(&[2, 16, 2], &mut ChaCha8Rng::seed_from_u64(4));
+    let wave = no_grad(|| generator.forward_labelled(&z, &labels(2, 2, 0)));
+    let squat = no_grad(|| generator.forward_labelled(&z, &labels(2, 2, 2)));
+    let wave_again = no_grad(|| generator.forward_labelled(&z, &labels(2, 2, 0)));
+    assert_eq!(wave.shape(), &[2, 3, 32, 25]);
+    assert_eq!(values(&wave), values(&wave_again), "same latent and label, same motion");
+    let difference: f32 = wave.to_vec().iter().zip(squat.to_vec()).map(|(a, b)| (a - b).abs()).sum();
+    assert!(difference > 1e-3, "two labels gave the same motion (total difference {difference})");
+
+    // A label per latent step: changing only the second step's label leaves the frames far from
+    // it closer to the first motion than the frames near it.
+    let mixed = one_hot(array![[0, 2], [0, 2]].view(), 12).unwrap();
+    let switched = no_grad(|| generator.forward_labelled(&z, &mixed)).to_array();
+    let (wave, squat) = (wave.to_array(), squat.to_array());
+    let distance = |a: &ndarray::ArrayD<f32>, frames: std::ops::Range<usize>| -> f32 {
+        frames
+            .map(|t| {
+                (a.slice(ndarray::s![.., .., t, ..]).to_owned() - switched.slice(ndarray::s![.., .., t, ..]))
+                    .mapv(f32::abs)
+                    .sum()
+            })
+            .sum()
+    };
+    assert!(distance(&wave, 0..4) < distance(&wave, 28..32), "the first frames follow the first label");
+    assert!(distance(&squat, 28..32) < distance(&squat, 0..4), "the last frames follow the last label");
+}
+
+#[test]
+fn an_unconditional_model_is_what_it_was() {
+    // Conditioning's weights are drawn last, so every other weight of a conditional model equals the
+    // unconditional model's of the same seed, and the unconditional model has no label weights.
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let plain = Generator::new(&conditional_model(0), &pyramid, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+    let labelled =
+        Generator::new(&conditional_model(12), &pyramid, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+    let (p, l) = (plain.parameters(), labelled.parameters());
+    assert_eq!(l.len(), p.len() + 1);
+    assert_eq!(l.last().unwrap().0, "labels.weight");
+    assert_eq!(l.last().unwrap().1.shape(), vec![16, 12]);
+    for ((name_p, a), (name_l, b)) in p.iter().zip(&l) {
+        assert_eq!(name_p, name_l);
+        assert_eq!(values(&a.tensor()), values(&b.tensor()), "{name_p} depends on conditioning");
+    }
+    assert!(!plain.is_conditional() && labelled.is_conditional());
+    let text = TrainConfig::example().to_toml_string();
+    assert!(!text.contains("classes"), "an unconditional configuration serialises as before");
+}
+
+#[test]
+fn the_projection_critic_reads_the_labels() {
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let head = EncoderHead::Critic { seq_len: 32, minibatch_group: 0 };
+    let critic =
+        Encoder::new(&conditional_model(12), &pyramid, head, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
+    let plain =
+        Encoder::new(&conditional_model(0), &pyramid, head, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
+    let x = Tensor::<f32>::randn(&[3, 3, 32, 25], &mut ChaCha8Rng::seed_from_u64(7));
+    let a = no_grad(|| critic.forward_labelled(&x, &labels(3, 2, 1))).to_vec();
+    let b = no_grad(|| critic.forward_labelled(&x, &labels(3, 2, 5))).to_vec();
+    let unconditional = no_grad(|| plain.forward(&x)).to_vec();
+    assert_eq!(a.len(), 3);
+    assert!(a.iter().zip(&b).all(|(u, v)| (u - v).abs() > 1e-7), "{a:?} against {b:?}");
+    // The projection is added to the unconditional value: its weights at zero give that value.
+    critic.parameters().last().unwrap().1.set(ndarray::ArrayD::zeros(ndarray::IxDyn(&[32, 12])));
+    let zeroed = no_grad(|| critic.forward_labelled(&x, &labels(3, 2, 1))).to_vec();
+    for (z, u) in zeroed.iter().zip(&unconditional) {
+        assert!((z - u).abs() <= 1e-6 * u.abs().max(1.0), "{z} against {u}");
+    }
+}
+
+#[test]
+fn frame_labels_pool_to_latent_steps_by_majority() {
+    let pooled = pool_labels(array![[3, 3, 1, 1, 1, 2, 2, 4], [0, 1, 1, 0, 5, 5, 5, 5]].view(), 4).unwrap();
+    // A tie (3, 3, 1, 1) goes to the label that comes first.
+    assert_eq!(pooled, array![[3, 2], [0, 5]]);
+    assert!(pool_labels(array![[0, 0, 0]].view(), 2).unwrap_err().to_string().contains("3 frame labels"));
+    let error = one_hot(array![[0, 12]].view(), 12).unwrap_err().to_string();
+    assert!(error.contains("label 12") && error.contains("12 classes"), "{error}");
+}
+
+fn conditional_config(out: &std::path::Path, name: &str) -> TrainConfig {
+    let mut config = tiny_config(out, name);
+    config.model.classes = Some(12);
+    config.data.source =
+        DataSource::SyntheticLong { n_clips: 32, seed: 7, noise: false, choreography_frames: 256 };
+    config
+}
+
+#[test]
+fn conditional_training_trains_and_resumes_exactly() -> Result<()> {
+    let tmp = TempDir::new("conditional");
+    let mut straight_config = conditional_config(&tmp.0, "straight");
+    straight_config.training.steps = 4;
+    straight_config.training.checkpoint_every = 2;
+    let mut straight = Trainer::new(straight_config, Some(tmp.0.join("straight")), &[])?;
+    let logs = straight.run(false)?;
+    assert!(logs.iter().all(|l| l.critic_loss.is_finite() && l.generator_loss.is_finite()));
+    assert!(straight.generator().is_conditional() && straight.critic().is_conditional());
+
+    let dir = tmp.0.join("split");
+    let mut first_config = conditional_config(&tmp.0, "split");
+    first_config.training.steps = 2;
+    first_config.training.checkpoint_every = 2;
+    Trainer::new(first_config, Some(dir.clone()), &[])?.run(false)?;
+    let config_path = dir.join(files::CONFIG);
+    let mut config = TrainConfig::load(&config_path)?;
+    assert_eq!(config.model.classes, Some(12), "the run's configuration keeps the classes");
+    config.training.steps = 4;
+    fs::write(&config_path, config.to_toml_string())?;
+    let mut resumed = Trainer::resume(&dir)?;
+    resumed.run(false)?;
+    for ((name, a), (_, b)) in straight.generator().parameters().iter().zip(resumed.generator().parameters())
+    {
+        assert_eq!(values(&a.tensor()), values(&b.tensor()), "{name} differs after the resume");
+    }
+    for ((name, a), (_, b)) in straight.critic().parameters().iter().zip(resumed.critic().parameters()) {
+        assert_eq!(values(&a.tensor()), values(&b.tensor()), "critic {name} differs after the resume");
+    }
+    // Diagnostics run with the fixed labels of the diagnostic sequences.
+    assert!(straight.diagnostics()?.speed_mean.is_finite());
+    assert!(straight.eval_wasserstein(8)?.is_finite());
+    Ok(())
+}
+
+#[test]
+fn conditioning_needs_labelled_data_of_as_many_classes() {
+    let tmp = TempDir::new("conditional-errors");
+    let mut npy = conditional_config(&tmp.0, "npy");
+    let path = tmp.0.join("clips.npy");
+    let clips: Vec<f32> = (0..4 * 3 * 32 * 25).map(|i| (i as f32 * 0.01).sin()).collect();
+    csgn_data::npy::write_npy(&path, &[4, 3, 32, 25], &clips).unwrap();
+    npy.data.source = DataSource::Npy { path };
+    let error = Trainer::new(npy, None, &[]).unwrap_err().to_string();
+    assert!(error.contains("model.classes") && error.contains("no action labels"), "{error}");
+
+    let mut wrong = conditional_config(&tmp.0, "wrong");
+    wrong.model.classes = Some(5);
+    let error = Trainer::new(wrong, None, &[]).unwrap_err().to_string();
+    assert!(error.contains("12 action classes") && error.contains("the model 5"), "{error}");
+
+    let mut one = conditional_config(&tmp.0, "one");
+    one.model.classes = Some(1);
+    let error = Trainer::new(one, None, &[]).unwrap_err().to_string();
+    assert!(error.contains("model.classes"), "{error}");
+
+    let mut packed = conditional_config(&tmp.0, "packed");
+    packed.training.pack = 2;
+    let error = Trainer::new(packed, None, &[]).unwrap_err().to_string();
+    assert!(error.contains("training.pack"), "{error}");
+}
+
+#[test]
+fn scripts_parse_in_seconds_frames_and_json_and_errors_name_the_segment() {
+    let classes: Vec<String> =
+        ["wave", "walk_in_place", "squat", "jump"].iter().map(|s| s.to_string()).collect();
+    let script = Script::parse("wave:5s, squat:3s,jump:40", 30.0, &classes).unwrap();
+    let lengths: Vec<(usize, usize)> = script.segments.iter().map(|s| (s.label, s.frames)).collect();
+    assert_eq!(lengths, [(0, 150), (2, 90), (3, 40)]);
+    assert_eq!(script.starts(), [0, 150, 240]);
+    assert_eq!(script.frames(), 280);
+    let json = Script::parse(
+        r#"[{"class": "wave", "seconds": 5}, {"class": "2", "frames": 90}, {"class": "jump", "frames": 40}]"#,
+        30.0,
+        &classes,
+    )
+    .unwrap();
+    assert_eq!(json, script);
+
+    for (text, expected) in [
+        ("wave:5s,fly:2s", "unknown class \"fly\""),
+        ("wave:5s,squat", "segment 2 (\"squat\") is not CLASS:LENGTH"),
+        ("wave:0", "segment 1 (wave) has no frames"),
+        ("wave:xs", "segment 1: \"xs\" is not a duration"),
+        ("wave:5s,squat:99999999s", "segment 2"),
+        ("[{\"class\": \"wave\"}]", "exactly one of"),
+        ("", "not CLASS:LENGTH"),
+    ] {
+        let error = Script::parse(text, 30.0, &classes).unwrap_err().to_string();
+        assert!(error.contains(expected), "{text:?}: {error}");
+    }
+}
+
+#[test]
+fn a_script_blends_its_transitions_over_the_steps_asked() {
+    let classes: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
+    let script = Script::parse("a:64,b:64,c:32", 30.0, &classes).unwrap();
+    let hard = script.step_weights(3, 16, 0);
+    assert_eq!(hard.shape(), &[3, 10]);
+    let hard_labels: Vec<usize> =
+        hard.columns().into_iter().map(|c| c.iter().position(|&w| w == 1.0).unwrap()).collect();
+    assert_eq!(hard_labels, [0, 0, 0, 0, 1, 1, 1, 1, 2, 2]);
+    let blended = script.step_weights(3, 16, 4);
+    for column in blended.columns() {
+        assert!((column.sum() - 1.0).abs() < 1e-6, "weights sum to one");
+    }
+    // Four steps around the boundary at step 4: 1/8, 3/8, 5/8, 7/8 of the next class.
+    let next: Vec<f32> = (2..6).map(|j| blended[[1, j]]).collect();
+    assert_eq!(next, [0.125, 0.375, 0.625, 0.875]);
+    assert_eq!((blended[[0, 0]], blended[[0, 1]]), (1.0, 1.0));
+}
+
+#[test]
+fn a_conditional_model_samples_a_class_and_follows_a_script_frame_for_frame() -> Result<()> {
+    let tmp = TempDir::new("conditional-model");
+    let mut config = conditional_config(&tmp.0, "run");
+    config.training.steps = 2;
+    let mut trainer = Trainer::new(config.clone(), Some(tmp.0.join("run")), &[])?;
+    trainer.run(false)?;
+    let model = Model::load(&tmp.0.join("run"), None)?;
+    assert!(model.is_conditional());
+    assert_eq!(model.classes().len(), 12);
+    assert_eq!(model.classes()[0], "wave");
+
+    let wave = model.sample_class(3, 0, 80, 0)?;
+    let squat = model.sample_class(3, 0, 80, 2)?;
+    assert_eq!(wave.shape(), &[3, 80, 25]);
+    assert_eq!(wave, model.sample_class(3, 0, 80, 0)?, "a pure function of (seed, index, label)");
+    assert!((&wave - &squat).mapv(f32::abs).sum() > 1e-3, "two classes, the same motion");
+    assert_eq!(
+        model.sample_one(3, 2, 80)?,
+        model.sample_class(3, 2, 80, 2)?,
+        "sequence i shows class i mod K"
+    );
+
+    let script = Script::parse("wave:50,squat:30,jump:45", 30.0, model.classes())?;
+    let request = Request::Script { script: script.clone(), blend_steps: 2 };
+    let path = tmp.0.join("scripted.npy");
+    model.sample_requested_to_npy(&path, 2, 999, 5, &request, |_| {})?;
+    let written = csgn_data::npy::read_npy(&path)?;
+    assert_eq!(written.0, [2, 3, 125, 25], "the script sets the length: 50 + 30 + 45 frames");
+    assert_eq!(model.requested_labels(3, &Request::Class(4)), Some(vec![4, 4, 4]));
+    assert_eq!(model.requested_labels(3, &Request::Any), Some(vec![0, 1, 2]));
+    assert_eq!(model.requested_labels(3, &request), None);
+    let error = model.sample_class(3, 0, 80, 12).unwrap_err().to_string();
+    assert!(error.contains("label 12"), "{error}");
+    Ok(())
+}
+
+#[test]
+fn an_unconditional_model_refuses_classes_and_a_wrong_checkpoint_is_named() -> Result<()> {
+    let tmp = TempDir::new("unconditional-model");
+    let mut config = tiny_config(&tmp.0, "plain");
+    config.training.steps = 1;
+    Trainer::new(config, Some(tmp.0.join("plain")), &[])?.run(false)?;
+    let model = Model::load(&tmp.0.join("plain"), None)?;
+    assert!(!model.is_conditional() && model.requested_labels(2, &Request::Any).is_none());
+    let error = model.sample_class(0, 0, 32, 0).unwrap_err().to_string();
+    assert!(error.contains("unconditional"), "{error}");
+
+    // A conditional run's configuration pointed at an unconditional checkpoint: named, not loaded.
+    let mut conditional = TrainConfig::load(&tmp.0.join("plain").join(files::CONFIG))?;
+    conditional.model.classes = Some(12);
+    fs::write(tmp.0.join("plain").join(files::CONFIG), conditional.to_toml_string())?;
+    let error = Model::load(&tmp.0.join("plain"), None).unwrap_err().to_string();
+    assert!(error.contains("action classes"), "{error}");
+    Ok(())
+}
