@@ -25,7 +25,7 @@ fn ntu_skeleton_files_to_scored_and_rendered_samples() {
     assert!(stdout.contains("frames before zero padding: min 30, mean 45.0, max 60"), "{stdout}");
 
     // Body 0 of the two samples (30 and 60 frames) gives 1 + 3 clips of 16 frames.
-    let source = DataSource::Npy { path: train_data.clone().into() };
+    let source = DataSource::Npy { path: train_data.clone().into(), labels: None };
     let config = tiny_config(&tmp.0, "run", source, 16, 2, 2);
     let config_path = write_config(&tmp, "ntu.toml", &config);
     ok(&["train", "--config", &config_path, "--no-progress"]);

@@ -321,7 +321,7 @@ fn from_sequences(
         description,
         skeleton,
         skeleton_section,
-        generator_source: DataSource::Npy { path },
+        generator_source: DataSource::Npy { path, labels: None },
         classifier_train: ClipDataset::new(format!("{key}-classifier"), train, train_labels, n_classes)?,
         calibration: CalibrationSource::HeldOut(held.clone()),
         held_out: ClipDataset::new(format!("{key}-held-out"), held, held_labels, n_classes)?,

@@ -107,7 +107,7 @@ fn mmd_folders_split_each_piece_in_halves_and_label_clips_by_piece() -> Result<(
     assert_eq!(data.space.generator_channels(), 4);
 
     // Generators: the first halves only, as quaternions in consecutive windows of the clip length.
-    let DataSource::Npy { path } = &data.generator_source else { panic!("{:?}", data.generator_source) };
+    let DataSource::Npy { path, .. } = &data.generator_source else { panic!("{:?}", data.generator_source) };
     let (shape, values) = csgn_data::npy::read_npy(path)?;
     let (half, len) = (PIECE_FRAMES / 2, settings.seq_len);
     let per_piece = half / len;

@@ -85,7 +85,7 @@ fn raw_and_preprocessed_ntu_folders_split_by_subject_and_train() -> Result<()> {
     assert_eq!(data.skeleton.n_joints(), 25);
     assert_eq!(data.skeleton_section.name, "ntu25");
     // Generators get the training part only, cut into windows of the scale's clip length.
-    let DataSource::Npy { path } = &data.generator_source else { panic!("{:?}", data.generator_source) };
+    let DataSource::Npy { path, .. } = &data.generator_source else { panic!("{:?}", data.generator_source) };
     let (shape, values) = csgn_data::npy::read_npy(path)?;
     let windows_per_sequence = TRAIN_FRAMES / settings.seq_len;
     assert_eq!(shape, [N_TRAIN * windows_per_sequence, 3, settings.seq_len, 25]);

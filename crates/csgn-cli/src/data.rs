@@ -7,12 +7,11 @@ use clap::{Args, Subcommand, ValueEnum};
 use csgn_data::npy::{self, NpyWriter};
 use csgn_data::ntu::{Benchmark, BodyOrder};
 use csgn_data::stgcn::{self, ImportConfig};
-use csgn_data::synth::{SYNTH_FPS, SynthAction, SynthConfig, SynthGenerator};
+use csgn_data::synth::{SYNTH_FPS, SynthAction, SynthConfig, SynthGenerator, SynthLabelFile};
 use csgn_train::progress::Progress;
 use csgn_train::staging::StagedOutput;
 use ndarray::{Array3, s};
 use rayon::prelude::*;
-use serde::Serialize;
 
 /// The long help of `csgn data convert-ntu`.
 const CONVERT_NTU_HELP: &str = "Convert a folder of raw NTU RGB+D .skeleton files (named like S001C002P003R002A013.skeleton) \
@@ -446,21 +445,6 @@ pub struct SynthArgs {
     pub no_progress: bool,
 }
 
-/// The JSON label file of `csgn data synth` (format `csgn-synth/1`).
-#[derive(Debug, Serialize)]
-struct SynthLabels {
-    format: &'static str,
-    seed: u64,
-    clean: bool,
-    long: bool,
-    fps: f64,
-    classes: Vec<&'static str>,
-    names: Vec<String>,
-    labels: Vec<usize>,
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    frame_labels: Vec<Vec<usize>>,
-}
-
 fn run_synth(args: &SynthArgs) -> Result<()> {
     if args.clips == 0 || args.frames == 0 {
         bail!("--clips and --frames must be positive");
@@ -476,13 +460,13 @@ fn run_synth(args: &SynthArgs) -> Result<()> {
     let mut writer = NpyWriter::create(&data_path, &shape)?;
     let offset: u64 = if args.role == RoleArg::Classifier { 1 << 40 } else { 0 };
     let bar = progress_bar(args.clips as u64, args.no_progress, "synth", "clips");
-    let mut labels = SynthLabels {
-        format: "csgn-synth/1",
+    let mut labels = SynthLabelFile {
+        format: SynthLabelFile::FORMAT.to_string(),
         seed: args.seed,
         clean: args.clean,
         long: args.long,
         fps: SYNTH_FPS,
-        classes: SynthAction::ALL.iter().map(|a| a.name()).collect(),
+        classes: SynthAction::ALL.iter().map(|a| a.name().to_string()).collect(),
         names: Vec::with_capacity(args.clips),
         labels: Vec::with_capacity(args.clips),
         frame_labels: Vec::new(),

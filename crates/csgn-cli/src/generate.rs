@@ -50,6 +50,29 @@ pub struct EdgeMarginArg {
     pub edge_margin: usize,
 }
 
+/// The action a conditional model is asked for where no script gives one.
+#[derive(Debug, Args)]
+pub struct ClassArg {
+    /// Conditional models: the action, by name or label (default: the mean of the classes).
+    #[arg(long = "class", value_name = "CLASS")]
+    pub class: Option<String>,
+}
+
+impl ClassArg {
+    /// `model` asked for this class.
+    fn apply(&self, model: Model, run_dir: &Path) -> Result<Model> {
+        let Some(class) = &self.class else { return Ok(model) };
+        if !model.is_conditional() {
+            bail!(
+                "{} is an unconditional model: --class needs one trained with model.classes",
+                run_dir.display()
+            );
+        }
+        let label = csgn_train::script::class_label(class, model.classes())?;
+        Ok(model.with_class(Some(label))?)
+    }
+}
+
 /// Generate skeleton sequences of any length from a trained run.
 #[derive(Debug, Args)]
 #[command(
@@ -130,6 +153,9 @@ pub struct PredictArgs {
     /// Seed of the conditional latent draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The action of a conditional model.
+    #[command(flatten)]
+    pub class: ClassArg,
     /// The edge margin.
     #[command(flatten)]
     pub margin: EdgeMarginArg,
@@ -163,6 +189,9 @@ pub struct CompleteArgs {
     /// Seed of the conditional latent draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The action of a conditional model.
+    #[command(flatten)]
+    pub class: ClassArg,
     /// The edge margin.
     #[command(flatten)]
     pub margin: EdgeMarginArg,
@@ -200,6 +229,9 @@ pub struct InterpolateArgs {
     /// Number of interpolation steps (both ends included).
     #[arg(long, default_value_t = 5)]
     pub steps: usize,
+    /// The action of a conditional model.
+    #[command(flatten)]
+    pub class: ClassArg,
     /// Output .npy file.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -310,7 +342,7 @@ fn run_sample_baseline(args: &SampleArgs) -> Result<()> {
 
 /// Runs `csgn predict`.
 pub fn run_predict(args: &PredictArgs) -> Result<()> {
-    let model = load_model(&args.run_dir, None, Some(&args.margin))?;
+    let model = args.class.apply(load_model(&args.run_dir, None, Some(&args.margin))?, &args.run_dir)?;
     let mut given = args.given.load()?;
     if let Some(observed) = args.observed {
         if observed == 0 || observed > given.shape()[1] {
@@ -346,7 +378,7 @@ pub fn parse_range(text: &str) -> Result<Range<usize>> {
 
 /// Runs `csgn complete`.
 pub fn run_complete(args: &CompleteArgs) -> Result<()> {
-    let model = load_model(&args.run_dir, None, Some(&args.margin))?;
+    let model = args.class.apply(load_model(&args.run_dir, None, Some(&args.margin))?, &args.run_dir)?;
     let given = args.given.load()?;
     let ranges = args.keep.iter().map(|r| parse_range(r)).collect::<Result<Vec<_>>>()?;
     let result = model.complete(given.view(), &ranges, args.k, args.seed)?;
@@ -363,7 +395,7 @@ pub fn run_complete(args: &CompleteArgs) -> Result<()> {
 
 /// Runs `csgn interpolate`.
 pub fn run_interpolate(args: &InterpolateArgs) -> Result<()> {
-    let model = load_model(&args.run_dir, None, None)?;
+    let model = args.class.apply(load_model(&args.run_dir, None, None)?, &args.run_dir)?;
     let synth = SynthGenerator::new(SynthConfig::clean(), 7);
     let pick = |file: &Option<PathBuf>, clip: Option<u64>, name: &str| -> Result<Array3<f32>> {
         match (file, clip) {

@@ -1,7 +1,7 @@
 //! `csgn render`: animated GIFs, frame strips and HTML players of skeleton sequences (csgn-viz).
 
 use std::ops::Range;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::eval::skeleton_by_name;
 use anyhow::{Context, Result, bail};
@@ -21,8 +21,9 @@ follows the extension of --out: .gif, .png or .html.\n\n\
 Each --input is a float32 or float64 .npy in data units (metres for NTU): (N, C, T, V) as `csgn sample` \
 and `csgn data convert-bvh` write, one (C, T, V) sequence, or (N, C, T, V, M) as `csgn data convert-ntu` \
 writes (body 0 of each sample is drawn, its zero padding removed). --n takes the first N sequences of each file; give --input several times to put \
-real and generated side by side, and name them with --labels (one per file, comma-separated). \
-C = 3 is joint positions. C = 4 is mmd46 local quaternions (x, y, z, w), turned into positions by forward \
+real and generated side by side, and name them with --labels (one per file, comma-separated). A file \
+that `csgn sample --class` of a conditional model wrote has its classes beside it (<file>.labels.txt); \
+each panel's name then says its class. C = 3 is joint positions. C = 4 is mmd46 local quaternions (x, y, z, w), turned into positions by forward \
 kinematics with the rest offsets of --model M.pmd and the centre at its rest position; (4, 46, T) and \
 (3, 46, T) files of `csgn data convert-mmd` work too. NaN coordinates are drawn as missing joints.\n\n\
 The camera orbits the data: --camera AZ,EL in degrees (default: 180,10 for NTU, the Kinect's own view; \
@@ -196,8 +197,12 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             eprintln!("csgn render: {note}");
         }
         let several = read.sequences.len() > 1;
+        let classes = sequence_classes(path)?;
         for (seq_idx, positions) in read.sequences.into_iter().enumerate() {
-            let label = if several { format!("{base} #{seq_idx}") } else { base.clone() };
+            let mut label = if several { format!("{base} #{seq_idx}") } else { base.clone() };
+            if let Some(class) = classes.as_ref().and_then(|c| c.get(seq_idx)) {
+                label = format!("{label}: {class}");
+            }
             sequences.push((label, positions));
         }
     }
@@ -311,4 +316,15 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
         _ => bail!("--out {out}: the extension must be .gif (animation), .png (strip) or .html (player)"),
     }
     Ok(())
+}
+
+/// The class of every sequence of `input` that `csgn sample` of a conditional model wrote beside it
+/// (`<input>.labels.txt`, one class per line), or `None` when there is no such file.
+fn sequence_classes(input: &Path) -> Result<Option<Vec<String>>> {
+    let path = input.with_extension("labels.txt");
+    match std::fs::read_to_string(&path) {
+        Ok(text) => Ok(Some(text.lines().map(str::to_string).collect())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(anyhow::anyhow!("cannot read {}: {e}", path.display())),
+    }
 }

@@ -195,6 +195,50 @@ impl SynthConfig {
     }
 }
 
+/// The label file that `csgn data synth` writes beside its data (`PREFIX_label.json`, format
+/// `csgn-synth/1`): the generator's settings, the class names, and per sample its name, its label
+/// and, for long choreographies, the label of every frame.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SynthLabelFile {
+    /// Always `"csgn-synth/1"`.
+    pub format: String,
+    /// The generator's seed.
+    pub seed: u64,
+    /// Exact forward kinematics (no sensor noise).
+    pub clean: bool,
+    /// Long choreographies rather than single-action clips.
+    pub long: bool,
+    /// Frames per second.
+    pub fps: f64,
+    /// The class names, by label.
+    pub classes: Vec<String>,
+    /// Sample names.
+    pub names: Vec<String>,
+    /// The label of each sample (of a choreography: its first frame's).
+    pub labels: Vec<usize>,
+    /// The label of every frame of each choreography (empty for clips).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub frame_labels: Vec<Vec<usize>>,
+}
+
+impl SynthLabelFile {
+    /// The format name.
+    pub const FORMAT: &'static str = "csgn-synth/1";
+
+    /// Reads a `csgn-synth/1` label file; errors name the file.
+    pub fn read(path: impl AsRef<std::path::Path>) -> crate::error::Result<SynthLabelFile> {
+        use crate::error::DataError;
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, "read", e))?;
+        let file: SynthLabelFile = serde_json::from_str(&text)
+            .map_err(|e| DataError::format(path, format!("not a csgn-synth/1 label file: {e}")))?;
+        if file.format != Self::FORMAT {
+            return Err(DataError::format(path, format!("format `{}` is not csgn-synth/1", file.format)));
+        }
+        Ok(file)
+    }
+}
+
 /// A short labelled clip.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SynthClip {

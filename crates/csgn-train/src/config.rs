@@ -41,7 +41,8 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
 source = "synthetic"           # or "npy" with path = "clips.npy" holding (N, C, T, V) or the
                                # (N, C, T, V, M) of `csgn data convert-ntu` (body 0), or
                                # "synthetic-long": windows of choreographies in which the action
-                               # changes (add choreography_frames = 256)
+                               # changes (add choreography_frames = 256); a .npy may name its
+                               # label file (labels = "train_label.json") for model.classes
 n_clips = 512
 seed = 7
 noise = false

@@ -66,6 +66,13 @@ pub enum DataSource {
     Npy {
         /// The file.
         path: PathBuf,
+        /// The action labels of its samples, for conditional training (`model.classes`): the
+        /// `{part}_label.json` of `csgn data convert-ntu` (format `csgn-ntu/1`, one label per sample;
+        /// NTU's classes are named `A001`, `A002`, ...) or the `PREFIX_label.json` of
+        /// `csgn data synth` (format `csgn-synth/1`, with class names and, for `--long`, a label
+        /// per frame). Left out of the serialised configuration when unset.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        labels: Option<PathBuf>,
     },
     /// A folder written by `csgn data convert-mmd` (csgn-mmd's `index.json`): the `(4, 46, T)`
     /// quaternions of every motion as `(4, T, 46)` training channels, each sequence cut into
@@ -114,7 +121,10 @@ impl DataSource {
                 "synthetic-long-{n_clips}-{seed}-{}-{choreography_frames}",
                 if *noise { "noisy" } else { "clean" }
             ),
-            DataSource::Npy { path } => format!("npy:{}", path.display()),
+            DataSource::Npy { path, labels: None } => format!("npy:{}", path.display()),
+            DataSource::Npy { path, labels: Some(labels) } => {
+                format!("npy:{}+labels:{}", path.display(), labels.display())
+            }
             DataSource::Mmd { path } => format!("mmd:{}", path.display()),
         }
     }
@@ -122,20 +132,43 @@ impl DataSource {
 
 /// The clips of `source` in data units, `(N, C, seq_len, V)`, before normalisation.
 pub fn raw_clips(source: &DataSource, seq_len: usize) -> Result<Array4<f32>> {
+    Ok(raw_labelled_clips(source, seq_len)?.0)
+}
+
+/// [`raw_clips`] with the action label of every frame when the source has labels: the synthetic
+/// clips' actions, the synthetic choreographies' current action per frame, and a `.npy` file's
+/// label file ([`DataSource::Npy`]'s `labels`).
+pub fn raw_labelled_clips(source: &DataSource, seq_len: usize) -> Result<(Array4<f32>, Option<FrameLabels>)> {
+    let synth_classes = || SynthAction::ALL.iter().map(|a| a.name().to_string()).collect();
     match source {
         DataSource::Synthetic { n_clips, seed, noise } => {
             let clips = synthetic_clips(*n_clips, *seed, *noise, seq_len);
             check_values(clips.view(), |i| format!("synthetic clip {i} (seed {seed})"))?;
-            Ok(clips)
+            let generator = SynthGenerator::new(synth_config(*noise), *seed);
+            let labels =
+                Array2::from_shape_fn((*n_clips, seq_len), |(i, _)| generator.clip_action(i as u64).label());
+            Ok((clips, Some(FrameLabels { labels, classes: synth_classes() })))
         }
         DataSource::SyntheticLong { n_clips, seed, noise, choreography_frames } => {
-            let clips =
-                synthetic_choreography_windows(*n_clips, *seed, *noise, *choreography_frames, seq_len)?;
+            let (clips, labels) =
+                choreography_windows(*n_clips, *seed, *noise, *choreography_frames, seq_len)?;
             check_values(clips.view(), |i| format!("synthetic choreography window {i} (seed {seed})"))?;
-            Ok(clips)
+            Ok((clips, Some(FrameLabels { labels, classes: synth_classes() })))
         }
-        DataSource::Npy { path } => npy_clips(path, seq_len),
-        DataSource::Mmd { path } => mmd_clips(path, seq_len),
+        DataSource::Npy { path, labels } => {
+            let sequences = npy_sequences(path)?;
+            let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|sequence| sequence.view()).collect();
+            let clips = windows(&views, seq_len, &path.display().to_string())?;
+            let labels = match labels {
+                Some(label_path) => {
+                    let lengths: Vec<usize> = sequences.iter().map(|s| s.shape()[1]).collect();
+                    Some(crate::labels::window_labels(label_path, &lengths, seq_len)?)
+                }
+                None => None,
+            };
+            Ok((clips, labels))
+        }
+        DataSource::Mmd { path } => Ok((mmd_clips(path, seq_len)?, None)),
     }
 }
 
@@ -176,17 +209,27 @@ pub struct FrameLabels {
 }
 
 impl ClipPool {
-    /// Loads or generates the clips of `source`, `seq_len` frames each, and normalises them with a
-    /// normaliser fitted on them (centring from [`DataSource::centring`]).
+    /// Loads or generates the clips of `source`, `seq_len` frames each, with their frame labels when
+    /// the source has them, and normalises them with a normaliser fitted on them (centring from
+    /// [`DataSource::centring`]).
     pub fn load(source: &DataSource, seq_len: usize) -> Result<ClipPool> {
-        let raw = raw_clips(source, seq_len)?;
+        let (raw, labels) = raw_labelled_clips(source, seq_len)?;
         let centring = source.centring(raw.shape()[1]);
-        ClipPool::from_raw_with(raw, centring).map_err(|e| match e {
+        let pool = ClipPool::from_raw_with(raw, centring).map_err(|e| match e {
             TrainError::BadData { op, message } => {
                 TrainError::BadData { op, message: format!("{}: {message}", source.key()) }
             }
             other => other,
-        })
+        })?;
+        pool.with_optional_labels(labels)
+    }
+
+    /// The pool with `labels` when there are any.
+    pub fn with_optional_labels(self, labels: Option<FrameLabels>) -> Result<ClipPool> {
+        match labels {
+            Some(labels) => self.with_labels(labels),
+            None => Ok(self),
+        }
     }
 
     /// Normalises clips `(N, C, T, V)` in data units, fitting a new [`Normalizer`] on joint 0:
@@ -282,26 +325,6 @@ impl ClipPool {
     /// The frame labels, when the pool has them.
     pub fn labels(&self) -> Option<&FrameLabels> {
         self.labels.as_ref()
-    }
-}
-
-/// The action label of every frame of the clips of `source` (as [`raw_clips`] cuts them), for
-/// conditional training: the synthetic clips' actions and the synthetic choreographies' current
-/// action per frame. `None` for sources without labels (files).
-pub fn frame_labels(source: &DataSource, seq_len: usize) -> Result<Option<FrameLabels>> {
-    let classes = || SynthAction::ALL.iter().map(|a| a.name().to_string()).collect();
-    match source {
-        DataSource::Synthetic { n_clips, seed, noise } => {
-            let generator = SynthGenerator::new(synth_config(*noise), *seed);
-            let labels =
-                Array2::from_shape_fn((*n_clips, seq_len), |(i, _)| generator.clip_action(i as u64).label());
-            Ok(Some(FrameLabels { labels, classes: classes() }))
-        }
-        DataSource::SyntheticLong { n_clips, seed, noise, choreography_frames } => {
-            let (_, labels) = choreography_windows(*n_clips, *seed, *noise, *choreography_frames, seq_len)?;
-            Ok(Some(FrameLabels { labels, classes: classes() }))
-        }
-        DataSource::Npy { .. } | DataSource::Mmd { .. } => Ok(None),
     }
 }
 
@@ -410,6 +433,14 @@ fn windows(sequences: &[ArrayView3<'_, f32>], seq_len: usize, what: &str) -> Res
 /// Reads clips from a float32 or float64 `.npy` file, `(N, C, T, V)` or ST-GCN's `(N, C, T, V, M)`
 /// (body 0 of each sample, without its zero padding), cut into windows of `seq_len` frames.
 pub fn npy_clips(path: &Path, seq_len: usize) -> Result<Array4<f32>> {
+    let sequences = npy_sequences(path)?;
+    let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|sequence| sequence.view()).collect();
+    windows(&views, seq_len, &path.display().to_string())
+}
+
+/// The sequences `(C, T_i, V)` of a `.npy` file of `(N, C, T, V)` clips or of ST-GCN's
+/// `(N, C, T, V, M)` samples (body 0 of each, without its zero padding), every value checked.
+fn npy_sequences(path: &Path) -> Result<Vec<Array3<f32>>> {
     let bad = |message: String| TrainError::BadData {
         op: "data.path",
         message: format!("{}: {message}", path.display()),
@@ -438,8 +469,7 @@ pub fn npy_clips(path: &Path, seq_len: usize) -> Result<Array4<f32>> {
             return Err(bad(format!("sample {index} holds {value}")));
         }
     }
-    let views: Vec<ArrayView3<'_, f32>> = sequences.iter().map(|sequence| sequence.view()).collect();
-    windows(&views, seq_len, &path.display().to_string())
+    Ok(sequences)
 }
 
 /// The sequences of a folder converted by `csgn data convert-mmd`: its index and every motion's

@@ -65,6 +65,7 @@ pub struct Model {
     edge_margin: usize,
     skipped: Vec<(PathBuf, String)>,
     classes: Vec<String>,
+    class: Option<usize>,
 }
 
 impl std::fmt::Debug for Model {
@@ -208,6 +209,7 @@ impl Model {
             edge_margin: DEFAULT_EDGE_MARGIN,
             skipped: Vec::new(),
             classes,
+            class: None,
         })
     }
 
@@ -246,8 +248,8 @@ impl Model {
     }
 
     /// `G(z)` for latents `(N, C0, T0)`, `(N, C, T, V)` in network units, computed in overlapping
-    /// windows. A conditional model makes the mean of its classes (uniform label weights); see
-    /// [`Model::decode_labelled`].
+    /// windows. A conditional model makes the class of [`Model::with_class`], or else the mean of its
+    /// classes (uniform label weights); see [`Model::decode_labelled`].
     pub fn decode(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
         let weights = self.uniform_weights(z.shape()[0], z.shape()[2]);
         self.decode_labelled(z, weights.as_ref().map(|w| w.view()))
@@ -291,10 +293,31 @@ impl Model {
         self.decode_window(z, weights.as_ref().map(|w| w.view()))
     }
 
-    /// Uniform label weights `(n, K, t0)` of a conditional model (`None` for an unconditional one).
+    /// The label weights `(n, K, t0)` that [`Model::decode`] gives a conditional model: one-hot for
+    /// the class of [`Model::with_class`], else uniform (`None` for an unconditional model).
     fn uniform_weights(&self, n: usize, t0: usize) -> Option<Array3<f32>> {
         let k = self.classes.len();
-        self.is_conditional().then(|| Array3::from_elem((n, k, t0), 1.0 / k as f32))
+        self.is_conditional().then(|| match self.class {
+            Some(label) => Array3::from_shape_fn((n, k, t0), |(_, c, _)| if c == label { 1.0 } else { 0.0 }),
+            None => Array3::from_elem((n, k, t0), 1.0 / k as f32),
+        })
+    }
+
+    /// The same conditional model asked for the class `label` wherever no labels are given:
+    /// [`Model::decode`], and so prediction, completion and interpolation (`None`: the mean of the
+    /// classes). An unconditional model, or a label out of range, is an error.
+    pub fn with_class(mut self, label: Option<usize>) -> Result<Model> {
+        if let Some(label) = label {
+            let k = self.require_conditional()?;
+            if label >= k {
+                return Err(TrainError::BadData {
+                    op: "class",
+                    message: format!("label {label} is not below the {k} classes"),
+                });
+            }
+        }
+        self.class = label;
+        Ok(self)
     }
 
     /// `G(z)` (or `G(z, y)` with label weights `(N, K, T0)`) for latents `(N, C0, T0)` in one pass.

@@ -13,6 +13,8 @@
 //! - [`checkpoint`]: the checkpoint file format.
 //! - [`run_folder`]: a run folder's files, logs, checkpoint pointer and pruning, and recovery from
 //!   interrupted writes (CSGN and the baselines alike).
+//! - [`labels`]: the action labels of a `.npy` training file from its label file, for conditional
+//!   training.
 //! - [`classifier_data`]: the evaluation classifier's training and held-out clips of a data spec.
 //! - [`diagnostics`]: bone-length consistency, joint speed and range of samples against the data.
 //! - [`script`]: scripts of actions (`wave:5s,squat:3s`) as label weights per latent step for a
@@ -43,6 +45,7 @@ pub mod data;
 pub mod diagnostics;
 pub mod error;
 pub mod generate;
+pub mod labels;
 pub mod model;
 mod penalty;
 pub mod progress;

@@ -338,14 +338,16 @@ pub(crate) fn commit_checkpoint(
     Ok(path)
 }
 
-/// The clip pool of a resumed run: the training data of `source` with the normaliser the run saved,
+/// The clip pool of a resumed run: the training data of `source` (with its frame labels, if any) with
+/// the normaliser the run saved,
 /// or, when it stopped before writing one, the normaliser fitted as the fresh run fitted it.
 pub(crate) fn resume_pool(run_dir: &Path, source: &DataSource, seq_len: usize) -> Result<ClipPool> {
-    let raw = crate::data::raw_clips(source, seq_len)?;
-    if run_dir.join(files::NORMALIZER).exists() {
-        ClipPool::with_normalizer(raw, read_normalizer(run_dir)?)
+    let (raw, labels) = crate::data::raw_labelled_clips(source, seq_len)?;
+    let pool = if run_dir.join(files::NORMALIZER).exists() {
+        ClipPool::with_normalizer(raw, read_normalizer(run_dir)?)?
     } else {
         let centring = source.centring(raw.shape()[1]);
-        ClipPool::from_raw_with(raw, centring)
-    }
+        ClipPool::from_raw_with(raw, centring)?
+    };
+    pool.with_optional_labels(labels)
 }

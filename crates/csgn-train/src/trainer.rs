@@ -277,21 +277,21 @@ pub(crate) fn scalar(t: &Tensor<f32>) -> f64 {
     f64::from(t.item())
 }
 
-/// The pool with the frame labels of its data, for a conditional model of `classes` classes; an
-/// unlabelled source or a class count that differs from the data's is a configuration error.
-fn with_frame_labels(config: &TrainConfig, classes: usize, pool: ClipPool) -> Result<ClipPool> {
+/// The pool of a conditional model of `classes` classes: its data must have frame labels of as many
+/// classes (else a configuration error naming `model.classes`).
+fn check_frame_labels(config: &TrainConfig, classes: usize, pool: ClipPool) -> Result<ClipPool> {
     if config.training.pack != 1 {
         return Err(TrainError::config(
             "model.classes",
             "a conditional model needs training.pack = 1 (packed critic inputs would mix labels)",
         ));
     }
-    let Some(labels) = crate::data::frame_labels(&config.data.source, config.data.seq_len)? else {
+    let Some(labels) = pool.labels() else {
         return Err(TrainError::config(
             "model.classes",
             format!(
                 "the data source {} has no action labels; conditioning needs the synthetic or \
-                 synthetic-long source",
+                 synthetic-long source, or data.labels beside a .npy file",
                 config.data.source.key()
             ),
         ));
@@ -302,7 +302,7 @@ fn with_frame_labels(config: &TrainConfig, classes: usize, pool: ClipPool) -> Re
             format!("the data has {} action classes, the model {classes}", labels.classes.len()),
         ));
     }
-    pool.with_labels(labels)
+    Ok(pool)
 }
 
 /// The labels of a conditional model's diagnostic sequences: sequence `i` of `n` is of class
@@ -411,7 +411,7 @@ impl Trainer {
 
     fn build(config: TrainConfig, run_dir: Option<PathBuf>, pool: ClipPool) -> Result<Trainer> {
         let model = config.model.resolve()?;
-        let pool = if model.classes > 0 { with_frame_labels(&config, model.classes, pool)? } else { pool };
+        let pool = if model.classes > 0 { check_frame_labels(&config, model.classes, pool)? } else { pool };
         let skeleton = config.skeleton.build()?;
         let pyramid = GraphPyramid::build(&skeleton);
         let clips = pool.clips();
@@ -487,6 +487,14 @@ impl Trainer {
             resume_report: None,
             velocity_scale,
         })
+    }
+
+    /// The action classes of a conditional model, by label (empty for an unconditional one).
+    pub fn class_names(&self) -> &[String] {
+        match self.pool.labels() {
+            Some(labels) if self.model.classes > 0 => &labels.classes,
+            _ => &[],
+        }
     }
 
     /// The configuration.
@@ -588,7 +596,7 @@ impl Trainer {
     /// A real batch and, for a conditional model, the labels of its latent steps `(B, T0)`.
     fn real_labelled_batch(&mut self, batch: usize) -> (Tensor<f32>, Option<Array2<usize>>) {
         let (clips, frame_labels) = self.pool.sample_labelled_batch(batch, &mut self.rng);
-        let steps = frame_labels.map(|labels| {
+        let steps = frame_labels.filter(|_| self.model.classes > 0).map(|labels| {
             crate::model::pool_labels(labels.view(), self.model.temporal_factor())
                 .expect("training clips are a whole number of latent steps")
         });
@@ -868,8 +876,7 @@ impl Trainer {
         ];
         let plain: Vec<checkpoint::PlainNet<'_>> =
             self.generator_ema.iter().map(|g| (checkpoint::G_EMA, g as &dyn Module<f32>)).collect();
-        let classes = self.pool.labels().map_or(&[][..], |l| &l.classes[..]);
-        checkpoint::save_with(path, &nets, &plain, classes, &self.rng, self.step)
+        checkpoint::save_with(path, &nets, &plain, self.class_names(), &self.rng, self.step)
     }
 
     /// Restores networks, optimizers, random generator and step from a checkpoint.
@@ -881,7 +888,7 @@ impl Trainer {
     pub fn restore_checkpoint(&mut self, bundle: NpzBundle, path: &Path) -> Result<()> {
         let plain: Vec<checkpoint::PlainNet<'_>> =
             self.generator_ema.iter().map(|g| (checkpoint::G_EMA, g as &dyn Module<f32>)).collect();
-        let classes = self.pool.labels().map_or(Vec::new(), |l| l.classes.clone());
+        let classes = self.class_names().to_vec();
         let restored = checkpoint::restore_with(
             bundle,
             &mut [

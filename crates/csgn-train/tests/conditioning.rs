@@ -14,6 +14,7 @@ use csgn_nn::{Tensor, no_grad};
 use csgn_train::config::TrainConfig;
 use csgn_train::data::DataSource;
 use csgn_train::generate::{Model, Request};
+use csgn_train::labels::window_labels;
 use csgn_train::model::{Encoder, EncoderHead, Generator, ModelConfig, one_hot, pool_labels};
 use csgn_train::run_folder::files;
 use csgn_train::script::Script;
@@ -171,7 +172,7 @@ fn conditioning_needs_labelled_data_of_as_many_classes() {
     let path = tmp.0.join("clips.npy");
     let clips: Vec<f32> = (0..4 * 3 * 32 * 25).map(|i| (i as f32 * 0.01).sin()).collect();
     csgn_data::npy::write_npy(&path, &[4, 3, 32, 25], &clips).unwrap();
-    npy.data.source = DataSource::Npy { path };
+    npy.data.source = DataSource::Npy { path, labels: None };
     let error = Trainer::new(npy, None, &[]).unwrap_err().to_string();
     assert!(error.contains("model.classes") && error.contains("no action labels"), "{error}");
 
@@ -286,6 +287,10 @@ fn an_unconditional_model_refuses_classes_and_a_wrong_checkpoint_is_named() -> R
     Trainer::new(config, Some(tmp.0.join("plain")), &[])?.run(false)?;
     let model = Model::load(&tmp.0.join("plain"), None)?;
     assert!(!model.is_conditional() && model.requested_labels(2, &Request::Any).is_none());
+    // The synthetic data has labels, but an unconditional run's checkpoint records no classes.
+    let checkpoint =
+        csgn_nn::io::NpzBundle::load(csgn_train::run_folder::latest_checkpoint(&tmp.0.join("plain"))?)?;
+    assert!(checkpoint.get(csgn_train::checkpoint::CLASSES).is_none());
     let error = model.sample_class(0, 0, 32, 0).unwrap_err().to_string();
     assert!(error.contains("unconditional"), "{error}");
 
@@ -295,5 +300,60 @@ fn an_unconditional_model_refuses_classes_and_a_wrong_checkpoint_is_named() -> R
     fs::write(tmp.0.join("plain").join(files::CONFIG), conditional.to_toml_string())?;
     let error = Model::load(&tmp.0.join("plain"), None).unwrap_err().to_string();
     assert!(error.contains("action classes"), "{error}");
+    Ok(())
+}
+
+#[test]
+fn label_files_beside_a_npy_label_its_training_windows() -> Result<()> {
+    let tmp = TempDir::new("label-files");
+    let synth = tmp.0.join("train_label.json");
+    let frame_labels: Vec<Vec<usize>> = vec![(0..40).map(|f| usize::from(f >= 20)).collect(), vec![2; 70]];
+    let file = serde_json::json!({
+        "format": "csgn-synth/1", "seed": 1, "clean": true, "long": true, "fps": 30.0,
+        "classes": ["wave", "walk", "squat"], "names": ["a", "b"], "labels": [0, 2], "frame_labels": frame_labels,
+    });
+    fs::write(&synth, file.to_string())?;
+    // Samples of 40 and 70 frames make 1 + 2 windows of 32 frames.
+    let labels = window_labels(&synth, &[40, 70], 32)?;
+    assert_eq!(labels.classes, ["wave", "walk", "squat"]);
+    assert_eq!(labels.labels.dim(), (3, 32));
+    assert_eq!(labels.labels.row(0).iter().filter(|&&l| l == 1).count(), 12, "frames 20..32 are walking");
+    assert!(labels.labels.row(2).iter().all(|&l| l == 2));
+
+    let ntu = tmp.0.join("ntu_label.json");
+    let file = serde_json::json!({
+        "format": "csgn-ntu/1", "benchmark": "xsub", "part": "train", "max_frames": 300, "max_bodies": 2,
+        "body_order": "file", "names": ["S001C001P001R001A004", "S018C001P001R001A062"], "labels": [3, 61],
+        "frames": [40, 70], "bodies": [1, 1],
+    });
+    fs::write(&ntu, file.to_string())?;
+    let labels = window_labels(&ntu, &[40, 70], 32)?;
+    assert_eq!((labels.classes.len(), labels.classes[61].as_str()), (120, "A062"));
+    assert_eq!(labels.labels.column(0).to_vec(), [3, 61, 61]);
+
+    let error = window_labels(&ntu, &[40, 70, 50], 32).unwrap_err().to_string();
+    assert!(error.contains("ntu_label.json") && error.contains("2 labels for 3 samples"), "{error}");
+    fs::write(tmp.0.join("other.json"), r#"{"format": "other"}"#)?;
+    let error = window_labels(&tmp.0.join("other.json"), &[40], 32).unwrap_err().to_string();
+    assert!(error.contains("neither a csgn-ntu/1 nor a csgn-synth/1"), "{error}");
+
+    // A conditional run on a .npy file with its label file.
+    let path = tmp.0.join("clips.npy");
+    let values: Vec<f32> = (0..2 * 3 * 64 * 25).map(|i| ((i % 997) as f32 * 0.013).sin() * 0.3).collect();
+    csgn_data::npy::write_npy(&path, &[2, 3, 64, 25], &values)?;
+    let synth_file = serde_json::json!({
+        "format": "csgn-synth/1", "seed": 1, "clean": true, "long": false, "fps": 30.0,
+        "classes": ["wave", "walk", "squat"], "names": ["a", "b"], "labels": [0, 2],
+    });
+    fs::write(&synth, synth_file.to_string())?;
+    let mut config = tiny_config(&tmp.0, "npy");
+    config.model.classes = Some(3);
+    config.data.source = DataSource::Npy { path, labels: Some(synth.clone()) };
+    config.training.batch_size = 4;
+    config.training.steps = 1;
+    let mut trainer = Trainer::new(config, Some(tmp.0.join("npy")), &[])?;
+    trainer.run(false)?;
+    assert_eq!(trainer.class_names(), ["wave", "walk", "squat"]);
+    assert_eq!(Model::load(&tmp.0.join("npy"), None)?.classes(), ["wave", "walk", "squat"]);
     Ok(())
 }

@@ -16,7 +16,9 @@ fn a_nan_in_a_npy_file_is_named_once_with_the_file_and_sample() -> Result<()> {
         bad[[2, 0, 5, 3]] = value;
         let path = tmp.0.join("clips.npy");
         csgn_data::npy::write_npy(&path, bad.shape(), bad.as_slice().unwrap())?;
-        let message = ClipPool::load(&DataSource::Npy { path: path.clone() }, 32).unwrap_err().to_string();
+        let message = ClipPool::load(&DataSource::Npy { path: path.clone(), labels: None }, 32)
+            .unwrap_err()
+            .to_string();
         assert!(message.contains("clips.npy: sample 2 holds"), "{message}");
         assert!(message.contains(&format!("{word} at channel 0, frame 5, joint 3")), "{message}");
         assert!(!message.contains("Normalizer::fit: Normalizer::fit"), "{message}");

@@ -277,7 +277,7 @@ fn a_packed_critic_reads_pairs_of_clips_and_trains() -> Result<()> {
     let clips = ndarray::Array4::<f32>::from_shape_fn((8, 3, 32, 25), |(n, c, _, v)| (n + c + v) as f32);
     let path = tmp.0.join("still.npy");
     csgn_data::npy::write_npy(&path, clips.shape(), clips.as_slice().unwrap())?;
-    still.data.source = csgn_train::data::DataSource::Npy { path };
+    still.data.source = csgn_train::data::DataSource::Npy { path, labels: None };
     let error = Trainer::new(still, None, &[]).unwrap_err().to_string();
     assert!(error.contains("critic_velocities") && error.contains("do not move"), "{error}");
     Ok(())
