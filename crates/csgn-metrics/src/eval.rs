@@ -7,6 +7,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::conditional::{
+    ConditionalScores, DiversityConfig, LabelledFeatures, conditional_scores, flatten_snippets, repeat_labels,
+};
 use crate::error::{MetricsError, Result, first_non_finite};
 use crate::protocol::{Protocol, ProtocolScores, SnippetConfig, cut_snippets, score_protocol};
 use crate::stats::FeatureStats;
@@ -206,6 +209,9 @@ pub struct Report {
     pub real_samples: usize,
     /// The scores, in protocol order.
     pub scores: Vec<ProtocolScores>,
+    /// The conditional metrics of labelled samples ([`score_conditional`]), when labels were given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conditional: Option<ConditionalReport>,
 }
 
 impl Report {
@@ -229,6 +235,10 @@ impl Report {
             out.push_str(&format!("| {} ", cell(self.score(protocol).map(|s| s.inception))));
         }
         out.push_str("|\n");
+        if let Some(conditional) = &self.conditional {
+            out.push('\n');
+            out.push_str(&conditional.to_markdown(method));
+        }
         out
     }
 
@@ -236,6 +246,162 @@ impl Report {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a report serialises")
     }
+}
+
+/// Labelled snippets of real data through the classifier: the reference row of a
+/// [`ConditionalReport`] and the real side of its FID per class.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledSnippets {
+    /// Features `(S, D)`.
+    pub features: Array2<f64>,
+    /// Class probabilities `(S, K)`.
+    pub probabilities: Array2<f64>,
+    /// The label of every snippet.
+    pub labels: Vec<usize>,
+}
+
+/// The conditional metrics of a [`Report`]: the generated samples and, when given, the held-out real
+/// data as the reference row, both scored by [`conditional_scores`] on snippets (every snippet of a
+/// sequence carries the sequence's label).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConditionalReport {
+    /// Class names by index (empty: classes are shown by index).
+    pub class_names: Vec<String>,
+    /// The pair counts and seed of diversity and multimodality.
+    pub config: DiversityConfig,
+    /// The generated samples, with FID per class against the real snippets when those were given.
+    pub generated: ConditionalScores,
+    /// The real reference (no FID per class: it is the other side).
+    pub real: Option<ConditionalScores>,
+}
+
+impl ConditionalReport {
+    /// The name of class `class`: its entry in [`ConditionalReport::class_names`], else its index.
+    pub fn class_name(&self, class: usize) -> String {
+        self.class_names.get(class).cloned().unwrap_or_else(|| class.to_string())
+    }
+
+    /// Markdown: one row per scored set (`method`, then `real (held-out)`) with top-1 and top-5
+    /// accuracy, diversity and multimodality with the pairs used, and the mean FID per class; then
+    /// the FID of every class and the classes left out.
+    pub fn to_markdown(&self, method: &str) -> String {
+        let mut out = String::new();
+        out.push_str("| Labelled | Top-1 | Top-5 | Diversity (pairs) | Multimodality (pairs per class) | FID per class (mean) |\n");
+        out.push_str("|---|---:|---:|---:|---:|---:|\n");
+        out.push_str(&conditional_row(method, &self.generated));
+        if let Some(real) = &self.real {
+            out.push_str(&conditional_row("real (held-out)", real));
+        }
+        for (name, scores) in std::iter::once((method, &self.generated))
+            .chain(self.real.as_ref().map(|real| ("real (held-out)", real)))
+        {
+            let skipped = &scores.multimodality.skipped_classes;
+            if !skipped.is_empty() {
+                let names: Vec<String> = skipped.iter().map(|&c| self.class_name(c)).collect();
+                out.push_str(&format!(
+                    "\n{name}: multimodality leaves out classes with fewer than 2 samples: {}.\n",
+                    names.join(", ")
+                ));
+            }
+        }
+        if let Some(per_class) = &self.generated.fid_per_class {
+            out.push_str("\n| Class | FID | Generated | Real |\n|---|---:|---:|---:|\n");
+            for class in &per_class.classes {
+                out.push_str(&format!(
+                    "| {} | {:.2} | {} | {} |\n",
+                    self.class_name(class.class),
+                    class.fid,
+                    class.generated,
+                    class.real
+                ));
+            }
+            if !per_class.skipped.is_empty() {
+                let names: Vec<String> = per_class
+                    .skipped
+                    .iter()
+                    .map(|c| {
+                        format!("{} ({} generated, {} real)", self.class_name(c.class), c.generated, c.real)
+                    })
+                    .collect();
+                out.push_str(&format!(
+                    "\nFID per class leaves out classes with fewer than {} samples on a side: {}.\n",
+                    per_class.min_samples,
+                    names.join(", ")
+                ));
+            }
+        }
+        out
+    }
+}
+
+/// A distance for the conditional table: 3 decimals, or 4 significant digits in scientific notation
+/// when that would hide it (feature scales differ between classifiers).
+fn distance_cell(value: f64) -> String {
+    if value == 0.0 || (1e-2..1e5).contains(&value.abs()) {
+        format!("{value:.3}")
+    } else {
+        format!("{value:.3e}")
+    }
+}
+
+/// One row of [`ConditionalReport::to_markdown`].
+fn conditional_row(name: &str, scores: &ConditionalScores) -> String {
+    let multimodality = &scores.multimodality;
+    let pair_counts: Vec<usize> = multimodality.classes.iter().map(|c| c.pairs).collect();
+    let per_class = match (pair_counts.iter().min(), pair_counts.iter().max()) {
+        (Some(low), Some(high)) if low == high => format!("{low} × {} classes", pair_counts.len()),
+        (Some(low), Some(high)) => format!("{low}–{high} × {} classes", pair_counts.len()),
+        _ => "no class".to_string(),
+    };
+    let fid = scores
+        .fid_per_class
+        .as_ref()
+        .and_then(|f| f.mean.map(|mean| format!("{mean:.2} ({} classes)", f.classes.len())))
+        .unwrap_or_else(|| "—".to_string());
+    format!(
+        "| {name} | {:.1}% | {:.1}% | {} ({}) | {} ({per_class}) | {fid} |\n",
+        scores.accuracy.top1 * 100.0,
+        scores.accuracy.top5 * 100.0,
+        distance_cell(scores.diversity.value),
+        scores.diversity.pairs,
+        multimodality.value.map_or("—".to_string(), distance_cell),
+    )
+}
+
+/// The conditional metrics of labelled generated sequences: every classified snippet of sequence `n`
+/// ([`SnippetFeatures`]; all `M`, or the first when short is the sole protocol) carries
+/// `sequence_labels[n]`, and [`conditional_scores`] scores the snippet rows, with FID per class against
+/// `real` when it is given; `real` is scored the same way as the reference row. `class_names` (may
+/// be empty) names the classes in the Markdown.
+///
+/// Errors: a label count other than the sequences (`labels: 5 labels for 6 sequences`), labels not
+/// below the classifier's classes, too few samples, or non-finite values.
+pub fn score_conditional(
+    snippets: &SnippetFeatures,
+    sequence_labels: &[usize],
+    real: Option<&LabelledSnippets>,
+    class_names: Vec<String>,
+    config: &DiversityConfig,
+) -> Result<ConditionalReport> {
+    const OP: &str = "score_conditional";
+    let (n_sequences, used, _) = snippets.features.dim();
+    if sequence_labels.len() != n_sequences {
+        return Err(MetricsError::invalid(
+            OP,
+            "labels",
+            format!("{} labels for {n_sequences} sequences", sequence_labels.len()),
+        ));
+    }
+    let features = flatten_snippets(snippets.features.view());
+    let probabilities = flatten_snippets(snippets.probabilities.view());
+    let labels = repeat_labels(sequence_labels, used);
+    let reference =
+        real.map(|r| LabelledFeatures { features: r.features.view(), labels: r.labels.as_slice() });
+    let generated = conditional_scores(features.view(), probabilities.view(), &labels, reference, config)?;
+    let real = real
+        .map(|r| conditional_scores(r.features.view(), r.probabilities.view(), &r.labels, None, config))
+        .transpose()?;
+    Ok(ConditionalReport { class_names, config: *config, generated, real })
 }
 
 /// The classifier's view of `N` generated sequences cut into `M` snippets: per-snippet features
@@ -375,6 +541,7 @@ pub fn score_features(
         classifier: snippets.classifier.clone(),
         real_samples: real.n_samples,
         scores,
+        conditional: None,
     })
 }
 

@@ -12,6 +12,9 @@
 //!   halves: [`snippet_features`] (the classifier) and [`score_features`] (the protocols).
 //! - [`bootstrap`]: percentile bootstrap intervals of every protocol's FID and IS over the generated
 //!   sequences, and the bias-corrected FID_inf of Chong and Forsyth (CVPR 2020).
+//! - [`conditional`]: the metrics of action-conditioned generation (Action2Motion, ACM MM 2020;
+//!   ACTOR, ICCV 2021): recognition accuracy, diversity and multimodality with their pair counts, FID
+//!   per class, and for scripted sequences per-segment accuracy and transition smoothness.
 //! - [`cache`]: real-data statistics cached in a file keyed by dataset and classifier;
 //!   [`checkpoint`]: classifier checkpoints (`.npz`, with the configuration and training record
 //!   inside) and fingerprints.
@@ -49,6 +52,7 @@
 pub mod bootstrap;
 pub mod cache;
 pub mod checkpoint;
+pub mod conditional;
 pub mod error;
 pub mod eval;
 pub mod protocol;
@@ -59,10 +63,16 @@ pub mod train;
 pub use bootstrap::{
     Bootstrap, BootstrapConfig, FidInfinity, FidInfinityConfig, Interval, bootstrap, fid_infinity,
 };
+pub use conditional::{
+    ConditionalScores, Diversity, DiversityConfig, Multimodality, PerClassFid, Segment, SegmentAccuracy,
+    TransitionSmoothness, conditional_scores, diversity, fid_per_class, multimodality, recognition_accuracy,
+    segment_accuracy, transition_smoothness,
+};
 pub use error::{MetricsError, Result};
 pub use eval::{
-    EvalConfig, RandomProjection, Report, SnippetFeatures, SnippetModel, class_shares, classes_covered,
-    evaluate, infer_batched, real_stats, score_features, snippet_features,
+    ConditionalReport, EvalConfig, LabelledSnippets, RandomProjection, Report, SnippetFeatures, SnippetModel,
+    class_shares, classes_covered, evaluate, infer_batched, real_stats, score_conditional, score_features,
+    snippet_features,
 };
 pub use protocol::{
     Protocol, ProtocolScores, SnippetConfig, back_to_back_snippets, cut_snippets, score_protocol,

@@ -7,7 +7,7 @@
 use csgn_nn::grad;
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Optimizer, Sgd, SgdConfig};
-use ndarray::{Array3, Array4, ArrayView3, Axis, s};
+use ndarray::{Array3, Array4, ArrayView1, ArrayView3, Axis, s};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -222,14 +222,15 @@ impl TrainConfig {
     }
 }
 
-/// Top-1 and top-5 accuracy.
+/// Top-1 and top-5 accuracy, of a classifier on held-out clips ([`accuracy`]) or of labelled
+/// generated samples ([`crate::conditional::recognition_accuracy`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Accuracy {
     /// Fraction of clips whose most probable class is right.
     pub top1: f64,
     /// Fraction of clips whose right class is among the 5 most probable.
     pub top5: f64,
-    /// The number of clips.
+    /// The number of clips (or samples).
     pub n_clips: usize,
 }
 
@@ -399,6 +400,13 @@ pub fn centre_crop_start(n_frames: usize, snippet_len: usize) -> usize {
     (n_frames - snippet_len) / 2
 }
 
+/// How many classes score strictly higher than `label` in one row of class scores (logits or
+/// probabilities): 0 means top-1, below 5 top-5. A tie counts in the label's favour. The ranking of
+/// [`accuracy`] and of [`crate::conditional::recognition_accuracy`].
+pub(crate) fn classes_ranked_above<F: PartialOrd>(scores: ArrayView1<'_, F>, label: usize) -> usize {
+    scores.iter().filter(|&v| *v > scores[label]).count()
+}
+
 /// Top-1 and top-5 accuracy of `classifier` on the centre crops of `dataset`, in batches.
 pub fn accuracy(classifier: &StgcnClassifier, dataset: &ClipDataset, batch_size: usize) -> Result<Accuracy> {
     const OP: &str = "accuracy";
@@ -416,10 +424,9 @@ pub fn accuracy(classifier: &StgcnClassifier, dataset: &ClipDataset, batch_size:
         let logits = classifier.logits_eval(batch.view());
         for (row, &clip_idx) in indices.iter().enumerate() {
             let label = dataset.labels[clip_idx];
-            let row = logits.row(row);
-            let better = row.iter().filter(|&&v| v > row[label]).count();
-            top1 += usize::from(better == 0);
-            top5 += usize::from(better < 5);
+            let above = classes_ranked_above(logits.row(row), label);
+            top1 += usize::from(above == 0);
+            top5 += usize::from(above < 5);
         }
     }
     let n = dataset.len() as f64;
