@@ -3,13 +3,16 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Subcommand};
+use csgn_data::synth::SynthAction;
 use csgn_graph::Skeleton;
 use csgn_metrics::cache::cached_real_stats;
+use csgn_metrics::conditional::back_to_back_labels;
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
 use csgn_metrics::{
-    Accuracy, EvalConfig, Protocol, SnippetConfig, StgcnClassifier, StgcnConfig, evaluate, real_stats,
+    Accuracy, DiversityConfig, EvalConfig, LabelledSnippets, Protocol, SnippetConfig, StgcnClassifier,
+    StgcnConfig, infer_batched, real_stats, score_conditional, score_features, snippet_features,
     train_classifier,
 };
 use csgn_train::classifier_data::{DataSpec, SplitSettings, classifier_split};
@@ -49,7 +52,15 @@ classifier that records none, such as the one `cargo xtask reproduce` trains); t
 once and cached next to the classifier (keyed by the data and the classifier's fingerprint).\n\n\
 Prints a Markdown table like the paper's Table 2 and, with --json, writes the full report (FID and IS \
 with their standard deviations over groups).\n\n\
+With --labels FILE (the intended action of every sequence, in order: a .npy of integers, or a text \
+file with one class index or class name per line; names are those the classifier records, such as \
+the synthetic actions), the report adds the metrics of action-conditioned generation (Action2Motion, \
+ACM MM 2020, section 5): recognition accuracy (top-1 and top-5), diversity (200 random pairs over all \
+samples) and multimodality (20 pairs within each class), with the pair counts used, and FID per class; \
+the same numbers for the held-out real snippets form the reference row. Every classified snippet \
+carries its sequence's label.\n\n\
 Examples:\n\n  csgn eval --classifier runs/classifier.npz --samples samples.npy\n  \
+csgn eval --classifier runs/classifier.npz --samples samples.npy --labels labels.txt\n  \
 csgn eval --classifier ntu.npz --samples long.npy --protocol ensemble,time --snippet-stride 16 --json report.json";
 
 /// The `csgn classifier` subcommands.
@@ -99,6 +110,18 @@ pub struct ClassifierInfo {
     pub held_out: Accuracy,
     /// The classifier's fingerprint.
     pub fingerprint: String,
+    /// Class names by label, where the data names its classes (the synthetic actions); empty
+    /// otherwise. `csgn eval --labels` accepts them in place of indices.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub class_names: Vec<String>,
+}
+
+/// The class names of `spec`'s labels, where known: the synthetic actions (by label).
+fn class_names_of(spec: &DataSpec) -> Vec<String> {
+    match spec {
+        DataSpec::Synthetic => SynthAction::ALL.iter().map(|action| action.name().to_string()).collect(),
+        DataSpec::Ntu(_) | DataSpec::Npy(_) => Vec::new(),
+    }
 }
 
 /// The sidecar file of a checkpoint: `CK.json`.
@@ -204,6 +227,7 @@ fn run_classifier_train(args: &ClassifierTrainArgs) -> Result<()> {
         train_clips: split.train.len(),
         held_out: held,
         fingerprint: classifier.fingerprint(),
+        class_names: class_names_of(&args.data),
     };
     if let Some(record) = classifier.training_mut() {
         record.source = serde_json::to_value(&info)?;
@@ -246,6 +270,10 @@ pub struct EvalArgs {
     /// Where the real statistics are cached (default: the classifier's folder).
     #[arg(long, value_name = "DIR")]
     pub cache_dir: Option<PathBuf>,
+    /// The intended class of every sequence: a .npy of integers, or a text file with one class index
+    /// or name per line; adds accuracy, diversity, multimodality and FID per class.
+    #[arg(long, value_name = "FILE")]
+    pub labels: Option<PathBuf>,
 }
 
 /// Runs `csgn eval`.
@@ -293,6 +321,14 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
     }
     let info: Option<ClassifierInfo> =
         classifier.training().and_then(|record| serde_json::from_value(record.source.clone()).ok());
+    // The labels are checked before any real data is read or scored.
+    let class_names = info.as_ref().map(|i| i.class_names.clone()).unwrap_or_default();
+    let labels = args
+        .labels
+        .as_deref()
+        .map(|path| read_sequence_labels(path, &args.samples, shape[0], config.n_classes, &class_names))
+        .transpose()?
+        .map(|labels| (labels, class_names));
     let real_spec = match (&args.real, &info) {
         (Some(spec), _) => spec.clone(),
         (None, Some(info)) => info.data.parse().map_err(anyhow::Error::msg)?,
@@ -331,8 +367,25 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         if cached { ", cached" } else { "" }
     );
     let eval_config = EvalConfig { protocols, snippets, ..EvalConfig::default() };
-    let report = evaluate(&classifier, &real, samples.view(), &eval_config)
-        .with_context(|| format!("evaluating {}", args.samples.display()))?;
+    let evaluating = || format!("evaluating {}", args.samples.display());
+    let features = snippet_features(&classifier, samples.view(), &eval_config).with_context(evaluating)?;
+    let mut report = score_features(&features, &real, &eval_config).with_context(evaluating)?;
+    if let (Some(labels_path), Some((labels, class_names))) = (&args.labels, labels) {
+        let reference = real_labelled_snippets(&classifier, &real_spec, &settings)
+            .with_context(|| format!("labelled real snippets of {real_spec}"))?;
+        eprintln!(
+            "csgn eval: labelled metrics over {} snippets of {} sequences against {} labelled real snippets",
+            features.features.shape()[0] * features.features.shape()[1],
+            shape[0],
+            reference.labels.len()
+        );
+        let conditional =
+            score_conditional(&features, &labels, Some(&reference), class_names, &DiversityConfig::default())
+                .with_context(|| {
+                    format!("scoring {} with the labels {}", args.samples.display(), labels_path.display())
+                })?;
+        report.conditional = Some(conditional);
+    }
     println!("{}", report.to_markdown(&args.name));
     println!(
         "N = {} sequences, M = {} snippets of {} frames (stride {}); FID lower is better, IS higher.",
@@ -343,4 +396,146 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         eprintln!("csgn eval: wrote {}", path.display());
     }
     Ok(())
+}
+
+/// The held-out real clips of `spec` (as the real statistics use them) cut into back-to-back
+/// snippets, through the classifier, each snippet with its clip's label.
+fn real_labelled_snippets(
+    classifier: &StgcnClassifier,
+    spec: &DataSpec,
+    settings: &SplitSettings,
+) -> Result<LabelledSnippets> {
+    let snippet_len = classifier.config().snippet_len;
+    let split = classifier_split(spec, settings, snippet_len)?;
+    let clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
+    let snippets = csgn_metrics::back_to_back_snippets(&clips, snippet_len)?;
+    let frames: Vec<usize> = clips.iter().map(|clip| clip.shape()[1]).collect();
+    let labels = back_to_back_labels(&frames, &split.held_out.labels, snippet_len)?;
+    let (features, probabilities) = infer_batched(classifier, snippets.view(), 256)?;
+    Ok(LabelledSnippets { features, probabilities, labels })
+}
+
+/// [`read_labels`], checked to hold one label for each of the `n_sequences` sequences of `samples`.
+fn read_sequence_labels(
+    path: &Path,
+    samples: &Path,
+    n_sequences: usize,
+    n_classes: usize,
+    class_names: &[String],
+) -> Result<Vec<usize>> {
+    let labels = read_labels(path, n_classes, class_names)?;
+    if labels.len() != n_sequences {
+        bail!(
+            "{}: {} labels for the {n_sequences} sequences of {}",
+            path.display(),
+            labels.len(),
+            samples.display()
+        );
+    }
+    Ok(labels)
+}
+
+/// Reads `--labels`: a `.npy` of integers (by its extension), or a text file with one class index or
+/// class name (from `class_names`) per line, blank lines ignored. Every label must be below
+/// `n_classes`; errors name the file and the entry or line.
+fn read_labels(path: &Path, n_classes: usize, class_names: &[String]) -> Result<Vec<usize>> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read the labels {}", path.display()))?;
+    if path.extension().is_some_and(|ext| ext.eq_ignore_ascii_case("npy")) {
+        return npy_labels(path, &bytes, n_classes);
+    }
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| anyhow!("{}: not UTF-8 text ({e}); give a .npy or a text file", path.display()))?;
+    let mut labels = Vec::new();
+    for (line_idx, line) in text.lines().enumerate() {
+        let token = line.trim();
+        if token.is_empty() {
+            continue;
+        }
+        let label = text_label(token, n_classes, class_names)
+            .map_err(|message| anyhow!("{}: line {}: {message}", path.display(), line_idx + 1))?;
+        labels.push(label);
+    }
+    Ok(labels)
+}
+
+/// One line of a text labels file: a class index below `n_classes`, or a class name.
+fn text_label(token: &str, n_classes: usize, class_names: &[String]) -> std::result::Result<usize, String> {
+    if let Ok(index) = token.parse::<i64>() {
+        return usize::try_from(index)
+            .ok()
+            .filter(|&label| label < n_classes)
+            .ok_or_else(|| format!("class {index} is not below the classifier's {n_classes} classes"));
+    }
+    if class_names.is_empty() {
+        return Err(format!(
+            "\"{}\" is not a class index (0 to {}), and the classifier records no class names",
+            csgn_fs::excerpt(token),
+            n_classes.saturating_sub(1)
+        ));
+    }
+    class_names.iter().position(|name| name.eq_ignore_ascii_case(token)).ok_or_else(|| {
+        format!(
+            "unknown class \"{}\": not a class index (0 to {}) or one of {}",
+            csgn_fs::excerpt(token),
+            n_classes.saturating_sub(1),
+            class_names.join(", ")
+        )
+    })
+}
+
+/// The labels of a one-dimensional `.npy` file (shape `(N,)` or `(N, 1)`) of integers (`i1` to
+/// `i8`, `u1` to `u8`) or of integral floats (`f4`, `f8`), little-endian.
+fn npy_labels(path: &Path, bytes: &[u8], n_classes: usize) -> Result<Vec<usize>> {
+    let bad = |message: String| anyhow!("{}: {message}", path.display());
+    let (_, end) =
+        csgn_fs::npy_header::screen_header(bytes).map_err(|m| bad(format!("not a .npy file: {m}")))?;
+    let header = npyz::NpyHeader::from_reader(&mut &bytes[..end])
+        .map_err(|e| bad(format!("the .npy header: {}", csgn_fs::excerpt(&e.to_string()))))?;
+    let n = match header.shape() {
+        [n] | [n, 1] => usize::try_from(*n).map_err(|_| bad(format!("{n} labels do not fit in memory")))?,
+        other => bad_shape(path, other)?,
+    };
+    let descr = header.dtype().descr();
+    let kind = descr.trim_matches('\'');
+    let (width, decode): (usize, fn(&[u8]) -> f64) = match kind {
+        "|i1" | "<i1" => (1, |b| f64::from(b[0] as i8)),
+        "|u1" | "<u1" => (1, |b| f64::from(b[0])),
+        "<i2" => (2, |b| f64::from(i16::from_le_bytes([b[0], b[1]]))),
+        "<u2" => (2, |b| f64::from(u16::from_le_bytes([b[0], b[1]]))),
+        "<i4" => (4, |b| f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]]))),
+        "<u4" => (4, |b| f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))),
+        "<f4" => (4, |b| f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))),
+        "<i8" => (8, |b| i64::from_le_bytes(b.try_into().expect("8 bytes")) as f64),
+        "<u8" => (8, |b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as f64),
+        "<f8" => (8, |b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+        other => {
+            return Err(bad(format!(
+                "dtype {} is not read; labels are little-endian integers or floats",
+                csgn_fs::excerpt(other)
+            )));
+        }
+    };
+    let data = &bytes[end..];
+    if n.checked_mul(width).is_none_or(|need| need > data.len()) {
+        return Err(bad(format!("{n} labels of {width} bytes need more than the {} data bytes", data.len())));
+    }
+    data.chunks_exact(width)
+        .take(n)
+        .enumerate()
+        .map(|(entry, chunk)| {
+            let value = decode(chunk);
+            if value.is_finite() && value.fract() == 0.0 && value >= 0.0 && value < n_classes as f64 {
+                Ok(value as usize)
+            } else {
+                Err(bad(format!(
+                    "entry {entry} is {value}, not a class index below the classifier's {n_classes} classes"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// The error of a labels `.npy` whose shape is not `(N,)` or `(N, 1)`.
+fn bad_shape(path: &Path, shape: &[u64]) -> Result<usize> {
+    bail!("{}: shape {shape:?}; labels are one per sequence, shape (N,)", path.display())
 }

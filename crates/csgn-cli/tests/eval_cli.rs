@@ -312,3 +312,114 @@ fn eval_reads_float64_and_the_convert_ntu_layout() {
     let (stdout_wide, _) = eval_ok(&wide, "x", &cache);
     assert_eq!(stdout_wide, stdout_four);
 }
+
+/// Writes integer labels as an int64 `.npy`.
+fn write_int_labels(path: &Path, labels: &[i64]) {
+    use npyz::WriterBuilder;
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut writer = npyz::WriteOptions::<i64>::new()
+        .default_dtype()
+        .shape(&[labels.len() as u64])
+        .writer(file)
+        .begin_nd()
+        .unwrap();
+    writer.extend(labels.iter().copied()).unwrap();
+    writer.finish().unwrap();
+}
+
+#[test]
+fn eval_with_labels_adds_the_conditional_metrics_and_their_real_reference() {
+    let ck = classifier();
+    let dir = TempDir::new("eval-cli-labels");
+    // Synthetic clip i shows action i: wave, walk_in_place, squat, jump, punch, kick.
+    let samples = write_samples(&dir.0, "samples.npy", &synthetic_samples(6, 96, 11));
+    let text_labels = dir.0.join("labels.txt");
+    std::fs::write(&text_labels, "wave\n1\nSQUAT\n\njump\n4\nkick\n").unwrap();
+    let npy_labels = dir.0.join("labels.npy");
+    write_int_labels(&npy_labels, &[0, 1, 2, 3, 4, 5]);
+    let cache = dir.0.join("cache");
+    let run = |labels: &Path, json: &Path| {
+        let output = csgn(&[
+            "eval",
+            "--classifier",
+            ck.to_str().unwrap(),
+            "--samples",
+            samples.to_str().unwrap(),
+            "--labels",
+            labels.to_str().unwrap(),
+            "--cache-dir",
+            cache.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+            "--name",
+            "labelled",
+        ]);
+        let (stdout, stderr) = text(&output);
+        assert!(output.status.success(), "eval --labels failed:\n{stdout}\n{stderr}");
+        (stdout, stderr)
+    };
+    let (stdout, stderr) = run(&text_labels, &dir.0.join("text.json"));
+    assert!(stdout.contains("| labelled | "), "{stdout}");
+    assert!(stdout.contains("| Labelled | Top-1 | Top-5 | Diversity (pairs)"), "{stdout}");
+    assert!(stdout.contains("| real (held-out) | "), "{stdout}");
+    assert!(stdout.contains("| Class | FID | Generated | Real |"), "{stdout}");
+    assert!(stderr.contains("labelled metrics over 18 snippets of 6 sequences"), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join("text.json")).unwrap()).unwrap();
+    let conditional = &report["conditional"];
+    assert_eq!(conditional["class_names"][0], "wave");
+    let generated = &conditional["generated"];
+    // Six sequences of three snippets: 18 rows, fewer than the 200 pairs asked for.
+    assert_eq!(generated["n_samples"], 18);
+    assert_eq!(generated["diversity"]["pairs"], 18);
+    assert_eq!(generated["diversity"]["requested_pairs"], 200);
+    // Each sequence's three snippets form its class: 3 pairs in each of the 6 classes, 6 left out.
+    let classes = generated["multimodality"]["classes"].as_array().unwrap();
+    assert_eq!(classes.len(), 6);
+    assert!(classes.iter().all(|c| c["pairs"] == 3), "{classes:?}");
+    assert_eq!(generated["multimodality"]["skipped_classes"].as_array().unwrap().len(), 6);
+    for field in ["top1", "top5"] {
+        let value = generated["accuracy"][field].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&value), "{field} {value}");
+    }
+    assert!(generated["fid_per_class"]["classes"].as_array().is_some_and(|c| !c.is_empty()), "{generated}");
+    let real = &conditional["real"];
+    assert!(real["diversity"]["value"].as_f64().unwrap() > 0.0, "{real}");
+    assert!(real["fid_per_class"].is_null(), "{real}");
+    // The same labels as an int64 .npy give the same report.
+    let (stdout_npy, _) = run(&npy_labels, &dir.0.join("npy.json"));
+    assert_eq!(stdout_npy, stdout);
+}
+
+#[test]
+fn eval_names_the_labels_file_and_line_of_bad_labels() {
+    let dir = TempDir::new("eval-cli-bad-labels");
+    let samples = write_samples(&dir.0, "samples.npy", &synthetic_samples(4, 64, 1));
+    let cases: [(&str, &str, &[&str]); 3] = [
+        ("short.txt", "wave\n1\n2\n", &["short.txt: 3 labels for the 4 sequences of", "samples.npy"]),
+        (
+            "misspelt.txt",
+            "wave\n1\nwavee\n3\n",
+            &["misspelt.txt: line 3: unknown class \"wavee\"", "walk_in_place"],
+        ),
+        (
+            "range.txt",
+            "0\n1\n12\n3\n",
+            &["range.txt: line 3: class 12 is not below the classifier's 12 classes"],
+        ),
+    ];
+    for (name, contents, expected) in cases {
+        let path = dir.0.join(name);
+        std::fs::write(&path, contents).unwrap();
+        let message = eval_error(&samples, &["--labels", path.to_str().unwrap()]);
+        assert_eq!(message.trim().lines().count(), 1, "{message}");
+        for part in expected {
+            assert!(message.contains(part), "{name}: `{part}` missing from {message}");
+        }
+    }
+    // A NaN in a float .npy of labels names the entry.
+    let nan = dir.0.join("nan.npy");
+    csgn_data::npy::write_npy(&nan, &[4], &[0.0, f32::NAN, 2.0, 3.0]).unwrap();
+    let message = eval_error(&samples, &["--labels", nan.to_str().unwrap()]);
+    assert!(message.contains("nan.npy: entry 1 is NaN, not a class index"), "{message}");
+}
