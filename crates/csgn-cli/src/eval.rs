@@ -8,7 +8,7 @@ use clap::{Args, Subcommand};
 use csgn_data::synth::SynthAction;
 use csgn_graph::Skeleton;
 use csgn_metrics::cache::cached_real_stats;
-use csgn_metrics::conditional::back_to_back_labels;
+use csgn_metrics::conditional::{ScriptScoring, Segment, back_to_back_labels, score_script};
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
 use csgn_metrics::{
     Accuracy, DiversityConfig, EvalConfig, LabelledSnippets, Protocol, SnippetConfig, StgcnClassifier,
@@ -59,8 +59,13 @@ ACM MM 2020, section 5): recognition accuracy (top-1 and top-5), diversity (200 
 samples) and multimodality (20 pairs within each class), with the pair counts used, and FID per class; \
 the same numbers for the held-out real snippets form the reference row. Every classified snippet \
 carries its sequence's label.\n\n\
+With --script FILE (the <out>.script.json of `csgn sample --script`, which every sequence follows), the \
+report adds per-segment accuracy (a segment is correct when most snippets wholly inside it, away from \
+--blend-margin frames of each shared boundary, show its action) and the mean joint acceleration within \
+--boundary-window frames of the boundaries against the held-out real clips' (1: as smooth as the data).\n\n\
 Examples:\n\n  csgn eval --classifier runs/classifier.npz --samples samples.npy\n  \
 csgn eval --classifier runs/classifier.npz --samples samples.npy --labels labels.txt\n  \
+csgn eval --classifier runs/classifier.npz --samples scripted.npy --script scripted.script.json --snippet-stride 8\n  \
 csgn eval --classifier ntu.npz --samples long.npy --protocol ensemble,time --snippet-stride 16 --json report.json";
 
 /// The `csgn classifier` subcommands.
@@ -274,6 +279,20 @@ pub struct EvalArgs {
     /// or name per line; adds accuracy, diversity, multimodality and FID per class.
     #[arg(long, value_name = "FILE")]
     pub labels: Option<PathBuf>,
+    /// The script every sequence follows: the `<out>.script.json` that `csgn sample --script` wrote.
+    /// Adds per-segment accuracy (does each segment's snippets show its action?) and the joint
+    /// acceleration at the boundaries against the real data's. Use a small --snippet-stride (8) so
+    /// that short segments hold whole snippets.
+    #[arg(long, value_name = "FILE", conflicts_with = "labels")]
+    pub script: Option<PathBuf>,
+    /// Frames left out of each segment at a boundary it shares (the blended transition), for
+    /// --script.
+    #[arg(long, value_name = "FRAMES", default_value_t = 16)]
+    pub blend_margin: usize,
+    /// Half-width in frames of the window around each boundary where --script measures the joint
+    /// acceleration.
+    #[arg(long, value_name = "FRAMES", default_value_t = 8)]
+    pub boundary_window: usize,
 }
 
 /// Runs `csgn eval`.
@@ -329,6 +348,11 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         .map(|path| read_sequence_labels(path, &args.samples, shape[0], config.n_classes, &class_names))
         .transpose()?
         .map(|labels| (labels, class_names));
+    let script_segments = args
+        .script
+        .as_deref()
+        .map(|path| read_script_segments(path, shape[2], config.n_classes))
+        .transpose()?;
     let real_spec = match (&args.real, &info) {
         (Some(spec), _) => spec.clone(),
         (None, Some(info)) => info.data.parse().map_err(anyhow::Error::msg)?,
@@ -386,6 +410,27 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
                 })?;
         report.conditional = Some(conditional);
     }
+    if let (Some(script_path), Some(segments)) = (&args.script, script_segments) {
+        let predicted: Vec<Vec<usize>> = features
+            .probabilities
+            .outer_iter()
+            .map(|sequence| sequence.outer_iter().map(|p| argmax(p.iter().copied())).collect())
+            .collect();
+        let split = classifier_split(&real_spec, &settings, config.snippet_len)?;
+        let real_clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
+        let sequences: Vec<_> = samples.outer_iter().collect();
+        let scoring = ScriptScoring {
+            snippets,
+            blend_margin: args.blend_margin,
+            n_classes: config.n_classes,
+            half_window: args.boundary_window,
+        };
+        let scored =
+            score_script(&sequences, &predicted, &segments, &real_clips, &scoring).with_context(|| {
+                format!("scoring {} with the script {}", args.samples.display(), script_path.display())
+            })?;
+        report.script = Some(scored);
+    }
     println!("{}", report.to_markdown(&args.name));
     println!(
         "N = {} sequences, M = {} snippets of {} frames (stride {}); FID lower is better, IS higher.",
@@ -396,6 +441,43 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         eprintln!("csgn eval: wrote {}", path.display());
     }
     Ok(())
+}
+
+/// The index of the largest value (the first of equal ones).
+fn argmax(values: impl Iterator<Item = f32>) -> usize {
+    values.enumerate().fold((0, f32::NEG_INFINITY), |best, (i, v)| if v > best.1 { (i, v) } else { best }).0
+}
+
+/// The segments of a `csgn sample --script` record (`{"segments": [{"label", "start", "frames"}]}`),
+/// checked to cover the `n_frames` frames of the samples with labels below `n_classes`.
+fn read_script_segments(path: &Path, n_frames: usize, n_classes: usize) -> Result<Vec<Segment>> {
+    #[derive(serde::Deserialize)]
+    struct Entry {
+        label: usize,
+        start: usize,
+        frames: usize,
+    }
+    #[derive(serde::Deserialize)]
+    struct Record {
+        segments: Vec<Entry>,
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the script {}", path.display()))?;
+    let record: Record = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a script record of csgn sample --script", path.display()))?;
+    let segments: Vec<Segment> = record
+        .segments
+        .iter()
+        .map(|e| Segment { label: e.label, start: e.start, end: e.start + e.frames })
+        .collect();
+    let end = segments.last().map_or(0, |s| s.end);
+    if end != n_frames {
+        bail!("{}: the script covers {end} frames, the samples have {n_frames}", path.display());
+    }
+    if let Some(bad) = segments.iter().find(|s| s.label >= n_classes) {
+        bail!("{}: label {} is not below the classifier's {n_classes} classes", path.display(), bad.label);
+    }
+    Ok(segments)
 }
 
 /// The held-out real clips of `spec` (as the real statistics use them) cut into back-to-back

@@ -8,8 +8,8 @@ use std::process::Output;
 use std::sync::OnceLock;
 
 use common::{TempDir, csgn};
-use csgn_data::synth::{SynthConfig, SynthGenerator};
-use ndarray::{Array4, Axis, stack};
+use csgn_data::synth::{SynthAction, SynthConfig, SynthGenerator};
+use ndarray::{Array3, Array4, Axis, stack};
 
 fn text(output: &Output) -> (String, String) {
     (
@@ -422,4 +422,75 @@ fn eval_names_the_labels_file_and_line_of_bad_labels() {
     csgn_data::npy::write_npy(&nan, &[4], &[0.0, f32::NAN, 2.0, 3.0]).unwrap();
     let message = eval_error(&samples, &["--labels", nan.to_str().unwrap()]);
     assert!(message.contains("nan.npy: entry 1 is NaN, not a class index"), "{message}");
+}
+
+#[test]
+fn eval_with_a_script_scores_every_segment_and_the_transitions() {
+    let ck = classifier();
+    let dir = TempDir::new("eval-cli-script");
+    // Real clips of three actions back to back: wave (0), squat (2), jump (3), 64 frames each.
+    let generator = SynthGenerator::new(SynthConfig::default(), 21);
+    let sequences: Vec<Array3<f32>> = (0..4u64)
+        .map(|i| {
+            let parts: Vec<Array3<f32>> = [SynthAction::Wave, SynthAction::Squat, SynthAction::Jump]
+                .iter()
+                .map(|&action| generator.clip_of(action, i, 64).data)
+                .collect();
+            let views: Vec<_> = parts.iter().map(|p| p.view()).collect();
+            ndarray::concatenate(Axis(1), &views).unwrap()
+        })
+        .collect();
+    let views: Vec<_> = sequences.iter().map(|s| s.view()).collect();
+    let samples = write_samples(&dir.0, "scripted.npy", &stack(Axis(0), &views).unwrap());
+    let script = dir.0.join("scripted.script.json");
+    let record = serde_json::json!({"segments": [
+        {"class": "wave", "label": 0, "start": 0, "frames": 64},
+        {"class": "squat", "label": 2, "start": 64, "frames": 64},
+        {"class": "jump", "label": 3, "start": 128, "frames": 64},
+    ], "blend_steps": 0, "fps": 30.0});
+    std::fs::write(&script, record.to_string()).unwrap();
+    let json = dir.0.join("report.json");
+    let output = csgn(&[
+        "eval",
+        "--classifier",
+        ck.to_str().unwrap(),
+        "--samples",
+        samples.to_str().unwrap(),
+        "--script",
+        script.to_str().unwrap(),
+        "--snippet-stride",
+        "8",
+        "--blend-margin",
+        "8",
+        "--cache-dir",
+        dir.0.join("cache").to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = text(&output);
+    assert!(output.status.success(), "eval --script failed:\n{stdout}\n{stderr}");
+    assert!(stdout.contains("| Scripted | Segments correct | Per-segment accuracy"), "{stdout}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let scored = &report["script"];
+    // Every segment of every sequence holds whole snippets: 4 sequences x 3 segments scored.
+    assert_eq!(scored["scored"], 12, "{scored}");
+    let per_sequence = scored["sequences"].as_array().unwrap();
+    assert_eq!(per_sequence.len(), 4);
+    // Segment 2 (frames 64..128, 8 frames of margin at both ends) holds the 32-frame snippets
+    // starting at 72, 80, 88: three votes.
+    assert_eq!(per_sequence[0]["segments"][1]["snippets"], 3, "{}", per_sequence[0]);
+    let correct = scored["correct"].as_u64().unwrap();
+    let fraction = scored["fraction"].as_f64().unwrap();
+    assert!((fraction - correct as f64 / 12.0).abs() < 1e-12);
+    // Real clips cut together jump at the cuts: the boundaries move more than the real clips do.
+    assert!(scored["smoothness"]["ratio"].as_f64().unwrap() > 1.0, "{scored}");
+
+    // A script that does not cover the samples is named.
+    let short = dir.0.join("short.script.json");
+    std::fs::write(&short, r#"{"segments": [{"label": 0, "start": 0, "frames": 100}]}"#).unwrap();
+    let error = eval_error(&samples, &["--script", short.to_str().unwrap()]);
+    assert!(
+        error.contains("short.script.json") && error.contains("covers 100 frames, the samples have 192"),
+        "{error}"
+    );
 }

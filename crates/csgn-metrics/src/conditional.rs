@@ -759,3 +759,88 @@ pub fn flatten_snippets(values: ArrayView3<'_, f32>) -> Array2<f64> {
     let rows: Vec<f64> = values.iter().map(|&x| f64::from(x)).collect();
     Array2::from_shape_vec((n * m, d), rows).expect("N M D values")
 }
+
+/// How scripted sequences honour their script: [`segment_accuracy`] pooled over the sequences and
+/// [`transition_smoothness`] at their boundaries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScriptReport {
+    /// The script's segments (every sequence follows the same script).
+    pub segments: Vec<Segment>,
+    /// Each sequence's per-segment result.
+    pub sequences: Vec<SegmentAccuracy>,
+    /// Segments scored over all sequences.
+    pub scored: usize,
+    /// Segments judged correct over all sequences.
+    pub correct: usize,
+    /// `correct / scored`; `None` when no segment was scored.
+    pub fraction: Option<f64>,
+    /// Joint acceleration at the boundaries against the real data's.
+    pub smoothness: TransitionSmoothness,
+}
+
+/// How [`score_script`] judges a script.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScriptScoring {
+    /// The snippets the predictions were made on.
+    pub snippets: SnippetConfig,
+    /// Frames left out at each shared boundary ([`segment_accuracy`]).
+    pub blend_margin: usize,
+    /// The classifier's classes.
+    pub n_classes: usize,
+    /// The boundary window half-width `k` of [`transition_smoothness`], in frames.
+    pub half_window: usize,
+}
+
+/// [`ScriptReport`] of scripted sequences (`(C, T, V)` each, data units) all following `segments`:
+/// `predicted` holds each sequence's snippet classes as `scoring.snippets` cuts them, and `real`
+/// are real sequences for the acceleration reference.
+pub fn score_script(
+    sequences: &[ArrayView3<'_, f32>],
+    predicted: &[Vec<usize>],
+    segments: &[Segment],
+    real: &[ArrayView3<'_, f32>],
+    scoring: &ScriptScoring,
+) -> Result<ScriptReport> {
+    let ScriptScoring { snippets, blend_margin, n_classes, half_window } = *scoring;
+    if sequences.len() != predicted.len() {
+        return Err(MetricsError::invalid(
+            "score_script",
+            "predicted",
+            format!("predictions for {} sequences, {} sequences", predicted.len(), sequences.len()),
+        ));
+    }
+    let results = predicted
+        .iter()
+        .map(|p| segment_accuracy(p, &snippets, segments, blend_margin, n_classes))
+        .collect::<Result<Vec<_>>>()?;
+    let scored: usize = results.iter().map(|r| r.scored).sum();
+    let correct: usize = results.iter().map(|r| r.correct).sum();
+    let boundaries = vec![boundaries_of(segments); sequences.len()];
+    let smoothness = transition_smoothness(sequences, &boundaries, real, half_window)?;
+    Ok(ScriptReport {
+        segments: segments.to_vec(),
+        sequences: results,
+        scored,
+        correct,
+        fraction: (scored > 0).then(|| correct as f64 / scored as f64),
+        smoothness,
+    })
+}
+
+impl ScriptReport {
+    /// One Markdown table row set: per-segment accuracy and the smoothness ratio.
+    pub fn to_markdown(&self, method: &str) -> String {
+        let fraction = self.fraction.map_or("—".to_string(), |f| format!("{:.1}%", 100.0 * f));
+        format!(
+            "| Scripted | Segments correct | Per-segment accuracy | Boundary / real acceleration |\n\
+             |---|---:|---:|---:|\n\
+             | {method} | {} of {} | {fraction} | {:.2} ({:.4} / {:.4}, ±{} frames) |\n",
+            self.correct,
+            self.scored,
+            self.smoothness.ratio,
+            self.smoothness.boundary_acceleration,
+            self.smoothness.reference_acceleration,
+            self.smoothness.half_window
+        )
+    }
+}

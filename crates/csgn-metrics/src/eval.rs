@@ -212,6 +212,9 @@ pub struct Report {
     /// The conditional metrics of labelled samples ([`score_conditional`]), when labels were given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub conditional: Option<ConditionalReport>,
+    /// How scripted samples honour their script ([`crate::conditional::score_script`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub script: Option<crate::conditional::ScriptReport>,
 }
 
 impl Report {
@@ -238,6 +241,10 @@ impl Report {
         if let Some(conditional) = &self.conditional {
             out.push('\n');
             out.push_str(&conditional.to_markdown(method));
+        }
+        if let Some(script) = &self.script {
+            out.push('\n');
+            out.push_str(&script.to_markdown(method));
         }
         out
     }
@@ -542,6 +549,7 @@ pub fn score_features(
         real_samples: real.n_samples,
         scores,
         conditional: None,
+        script: None,
     })
 }
 
