@@ -183,6 +183,14 @@ fn a_conditional_run_samples_a_class_and_follows_a_script() {
     let starts: Vec<u64> =
         record["segments"].as_array().unwrap().iter().map(|s| s["start"].as_u64().unwrap()).collect();
     assert_eq!(starts, [0, 30, 50]);
+    // The player names every frame's current action, the strip each class sequence's class.
+    let page = tmp.path("scripted.html");
+    ok(&["render", "--input", &scripted, "--n", "1", "--out", &page]);
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("\"frame_labels\":[\"wave\""), "the page holds the frame labels");
+    assert!(html.contains("\"jump\"]"), "the last frames are jumps");
+    let (said, _) = ok(&["render", "--input", &waves, "--n", "3", "--out", &tmp.path("waves.png")]);
+    assert!(said.contains("3 rows"), "{said}");
 
     let error = fails(&["sample", &run, "--script", "wave:1s,fly:2s", "--out", &tmp.path("x.npy")]);
     assert!(error.contains("unknown class \"fly\""), "{error}");

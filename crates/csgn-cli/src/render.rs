@@ -23,7 +23,8 @@ and `csgn data convert-bvh` write, one (C, T, V) sequence, or (N, C, T, V, M) as
 writes (body 0 of each sample is drawn, its zero padding removed). --n takes the first N sequences of each file; give --input several times to put \
 real and generated side by side, and name them with --labels (one per file, comma-separated). A file \
 that `csgn sample --class` of a conditional model wrote has its classes beside it (<file>.labels.txt); \
-each panel's name then says its class. C = 3 is joint positions. C = 4 is mmd46 local quaternions (x, y, z, w), turned into positions by forward \
+each panel's name then says its class, and a file that `csgn sample --script` wrote has its script \
+beside it (<file>.script.json): the GIF and the HTML player then name each frame's current action. C = 3 is joint positions. C = 4 is mmd46 local quaternions (x, y, z, w), turned into positions by forward \
 kinematics with the rest offsets of --model M.pmd and the centre at its rest position; (4, 46, T) and \
 (3, 46, T) files of `csgn data convert-mmd` work too. NaN coordinates are drawn as missing joints.\n\n\
 The camera orbits the data: --camera AZ,EL in degrees (default: 180,10 for NTU, the Kinect's own view; \
@@ -187,6 +188,7 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
     }
     let mut rig = None;
     let mut sequences: Vec<(String, Array3<f32>)> = Vec::new();
+    let mut frame_labels: Vec<Option<Vec<String>>> = Vec::new();
     for (file_idx, path) in args.inputs.iter().enumerate() {
         let base = match args.labels.get(file_idx) {
             Some(label) => label.clone(),
@@ -198,17 +200,36 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
         }
         let several = read.sequences.len() > 1;
         let classes = sequence_classes(path)?;
+        let script = script_frame_labels(path)?;
         for (seq_idx, positions) in read.sequences.into_iter().enumerate() {
             let mut label = if several { format!("{base} #{seq_idx}") } else { base.clone() };
             if let Some(class) = classes.as_ref().and_then(|c| c.get(seq_idx)) {
                 label = format!("{label}: {class}");
             }
+            if let Some(labels) = &script
+                && labels.len() != positions.shape()[1]
+            {
+                bail!(
+                    "{}: its script covers {} frames, sequence {seq_idx} has {}",
+                    path.with_extension("script.json").display(),
+                    labels.len(),
+                    positions.shape()[1]
+                );
+            }
+            frame_labels.push(script.clone());
             sequences.push((label, positions));
         }
     }
     let panels = sequences
         .iter()
-        .map(|(label, positions)| Panel::new(label.clone(), positions.view(), &skeleton))
+        .zip(frame_labels)
+        .map(|((label, positions), labels)| {
+            let panel = Panel::new(label.clone(), positions.view(), &skeleton)?;
+            match labels {
+                Some(labels) => panel.with_frame_labels(labels),
+                None => Ok(panel),
+            }
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let (default_az, default_el) =
         if skeleton.name().starts_with("ntu25") { (180.0, 10.0) } else { (0.0, 10.0) };
@@ -327,4 +348,28 @@ fn sequence_classes(input: &Path) -> Result<Option<Vec<String>>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(anyhow::anyhow!("cannot read {}: {e}", path.display())),
     }
+}
+
+/// The current action of every frame of the sequences of `input`, from the script record that
+/// `csgn sample --script` wrote beside it (`<input>.script.json`), or `None` when there is none.
+fn script_frame_labels(input: &Path) -> Result<Option<Vec<String>>> {
+    #[derive(serde::Deserialize)]
+    struct Entry {
+        class: String,
+        frames: usize,
+    }
+    #[derive(serde::Deserialize)]
+    struct Record {
+        segments: Vec<Entry>,
+    }
+    let path = input.with_extension("script.json");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => bail!("cannot read {}: {e}", path.display()),
+    };
+    let record: Record = serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!("{}: not a script record of csgn sample --script: {e}", path.display())
+    })?;
+    Ok(Some(record.segments.iter().flat_map(|s| std::iter::repeat_n(s.class.clone(), s.frames)).collect()))
 }

@@ -234,7 +234,7 @@ fn draw_grid(
         };
         canvas.skeleton(panel, frame, framing.panel(panel_idx), origin, &style);
         let label_y = origin[1] as i32 - layout.label_height as i32 + 3;
-        canvas.text(origin[0] as i32 + 4, label_y, panel.label(), TEXT);
+        canvas.text(origin[0] as i32 + 4, label_y, &panel.label_at(frame), TEXT);
         // A thin separator under the label bar.
         canvas.rect(origin[0], origin[1] - 1.0, layout.cell_width as f32, 1.0, MUTED);
     }

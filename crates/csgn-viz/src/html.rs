@@ -154,6 +154,18 @@ canvas {{ display: block; border: 1px solid #ccc; cursor: grab; touch-action: no
     Ok(PlayerReport { n_frames, stride, subsampled: stride > 1, n_bytes: page.len(), views })
 }
 
+/// `"frame_labels":[...],` with the label of every shown frame, for a panel that has them; empty
+/// otherwise.
+fn frame_labels_field(panel: &Panel<'_>, frames: &[usize]) -> String {
+    match panel.frame_labels() {
+        Some(labels) => {
+            let shown: Vec<&str> = frames.iter().map(|&f| labels[f].as_str()).collect();
+            format!("\"frame_labels\":{},", serde_json::to_string(&shown).expect("strings serialise"))
+        }
+        None => String::new(),
+    }
+}
+
 /// The embedded data: camera, layout, and per panel its label, colour, bones, view (mode, centre,
 /// radius, the largest |x| and |y| of its projection at the starting angle, and the followed centre per
 /// frame as flat x, y, z or `null`) and frames (flat x, y, z per joint in the y-up frame).
@@ -218,7 +230,7 @@ fn player_json(
             if view.mode() == ViewMode::Shared { shared_half } else { view.unit_half_extent(panel, &range) };
         let _ = write!(
             out,
-            "],\"view\":\"{}\",\"centre\":[{},{},{}],\"radius\":{},\"half_extent\":[{},{}],\"track\":",
+            "],\"view\":\"{}\",\"centre\":[{},{},{}],\"radius\":{},\"half_extent\":[{},{}],{}\"track\":",
             view.mode(),
             num(centre[0]),
             num(centre[1]),
@@ -226,6 +238,7 @@ fn player_json(
             fmt_num(view.fit().radius(), options.decimals.max(6)),
             fmt_num(half[0], options.decimals.max(6)),
             fmt_num(half[1], options.decimals.max(6)),
+            frame_labels_field(panel, &frames),
         );
         if view.followed_centre(start).is_some() {
             out.push('[');

@@ -15,6 +15,7 @@ pub struct Panel<'a> {
     label: String,
     positions: ArrayView3<'a, f32>,
     skeleton: &'a Skeleton,
+    frame_labels: Option<Vec<String>>,
 }
 
 impl<'a> Panel<'a> {
@@ -34,12 +35,39 @@ impl<'a> Panel<'a> {
                 found: shape.to_vec(),
             });
         }
-        Ok(Panel { label, positions, skeleton })
+        Ok(Panel { label, positions, skeleton, frame_labels: None })
     }
 
     /// The label drawn with the panel.
     pub fn label(&self) -> &str {
         &self.label
+    }
+
+    /// The panel with a label for every frame (the current action of a scripted sequence), drawn
+    /// after its label; fails unless there is one per frame.
+    pub fn with_frame_labels(mut self, labels: Vec<String>) -> Result<Panel<'a>, VizError> {
+        if labels.len() != self.n_frames() {
+            return Err(VizError::Shape {
+                what: format!("frame labels of panel '{}'", self.label),
+                expected: format!("one per frame ({})", self.n_frames()),
+                found: vec![labels.len()],
+            });
+        }
+        self.frame_labels = Some(labels);
+        Ok(self)
+    }
+
+    /// The label of `frame`: the panel's label, followed by the frame's own label when there is one.
+    pub fn label_at(&self, frame: usize) -> String {
+        match self.frame_labels.as_ref().and_then(|labels| labels.get(frame)) {
+            Some(current) => format!("{}: {current}", self.label),
+            None => self.label.clone(),
+        }
+    }
+
+    /// The labels of every frame, when the panel has them.
+    pub fn frame_labels(&self) -> Option<&[String]> {
+        self.frame_labels.as_deref()
     }
 
     /// The positions `(3, T, V)`.

@@ -104,11 +104,11 @@
     ctx.textBaseline = 'top';
     data.panels.forEach(function (panel, idx) {
       var ox = (idx % cols) * W, oy = Math.floor(idx / cols) * (H + LABEL);
+      var k = Math.min(state.frame, panel.frames.length - 1);
       ctx.fillStyle = '#141414';
-      ctx.fillText(panel.label, ox + 4, oy + 3);
+      ctx.fillText(panel.frame_labels ? panel.label + ': ' + panel.frame_labels[k] : panel.label, ox + 4, oy + 3);
       ctx.fillStyle = '#969696';
       ctx.fillRect(ox, oy + LABEL - 1, W, 1);
-      var k = Math.min(state.frame, panel.frames.length - 1);
       var f = panel.frames[k];
       var v = viewOf(panel);
       var c = panel.track ? [panel.track[3 * k], panel.track[3 * k + 1], panel.track[3 * k + 2]] : [0, 0, 0];

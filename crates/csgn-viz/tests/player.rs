@@ -112,6 +112,53 @@ fn long_sequences_are_subsampled_in_the_page() {
     assert_eq!(data["stride"], 18);
 }
 
+#[test]
+fn a_scripted_panel_names_the_current_action_of_every_frame() {
+    let skeleton = Skeleton::ntu25();
+    let a = sequence(90, 0.0);
+    let labels: Vec<String> =
+        (0..90).map(|t| if t < 40 { "wave".to_string() } else { "squat".to_string() }).collect();
+    let panel = Panel::new("scripted", a.view(), &skeleton).unwrap().with_frame_labels(labels).unwrap();
+    assert_eq!((panel.label_at(0), panel.label_at(40)), ("scripted: wave".into(), "scripted: squat".into()));
+    let plain = Panel::new("plain", a.view(), &skeleton).unwrap();
+    assert_eq!(plain.label_at(5), "plain");
+    let error =
+        Panel::new("short", a.view(), &skeleton).unwrap().with_frame_labels(vec!["x".into(); 3]).unwrap_err();
+    assert!(error.to_string().contains("one per frame (90)"), "{error}");
+
+    let dir = TempDir::new("player-script");
+    let path = dir.0.join("s.html");
+    // Subsampled: every 3rd frame is shown, and so is its label.
+    let options = PlayerOptions { max_frames: 30, ..PlayerOptions::default() };
+    write_player(&path, &[panel, plain], &options).unwrap();
+    let data = embedded_json(&std::fs::read_to_string(&path).unwrap());
+    let shown = data["panels"][0]["frame_labels"].as_array().unwrap();
+    assert_eq!(shown.len(), 30);
+    assert_eq!((shown[13].as_str(), shown[14].as_str()), (Some("wave"), Some("squat")), "frames 39 and 42");
+    assert!(data["panels"][1]["frame_labels"].is_null());
+    assert!(data["panels"][0]["track"].is_null() || data["panels"][0]["track"].is_array());
+
+    // The GIF draws the label of each frame: the label bar (the top rows) is the same while the
+    // action is, and changes with it.
+    let gif_path = dir.0.join("s.gif");
+    let labels: Vec<String> =
+        (0..90).map(|t| if t < 40 { "wave".to_string() } else { "squat".to_string() }).collect();
+    let labelled = Panel::new("scripted", a.view(), &skeleton).unwrap().with_frame_labels(labels).unwrap();
+    let options = csgn_viz::gif::GifOptions { frame_counter: false, ..csgn_viz::gif::GifOptions::default() };
+    csgn_viz::gif::write_gif(&gif_path, &[labelled], &options).unwrap();
+    let mut decode = gif::DecodeOptions::new();
+    decode.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = decode.read_info(std::fs::File::open(&gif_path).unwrap()).unwrap();
+    let width = decoder.width() as usize;
+    let mut bars = Vec::new();
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        bars.push(frame.buffer[..4 * width * 12].to_vec());
+    }
+    assert_eq!(bars.len(), 90);
+    assert_eq!(bars[0], bars[39], "the same label while the action is the same");
+    assert_ne!(bars[39], bars[40], "the label changes with the action");
+}
+
 /// Runs headless Chromium on `page` (with `extra` flags) and returns (dumped DOM, stderr), or None when
 /// it is not installed.
 fn dump_dom(page: &Path, work: &Path, extra: &[&str]) -> Option<(String, String)> {
