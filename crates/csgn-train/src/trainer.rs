@@ -838,7 +838,7 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.config.run.seed, 3));
         let (real, real_labels) = self.pool.sample_labelled_batch(n_real, &mut rng);
         let factor = self.model.temporal_factor();
-        let real_steps = real_labels.map(|l| {
+        let real_steps = real_labels.filter(|_| self.model.classes > 0).map(|l| {
             crate::model::pool_labels(l.view(), factor).expect("training clips are whole latent steps")
         });
         let sample_steps = self.generator.is_conditional().then(|| {
