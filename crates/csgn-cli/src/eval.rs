@@ -17,6 +17,7 @@ use csgn_metrics::{
 };
 use csgn_train::classifier_data::{DataSpec, SplitSettings, classifier_split};
 use csgn_train::progress::Progress;
+use csgn_train::script::ScriptRecord;
 use serde::{Deserialize, Serialize};
 
 /// The long help of `csgn classifier train`.
@@ -451,20 +452,7 @@ fn argmax(values: impl Iterator<Item = f32>) -> usize {
 /// The segments of a `csgn sample --script` record (`{"segments": [{"label", "start", "frames"}]}`),
 /// checked to cover the `n_frames` frames of the samples with labels below `n_classes`.
 fn read_script_segments(path: &Path, n_frames: usize, n_classes: usize) -> Result<Vec<Segment>> {
-    #[derive(serde::Deserialize)]
-    struct Entry {
-        label: usize,
-        start: usize,
-        frames: usize,
-    }
-    #[derive(serde::Deserialize)]
-    struct Record {
-        segments: Vec<Entry>,
-    }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read the script {}", path.display()))?;
-    let record: Record = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a script record of csgn sample --script", path.display()))?;
+    let record = ScriptRecord::read(path)?;
     let segments: Vec<Segment> = record
         .segments
         .iter()

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use csgn_data::synth::{SynthConfig, SynthGenerator};
 use csgn_train::generate::{DEFAULT_EDGE_MARGIN, Model, Request, read_sequence_npy, write_npy};
-use csgn_train::script::Script;
+use csgn_train::script::{Script, ScriptRecord};
 use ndarray::Array3;
 
 /// Where a given sequence comes from.
@@ -264,10 +264,7 @@ pub fn run_sample(args: &SampleArgs) -> Result<()> {
         bar.set_position(done as u64)
     })?;
     bar.finish();
-    let frames = match &request {
-        Request::Script { script, .. } => script.frames(),
-        Request::Any | Request::Class(_) => args.frames,
-    };
+    let frames = request.frames(args.frames);
     eprintln!("csgn sample: wrote {} sequences of {frames} frames to {}", args.n, args.out.display());
     if let Some(labels) = model.requested_labels(args.n, &request) {
         let path = args.out.with_extension("labels.txt");
@@ -276,15 +273,8 @@ pub fn run_sample(args: &SampleArgs) -> Result<()> {
         eprintln!("csgn sample: the class of every sequence is in {}", path.display());
     }
     if let Request::Script { script, blend_steps } = &request {
-        let path = args.out.with_extension("script.json");
-        let segments: Vec<_> = script
-            .segments
-            .iter()
-            .zip(script.starts())
-            .map(|(s, start)| serde_json::json!({"class": s.class, "label": s.label, "start": start, "frames": s.frames}))
-            .collect();
-        let record = serde_json::json!({"segments": segments, "blend_steps": blend_steps, "fps": args.fps});
-        csgn_fs::write_atomic(&path, &serde_json::to_string_pretty(&record)?)?;
+        let path = ScriptRecord::beside(&args.out);
+        ScriptRecord::of(script, *blend_steps, args.fps).write(&path)?;
         eprintln!("csgn sample: the script's segments (in frames) are in {}", path.display());
     }
     Ok(())

@@ -7,6 +7,7 @@ use super::eval::skeleton_by_name;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use csgn_mmd::read_positions;
+use csgn_train::script::ScriptRecord;
 use csgn_viz::gif::{GifOptions, write_gif};
 use csgn_viz::html::{PlayerOptions, write_player};
 use csgn_viz::strip::{StripOptions, write_strip_png};
@@ -211,7 +212,7 @@ pub fn run_render(args: &RenderArgs) -> Result<()> {
             {
                 bail!(
                     "{}: its script covers {} frames, sequence {seq_idx} has {}",
-                    path.with_extension("script.json").display(),
+                    ScriptRecord::beside(path).display(),
                     labels.len(),
                     positions.shape()[1]
                 );
@@ -353,23 +354,9 @@ fn sequence_classes(input: &Path) -> Result<Option<Vec<String>>> {
 /// The current action of every frame of the sequences of `input`, from the script record that
 /// `csgn sample --script` wrote beside it (`<input>.script.json`), or `None` when there is none.
 fn script_frame_labels(input: &Path) -> Result<Option<Vec<String>>> {
-    #[derive(serde::Deserialize)]
-    struct Entry {
-        class: String,
-        frames: usize,
+    let path = ScriptRecord::beside(input);
+    if !path.exists() {
+        return Ok(None);
     }
-    #[derive(serde::Deserialize)]
-    struct Record {
-        segments: Vec<Entry>,
-    }
-    let path = input.with_extension("script.json");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => bail!("cannot read {}: {e}", path.display()),
-    };
-    let record: Record = serde_json::from_str(&text).map_err(|e| {
-        anyhow::anyhow!("{}: not a script record of csgn sample --script: {e}", path.display())
-    })?;
-    Ok(Some(record.segments.iter().flat_map(|s| std::iter::repeat_n(s.class.clone(), s.frames)).collect()))
+    Ok(Some(ScriptRecord::read(&path)?.frame_labels()))
 }

@@ -322,6 +322,12 @@ impl ClipPool {
         Ok(self)
     }
 
+    /// The pool without frame labels (an unconditional model has no use for them).
+    pub fn without_labels(mut self) -> ClipPool {
+        self.labels = None;
+        self
+    }
+
     /// The frame labels, when the pool has them.
     pub fn labels(&self) -> Option<&FrameLabels> {
         self.labels.as_ref()

@@ -91,6 +91,16 @@ pub enum Request {
     },
 }
 
+impl Request {
+    /// The frames of a sequence asked for with `n_frames`: a script sets its own length.
+    pub fn frames(&self, n_frames: usize) -> usize {
+        match self {
+            Request::Script { script, .. } => script.frames(),
+            Request::Any | Request::Class(_) => n_frames,
+        }
+    }
+}
+
 /// The result of a prediction or completion.
 #[derive(Debug, Clone)]
 pub struct Conditioned {
@@ -251,7 +261,7 @@ impl Model {
     /// windows. A conditional model makes the class of [`Model::with_class`], or else the mean of its
     /// classes (uniform label weights); see [`Model::decode_labelled`].
     pub fn decode(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
-        let weights = self.uniform_weights(z.shape()[0], z.shape()[2]);
+        let weights = self.default_weights(z.shape()[0], z.shape()[2]);
         self.decode_labelled(z, weights.as_ref().map(|w| w.view()))
     }
 
@@ -289,13 +299,13 @@ impl Model {
     /// `G(z)` for latents `(N, C0, T0)` in one pass, `(N, C, T, V)` in network units (a conditional
     /// model: the mean of its classes, as [`Model::decode`]).
     pub fn decode_whole(&self, z: ArrayView3<'_, f32>) -> Array4<f32> {
-        let weights = self.uniform_weights(z.shape()[0], z.shape()[2]);
+        let weights = self.default_weights(z.shape()[0], z.shape()[2]);
         self.decode_window(z, weights.as_ref().map(|w| w.view()))
     }
 
     /// The label weights `(n, K, t0)` that [`Model::decode`] gives a conditional model: one-hot for
     /// the class of [`Model::with_class`], else uniform (`None` for an unconditional model).
-    fn uniform_weights(&self, n: usize, t0: usize) -> Option<Array3<f32>> {
+    fn default_weights(&self, n: usize, t0: usize) -> Option<Array3<f32>> {
         let k = self.classes.len();
         self.is_conditional().then(|| match self.class {
             Some(label) => Array3::from_shape_fn((n, k, t0), |(_, c, _)| if c == label { 1.0 } else { 0.0 }),
@@ -308,13 +318,7 @@ impl Model {
     /// classes). An unconditional model, or a label out of range, is an error.
     pub fn with_class(mut self, label: Option<usize>) -> Result<Model> {
         if let Some(label) = label {
-            let k = self.require_conditional()?;
-            if label >= k {
-                return Err(TrainError::BadData {
-                    op: "class",
-                    message: format!("label {label} is not below the {k} classes"),
-                });
-            }
+            self.check_label(label)?;
         }
         self.class = label;
         Ok(self)
@@ -360,13 +364,7 @@ impl Model {
 
     /// [`Model::sample_one`] of a conditional model asked for the class `label` at every step.
     pub fn sample_class(&self, seed: u64, index: u64, n_frames: usize, label: usize) -> Result<Array3<f32>> {
-        let k = self.require_conditional()?;
-        if label >= k {
-            return Err(TrainError::BadData {
-                op: "class",
-                message: format!("label {label} is not below the {k} classes"),
-            });
-        }
+        let k = self.check_label(label)?;
         let t0 = n_frames.div_ceil(self.factor()).max(1);
         let mut weights = Array2::zeros((k, t0));
         weights.row_mut(label).fill(1.0);
@@ -387,6 +385,19 @@ impl Model {
         self.sample_weighted(seed, index, script.frames(), Some(weights.view()))
     }
 
+    /// The class count of a conditional model that has the class `label`.
+    fn check_label(&self, label: usize) -> Result<usize> {
+        let k = self.require_conditional()?;
+        if label >= k {
+            return Err(TrainError::BadData {
+                op: "class",
+                message: format!("label {label} is not below the {k} classes"),
+            });
+        }
+        Ok(k)
+    }
+
+    /// The class count of a conditional model; an unconditional one is an error.
     fn require_conditional(&self) -> Result<usize> {
         if self.is_conditional() {
             Ok(self.classes.len())
@@ -463,10 +474,7 @@ impl Model {
         request: &Request,
         mut on_done: impl FnMut(usize),
     ) -> Result<()> {
-        let n_frames = match request {
-            Request::Script { script, .. } => script.frames(),
-            Request::Any | Request::Class(_) => n_frames,
-        };
+        let n_frames = request.frames(n_frames);
         let (c, v) = (self.model.out_channels, self.skeleton.n_joints());
         let mut writer = NpyWriter::create(path, &[n, c, n_frames, v])?;
         for i in 0..n {

@@ -18,8 +18,10 @@
 //! assert!((weights[[0, 1]] - 0.75).abs() < 1e-6 && (weights[[2, 1]] - 0.25).abs() < 1e-6);
 //! ```
 
+use std::path::{Path, PathBuf};
+
 use ndarray::Array2;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
 
@@ -213,4 +215,80 @@ fn seconds_to_frames(seconds: f64, fps: f64, index: usize) -> Result<usize> {
         )));
     }
     Ok(frames as usize)
+}
+
+/// The record of a sampled script that `csgn sample --script` writes beside its output
+/// (`<out>.script.json`), and `csgn eval --script` and `csgn render` read: the segments in frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScriptRecord {
+    /// The segments in order.
+    pub segments: Vec<RecordedSegment>,
+    /// Latent steps over which each transition was blended.
+    #[serde(default)]
+    pub blend_steps: usize,
+    /// The frame rate the script's seconds were counted at.
+    #[serde(default)]
+    pub fps: f64,
+}
+
+/// One segment of a [`ScriptRecord`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RecordedSegment {
+    /// The class name (may be left out by hand-written records).
+    #[serde(default)]
+    pub class: String,
+    /// The class label.
+    pub label: usize,
+    /// Its first frame.
+    pub start: usize,
+    /// Its length in frames.
+    pub frames: usize,
+}
+
+impl ScriptRecord {
+    /// The record of `script`, blended over `blend_steps` latent steps, at `fps`.
+    pub fn of(script: &Script, blend_steps: usize, fps: f64) -> ScriptRecord {
+        let segments = script
+            .segments
+            .iter()
+            .zip(script.starts())
+            .map(|(s, start)| RecordedSegment {
+                class: s.class.clone(),
+                label: s.label,
+                start,
+                frames: s.frames,
+            })
+            .collect();
+        ScriptRecord { segments, blend_steps, fps }
+    }
+
+    /// Where the record of the samples `output` lies: `<output>.script.json`.
+    pub fn beside(output: &Path) -> PathBuf {
+        output.with_extension("script.json")
+    }
+
+    /// Reads a record; errors name the file.
+    pub fn read(path: &Path) -> Result<ScriptRecord> {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| TrainError::io(path, "read the script record", &e))?;
+        serde_json::from_str(&text).map_err(|e| {
+            script_error(format!("{}: not a script record of csgn sample --script: {e}", path.display()))
+        })
+    }
+
+    /// Writes the record atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        Ok(csgn_fs::write_atomic(path, serde_json::to_string_pretty(self).expect("records serialise"))?)
+    }
+
+    /// The class of every frame, segment by segment (a segment without a name shows its label).
+    pub fn frame_labels(&self) -> Vec<String> {
+        self.segments
+            .iter()
+            .flat_map(|s| {
+                let name = if s.class.is_empty() { s.label.to_string() } else { s.class.clone() };
+                std::iter::repeat_n(name, s.frames)
+            })
+            .collect()
+    }
 }

@@ -411,7 +411,13 @@ impl Trainer {
 
     fn build(config: TrainConfig, run_dir: Option<PathBuf>, pool: ClipPool) -> Result<Trainer> {
         let model = config.model.resolve()?;
-        let pool = if model.classes > 0 { check_frame_labels(&config, model.classes, pool)? } else { pool };
+        // Only a conditional model keeps the data's labels: everything downstream takes labels in the
+        // pool to mean conditioning.
+        let pool = if model.classes > 0 {
+            check_frame_labels(&config, model.classes, pool)?
+        } else {
+            pool.without_labels()
+        };
         let skeleton = config.skeleton.build()?;
         let pyramid = GraphPyramid::build(&skeleton);
         let clips = pool.clips();
@@ -491,10 +497,7 @@ impl Trainer {
 
     /// The action classes of a conditional model, by label (empty for an unconditional one).
     pub fn class_names(&self) -> &[String] {
-        match self.pool.labels() {
-            Some(labels) if self.model.classes > 0 => &labels.classes,
-            _ => &[],
-        }
+        self.pool.labels().map_or(&[], |labels| &labels.classes)
     }
 
     /// The configuration.
@@ -593,10 +596,11 @@ impl Trainer {
         z.slice(2, margin, margin + self.latent_len(), 1)
     }
 
-    /// A real batch and, for a conditional model, the labels of its latent steps `(B, T0)`.
+    /// A real batch and, for a conditional model (whose pool alone keeps labels), the labels of its
+    /// latent steps `(B, T0)`.
     fn real_labelled_batch(&mut self, batch: usize) -> (Tensor<f32>, Option<Array2<usize>>) {
         let (clips, frame_labels) = self.pool.sample_labelled_batch(batch, &mut self.rng);
-        let steps = frame_labels.filter(|_| self.model.classes > 0).map(|labels| {
+        let steps = frame_labels.map(|labels| {
             crate::model::pool_labels(labels.view(), self.model.temporal_factor())
                 .expect("training clips are a whole number of latent steps")
         });
@@ -689,14 +693,8 @@ impl Trainer {
         if w_x > 0.0 {
             let (real, steps) = self.real_labelled_batch(self.config.training.batch_size);
             let z_real = self.inverse.forward(&real);
-            let rebuilt = match steps {
-                Some(steps) => {
-                    let y =
-                        crate::model::one_hot(steps.view(), self.model.classes).expect("labels are checked");
-                    self.generator.forward_labelled(&z_real, &y)
-                }
-                None => self.generator.forward(&z_real),
-            };
+            // H recovers the clip's own latent steps: no edge margin to pad the labels over.
+            let rebuilt = generate_with(&self.generator, &z_real, steps.as_ref(), 0, self.model.classes);
             loss = loss.add(&rebuilt.sub(&real).abs().mean_all().mul_scalar(w_x));
         }
         let value = finite(self.step.max(1), "cycle loss", scalar(&loss), &self.last_checkpoint)?;
@@ -838,7 +836,7 @@ impl Trainer {
         let mut rng = ChaCha8Rng::seed_from_u64(stream_seed(self.config.run.seed, 3));
         let (real, real_labels) = self.pool.sample_labelled_batch(n_real, &mut rng);
         let factor = self.model.temporal_factor();
-        let real_steps = real_labels.filter(|_| self.model.classes > 0).map(|l| {
+        let real_steps = real_labels.map(|l| {
             crate::model::pool_labels(l.view(), factor).expect("training clips are whole latent steps")
         });
         let sample_steps = self.generator.is_conditional().then(|| {
