@@ -78,17 +78,16 @@ pub fn write_figures(plan: &Plan, space: &EvalSpace, out: &Path) -> Result<Figur
             RowSource::Untrained(runs) => (runs[0], Which::Untrained),
             RowSource::Missing(_) => continue,
         };
+        // The conditional rows write no sample of the unconditional protocol.
+        let Some(number) = row.table.number() else { continue };
         let spec = &plan.runs[idx];
         let sample = runs::sample_path(spec, which);
         let sequence = space.sequence(read_sequence_npy(&sample, 0)?.view())?;
         let skeleton = runs::skeleton_of(spec).build()?;
         let caption = format!("{} {} {}", row.table, row.group, row.label).replace("  ", " ");
         let panel = Panel::new(caption.clone(), sequence.view(), &skeleton)?;
-        let path = dir.join(format!(
-            "table{}-{}.gif",
-            row.table.number(),
-            slugify(&format!("{} {}", row.group, row.label))
-        ));
+        let path =
+            dir.join(format!("table{}-{}.gif", number, slugify(&format!("{} {}", row.group, row.label))));
         write_gif(&path, &[panel], &options).with_context(|| format!("cannot draw {}", path.display()))?;
         figures.rows.push(Figure { caption, path: relative(out, &path) });
     }

@@ -24,6 +24,7 @@
 pub mod baselines;
 pub mod calibration;
 pub mod classifier;
+pub mod conditional;
 pub mod dataset;
 pub mod figures;
 pub mod options;
@@ -50,6 +51,7 @@ use csgn_train::trainer::Trainer;
 use rand::SeedableRng;
 use serde::Serialize;
 
+use crate::conditional::CRITICS;
 use crate::options::{ReproduceOptions, Scale, TableId};
 use crate::plan::{Plan, RowSource, ScaleSettings};
 use crate::progress::Progress;
@@ -476,6 +478,10 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     let mikudance = options.dataset.compares_with_mikudance();
     let mut tables = Vec::new();
     for &table in &plan.tables {
+        if table == TableId::Conditional {
+            tables.push(conditional_table(&plan, &evaluator, &data, &statuses, &progress)?);
+            continue;
+        }
         let columns = report::columns(table);
         let mut rows = Vec::new();
         for row in plan.rows_of(table) {
@@ -501,8 +507,10 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     let figures = figures::write_figures(&plan, &data.space, &out)?;
     for (i, table) in tables.iter_mut().enumerate() {
         let fid_inf_note = report::add_fid_inf_columns(table, &csgn_label(table.table, &plan));
-        let mut notes = Vec::new();
-        if i == 0 {
+        // The conditional table comes with its own notes.
+        let mut notes = if table.table == TableId::Conditional { table.notes.clone() } else { Vec::new() };
+        // The data and calibration notes go under the first of the paper's tables.
+        if plan.tables.iter().position(|t| t.in_paper()) == Some(i) {
             notes.extend(data.table_note.clone());
             notes.push(calibration::note(&calibrations, &plan.settings));
         }
@@ -535,6 +543,7 @@ fn csgn_label(table: TableId, plan: &Plan) -> String {
     match table {
         TableId::Table3 => format!("0 ~ {}", plan.base_scale),
         TableId::Table2 | TableId::Table4 => "CSGN".to_string(),
+        TableId::Conditional => conditional::row_label(CRITICS[0]).to_string(),
     }
 }
 
@@ -698,6 +707,68 @@ fn evaluate_row(
     Ok(result)
 }
 
+/// The conditional table: every conditional row evaluated by class and by script
+/// ([`conditional::evaluate`]), then the held-out real row, with the notes of [`conditional::notes`].
+fn conditional_table(
+    plan: &Plan,
+    evaluator: &classifier::Evaluator,
+    data: &dataset::PreparedData,
+    statuses: &[TrainStatus],
+    progress: &Progress,
+) -> Result<TableResult> {
+    let table = TableId::Conditional;
+    let columns = report::columns(table);
+    let mut rows = Vec::new();
+    let mut evaluations = Vec::new();
+    for row in plan.rows_of(table) {
+        let mut result = RowResult::new(&row.group, &row.label);
+        match &row.source {
+            RowSource::Missing(why) => result.cells = vec![Cell::Missing(why.clone()); columns.len()],
+            source => {
+                // One repeat: the conditional table has no --repeats (the seed spread of its rows is
+                // for later work); repeat 0's run is the row's.
+                let idx = source.runs()[0];
+                let spec = &plan.runs[idx];
+                result.budget = Some(run_budget(plan, idx, statuses, false));
+                result.run = Some(format!("runs/{}", spec.folder_name()));
+                let evaluation = conditional::evaluate(
+                    spec,
+                    &format!("{table} {}", row.label),
+                    evaluator,
+                    data,
+                    &plan.settings,
+                    plan.sample_seed(0),
+                    progress,
+                )?;
+                result.cells = conditional::model_cells(&evaluation);
+                result.diagnostic_cells =
+                    report::diagnostic_cells_of(&evaluation.diagnostics, &evaluation.class_shares);
+                result.diagnostics = Some(evaluation.diagnostics.clone());
+                evaluations.push((row.label.clone(), evaluation));
+            }
+        }
+        rows.push(result);
+    }
+    let mut real = RowResult::new("reference", conditional::REAL_ROW);
+    real.cells = match evaluations.first() {
+        Some((_, evaluation)) => conditional::real_cells(evaluation),
+        None => vec![Cell::Missing("no conditional row was evaluated".into()); columns.len()],
+    };
+    rows.push(real);
+    let mut result = TableResult {
+        table,
+        title: report::title(table).to_string(),
+        columns,
+        paper_columns: report::paper_columns(table),
+        paper_dataset: String::new(),
+        rows,
+        notes: Vec::new(),
+        seed_spread: None,
+    };
+    result.notes = conditional::notes(&result, &evaluations);
+    Ok(result)
+}
+
 /// Samples whose mean joint speed is below this fraction of the data's are called nearly frozen.
 const FROZEN_SPEED_RATIO: f64 = 0.1;
 
@@ -715,6 +786,7 @@ fn notes_for(table: &TableResult, plan: &Plan) -> Vec<String> {
         notes.push(format!("Rows without numbers (the reason is in their cells): {}.", missing.join(", ")));
     }
     match table.table {
+        TableId::Conditional => {}
         TableId::Table2 => {
             match report::trained_vs_untrained(table) {
                 Some(columns) => {

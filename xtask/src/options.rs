@@ -16,24 +16,36 @@ pub enum TableId {
     Table3,
     /// Table 4: the six generator designs, with parameter counts.
     Table4,
+    /// Not in the paper: action-conditioned CSGN (projection critic and auxiliary classifier) against
+    /// the held-out real clips on the metrics of conditional generation (`conditional`).
+    Conditional,
 }
 
 impl TableId {
-    /// All three, in the paper's order.
-    pub const ALL: [TableId; 3] = [TableId::Table2, TableId::Table3, TableId::Table4];
+    /// Every table of the default run: the paper's three, in its order, then the conditional one.
+    pub const ALL: [TableId; 4] = [TableId::Table2, TableId::Table3, TableId::Table4, TableId::Conditional];
 
-    /// The table's number in the paper.
-    pub fn number(self) -> u8 {
+    /// The table's number in the paper (`None` for the conditional table, which the paper lacks).
+    pub fn number(self) -> Option<u8> {
         match self {
-            TableId::Table2 => 2,
-            TableId::Table3 => 3,
-            TableId::Table4 => 4,
+            TableId::Table2 => Some(2),
+            TableId::Table3 => Some(3),
+            TableId::Table4 => Some(4),
+            TableId::Conditional => None,
         }
     }
 
-    /// The file stem of the table's CSV and JSON files (`table2`, ...).
+    /// Whether the table is one of the paper's (2, 3 or 4).
+    pub fn in_paper(self) -> bool {
+        self.number().is_some()
+    }
+
+    /// The file stem of the table's CSV and JSON files (`table2`, ..., `conditional`).
     pub fn stem(self) -> String {
-        format!("table{}", self.number())
+        match self.number() {
+            Some(n) => format!("table{n}"),
+            None => "conditional".to_string(),
+        }
     }
 
     /// Parses a comma-separated list such as `2,3,4` (duplicates dropped, sorted).
@@ -44,11 +56,15 @@ impl TableId {
                 "2" => TableId::Table2,
                 "3" => TableId::Table3,
                 "4" => TableId::Table4,
-                other => bail!("--table: unknown table `{other}`; the paper's tables are 2, 3 and 4"),
+                "conditional" => TableId::Conditional,
+                other => bail!(
+                    "--table: unknown table `{other}`; the paper's tables are 2, 3 and 4, and `conditional` \
+                     is the action-conditioned one"
+                ),
             });
         }
         if tables.is_empty() {
-            bail!("--table: name at least one table (2, 3 or 4)");
+            bail!("--table: name at least one table (2, 3, 4 or conditional)");
         }
         tables.sort();
         tables.dedup();
@@ -58,7 +74,10 @@ impl TableId {
 
 impl fmt::Display for TableId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "Table {}", self.number())
+        match self.number() {
+            Some(n) => write!(f, "Table {n}"),
+            None => write!(f, "Conditional table"),
+        }
     }
 }
 

@@ -24,6 +24,7 @@ fn some(values: &[f64]) -> Vec<Option<f64>> {
 pub fn row(table: TableId, group: &str, label: &str, mikudance: bool) -> Option<PaperRow> {
     let dataset = if mikudance { "MikuDance" } else { "NTU-RGB+D" };
     let values = match table {
+        TableId::Conditional => return None,
         // FID short / ensemble / time, IS short / ensemble / time.
         TableId::Table2 => match (label, mikudance) {
             ("ERD", false) => some(&[46.24, 41.60, 94.90, 5.11, 5.48, 1.18]),

@@ -651,6 +651,27 @@ impl Plan {
                         push(&mut rows, table, group, &label, source, None);
                     }
                 }
+                TableId::Conditional => {
+                    // Both critics: the table measures which one to use; the quick scale, a smoke test,
+                    // trains the projection only.
+                    for critic in crate::conditional::CRITICS {
+                        if quick && !critic.is_projection() {
+                            continue;
+                        }
+                        let label = crate::conditional::row_label(critic);
+                        let source = match crate::conditional::classes_of(&base.data.source) {
+                            Some(classes) => {
+                                let config = crate::conditional::configure(base, classes, critic);
+                                let slug = crate::conditional::slug(critic);
+                                RowSource::Trained(vec![self.add_run(RunSpec::csgn(slug, config, runs_dir))])
+                            }
+                            None => {
+                                RowSource::Missing(crate::conditional::unlabelled_reason(&base.data.source))
+                            }
+                        };
+                        push(&mut rows, table, "", label, source, None);
+                    }
+                }
                 TableId::Table4 => {
                     for design in Table4Variant::all() {
                         if quick && !matches!(design.name(), "CSGN" | "CSGN-GC") {

@@ -208,16 +208,21 @@ const DIAGNOSTIC_DECIMALS: [usize; 5] = [3, 3, 2, 2, 1];
 /// the number of classes the evaluation classifier finds in at least half their fair share of the
 /// snippets ([`csgn_metrics::classes_covered`]; missing for evaluations cached without it).
 pub fn diagnostic_cells(evaluation: &crate::runs::Evaluation) -> Vec<Cell> {
-    let d = &evaluation.diagnostics;
+    diagnostic_cells_of(&evaluation.diagnostics, &evaluation.class_shares)
+}
+
+/// The [`DIAGNOSTIC_COLUMNS`] of sample diagnostics `d` and the snippets' class shares (empty: not
+/// counted).
+pub fn diagnostic_cells_of(d: &SampleDiagnostics, class_shares: &[f64]) -> Vec<Cell> {
     let mut cells: Vec<Cell> =
         [d.bone_length_error_weighted, d.bone_rel_std_mean, d.speed_ratio, d.frac_frames_out_of_range]
             .into_iter()
             .map(Cell::Value)
             .collect();
-    cells.push(if evaluation.class_shares.is_empty() {
+    cells.push(if class_shares.is_empty() {
         Cell::Missing("evaluated before classes were counted".into())
     } else {
-        Cell::Value(csgn_metrics::classes_covered(&evaluation.class_shares) as f64)
+        Cell::Value(csgn_metrics::classes_covered(class_shares) as f64)
     });
     cells
 }
@@ -453,6 +458,7 @@ pub fn main_fid_column(table: TableId) -> &'static str {
         TableId::Table2 => "FID Time",
         TableId::Table3 => "FID^e",
         TableId::Table4 => "FID^t",
+        TableId::Conditional => CONDITIONAL_COLUMNS[0],
     }
 }
 
@@ -534,9 +540,26 @@ pub fn columns(table: TableId) -> Vec<String> {
             "FID^e",
             "FID^t",
         ],
+        TableId::Conditional => &CONDITIONAL_COLUMNS,
     };
     names.iter().map(|s| s.to_string()).collect()
 }
+
+/// The measured columns of the conditional table: recognition accuracy of the requested class
+/// (top-1, top-5, in %), diversity and multimodality (Action2Motion's), FID short against every
+/// table's real statistics and the mean FID per class against the held-out clips of each class, the
+/// per-segment accuracy of three-action scripts (in %) and the joint acceleration at their transitions
+/// over the real clips'.
+pub const CONDITIONAL_COLUMNS: [&str; 8] = [
+    "Top-1 (%)",
+    "Top-5 (%)",
+    "Diversity",
+    "Multimodality",
+    "FID Short",
+    "FID per class (mean)",
+    "Per-segment accuracy (%)",
+    "Boundary / real acceleration",
+];
 
 /// The paper's columns of `table`.
 pub fn paper_columns(table: TableId) -> Vec<String> {
@@ -544,6 +567,7 @@ pub fn paper_columns(table: TableId) -> Vec<String> {
         TableId::Table2 => &["FID Short", "FID Ensemble", "FID Time", "IS Short", "IS Ensemble", "IS Time"],
         TableId::Table3 => &["FID^e", "FID^t"],
         TableId::Table4 => &["Param (M)", "FID^e", "FID^t"],
+        TableId::Conditional => &[],
     };
     names.iter().map(|s| s.to_string()).collect()
 }
@@ -556,6 +580,10 @@ pub fn title(table: TableId) -> &'static str {
         }
         TableId::Table3 => "Table 3. FID with different length scales of the GP prior",
         TableId::Table4 => "Table 4. Design decisions in graph modelling, with parameter counts",
+        TableId::Conditional => {
+            "Conditional table (not in the paper). Action-conditioned CSGN: the requested action, scripts of \
+             actions, and the metrics of conditional generation"
+        }
     }
 }
 
@@ -584,6 +612,8 @@ pub fn score_cells(table: TableId, report: &Report, bootstrap: &Bootstrap) -> Ve
             is(Protocol::Time),
         ],
         TableId::Table3 | TableId::Table4 => vec![fid(Protocol::Ensemble), fid(Protocol::Time)],
+        // Its cells come from `crate::conditional` (`lib::conditional_table`), not from this report.
+        TableId::Conditional => Vec::new(),
     }
 }
 
@@ -599,6 +629,7 @@ pub fn fid_columns(table: TableId) -> Vec<(Protocol, &'static str)> {
             (Protocol::Time, FID_COLUMNS[2]),
         ],
         TableId::Table3 | TableId::Table4 => vec![(Protocol::Ensemble, "FID^e"), (Protocol::Time, "FID^t")],
+        TableId::Conditional => Vec::new(),
     }
 }
 

@@ -62,6 +62,14 @@ fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
 }
 
+/// The one cell of the conditional table that is missing by design: the real row's FID per class
+/// (the real clips are the other side of that distance).
+fn conditional_reference(table: &TableResult, row: &xtask::report::RowResult, col: usize) -> bool {
+    table.table == TableId::Conditional
+        && row.label == xtask::conditional::REAL_ROW
+        && table.columns[col] == "FID per class (mean)"
+}
+
 fn table(outcome: &Outcome, id: TableId) -> &TableResult {
     outcome.tables.iter().find(|t| t.table == id).unwrap_or_else(|| panic!("{id} missing"))
 }
@@ -173,9 +181,14 @@ fn output_is_complete_and_consistent() {
                         panic!("{stem} {}: a single repeat gives plain values, got {spread:?}", row.label)
                     }
                     Cell::Missing(why) => {
-                        // Only baseline rows and the parameter columns of calibration rows may be missing
-                        // at the quick scale, with a reason.
+                        // Only baseline rows, the parameter columns of calibration rows and the real
+                        // side of the conditional table's FID per class may be missing at the quick
+                        // scale, with a reason.
                         assert!(!why.is_empty());
+                        if conditional_reference(table, row, col) {
+                            assert!(report.contains(&format!("missing: {why}")));
+                            continue;
+                        }
                         let calibration_params = row.group == xtask::calibration::GROUP && col < 3;
                         assert!(
                             calibration_params || table.table == TableId::Table2,
@@ -193,7 +206,10 @@ fn output_is_complete_and_consistent() {
                 let scores = if table.table == TableId::Table4 { &row.cells[3..] } else { &row.cells[..] };
                 assert!(scores.iter().all(|c| c.value().is_some()), "{stem} {} must be scored", row.label);
             } else if row.label.starts_with("CSGN") || table.table != TableId::Table2 {
-                assert!(row.cells.iter().all(|c| c.value().is_some()), "{stem} {} must be filled", row.label);
+                for (col, cell) in row.cells.iter().enumerate() {
+                    let allowed = conditional_reference(table, row, col);
+                    assert!(allowed || cell.value().is_some(), "{stem} {} must be filled", row.label);
+                }
             }
         }
     }
@@ -255,6 +271,10 @@ fn every_evaluated_row_has_sample_diagnostics_in_the_report() {
     let report = read(&f.out.join("REPORT.md"));
     for table in &f.third.tables {
         for row in &table.rows {
+            // The conditional table's real row scores the held-out clips themselves.
+            if table.table == TableId::Conditional && row.label == xtask::conditional::REAL_ROW {
+                continue;
+            }
             let Some(d) = &row.diagnostics else {
                 assert!(
                     row.cells.iter().all(|c| c.value().is_none()),
@@ -304,7 +324,8 @@ fn calibration_rows_intervals_budgets_and_the_verdict_are_written() {
     let f = fixture();
     let report = read(&f.out.join("REPORT.md"));
     let labels: Vec<&str> = xtask::calibration::Calibration::ALL.iter().map(|c| c.label()).collect();
-    for table in &f.third.tables {
+    // The paper's tables carry the calibration rows; the conditional table has its real row instead.
+    for table in f.third.tables.iter().filter(|t| t.table.in_paper()) {
         let calibration: Vec<&str> = table
             .rows
             .iter()
@@ -356,4 +377,36 @@ fn calibration_rows_intervals_budgets_and_the_verdict_are_written() {
     let first = &results["verdict"]["claims"][0];
     assert_ne!(first["outcome"], "not_measured", "{first}");
     assert!(first["evidence"].as_str().unwrap().contains("CSGN"), "{first}");
+}
+
+/// The conditional table at the quick scale: the projection row (the quick scale trains only it) and
+/// the held-out real row with every metric, the real clips recognised far above chance, and the notes
+/// that state the protocol and the targets.
+#[test]
+fn the_conditional_table_scores_the_requested_actions_against_the_real_clips() {
+    let f = fixture();
+    let conditional = table(&f.third, TableId::Conditional);
+    let labels: Vec<&str> = conditional.rows.iter().map(|r| r.label.as_str()).collect();
+    assert_eq!(labels, [xtask::conditional::row_label(Default::default()), xtask::conditional::REAL_ROW]);
+    let columns = &conditional.columns;
+    let real = conditional.row(xtask::conditional::REAL_ROW).unwrap();
+    let top1 = real.cell(columns, "Top-1 (%)").unwrap();
+    assert!(top1.value().unwrap() > 50.0, "the classifier recognises the real clips: {top1:?}");
+    assert!(top1.interval().is_some(), "intervals as in the other tables");
+    let model = &conditional.rows[0];
+    for column in
+        ["Top-1 (%)", "Top-5 (%)", "Diversity", "Multimodality", "FID Short", "Per-segment accuracy (%)"]
+    {
+        let cell = model.cell(columns, column).unwrap();
+        let (value, interval) = (cell.value().unwrap(), cell.interval().unwrap());
+        assert!(value.is_finite() && interval.low <= interval.high, "{column}: {cell:?}");
+    }
+    let top5 = model.cell(columns, "Top-5 (%)").unwrap().value().unwrap();
+    assert!((0.0..=100.0).contains(&top5));
+    assert!(model.budget.as_ref().is_some_and(|b| b.steps == quick_steps()));
+    let notes = conditional.notes.join("\n");
+    assert!(notes.contains("Action2Motion") && notes.contains("(target: at least 80 %"), "{notes}");
+    assert!(notes.contains("three-action scripts"), "{notes}");
+    let report = read(&f.out.join("REPORT.md"));
+    assert!(report.contains("### Conditional table (not in the paper)"), "{report}");
 }

@@ -8,12 +8,11 @@ use clap::{Args, Subcommand};
 use csgn_data::synth::SynthAction;
 use csgn_graph::Skeleton;
 use csgn_metrics::cache::cached_real_stats;
-use csgn_metrics::conditional::{ScriptScoring, Segment, back_to_back_labels, score_script};
+use csgn_metrics::conditional::{ScriptScoring, Segment, score_script};
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
 use csgn_metrics::{
     Accuracy, DiversityConfig, EvalConfig, LabelledSnippets, Protocol, SnippetConfig, StgcnClassifier,
-    StgcnConfig, infer_batched, real_stats, score_conditional, score_features, snippet_features,
-    train_classifier,
+    StgcnConfig, real_stats, score_conditional, score_features, snippet_features, train_classifier,
 };
 use csgn_train::classifier_data::{DataSpec, SplitSettings, classifier_split};
 use csgn_train::progress::Progress;
@@ -475,14 +474,9 @@ fn real_labelled_snippets(
     spec: &DataSpec,
     settings: &SplitSettings,
 ) -> Result<LabelledSnippets> {
-    let snippet_len = classifier.config().snippet_len;
-    let split = classifier_split(spec, settings, snippet_len)?;
+    let split = classifier_split(spec, settings, classifier.config().snippet_len)?;
     let clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
-    let snippets = csgn_metrics::back_to_back_snippets(&clips, snippet_len)?;
-    let frames: Vec<usize> = clips.iter().map(|clip| clip.shape()[1]).collect();
-    let labels = back_to_back_labels(&frames, &split.held_out.labels, snippet_len)?;
-    let (features, probabilities) = infer_batched(classifier, snippets.view(), 256)?;
-    Ok(LabelledSnippets { features, probabilities, labels })
+    Ok(LabelledSnippets::of_clips(classifier, &clips, &split.held_out.labels, 256)?.0)
 }
 
 /// [`read_labels`], checked to hold one label for each of the `n_sequences` sequences of `samples`.

@@ -159,6 +159,8 @@ fn plot_writes_curves_and_pyramids() {
                 cycle_loss: (step > 1).then_some(0.05),
                 step_time_s: 0.2,
                 cpu_time_s: Some(0.4),
+                critic_class_loss: None,
+                generator_class_loss: None,
             })
             .unwrap()
         })

@@ -36,8 +36,8 @@
 //! ```
 
 use ndarray::{Array2, ArrayView1, ArrayView2, ArrayView3, Axis};
-use rand::SeedableRng;
 use rand::seq::index::sample;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -843,4 +843,122 @@ impl ScriptReport {
             self.smoothness.half_window
         )
     }
+}
+
+/// Bootstrap replicates of the conditional scores of one labelled set ([`conditional_replicates`]):
+/// replicate `b` of every score comes from the same resample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConditionalReplicates {
+    /// Top-1 recognition accuracy.
+    pub top1: Vec<f64>,
+    /// Top-5 recognition accuracy.
+    pub top5: Vec<f64>,
+    /// Diversity.
+    pub diversity: Vec<f64>,
+    /// Multimodality (`NaN` in a replicate where no class has 2 samples).
+    pub multimodality: Vec<f64>,
+}
+
+/// Percentile-bootstrap replicates of [`recognition_accuracy`], [`diversity`] and [`multimodality`]:
+/// replicate `b` draws `n_groups` groups with replacement (a group is a sequence, whose snippets are
+/// the rows `r` with `groups[r]` equal to it, so snippets of one sequence stay together, as the FID
+/// bootstrap of [`crate::bootstrap`] resamples sequences), from a ChaCha8 stream of
+/// `bootstrap.seed`, and scores the rows of the drawn groups. The pairs of diversity and
+/// multimodality are drawn as [`draw_pairs`] does with seed `config.seed + b + 1`, leaving out a
+/// pair of two copies of one row (which would count a resampled duplicate as a distance of 0 and
+/// bias both scores down).
+///
+/// Errors: no resample, a group index not below `n_groups`, row counts that differ, and the errors
+/// of the three scores.
+pub fn conditional_replicates(
+    features: ArrayView2<'_, f64>,
+    scores: ArrayView2<'_, f64>,
+    labels: &[usize],
+    groups: &[usize],
+    config: &DiversityConfig,
+    bootstrap: &crate::bootstrap::BootstrapConfig,
+) -> Result<ConditionalReplicates> {
+    const OP: &str = "conditional_replicates";
+    if bootstrap.resamples == 0 {
+        return Err(MetricsError::invalid(OP, "resamples", "must be at least 1"));
+    }
+    let n_rows = features.nrows();
+    if scores.nrows() != n_rows || groups.len() != n_rows {
+        return Err(MetricsError::invalid(
+            OP,
+            "rows",
+            format!(
+                "{n_rows} feature rows, {} score rows and {} group indices",
+                scores.nrows(),
+                groups.len()
+            ),
+        ));
+    }
+    check_labels(OP, labels, n_rows, scores.ncols())?;
+    let n_groups = groups.iter().max().map_or(0, |&g| g + 1);
+    let mut members = vec![Vec::new(); n_groups];
+    for (row, &group) in groups.iter().enumerate() {
+        members[group].push(row);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(bootstrap.seed);
+    let mut out = ConditionalReplicates {
+        top1: Vec::new(),
+        top5: Vec::new(),
+        diversity: Vec::new(),
+        multimodality: Vec::new(),
+    };
+    for b in 0..bootstrap.resamples {
+        let rows: Vec<usize> =
+            (0..n_groups).flat_map(|_| members[rng.random_range(0..n_groups)].iter().copied()).collect();
+        let drawn_scores = scores.select(Axis(0), &rows);
+        let drawn_labels: Vec<usize> = rows.iter().map(|&r| labels[r]).collect();
+        let seed = config.seed.wrapping_add(b as u64 + 1);
+        let accuracy = recognition_accuracy(drawn_scores.view(), &drawn_labels)?;
+        out.top1.push(accuracy.top1);
+        out.top5.push(accuracy.top5);
+        out.diversity.push(distinct_pair_mean(features, &rows, config.pairs, seed, 0).unwrap_or(f64::NAN));
+        let by_class = rows_by_class(&drawn_labels, scores.ncols());
+        let within: Vec<f64> = by_class
+            .iter()
+            .enumerate()
+            .filter_map(|(class, members)| {
+                let originals: Vec<usize> = members.iter().map(|&i| rows[i]).collect();
+                distinct_pair_mean(features, &originals, config.per_class_pairs, seed, class as u64 + 1)
+            })
+            .collect();
+        out.multimodality.push(if within.is_empty() {
+            f64::NAN
+        } else {
+            within.iter().sum::<f64>() / within.len() as f64
+        });
+    }
+    Ok(out)
+}
+
+/// The mean distance of the pairs [`draw_pairs`] draws over `rows` (indices into `features`, with
+/// repeats from a resample), leaving out the pairs of one original row with itself (a resample's
+/// copies of a sample are not two samples); `None` when no pair is left.
+fn distinct_pair_mean(
+    features: ArrayView2<'_, f64>,
+    rows: &[usize],
+    pairs: usize,
+    seed: u64,
+    stream: u64,
+) -> Option<f64> {
+    let drawn = draw_pairs(rows.len(), pairs, seed, stream);
+    let distances: Vec<f64> = drawn
+        .iter()
+        .filter(|&&(a, b)| rows[a] != rows[b])
+        .map(|&(a, b)| distance(features.row(rows[a]), features.row(rows[b])))
+        .collect();
+    (!distances.is_empty()).then(|| distances.iter().sum::<f64>() / distances.len() as f64)
+}
+
+/// The group of every snippet of back-to-back snippets cut from clips of `n_frames` frames (clip `i`
+/// gives `floor(n_frames[i] / snippet_len)` snippets of group `i`), for [`conditional_replicates`].
+///
+/// Errors: a zero snippet length.
+pub fn back_to_back_groups(n_frames: &[usize], snippet_len: usize) -> Result<Vec<usize>> {
+    let clips: Vec<usize> = (0..n_frames.len()).collect();
+    back_to_back_labels(n_frames, &clips, snippet_len)
 }

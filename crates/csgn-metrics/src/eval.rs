@@ -267,6 +267,29 @@ pub struct LabelledSnippets {
     pub labels: Vec<usize>,
 }
 
+impl LabelledSnippets {
+    /// Labelled clips (`(C, T, V)` each, any lengths) cut into back-to-back snippets of the model's
+    /// length ([`crate::back_to_back_snippets`]), classified in batches of `batch_size`, each snippet
+    /// with its clip's label; also returns the clip of every snippet (the groups of
+    /// [`crate::conditional::conditional_replicates`]).
+    ///
+    /// Errors: a label count other than the clips, clips shorter than a snippet, and the model's.
+    pub fn of_clips<M: SnippetModel + ?Sized>(
+        model: &M,
+        clips: &[ndarray::ArrayView3<'_, f32>],
+        labels: &[usize],
+        batch_size: usize,
+    ) -> Result<(LabelledSnippets, Vec<usize>)> {
+        let snippet_len = model.snippet_len();
+        let snippets = crate::protocol::back_to_back_snippets(clips, snippet_len)?;
+        let frames: Vec<usize> = clips.iter().map(|clip| clip.shape()[1]).collect();
+        let labels = crate::conditional::back_to_back_labels(&frames, labels, snippet_len)?;
+        let groups = crate::conditional::back_to_back_groups(&frames, snippet_len)?;
+        let (features, probabilities) = infer_batched(model, snippets.view(), batch_size)?;
+        Ok((LabelledSnippets { features, probabilities, labels }, groups))
+    }
+}
+
 /// The conditional metrics of a [`Report`]: the generated samples and, when given, the held-out real
 /// data as the reference row, both scored by [`conditional_scores`] on snippets (every snippet of a
 /// sequence carries the sequence's label).

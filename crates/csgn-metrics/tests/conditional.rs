@@ -2,9 +2,11 @@
 //! distances on points with integer distances, multimodality on a known class structure, FID per
 //! class, per-segment accuracy with a blend margin, transition smoothness, and the errors.
 
+use csgn_metrics::BootstrapConfig;
 use csgn_metrics::conditional::{
-    DiversityConfig, Segment, back_to_back_labels, boundaries_of, diversity, draw_pairs, fid_per_class,
-    mean_pair_distance, multimodality, recognition_accuracy, segment_accuracy, transition_smoothness,
+    DiversityConfig, Segment, back_to_back_groups, back_to_back_labels, boundaries_of,
+    conditional_replicates, diversity, draw_pairs, fid_per_class, mean_pair_distance, multimodality,
+    recognition_accuracy, segment_accuracy, transition_smoothness,
 };
 use csgn_metrics::{LabelledSnippets, SnippetConfig, SnippetFeatures, score_conditional};
 use ndarray::{Array2, Array3, array};
@@ -310,4 +312,40 @@ fn score_conditional_labels_every_snippet_and_renders_a_table() {
     assert!(markdown.contains("(2 × 2 classes)"), "{markdown}");
     let err = score_conditional(&snippets, &[0], None, Vec::new(), &config).unwrap_err().to_string();
     assert!(err.contains("labels: 1 labels for 2 sequences"), "{err}");
+}
+
+#[test]
+fn bootstrap_replicates_resample_whole_sequences_and_never_pair_a_copy_with_itself() {
+    // Four sequences of two snippets each; sequence g's snippets are both classified as class g % 2,
+    // and sequences 0 and 1 are labelled correctly, 2 and 3 wrongly: top-1 of a resample is the share
+    // of drawn sequences among 0 and 1, a multiple of 1/4.
+    let features = integer_points();
+    let rows = Array2::from_shape_fn((8, 2), |(r, d)| features[[r / 2, d]]);
+    let scores = Array2::from_shape_fn((8, 2), |(r, k)| if k == (r / 2) % 2 { 0.9 } else { 0.1 });
+    let labels = [0, 0, 1, 1, 1, 1, 0, 0];
+    let groups = back_to_back_groups(&[64, 64, 64, 64], 32).unwrap();
+    assert_eq!(groups, vec![0, 0, 1, 1, 2, 2, 3, 3]);
+    let config = DiversityConfig { pairs: 200, per_class_pairs: 20, seed: 3 };
+    let boot = BootstrapConfig { resamples: 300, level: 0.95, seed: 9 };
+    let out = conditional_replicates(rows.view(), scores.view(), &labels, &groups, &config, &boot).unwrap();
+    assert_eq!(out.top1.len(), 300);
+    for &top1 in &out.top1 {
+        assert!(
+            (top1 * 4.0 - (top1 * 4.0).round()).abs() < 1e-12,
+            "{top1} is not a share of whole sequences"
+        );
+    }
+    let mean_top1 = out.top1.iter().sum::<f64>() / 300.0;
+    assert!((mean_top1 - 0.5).abs() < 0.05, "the resamples centre on the point value: {mean_top1}");
+    assert!(out.top5.iter().all(|&t| t == 1.0), "two classes: always in the top 5");
+    // Snippets of one sequence are copies of one point: the distances between distinct rows are the
+    // hand table's (0 between a sequence's own two snippets), so every diversity lies in [0, 10].
+    assert!(out.diversity.iter().all(|&d| (0.0..=10.0).contains(&d)), "{:?}", out.diversity);
+    // Without the copies rule a resample of one sequence drawn four times would score 0; with it, the
+    // pairs left are those of distinct rows. Multimodality is NaN only when no class has two rows.
+    assert!(out.multimodality.iter().all(|m| m.is_nan() || (0.0..=10.0).contains(m)));
+    let same = conditional_replicates(rows.view(), scores.view(), &labels, &groups, &config, &boot).unwrap();
+    assert_eq!(format!("{out:?}"), format!("{same:?}"), "a pure function of the seeds (NaN included)");
+    let bad = conditional_replicates(rows.view(), scores.view(), &labels, &groups[..7], &config, &boot);
+    assert!(bad.unwrap_err().to_string().contains("group indices"));
 }

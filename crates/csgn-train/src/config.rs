@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::data::DataSource;
 use crate::error::{Result, TrainError};
 use crate::model::{
-    Coarsening, GeneratorVariant, ModelConfig, OutputHead, SpatialConvKind, TemporalUpsampling,
+    Coarsening, CriticConditioning, GeneratorVariant, ModelConfig, OutputHead, SpatialConvKind,
+    TemporalUpsampling,
 };
 
 /// A commented configuration for the `tiny` preset on the synthetic dataset (a few minutes on 2 cores).
@@ -36,6 +37,7 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
 # classes = 12                 # action-conditioned: one label per latent step (a class embedding in
                                # G, a projection critic); needs a labelled source (the synthetic
                                # ones); `csgn sample --class NAME` or `--script "wave:5s,squat:3s"`
+# critic_conditioning = "projection"  # or "auxiliary": an AC-GAN classifier head in the critic
 
 [data]
 source = "synthetic"           # or "npy" with path = "clips.npy" holding (N, C, T, V) or the
@@ -170,6 +172,10 @@ pub struct ModelSection {
     /// serialised configuration when unset.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub classes: Option<usize>,
+    /// How a conditional critic reads the label (`projection`, the default, or `auxiliary`). Left
+    /// out of the serialised configuration when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub critic_conditioning: Option<CriticConditioning>,
 }
 
 impl ModelSection {
@@ -214,6 +220,9 @@ impl ModelSection {
         }
         if let Some(v) = self.classes {
             m.classes = v;
+        }
+        if let Some(v) = self.critic_conditioning {
+            m.critic_conditioning = v;
         }
         m.validate()?;
         Ok(m)
@@ -345,6 +354,15 @@ pub struct TrainingSection {
     /// configuration when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub critic_minibatch_std: usize,
+    /// Weight of the auxiliary classifier's cross-entropy on real clips in the critic's loss
+    /// (`model.critic_conditioning = "auxiliary"`); unset: 1, the `ACGAN_SCALE` of Gulrajani et al.'s
+    /// conditional CIFAR-10 WGAN-GP. Left out of the serialised configuration when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aux_weight: Option<f64>,
+    /// Weight of the auxiliary classifier's cross-entropy on generated clips in G's loss; unset: 0.1,
+    /// their `ACGAN_SCALE_G`. Left out of the serialised configuration when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aux_generator_weight: Option<f64>,
     /// Adam betas (0.5, 0.999); exactly two values, each in `[0, 1)`.
     #[serde(deserialize_with = "two_betas")]
     pub betas: (f64, f64),
@@ -383,6 +401,12 @@ pub struct TrainingSection {
 }
 
 impl TrainingSection {
+    /// The auxiliary classifier's weights `(critic on real clips, G on its clips)`: `aux_weight` and
+    /// `aux_generator_weight`, 1 and 0.1 where unset.
+    pub fn aux_weights(&self) -> (f64, f64) {
+        (self.aux_weight.unwrap_or(1.0), self.aux_generator_weight.unwrap_or(0.1))
+    }
+
     /// The GP prior's length-scale rule of this configuration (eq. 2, Table 3).
     pub fn length_scale_rule(&self) -> csgn_gp::LengthScaleRule {
         use csgn_gp::LengthScaleRule;
@@ -551,6 +575,17 @@ impl TrainConfig {
         }
         if let Some(halflife) = t.lr_halflife {
             positive("lr_halflife", halflife > 0, "must be at least 1 generator step, or left out")?;
+        }
+        for (name, weight) in [("aux_weight", t.aux_weight), ("aux_generator_weight", t.aux_generator_weight)]
+        {
+            let Some(weight) = weight else { continue };
+            if model.critic_conditioning.is_projection() {
+                return Err(TrainError::config(
+                    format!("training.{name}"),
+                    "weighs the auxiliary classifier, which needs model.critic_conditioning = \"auxiliary\"",
+                ));
+            }
+            positive(name, weight.is_finite() && weight >= 0.0, "must be finite and >= 0, or left out")?;
         }
         if let Some(critic_lr) = t.critic_lr {
             positive(

@@ -65,6 +65,13 @@ pub struct StepLog {
     /// tell; absent in logs written before it was recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cpu_time_s: Option<f64>,
+    /// An auxiliary-classifier critic's cross-entropy on the real clips, mean over the critic updates
+    /// (absent for other critics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub critic_class_loss: Option<f64>,
+    /// The auxiliary classifier's cross-entropy on G's clips in G's update (absent for other critics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator_class_loss: Option<f64>,
 }
 
 /// Diagnostics of the fixed latent batch at a step (a line of `diagnostics.jsonl`).
@@ -625,11 +632,11 @@ impl Trainer {
     /// `D(x)`, or `D(x, y)` with the latent-step labels `steps` `(B, T0)`.
     fn critic_value(&self, x: &Tensor<f32>, steps: Option<&Array2<usize>>) -> Tensor<f32> {
         match steps {
-            Some(steps) => {
+            Some(steps) if self.critic.takes_labels() => {
                 let y = crate::model::one_hot(steps.view(), self.model.classes).expect("labels are checked");
                 self.critic.forward_labelled(x, &y)
             }
-            None => self.critic.forward(x),
+            _ => self.critic.forward(x),
         }
     }
 
@@ -657,8 +664,22 @@ impl Trainer {
         x.reshape(&[shape[0] / t.pack, shape[1] * t.pack, shape[2], shape[3]])
     }
 
-    /// One critic update; returns `(L_D, W estimate, penalty, mean gradient norm)`.
-    fn critic_step(&mut self) -> Result<(f64, f64, f64, f64)> {
+    /// The auxiliary classifier's cross-entropy on clips `(B, C, T, V)` with latent-step labels
+    /// `steps`, and the critic's value on them; `None` for other critics.
+    fn class_loss(
+        &self,
+        clips: &Tensor<f32>,
+        steps: Option<&Array2<usize>>,
+    ) -> Option<(Tensor<f32>, Tensor<f32>)> {
+        let steps = steps.filter(|_| self.critic.has_classifier())?;
+        let (value, logits) = self.critic.forward_with_logits(&self.critic_input(clips));
+        let loss = crate::model::step_cross_entropy(&logits, steps.view()).expect("labels are checked");
+        Some((value, loss))
+    }
+
+    /// One critic update; returns `(L_D, W estimate, penalty, mean gradient norm, class loss)`, the
+    /// last for an auxiliary-classifier critic only.
+    fn critic_step(&mut self) -> Result<(f64, f64, f64, f64, Option<f64>)> {
         let t = &self.config.training;
         let (batch, gp_weight, gp_target) = (t.batch_size, t.gp_weight as f32, t.gp_target as f32);
         // A conditional critic judges real clips and generated ones with the same labels.
@@ -678,11 +699,23 @@ impl Trainer {
         let critic = |x: &Tensor<f32>| self.critic_value(&self.critic_input(x), steps.as_ref());
         let objective = critic_objective(&critic, &real, &fake, &x_hat, groups, gp_target, gp_weight);
         let step = self.step + 1;
-        let loss_value = finite(step, "critic loss", scalar(&objective.loss), &self.last_checkpoint)?;
-        let grads = objective.loss.backward_wrt(&self.critic.parameter_tensors());
+        // An auxiliary classifier learns the labels of real clips (AC-GAN's critic term).
+        let class_loss = self.class_loss(&real, steps.as_ref()).map(|(_, loss)| loss);
+        let loss = match &class_loss {
+            Some(ce) => objective.loss.add(&ce.mul_scalar(self.config.training.aux_weights().0 as f32)),
+            None => objective.loss.clone(),
+        };
+        let loss_value = finite(step, "critic loss", scalar(&loss), &self.last_checkpoint)?;
+        let grads = loss.backward_wrt(&self.critic.parameter_tensors());
         self.opt_d.step(&grads);
         let w = scalar(&objective.d_real) - scalar(&objective.d_fake);
-        Ok((loss_value, w, scalar(&objective.penalty), objective.mean_norm()))
+        Ok((
+            loss_value,
+            w,
+            scalar(&objective.penalty),
+            objective.mean_norm(),
+            class_loss.map(|ce| scalar(&ce)),
+        ))
     }
 
     /// One update of H from the cycle losses on `(z, G(z))` and a real batch; returns `L_H`.
@@ -727,18 +760,29 @@ impl Trainer {
         self.apply_lr_schedule();
         let n_critic = self.config.training.n_critic;
         let (mut loss_d, mut w, mut gp, mut norm) = (0.0, 0.0, 0.0, 0.0);
+        let mut critic_class_loss: Option<f64> = None;
         for _ in 0..n_critic {
-            let (l, wi, g, n) = self.critic_step()?;
+            let (l, wi, g, n, ce) = self.critic_step()?;
             loss_d += l / n_critic as f64;
             w += wi / n_critic as f64;
             gp += g / n_critic as f64;
             norm += n / n_critic as f64;
+            if let Some(ce) = ce {
+                *critic_class_loss.get_or_insert(0.0) += ce / n_critic as f64;
+            }
         }
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
         let steps = self.fake_step_labels(batch);
         let fake = self.clip_of(self.generate(&self.generator, &z, steps.as_ref()));
-        let loss_g = self.critic_value(&self.critic_input(&fake), steps.as_ref()).mean_all().neg();
+        // With an auxiliary classifier, G is also rewarded for clips it classifies as their labels.
+        let (loss_g, generator_class_loss) = match self.class_loss(&fake, steps.as_ref()) {
+            Some((value, ce)) => {
+                let weight = self.config.training.aux_weights().1 as f32;
+                (value.mean_all().neg().add(&ce.mul_scalar(weight)), Some(scalar(&ce)))
+            }
+            None => (self.critic_value(&self.critic_input(&fake), steps.as_ref()).mean_all().neg(), None),
+        };
         let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
         let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
         self.opt_g.step(&grads);
@@ -762,6 +806,8 @@ impl Trainer {
             cycle_loss: cycle,
             step_time_s: start.elapsed().as_secs_f64(),
             cpu_time_s: cpu_start.zip(csgn_nn::process_cpu_seconds()).map(|(a, b)| b - a),
+            critic_class_loss,
+            generator_class_loss,
         })
     }
 

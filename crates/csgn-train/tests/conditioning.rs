@@ -15,7 +15,10 @@ use csgn_train::config::TrainConfig;
 use csgn_train::data::DataSource;
 use csgn_train::generate::{Model, Request};
 use csgn_train::labels::window_labels;
-use csgn_train::model::{Encoder, EncoderHead, Generator, ModelConfig, one_hot, pool_labels};
+use csgn_train::model::{
+    CriticConditioning, Encoder, EncoderHead, Generator, ModelConfig, one_hot, pool_labels,
+    step_cross_entropy,
+};
 use csgn_train::run_folder::files;
 use csgn_train::script::Script;
 use csgn_train::trainer::Trainer;
@@ -109,6 +112,79 @@ fn the_projection_critic_reads_the_labels() {
     for (z, u) in zeroed.iter().zip(&unconditional) {
         assert!((z - u).abs() <= 1e-6 * u.abs().max(1.0), "{z} against {u}");
     }
+}
+
+#[test]
+fn the_auxiliary_critic_classifies_every_latent_step_and_its_value_ignores_labels() {
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let head = EncoderHead::Critic { seq_len: 32, minibatch_group: 0 };
+    let config = ModelConfig { critic_conditioning: CriticConditioning::Auxiliary, ..conditional_model(12) };
+    let critic = Encoder::new(&config, &pyramid, head, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
+    let plain =
+        Encoder::new(&conditional_model(0), &pyramid, head, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
+    assert!(critic.is_conditional() && critic.has_classifier() && !critic.takes_labels());
+    let x = Tensor::<f32>::randn(&[3, 3, 32, 25], &mut ChaCha8Rng::seed_from_u64(7));
+    let (value, logits) = no_grad(|| critic.forward_with_logits(&x));
+    assert_eq!(logits.shape(), &[3, 12, 2], "K logits per latent step");
+    // The head is drawn last and adds nothing to the value: the unconditional critic's value, bit for bit.
+    assert_eq!(values(&value), values(&no_grad(|| plain.forward(&x))));
+    assert_eq!(values(&value), values(&no_grad(|| critic.forward(&x))));
+
+    // The cross-entropy per step: zero logits give ln K; a large logit on the label gives about 0;
+    // the steps are averaged over sequences and steps.
+    let steps = array![[1, 4], [0, 0], [11, 3]];
+    let zeros = Tensor::<f32>::from_array(ndarray::ArrayD::zeros(ndarray::IxDyn(&[3, 12, 2])));
+    let uniform = step_cross_entropy(&zeros, steps.view()).unwrap().to_vec()[0];
+    assert!((f64::from(uniform) - 12f64.ln()).abs() < 1e-6, "{uniform}");
+    let mut sure = ndarray::ArrayD::<f32>::zeros(ndarray::IxDyn(&[3, 12, 2]));
+    for ((n, t), &label) in steps.indexed_iter() {
+        sure[[n, label, t]] = 30.0;
+    }
+    let confident = step_cross_entropy(&Tensor::from_array(sure), steps.view()).unwrap().to_vec()[0];
+    assert!(confident < 1e-6, "{confident}");
+    // One step wrong out of six: its loss is ln(1 + 11) + ... averaged with five near-zero ones.
+    let mut one_wrong = ndarray::ArrayD::<f32>::zeros(ndarray::IxDyn(&[3, 12, 2]));
+    for ((n, t), &label) in steps.indexed_iter() {
+        one_wrong[[n, label, t]] = 30.0;
+    }
+    one_wrong[[2, 3, 1]] = 0.0;
+    let partial = step_cross_entropy(&Tensor::from_array(one_wrong), steps.view()).unwrap().to_vec()[0];
+    assert!((f64::from(partial) - 12f64.ln() / 6.0).abs() < 1e-5, "{partial}");
+    let error = step_cross_entropy(&zeros, array![[0, 1]].view()).unwrap_err().to_string();
+    assert!(error.contains("step labels"), "{error}");
+}
+
+#[test]
+fn an_auxiliary_classifier_critic_trains_and_logs_its_class_losses() -> Result<()> {
+    let tmp = TempDir::new("conditional-auxiliary");
+    let mut config = conditional_config(&tmp.0, "auxiliary");
+    config.model.critic_conditioning = Some(CriticConditioning::Auxiliary);
+    config.training.steps = 3;
+    let mut trainer = Trainer::new(config.clone(), Some(tmp.0.join("auxiliary")), &[])?;
+    let logs = trainer.run(false)?;
+    for log in &logs {
+        let (d, g) = (log.critic_class_loss.unwrap(), log.generator_class_loss.unwrap());
+        assert!(d.is_finite() && g.is_finite() && d > 0.0 && g > 0.0, "{log:?}");
+    }
+    assert!(trainer.critic().has_classifier());
+    let mut projection_config = conditional_config(&tmp.0, "projection");
+    projection_config.training.steps = 2;
+    let projection = Trainer::new(projection_config, None, &[])?.run(false)?;
+    assert!(projection.iter().all(|l| l.critic_class_loss.is_none() && l.generator_class_loss.is_none()));
+
+    // The weights need the auxiliary critic, which needs a conditional model.
+    let mut weighted = conditional_config(&tmp.0, "weighted");
+    weighted.training.aux_weight = Some(0.5);
+    let error = weighted.validate().unwrap_err().to_string();
+    assert!(error.contains("training.aux_weight") && error.contains("auxiliary"), "{error}");
+    let mut unconditional = tiny_config(&tmp.0, "unconditional");
+    unconditional.model.critic_conditioning = Some(CriticConditioning::Auxiliary);
+    let error = unconditional.validate().unwrap_err().to_string();
+    assert!(error.contains("model.critic_conditioning"), "{error}");
+    config.training.aux_generator_weight = Some(f64::NAN);
+    let error = config.validate().unwrap_err().to_string();
+    assert!(error.contains("training.aux_generator_weight"), "{error}");
+    Ok(())
 }
 
 #[test]

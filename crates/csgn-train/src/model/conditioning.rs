@@ -5,9 +5,14 @@
 //! - The generator adds a learned class embedding to the GP latent at every step:
 //!   `z'_t = z_t + W_G y_t`, with `y_t` the one-hot label of latent step `t` and `W_G` of shape
 //!   `(C0, K)`.
-//! - The critic is a projection discriminator (Miyato and Koyama, "cGANs with Projection
-//!   Discriminator", ICLR 2018): `D(x, y) = psi(phi(x)) + sum_t <W_D y_t, mean_v phi(x)_t>`, with
-//!   `phi(x)` its last feature map `(C, T', V')` and `W_D` of shape `(C, K)`.
+//! - The critic is conditioned in one of two ways ([`CriticConditioning`]):
+//!   - a projection discriminator (Miyato and Koyama, "cGANs with Projection Discriminator", ICLR
+//!     2018): `D(x, y) = psi(phi(x)) + sum_t <W_D y_t, mean_v phi(x)_t>`, with `phi(x)` its last
+//!     feature map `(C, T', V')` and `W_D` of shape `(C, K)`;
+//!   - an auxiliary classifier (AC-GAN: Odena, Olah and Shlens, ICML 2017; with WGAN-GP as in
+//!     Gulrajani et al., NeurIPS 2017): the critic value stays `psi(phi(x))` and a second head gives
+//!     class logits per latent step, `l_t = W_A mean_v phi(x)_t + b_A` ([`AuxiliaryClassifier`]); the
+//!     critic also minimises their cross-entropy on real clips, the generator on its own.
 //!
 //! ```
 //! use csgn_train::model::{LabelEmbedding, one_hot, pool_labels};
@@ -58,6 +63,63 @@ impl Module<f32> for LabelEmbedding {
     fn parameters(&self) -> Vec<(String, Parameter<f32>)> {
         vec![("weight".to_string(), self.weight.clone())]
     }
+}
+
+/// The auxiliary classifier head of a conditional critic: class logits per latent step from the
+/// critic's last features, `(N, C, T) -> (N, K, T)`, `l_t = W_A f_t + b_A` with `W_A` of shape
+/// `(K, C)` and `b_A` of shape `(K, 1)`.
+#[derive(Debug, Clone)]
+pub struct AuxiliaryClassifier {
+    weight: Parameter<f32>,
+    bias: Parameter<f32>,
+}
+
+impl AuxiliaryClassifier {
+    /// `W_A ~ N(0, std^2)` of shape `(n_classes, channels)`, `b_A = 0`.
+    pub fn new<R: Rng + ?Sized>(
+        n_classes: usize,
+        channels: usize,
+        std: f64,
+        rng: &mut R,
+    ) -> AuxiliaryClassifier {
+        AuxiliaryClassifier {
+            weight: Init::Normal { mean: 0.0, std }.parameter(&[n_classes, channels], rng),
+            bias: Init::Constant(0.0).parameter(&[n_classes, 1], rng),
+        }
+    }
+
+    /// The number of classes `K`.
+    pub fn n_classes(&self) -> usize {
+        self.weight.shape()[0]
+    }
+
+    /// The logits `W_A f + b_A` of features `f` `(N, C, T)`: `(N, K, T)`.
+    pub fn forward(&self, features: &Tensor<f32>) -> Tensor<f32> {
+        self.weight.tensor().matmul(features).add(&self.bias.tensor())
+    }
+}
+
+impl Module<f32> for AuxiliaryClassifier {
+    fn parameters(&self) -> Vec<(String, Parameter<f32>)> {
+        vec![("weight".to_string(), self.weight.clone()), ("bias".to_string(), self.bias.clone())]
+    }
+}
+
+/// The mean cross-entropy of class logits per step `(N, K, T)` against the step labels `(N, T)`,
+/// over all `N T` steps (csgn-nn's `cross_entropy` on the logits laid out as `(N T, K)`).
+pub fn step_cross_entropy(logits: &Tensor<f32>, steps: ArrayView2<'_, usize>) -> Result<Tensor<f32>> {
+    let [n, k, t]: [usize; 3] = logits.shape().try_into().unwrap_or_else(|_| {
+        panic!("step_cross_entropy: expected (N, K, T) logits, got {:?}", logits.shape())
+    });
+    if steps.dim() != (n, t) {
+        return Err(TrainError::BadData {
+            op: "labels",
+            message: format!("{:?} step labels do not fit logits of {n} sequences x {t} steps", steps.dim()),
+        });
+    }
+    let targets: Vec<usize> = steps.iter().copied().collect();
+    let flat = logits.permute(&[0, 2, 1]).reshape(&[n * t, k]);
+    flat.cross_entropy(&targets).map_err(|e| TrainError::BadData { op: "labels", message: e.to_string() })
 }
 
 /// One-hot labels `(N, K, T)` of class indices `(N, T)`; a label of `n_classes` or more is an error

@@ -5,10 +5,10 @@ use csgn_nn::Tensor;
 use csgn_nn::nn::{Linear, Module, Parameter, VertexMap, minibatch_stddev, prefixed};
 use rand::Rng;
 
-use super::conditioning::LabelEmbedding;
+use super::conditioning::{AuxiliaryClassifier, LabelEmbedding};
 use super::generator::{GraphUp, plan_blocks};
 use super::layers::StConv;
-use super::{Coarsening, GeneratorVariant, ModelConfig};
+use super::{Coarsening, CriticConditioning, GeneratorVariant, ModelConfig};
 use crate::error::{Result, TrainError};
 
 /// What an [`Encoder`] ends in.
@@ -35,6 +35,13 @@ struct EncoderBlock {
     conv: StConv,
     coarsen: Option<VertexMap<f32>>,
     activation: bool,
+}
+
+/// How a conditional critic reads labels ([`CriticConditioning`]).
+#[derive(Debug, Clone)]
+enum LabelHead {
+    Projection(LabelEmbedding),
+    Auxiliary(AuxiliaryClassifier),
 }
 
 /// The critic or the inverse mapping: an input `Conv_st` at full resolution, then one block per
@@ -64,7 +71,7 @@ pub struct Encoder {
     input: StConv,
     blocks: Vec<EncoderBlock>,
     fc: Option<Linear<f32>>,
-    projection: Option<LabelEmbedding>,
+    labels: Option<LabelHead>,
     slope: f32,
     factor: usize,
     in_channels: usize,
@@ -134,13 +141,21 @@ impl Encoder {
             }
             EncoderHead::Inverse => None,
         };
-        // The projection of a conditional critic is drawn last, so that an unconditional critic's
+        // The label head of a conditional critic is drawn last, so that an unconditional critic's
         // weights do not depend on conditioning.
-        let projection = match head {
+        let labels = match head {
             EncoderHead::Critic { seq_len, .. } if config.classes > 0 => {
                 let (channels, steps) = (widths[n_blocks - 1], seq_len / factor);
-                let std = 1.0 / ((channels * steps) as f64).sqrt();
-                Some(LabelEmbedding::new(config.classes, channels, std, rng))
+                Some(match config.critic_conditioning {
+                    CriticConditioning::Projection => {
+                        let std = 1.0 / ((channels * steps) as f64).sqrt();
+                        LabelHead::Projection(LabelEmbedding::new(config.classes, channels, std, rng))
+                    }
+                    CriticConditioning::Auxiliary => {
+                        let std = 1.0 / (channels as f64).sqrt();
+                        LabelHead::Auxiliary(AuxiliaryClassifier::new(config.classes, channels, std, rng))
+                    }
+                })
             }
             _ => None,
         };
@@ -149,7 +164,7 @@ impl Encoder {
             input,
             blocks,
             fc,
-            projection,
+            labels,
             slope: config.leaky_slope as f32,
             factor,
             in_channels: config.out_channels,
@@ -161,33 +176,60 @@ impl Encoder {
         self.head
     }
 
-    /// `(N, C_out, T, V)` to critic values `(N)` or latents `(N, C0, T / 16)`.
+    /// `(N, C_out, T, V)` to critic values `(N)` or latents `(N, C0, T / 16)`. An
+    /// auxiliary-classifier critic's value ignores labels, so this is its value too.
     ///
     /// Panics naming the shapes if `x` does not fit (wrong channels, or a length the critic's head or
-    /// the temporal factor does not accept).
+    /// the temporal factor does not accept), and for a projection critic, which needs labels.
     pub fn forward(&self, x: &Tensor<f32>) -> Tensor<f32> {
         assert!(
-            self.projection.is_none(),
-            "Encoder::forward: a conditional critic needs labels (Encoder::forward_labelled)"
+            !self.takes_labels(),
+            "Encoder::forward: a projection critic needs labels (Encoder::forward_labelled)"
         );
-        self.forward_impl(x, None)
+        self.forward_impl(x, None).0
     }
 
-    /// The value `D(x, y)` of a conditional critic ([`ModelConfig::classes`] > 0), a projection
-    /// discriminator (Miyato and Koyama, ICLR 2018): the unconditional value plus
+    /// The value `D(x, y)` of a projection critic ([`ModelConfig::classes`] > 0, the projection
+    /// discriminator of Miyato and Koyama, ICLR 2018): the unconditional value plus
     /// `sum_t <W_D y_t, mean_v phi(x)_t>`, with `phi(x)` the last block's features `(C, T / 16, V')`
     /// and `y` the one-hot labels `(N, K, T / 16)` of the latent steps.
     pub fn forward_labelled(&self, x: &Tensor<f32>, labels: &Tensor<f32>) -> Tensor<f32> {
-        assert!(self.projection.is_some(), "Encoder::forward_labelled: the critic is unconditional");
-        self.forward_impl(x, Some(labels))
+        assert!(self.takes_labels(), "Encoder::forward_labelled: the critic has no projection");
+        self.forward_impl(x, Some(labels)).0
     }
 
-    /// Whether the critic takes labels ([`Encoder::forward_labelled`]).
+    /// The value `D(x)` and the class logits per latent step `(N, K, T / 16)` of an
+    /// auxiliary-classifier critic, from one pass: `l_t = W_A mean_v phi(x)_t + b_A`.
+    pub fn forward_with_logits(&self, x: &Tensor<f32>) -> (Tensor<f32>, Tensor<f32>) {
+        assert!(
+            matches!(self.labels, Some(LabelHead::Auxiliary(_))),
+            "Encoder::forward_with_logits: the critic has no auxiliary classifier"
+        );
+        let (value, logits) = self.forward_impl(x, None);
+        (value, logits.expect("an auxiliary critic gives logits"))
+    }
+
+    /// Whether the critic is conditional, by projection or by an auxiliary classifier.
     pub fn is_conditional(&self) -> bool {
-        self.projection.is_some()
+        self.labels.is_some()
     }
 
-    fn forward_impl(&self, x: &Tensor<f32>, labels: Option<&Tensor<f32>>) -> Tensor<f32> {
+    /// Whether the critic's value takes labels (a projection critic, [`Encoder::forward_labelled`]).
+    pub fn takes_labels(&self) -> bool {
+        matches!(self.labels, Some(LabelHead::Projection(_)))
+    }
+
+    /// Whether the critic has an auxiliary classifier ([`Encoder::forward_with_logits`]).
+    pub fn has_classifier(&self) -> bool {
+        matches!(self.labels, Some(LabelHead::Auxiliary(_)))
+    }
+
+    /// The value (or latent) and, for an auxiliary-classifier critic, its class logits.
+    fn forward_impl(
+        &self,
+        x: &Tensor<f32>,
+        labels: Option<&Tensor<f32>>,
+    ) -> (Tensor<f32>, Option<Tensor<f32>>) {
         let [n_batch, c, t_len, _]: [usize; 4] = x.shape().try_into().unwrap_or_else(|_| {
             panic!("Encoder::forward: expected an (N, C, T, V) tensor, got {:?}", x.shape())
         });
@@ -216,8 +258,8 @@ impl Encoder {
                     "Encoder::forward: the critic takes {seq_len} frames, got {:?}",
                     x.shape()
                 );
-                let projected = match (&self.projection, labels) {
-                    (Some(projection), Some(labels)) => {
+                let (projected, logits) = match (&self.labels, labels) {
+                    (Some(LabelHead::Projection(projection)), Some(labels)) => {
                         let features = h.mean(&[3], false);
                         assert_eq!(
                             labels.shape(),
@@ -226,9 +268,12 @@ impl Encoder {
                             labels.shape(),
                             features.shape()
                         );
-                        Some(projection.forward(labels).mul(&features).sum(&[1, 2], false))
+                        (Some(projection.forward(labels).mul(&features).sum(&[1, 2], false)), None)
                     }
-                    _ => None,
+                    (Some(LabelHead::Auxiliary(classifier)), _) => {
+                        (None, Some(classifier.forward(&h.mean(&[3], false))))
+                    }
+                    _ => (None, None),
                 };
                 if minibatch_group > 0 {
                     h = minibatch_stddev(&h, minibatch_group);
@@ -236,14 +281,14 @@ impl Encoder {
                 let flat: usize = h.shape()[1..].iter().product();
                 let value = fc.forward(&h.reshape(&[n_batch, flat])).reshape(&[n_batch]);
                 match projected {
-                    Some(p) => value.add(&p),
-                    None => value,
+                    Some(p) => (value.add(&p), logits),
+                    None => (value, logits),
                 }
             }
             _ => {
                 let [_, c0, t0, v]: [usize; 4] = h.shape().try_into().expect("4-D");
                 debug_assert_eq!(v, 1, "the inverse mapping ends at the single-vertex level");
-                h.reshape(&[n_batch, c0, t0 * v])
+                (h.reshape(&[n_batch, c0, t0 * v]), None)
             }
         }
     }
@@ -258,8 +303,14 @@ impl Module<f32> for Encoder {
         if let Some(fc) = &self.fc {
             out.extend(prefixed("fc", fc.parameters()));
         }
-        if let Some(projection) = &self.projection {
-            out.extend(prefixed("projection", projection.parameters()));
+        match &self.labels {
+            Some(LabelHead::Projection(projection)) => {
+                out.extend(prefixed("projection", projection.parameters()))
+            }
+            Some(LabelHead::Auxiliary(classifier)) => {
+                out.extend(prefixed("auxiliary", classifier.parameters()))
+            }
+            None => {}
         }
         out
     }

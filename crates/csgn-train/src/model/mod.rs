@@ -40,7 +40,7 @@ mod layers;
 
 use serde::{Deserialize, Serialize};
 
-pub use conditioning::{LabelEmbedding, one_hot, pool_labels};
+pub use conditioning::{AuxiliaryClassifier, LabelEmbedding, one_hot, pool_labels, step_cross_entropy};
 pub use encoder::{Encoder, EncoderHead};
 pub use generator::{BlockPlan, Generator, GraphUp, bone_parents, plan_blocks};
 pub use layers::{SpatialConv, SpatialConvKind, StConv};
@@ -190,10 +190,36 @@ pub struct ModelConfig {
     /// hashes of older configurations do not change.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub classes: usize,
+    /// How a conditional critic reads the label: a projection (the default) or an auxiliary
+    /// classifier. Left out of the serialised configuration when it is the projection, so that run
+    /// hashes of older configurations do not change.
+    #[serde(default, skip_serializing_if = "CriticConditioning::is_projection")]
+    pub critic_conditioning: CriticConditioning,
 }
 
 fn is_zero(value: &usize) -> bool {
     *value == 0
+}
+
+/// How a conditional critic uses the action label ([`ModelConfig::classes`] > 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CriticConditioning {
+    /// A projection discriminator (Miyato and Koyama, ICLR 2018): the label's embedding is projected
+    /// on the critic's last features and added to its value ([`LabelEmbedding`]).
+    #[default]
+    Projection,
+    /// An auxiliary classifier (AC-GAN, Odena et al., ICML 2017): the critic's value ignores the
+    /// label; a second head classifies every latent step, trained on real clips, and the generator
+    /// is rewarded for clips it classifies as their label ([`AuxiliaryClassifier`]).
+    Auxiliary,
+}
+
+impl CriticConditioning {
+    /// Whether this is the default, the projection.
+    pub fn is_projection(&self) -> bool {
+        *self == CriticConditioning::Projection
+    }
 }
 
 /// The most action classes a conditional model takes.
@@ -229,6 +255,7 @@ impl ModelConfig {
             coarsening: Coarsening::Select,
             output: OutputHead::Coordinates,
             classes: 0,
+            critic_conditioning: CriticConditioning::Projection,
         };
         Ok(match name {
             "paper-ntu" => paper(3),
@@ -298,6 +325,12 @@ impl ModelConfig {
             return Err(TrainError::config(
                 field("classes"),
                 format!("must be 0 (unconditional) or 2 to {MAX_CLASSES}, got {}", self.classes),
+            ));
+        }
+        if self.classes == 0 && !self.critic_conditioning.is_projection() {
+            return Err(TrainError::config(
+                field("critic_conditioning"),
+                "an auxiliary-classifier critic needs a conditional model (model.classes of 2 or more)",
             ));
         }
         if self.channels.is_empty() || self.channels.len() > 8 {
