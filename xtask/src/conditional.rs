@@ -23,7 +23,7 @@ use csgn_metrics::{
 };
 use csgn_train::data::DataSource;
 use csgn_train::diagnostics::SampleDiagnostics;
-use csgn_train::generate::Model;
+use csgn_train::generate::{Model, write_npy};
 use csgn_train::model::CriticConditioning;
 use csgn_train::script::{Script, ScriptSegment};
 use ndarray::{Array3, Array4, ArrayView3, Axis, stack};
@@ -203,7 +203,15 @@ pub struct ConditionalEvaluation {
 }
 
 /// Bumped when the evaluation changes, so that cached evaluations are redone.
-const CONDITIONAL_EVALUATION_VERSION: u32 = 1;
+const CONDITIONAL_EVALUATION_VERSION: u32 = 2;
+
+/// The first scripted sequence of every script, `(S, C, T, V)` in the generator's channels, that the
+/// report's figure of a conditional row shows.
+pub const SCRIPT_SAMPLE: &str = "sample-conditional.npy";
+
+/// The action of every frame of [`SCRIPT_SAMPLE`]'s sequences (JSON: one list of class names per
+/// sequence).
+pub const SCRIPT_SAMPLE_LABELS: &str = "sample-conditional-labels.json";
 
 /// Evaluates the conditional run `spec` (trained) with `evaluator`; cached in the run folder by a
 /// hash of the classifier, the protocol and the seed.
@@ -302,7 +310,7 @@ pub fn evaluate(
         .and_then(|stats| csgn_metrics::stats::frechet_distance(&stats, &evaluator.real).ok());
     progress.advance(1, 0.0);
 
-    let script = score_model_scripts(&model, &classes, &protocol, evaluator, &held_out, sample_seed)
+    let script = score_model_scripts(&dir, &model, &classes, &protocol, evaluator, &held_out, sample_seed)
         .with_context(|| format!("{label}: scripted sequences"))?;
     progress.advance(1, 0.0);
     let real_script = match &data.calibration {
@@ -371,8 +379,10 @@ fn predicted_snippets(
         .collect())
 }
 
-/// Generates every script of [`script_classes`] `per_script` times and scores the sequences.
+/// Generates every script of [`script_classes`] `per_script` times and scores the sequences; writes
+/// the first sequence of each script into `run_dir` ([`SCRIPT_SAMPLE`], [`SCRIPT_SAMPLE_LABELS`]).
 fn score_model_scripts(
+    run_dir: &std::path::Path,
     model: &Model,
     classes: &[String],
     protocol: &ConditionalProtocol,
@@ -383,6 +393,8 @@ fn score_model_scripts(
     let mut sequences = Vec::new();
     let mut all_segments = Vec::new();
     let mut owners = Vec::new();
+    let mut figure = Vec::new();
+    let mut figure_labels: Vec<Vec<String>> = Vec::new();
     let scripts = script_classes(classes.len());
     for (s, triple) in scripts.iter().enumerate() {
         let script = Script {
@@ -415,8 +427,16 @@ fn score_model_scripts(
             )?);
             all_segments.push(segments.clone());
             owners.push(s);
+            if j == 0 {
+                figure.push(sequences.last().expect("just pushed").clone());
+                figure_labels.push(
+                    script.segments.iter().flat_map(|seg| vec![seg.class.clone(); seg.frames]).collect(),
+                );
+            }
         }
     }
+    write_npy(&run_dir.join(SCRIPT_SAMPLE), &stack_clips(&figure)?)?;
+    write_atomic(&run_dir.join(SCRIPT_SAMPLE_LABELS), &serde_json::to_string(&figure_labels)?)?;
     let names: Vec<String> = scripts
         .iter()
         .map(|t| t.iter().map(|&c| classes[c].as_str()).collect::<Vec<_>>().join(", "))

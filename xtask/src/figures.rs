@@ -64,7 +64,8 @@ fn relative(out: &Path, path: &Path) -> PathBuf {
 }
 
 /// Draws every figure of `plan` into `out/figures`: a GIF per evaluated row (from the sequence
-/// `runs::evaluate_run` saved, as positions through `space`) and the training curves of every run.
+/// `runs::evaluate_run` saved, as positions through `space`; for a conditional row, one scripted
+/// sequence per script with each frame's action) and the training curves of every run.
 pub fn write_figures(plan: &Plan, space: &EvalSpace, out: &Path) -> Result<Figures> {
     let dir = out.join("figures");
     fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -78,8 +79,32 @@ pub fn write_figures(plan: &Plan, space: &EvalSpace, out: &Path) -> Result<Figur
             RowSource::Untrained(runs) => (runs[0], Which::Untrained),
             RowSource::Missing(_) => continue,
         };
-        // The conditional rows write no sample of the unconditional protocol.
-        let Some(number) = row.table.number() else { continue };
+        // A conditional row shows the first sequence of each of its scripts, each frame named.
+        let Some(number) = row.table.number() else {
+            let spec = &plan.runs[idx];
+            let run_folder = runs::run_dir(spec);
+            let sample = run_folder.join(crate::conditional::SCRIPT_SAMPLE);
+            let labels_path = run_folder.join(crate::conditional::SCRIPT_SAMPLE_LABELS);
+            let labels: Vec<Vec<String>> = serde_json::from_str(
+                &fs::read_to_string(&labels_path)
+                    .with_context(|| format!("cannot read {}", labels_path.display()))?,
+            )?;
+            let skeleton = runs::skeleton_of(spec).build()?;
+            let sequences = (0..labels.len())
+                .map(|i| space.sequence(read_sequence_npy(&sample, i)?.view()))
+                .collect::<Result<Vec<_>>>()?;
+            let mut panels = Vec::new();
+            for (i, (sequence, frame_labels)) in sequences.iter().zip(labels).enumerate() {
+                let caption = format!("{} script {}", row.label, i + 1);
+                panels
+                    .push(Panel::new(caption, sequence.view(), &skeleton)?.with_frame_labels(frame_labels)?);
+            }
+            let caption = format!("{} {}: one sequence of each script", row.table, row.label);
+            let path = dir.join(format!("conditional-{}.gif", slugify(&row.label)));
+            write_gif(&path, &panels, &options).with_context(|| format!("cannot draw {}", path.display()))?;
+            figures.rows.push(Figure { caption, path: relative(out, &path) });
+            continue;
+        };
         let spec = &plan.runs[idx];
         let sample = runs::sample_path(spec, which);
         let sequence = space.sequence(read_sequence_npy(&sample, 0)?.view())?;
