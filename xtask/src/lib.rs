@@ -725,26 +725,37 @@ fn conditional_table(
         match &row.source {
             RowSource::Missing(why) => result.cells = vec![Cell::Missing(why.clone()); columns.len()],
             source => {
-                // One repeat: the conditional table has no --repeats (the seed spread of its rows is
-                // for later work); repeat 0's run is the row's.
-                let idx = source.runs()[0];
-                let spec = &plan.runs[idx];
-                result.budget = Some(run_budget(plan, idx, statuses, false));
-                result.run = Some(format!("runs/{}", spec.folder_name()));
-                let evaluation = conditional::evaluate(
-                    spec,
-                    &format!("{table} {}", row.label),
-                    evaluator,
-                    data,
-                    &plan.settings,
-                    plan.sample_seed(0),
-                    progress,
-                )?;
-                result.cells = conditional::model_cells(&evaluation);
-                result.diagnostic_cells =
-                    report::diagnostic_cells_of(&evaluation.diagnostics, &evaluation.class_shares);
-                result.diagnostics = Some(evaluation.diagnostics.clone());
-                evaluations.push((row.label.clone(), evaluation));
+                // Every repeat is evaluated and its cells combined as in the other tables; the notes
+                // and the diagnostics shown are repeat 0's.
+                let (mut cells, mut diagnostic_cells) = (Vec::new(), Vec::new());
+                for (repeat, &idx) in source.runs().iter().enumerate() {
+                    let spec = &plan.runs[idx];
+                    let mut label = format!("{table} {}", row.label);
+                    if plan.repeats() > 1 {
+                        let _ = write!(label, " seed {}/{}", repeat + 1, plan.repeats());
+                    }
+                    let sample_seed = plan.sample_seed(repeat);
+                    let evaluation = conditional::evaluate(
+                        spec,
+                        &label,
+                        evaluator,
+                        data,
+                        &plan.settings,
+                        sample_seed,
+                        progress,
+                    )?;
+                    cells.push(conditional::model_cells(&evaluation));
+                    diagnostic_cells
+                        .push(report::diagnostic_cells_of(&evaluation.diagnostics, &evaluation.class_shares));
+                    if repeat == 0 {
+                        result.budget = Some(run_budget(plan, idx, statuses, false));
+                        result.run = Some(format!("runs/{}", spec.folder_name()));
+                        result.diagnostics = Some(evaluation.diagnostics.clone());
+                        evaluations.push((row.label.clone(), evaluation));
+                    }
+                }
+                result.cells = Cell::combine_columns(&cells);
+                result.diagnostic_cells = Cell::combine_columns(&diagnostic_cells);
             }
         }
         rows.push(result);

@@ -90,8 +90,9 @@ fn every_generator_row_has_k_runs_and_repeat_0_is_the_single_run() {
             assert_eq!(reseeded(spec, first), first.kind, "{name}: repeat {repeat} differs only in its seed");
         }
     }
-    // Table 2 (CSGN, four baselines, untrained), Table 3 (ten priors), Table 4 (six designs).
-    assert_eq!(generator_rows, 6 + 10 + 6);
+    // Table 2 (CSGN, four baselines, untrained), Table 3 (ten priors), Table 4 (six designs), the
+    // conditional table (two critics).
+    assert_eq!(generator_rows, 6 + 10 + 6 + 2);
 
     // One classifier and one data set for every repeat.
     assert_eq!(repeated.classifier, single.classifier);
