@@ -38,23 +38,42 @@ use crate::progress::Progress;
 use crate::report::{Cell, Estimate, RowResult, TableResult};
 use crate::runs::{bootstrap_config, root_centred, run_dir, write_atomic};
 
-/// The critics the table compares, in row order: the issue asks for both to be measured and one
-/// chosen.
-pub const CRITICS: [CriticConditioning; 2] = [CriticConditioning::Projection, CriticConditioning::Auxiliary];
+/// One conditional design of the table: how the critic reads the label, and whether G's batch
+/// norms are class-conditional (`model.label_norm`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ConditionalDesign {
+    /// The critic's conditioning.
+    pub critic: CriticConditioning,
+    /// Class-conditional batch norm in G.
+    pub label_norm: bool,
+}
 
-/// The row label of a conditional CSGN with `critic`.
-pub fn row_label(critic: CriticConditioning) -> &'static str {
-    match critic {
-        CriticConditioning::Projection => "CSGN, projection critic",
-        CriticConditioning::Auxiliary => "CSGN, auxiliary classifier",
+/// The designs the table compares, in row order: the two critics the issue asks to measure and
+/// choose between, then the projection critic with class-conditional batch norm in G (the
+/// generator of Miyato and Koyama's projection cGAN).
+pub const DESIGNS: [ConditionalDesign; 3] = [
+    ConditionalDesign { critic: CriticConditioning::Projection, label_norm: false },
+    ConditionalDesign { critic: CriticConditioning::Auxiliary, label_norm: false },
+    ConditionalDesign { critic: CriticConditioning::Projection, label_norm: true },
+];
+
+/// The row label of a conditional CSGN of `design`.
+pub fn row_label(design: ConditionalDesign) -> &'static str {
+    match (design.critic, design.label_norm) {
+        (CriticConditioning::Projection, false) => "CSGN, projection critic",
+        (CriticConditioning::Auxiliary, false) => "CSGN, auxiliary classifier",
+        (CriticConditioning::Projection, true) => "CSGN, projection critic, conditional BN",
+        (CriticConditioning::Auxiliary, true) => "CSGN, auxiliary classifier, conditional BN",
     }
 }
 
-/// The run slug of a conditional CSGN with `critic`.
-pub fn slug(critic: CriticConditioning) -> &'static str {
-    match critic {
-        CriticConditioning::Projection => "csgn-conditional-projection",
-        CriticConditioning::Auxiliary => "csgn-conditional-auxiliary",
+/// The run slug of a conditional CSGN of `design`.
+pub fn slug(design: ConditionalDesign) -> &'static str {
+    match (design.critic, design.label_norm) {
+        (CriticConditioning::Projection, false) => "csgn-conditional-projection",
+        (CriticConditioning::Auxiliary, false) => "csgn-conditional-auxiliary",
+        (CriticConditioning::Projection, true) => "csgn-conditional-projection-cbn",
+        (CriticConditioning::Auxiliary, true) => "csgn-conditional-auxiliary-cbn",
     }
 }
 
@@ -82,16 +101,18 @@ pub fn unlabelled_reason(source: &DataSource) -> String {
     )
 }
 
-/// The configuration of the conditional row with `critic`: `base` with `model.classes` and, for the
-/// auxiliary classifier, `model.critic_conditioning` (the projection is the default and left unset).
+/// The configuration of the conditional row of `design`: `base` with `model.classes`, for the
+/// auxiliary classifier `model.critic_conditioning` and for conditional batch norm
+/// `model.label_norm` (defaults are left unset, so that the hashes of the first rows stay).
 pub fn configure(
     base: &csgn_train::config::TrainConfig,
     classes: usize,
-    critic: CriticConditioning,
+    design: ConditionalDesign,
 ) -> csgn_train::config::TrainConfig {
     let mut config = base.clone();
     config.model.classes = Some(classes);
-    config.model.critic_conditioning = (!critic.is_projection()).then_some(critic);
+    config.model.critic_conditioning = (!design.critic.is_projection()).then_some(design.critic);
+    config.model.label_norm = design.label_norm.then_some(true);
     config
 }
 
@@ -726,9 +747,7 @@ pub fn notes(table: &TableResult, evaluations: &[(String, ConditionalEvaluation)
             .collect();
         notes.push(format!("{label}: {}. Per script: {}.", checks.join("; "), per_script.join("; ")));
     }
-    if let Some(choice) = choose(table) {
-        notes.push(choice);
-    }
+    notes.extend(choose(table));
     notes
 }
 
@@ -737,41 +756,56 @@ fn met(ok: bool) -> &'static str {
     if ok { "met" } else { "not met" }
 }
 
-/// Which critic the table's numbers choose: the row whose top-1 accuracy interval lies above the
-/// other's, else the one whose per-segment accuracy interval does; not separated otherwise (then the
-/// projection, the simpler, stays the default).
-pub fn choose(table: &TableResult) -> Option<String> {
-    let rows: Vec<&RowResult> = CRITICS
+/// What the table's numbers choose between the first design and the others: for each other design,
+/// the row whose top-1 accuracy interval lies above the other's, else the one whose per-segment
+/// accuracy interval does; not separated otherwise (then the first design, the simpler, stays).
+pub fn choose(table: &TableResult) -> Vec<String> {
+    let find = |design: ConditionalDesign| table.rows.iter().find(|r| r.label == row_label(design));
+    let Some(first) = find(DESIGNS[0]) else { return Vec::new() };
+    DESIGNS[1..]
         .iter()
-        .filter_map(|&critic| table.rows.iter().find(|r| r.label == row_label(critic)))
-        .collect();
-    let [projection, auxiliary] = rows.as_slice() else { return None };
-    let columns = &table.columns;
-    let separated = |column: &str| -> Option<(bool, f64, f64)> {
-        let a = projection.cell(columns, column)?;
-        let b = auxiliary.cell(columns, column)?;
-        let (ia, ib) = (a.interval()?, b.interval()?);
-        let (va, vb) = (a.value()?, b.value()?);
-        (!ia.overlaps(ib)).then_some((vb > va, va, vb))
-    };
+        .filter_map(|&design| find(design))
+        .map(|other| {
+            let what = if other.label.ends_with("conditional BN") { "conditional batch norm" } else { "critic" };
+            compare(&table.columns, first, other).map_or_else(
+                || {
+                    format!(
+                        "Choice of {what}: {} and {} are not separated by their intervals on top-1 or \
+                         per-segment accuracy; the first, the simpler, stays the default.",
+                        first.label, other.label
+                    )
+                },
+                |(winner, loser, column, a, b)| {
+                    format!(
+                        "Choice of {what}: {winner} ({column} {:.1} against {:.1} for {loser}, intervals apart).",
+                        a.max(b),
+                        a.min(b)
+                    )
+                },
+            )
+        })
+        .collect()
+}
+
+/// The better of rows `a` and `b` on the first of top-1 and per-segment accuracy whose intervals do not
+/// overlap: `(winner, loser, column, a's value, b's value)`; `None` when neither column separates them.
+fn compare<'a>(
+    columns: &[String],
+    a: &'a RowResult,
+    b: &'a RowResult,
+) -> Option<(&'a str, &'a str, &'static str, f64, f64)> {
     for column in ["Top-1 (%)", "Per-segment accuracy (%)"] {
-        if let Some((auxiliary_better, a, b)) = separated(column) {
-            let (winner, loser) =
-                if auxiliary_better { (auxiliary, projection) } else { (projection, auxiliary) };
-            return Some(format!(
-                "Choice of critic: {} ({column} {:.1} against {:.1} for {}, intervals apart).",
-                winner.label,
-                a.max(b),
-                a.min(b),
-                loser.label
-            ));
+        let (Some(ca), Some(cb)) = (a.cell(columns, column), b.cell(columns, column)) else { continue };
+        let (Some(ia), Some(ib), Some(va), Some(vb)) = (ca.interval(), cb.interval(), ca.value(), cb.value())
+        else {
+            continue;
+        };
+        if !ia.overlaps(ib) {
+            let (winner, loser) = if vb > va { (&b.label, &a.label) } else { (&a.label, &b.label) };
+            return Some((winner, loser, column, va, vb));
         }
     }
-    Some(
-        "Choice of critic: the two critics are not separated by their intervals on top-1 or per-segment \
-         accuracy; the projection (the simpler, and the default of `model.critic_conditioning`) stays."
-            .to_string(),
-    )
+    None
 }
 
 #[cfg(test)]

@@ -51,7 +51,7 @@ use csgn_train::trainer::Trainer;
 use rand::SeedableRng;
 use serde::Serialize;
 
-use crate::conditional::CRITICS;
+use crate::conditional::DESIGNS;
 use crate::options::{ReproduceOptions, Scale, TableId};
 use crate::plan::{Plan, RowSource, ScaleSettings};
 use crate::progress::Progress;
@@ -543,7 +543,7 @@ fn csgn_label(table: TableId, plan: &Plan) -> String {
     match table {
         TableId::Table3 => format!("0 ~ {}", plan.base_scale),
         TableId::Table2 | TableId::Table4 => "CSGN".to_string(),
-        TableId::Conditional => conditional::row_label(CRITICS[0]).to_string(),
+        TableId::Conditional => conditional::row_label(DESIGNS[0]).to_string(),
     }
 }
 

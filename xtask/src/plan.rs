@@ -652,17 +652,17 @@ impl Plan {
                     }
                 }
                 TableId::Conditional => {
-                    // Both critics: the table measures which one to use; the quick scale, a smoke test,
-                    // trains the projection only.
-                    for critic in crate::conditional::CRITICS {
-                        if quick && !critic.is_projection() {
+                    // Both critics and conditional batch norm: the table measures which to use; the
+                    // quick scale, a smoke test, trains the first design only.
+                    for design in crate::conditional::DESIGNS {
+                        if quick && design != crate::conditional::DESIGNS[0] {
                             continue;
                         }
-                        let label = crate::conditional::row_label(critic);
+                        let label = crate::conditional::row_label(design);
                         let source = match crate::conditional::classes_of(&base.data.source) {
                             Some(classes) => {
-                                let config = crate::conditional::configure(base, classes, critic);
-                                let slug = crate::conditional::slug(critic);
+                                let config = crate::conditional::configure(base, classes, design);
+                                let slug = crate::conditional::slug(design);
                                 RowSource::Trained(vec![self.add_run(RunSpec::csgn(slug, config, runs_dir))])
                             }
                             None => {

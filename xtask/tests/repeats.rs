@@ -91,8 +91,8 @@ fn every_generator_row_has_k_runs_and_repeat_0_is_the_single_run() {
         }
     }
     // Table 2 (CSGN, four baselines, untrained), Table 3 (ten priors), Table 4 (six designs), the
-    // conditional table (two critics).
-    assert_eq!(generator_rows, 6 + 10 + 6 + 2);
+    // conditional table (two critics, and conditional batch norm).
+    assert_eq!(generator_rows, 6 + 10 + 6 + 3);
 
     // One classifier and one data set for every repeat.
     assert_eq!(repeated.classifier, single.classifier);

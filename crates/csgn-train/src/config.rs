@@ -38,6 +38,7 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
                                # G, a projection critic); needs a labelled source (the synthetic
                                # ones); `csgn sample --class NAME` or `--script "wave:5s,squat:3s"`
 # critic_conditioning = "projection"  # or "auxiliary": an AC-GAN classifier head in the critic
+# label_norm = true            # class-conditional batch norm in G (a gain and shift per label)
 
 [data]
 source = "synthetic"           # or "npy" with path = "clips.npy" holding (N, C, T, V) or the
@@ -176,6 +177,9 @@ pub struct ModelSection {
     /// out of the serialised configuration when unset.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub critic_conditioning: Option<CriticConditioning>,
+    /// Class-conditional batch norm in G. Left out of the serialised configuration when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_norm: Option<bool>,
 }
 
 impl ModelSection {
@@ -223,6 +227,9 @@ impl ModelSection {
         }
         if let Some(v) = self.critic_conditioning {
             m.critic_conditioning = v;
+        }
+        if let Some(v) = self.label_norm {
+            m.label_norm = v;
         }
         m.validate()?;
         Ok(m)

@@ -72,6 +72,44 @@ fn the_label_changes_the_motion_and_the_output_is_a_function_of_latent_and_label
 }
 
 #[test]
+fn conditional_batch_norm_starts_as_the_plain_one_and_then_follows_each_steps_label() {
+    let pyramid = GraphPyramid::build(&Skeleton::ntu25());
+    let mut plain =
+        Generator::new(&conditional_model(12), &pyramid, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    let config = ModelConfig { label_norm: true, ..conditional_model(12) };
+    let mut normed = Generator::new(&config, &pyramid, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    // Evaluation mode: batch norm's running statistics, so that sequences do not affect each other.
+    plain.set_training(false);
+    normed.set_training(false);
+    // One gain and one shift embedding per block, drawn after everything else and zero.
+    assert_eq!(normed.parameters().len(), plain.parameters().len() + 2 * config.channels.len());
+    let z = Tensor::<f32>::randn(&[2, 16, 2], &mut ChaCha8Rng::seed_from_u64(4));
+    let y = one_hot(array![[0, 2], [5, 5]].view(), 12).unwrap();
+    let a = no_grad(|| plain.forward_labelled(&z, &y));
+    let b = no_grad(|| normed.forward_labelled(&z, &y));
+    assert_eq!(values(&a), values(&b), "zero gains and shifts: the plain batch norm, bit for bit");
+    // A shift for class 2 in the first block moves the frames of the steps labelled 2 only: the first
+    // sequence's second half, not the second sequence (class 5 throughout).
+    let (name, shift) =
+        normed.parameters().into_iter().find(|(n, _)| n == "label_norms.0.shift.weight").unwrap();
+    let mut w = shift.tensor().to_array();
+    w.slice_mut(ndarray::s![.., 2]).fill(3.0);
+    shift.set(w);
+    let moved = no_grad(|| normed.forward_labelled(&z, &y)).to_array();
+    let before = a.to_array();
+    let change = |n: usize| {
+        (moved.index_axis(ndarray::Axis(0), n).to_owned() - before.index_axis(ndarray::Axis(0), n))
+            .mapv(f32::abs)
+            .sum()
+    };
+    assert!(change(0) > 1e-2, "{name}: the shift of class 2 moves the first sequence");
+    assert_eq!(change(1), 0.0, "{name}: nothing labelled 2 in the second sequence");
+    let mut unconditional = ModelConfig::preset("tiny").unwrap();
+    unconditional.label_norm = true;
+    assert!(unconditional.validate().unwrap_err().to_string().contains("model.label_norm"));
+}
+
+#[test]
 fn an_unconditional_model_is_what_it_was() {
     // Conditioning's weights are drawn last, so every other weight of a conditional model equals the
     // unconditional model's of the same seed, and the unconditional model has no label weights.

@@ -147,6 +147,9 @@ pub struct Generator {
     out: StConv,
     bones: Option<BoneHead>,
     labels: Option<LabelEmbedding>,
+    /// Class-conditional batch norm (`model.label_norm`): per block, the embeddings of the gain and
+    /// the shift added after its batch norm.
+    label_norms: Vec<(LabelEmbedding, LabelEmbedding)>,
     n_joints: usize,
 }
 
@@ -308,7 +311,23 @@ impl Generator {
         // Drawn last, so that an unconditional generator's weights do not depend on conditioning.
         let labels = (config.classes > 0)
             .then(|| LabelEmbedding::new(config.classes, config.latent_channels, LABEL_EMBEDDING_STD, rng));
-        Ok(Generator { config: config.clone(), plans, blocks, out, bones, labels, n_joints })
+        // Zero at the start, so that a conditional batch norm begins as the plain one; drawn after
+        // everything else.
+        let label_norms = if config.label_norm {
+            config
+                .channels
+                .iter()
+                .map(|&c| {
+                    (
+                        LabelEmbedding::new(config.classes, c, 0.0, rng),
+                        LabelEmbedding::new(config.classes, c, 0.0, rng),
+                    )
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Ok(Generator { config: config.clone(), plans, blocks, out, bones, labels, label_norms, n_joints })
     }
 
     /// The configuration.
@@ -381,12 +400,15 @@ impl Generator {
             self.labels.is_none(),
             "Generator::forward: a conditional generator needs labels (Generator::forward_labelled)"
         );
-        self.forward_impl(z, None)
+        self.forward_impl(z, None, None)
     }
 
     /// `G(z, y)` of a conditional generator ([`ModelConfig::classes`] > 0): the class embedding of
     /// the one-hot labels `y` `(N, K, T0)` is added to the latent `z` `(N, C0, T0)` at every step
-    /// ([`LabelEmbedding`]), then as [`Generator::forward`].
+    /// ([`LabelEmbedding`]), then as [`Generator::forward`]; with `model.label_norm`, every block's
+    /// batch norm is followed by the class-conditional affine map `h (1 + gamma_y) + beta_y` (de Vries
+    /// et al., NeurIPS 2017; the generator of Miyato and Koyama's projection cGAN), the labels
+    /// upsampled in time with the block.
     pub fn forward_labelled(&self, z: &Tensor<f32>, labels: &Tensor<f32>) -> Tensor<f32> {
         let embedding =
             self.labels.as_ref().expect("Generator::forward_labelled: the generator is unconditional");
@@ -397,7 +419,7 @@ impl Generator {
             labels.shape(),
             z.shape()
         );
-        self.forward_impl(z, Some(&embedding.forward(labels)))
+        self.forward_impl(z, Some(&embedding.forward(labels)), Some(labels))
     }
 
     /// Whether the generator takes labels ([`Generator::forward_labelled`]).
@@ -405,7 +427,12 @@ impl Generator {
         self.labels.is_some()
     }
 
-    fn forward_impl(&self, z: &Tensor<f32>, label_embedding: Option<&Tensor<f32>>) -> Tensor<f32> {
+    fn forward_impl(
+        &self,
+        z: &Tensor<f32>,
+        label_embedding: Option<&Tensor<f32>>,
+        labels: Option<&Tensor<f32>>,
+    ) -> Tensor<f32> {
         let [n_batch, c0, t0]: [usize; 3] = z.shape().try_into().unwrap_or_else(|_| {
             panic!("Generator::forward: expected a latent (N, C0, T0), got {:?}", z.shape())
         });
@@ -422,14 +449,29 @@ impl Generator {
             None => z.clone(),
         };
         let mut x = z.reshape(&[n_batch, c0, t0, 1]);
-        for block in &self.blocks {
+        // The labels `(N, K, T, 1)` at the current block's temporal resolution.
+        let mut y = labels.filter(|_| !self.label_norms.is_empty()).map(|l| {
+            let shape = l.shape().to_vec();
+            l.reshape(&[shape[0], shape[1], shape[2], 1])
+        });
+        for (b, block) in self.blocks.iter().enumerate() {
             if let Some(up) = &block.temporal_up {
                 x = up.forward(&x);
+                y = y.map(|y| up.forward(&y));
             }
             if let Some(map) = &block.graph_up {
                 x = map.forward(&x);
             }
-            x = block.bn.forward(&block.conv.forward(&x)).leaky_relu(slope);
+            let mut h = block.bn.forward(&block.conv.forward(&x));
+            if let (Some(y), Some((gain, shift))) = (&y, self.label_norms.get(b)) {
+                let [n, k, t, _]: [usize; 4] = y.shape().try_into().expect("4-D labels");
+                let flat = y.reshape(&[n, k, t]);
+                let c = h.shape()[1];
+                let gamma = gain.forward(&flat).reshape(&[n, c, t, 1]);
+                let beta = shift.forward(&flat).reshape(&[n, c, t, 1]);
+                h = h.add(&h.mul(&gamma)).add(&beta);
+            }
+            x = h.leaky_relu(slope);
         }
         let y = self.out.forward(&x);
         let y = match self.config.variant {
@@ -464,6 +506,10 @@ impl Module<f32> for Generator {
         out.extend(prefixed("out", self.out.parameters()));
         if let Some(labels) = &self.labels {
             out.extend(prefixed("labels", labels.parameters()));
+        }
+        for (b, (gain, shift)) in self.label_norms.iter().enumerate() {
+            out.extend(prefixed(&format!("label_norms.{b}.gain"), gain.parameters()));
+            out.extend(prefixed(&format!("label_norms.{b}.shift"), shift.parameters()));
         }
         out
     }

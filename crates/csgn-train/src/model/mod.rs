@@ -195,6 +195,11 @@ pub struct ModelConfig {
     /// hashes of older configurations do not change.
     #[serde(default, skip_serializing_if = "CriticConditioning::is_projection")]
     pub critic_conditioning: CriticConditioning,
+    /// Class-conditional batch norm in G (a conditional model only): every block's batch norm is
+    /// followed by a gain and shift embedded from the label of each time step
+    /// ([`Generator::forward_labelled`]). Left out of the serialised configuration when `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub label_norm: bool,
 }
 
 fn is_zero(value: &usize) -> bool {
@@ -256,6 +261,7 @@ impl ModelConfig {
             output: OutputHead::Coordinates,
             classes: 0,
             critic_conditioning: CriticConditioning::Projection,
+            label_norm: false,
         };
         Ok(match name {
             "paper-ntu" => paper(3),
@@ -325,6 +331,12 @@ impl ModelConfig {
             return Err(TrainError::config(
                 field("classes"),
                 format!("must be 0 (unconditional) or 2 to {MAX_CLASSES}, got {}", self.classes),
+            ));
+        }
+        if self.classes == 0 && self.label_norm {
+            return Err(TrainError::config(
+                field("label_norm"),
+                "class-conditional batch norm needs a conditional model (model.classes of 2 or more)",
             ));
         }
         if self.classes == 0 && !self.critic_conditioning.is_projection() {
