@@ -22,6 +22,7 @@
 
 pub mod autograd;
 pub mod checkpoint;
+pub mod collective;
 pub mod cpu_time;
 pub mod error;
 pub mod gradcheck;
@@ -36,6 +37,7 @@ pub mod tensor;
 pub use autograd::{
     BackwardOp, GradModeGuard, Vjp, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard,
 };
+pub use collective::{Collective, Communicator, SingleProcess, ThreadGroup};
 pub use cpu_time::process_cpu_seconds;
 pub use error::NnError;
 pub use pool::{pooled_bytes, release_pooled_buffers};

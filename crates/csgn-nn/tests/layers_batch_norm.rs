@@ -177,3 +177,117 @@ fn shape_misuse_names_the_op_and_the_shapes() {
     let x = Tensor::<f64>::zeros(&[2, 4, 5]);
     let _ = batch_norm(&x, &Tensor::ones(&[3]), &Tensor::zeros(&[4]), EPS);
 }
+
+/// One rank's results of a synchronised batch norm on its slice: output, input gradient, parameter
+/// gradients, running statistics and the second-order `d <dL/dgamma, v> / dx`.
+struct RankResult {
+    y: ArrayD<f64>,
+    gx: ArrayD<f64>,
+    g_gamma: ArrayD<f64>,
+    g_beta: ArrayD<f64>,
+    running: (ArrayD<f64>, ArrayD<f64>),
+    second: ArrayD<f64>,
+}
+
+/// Batch norm on `x` with the output weights `w` over the ranks of `comm` (`None`: one process).
+fn batch_norm_rank(x: &ArrayD<f64>, w: &ArrayD<f64>, comm: Option<&csgn_nn::Communicator>) -> RankResult {
+    let n_channels = x.shape()[1];
+    let mut layer = BatchNorm::<f64>::new(n_channels);
+    layer.weight.set(filled(&[n_channels], 2).mapv(|v| 1.0 + v));
+    layer.bias.set(filled(&[n_channels], 3));
+    layer.set_communicator(comm);
+    let xt = Tensor::parameter(x.clone());
+    let y = layer.forward(&xt);
+    let loss = y.mul(&Tensor::from_array(w.clone())).sum_all();
+    let params = [xt.clone(), layer.weight.tensor(), layer.bias.tensor()];
+    let g = csgn_nn::grad(&[loss.clone()], &params, None, false);
+    let get = |i: usize| g[i].as_ref().expect("a gradient").to_array();
+    let g_gamma = csgn_nn::grad(&[loss], &[layer.weight.tensor()], None, true)[0].clone().expect("dL/dgamma");
+    let v = Tensor::from_array(filled(&[n_channels], 5));
+    let second = csgn_nn::grad(&[g_gamma.mul(&v).sum_all()], &[xt], None, false)[0]
+        .as_ref()
+        .expect("second order")
+        .to_array();
+    RankResult {
+        y: y.to_array(),
+        gx: get(0),
+        g_gamma: get(1),
+        g_beta: get(2),
+        running: (layer.running_mean.get(), layer.running_var.get()),
+        second,
+    }
+}
+
+#[test]
+fn synchronised_batch_norm_over_ranks_is_the_whole_batch_norm() {
+    let shape = [6, 3, 5, 2];
+    let x = filled(&shape, 11).mapv(|v| 2.0 * v + 0.3);
+    let w = filled(&shape, 12);
+    let whole = batch_norm_rank(&x, &w, None);
+    for ranks in [2usize, 3] {
+        let per = shape[0] / ranks;
+        let comms = csgn_nn::ThreadGroup::new(ranks);
+        let results: Vec<RankResult> = std::thread::scope(|s| {
+            let handles: Vec<_> = comms
+                .iter()
+                .enumerate()
+                .map(|(r, comm)| {
+                    let slice = |a: &ArrayD<f64>| {
+                        a.slice_axis(ndarray::Axis(0), (r * per..(r + 1) * per).into()).to_owned()
+                    };
+                    let (xs, ws) = (slice(&x), slice(&w));
+                    s.spawn(move || batch_norm_rank(&xs, &ws, Some(comm)))
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("rank thread")).collect()
+        });
+        let cut = |a: &ArrayD<f64>, r: usize| {
+            a.slice_axis(ndarray::Axis(0), (r * per..(r + 1) * per).into()).to_owned()
+        };
+        let (mut g_gamma, mut g_beta) = (ArrayD::zeros(IxDyn(&[3])), ArrayD::zeros(IxDyn(&[3])));
+        for (r, result) in results.iter().enumerate() {
+            // The statistics are gathered over the samples in order: bitwise the whole batch's.
+            assert_eq!(result.y, cut(&whole.y, r), "{ranks} ranks, rank {r}: output");
+            assert_eq!(result.gx, cut(&whole.gx, r), "{ranks} ranks, rank {r}: input gradient");
+            assert_eq!(result.running, whole.running, "{ranks} ranks, rank {r}: running statistics");
+            assert!(
+                close(&result.second, &cut(&whole.second, r), 1e-10),
+                "{ranks} ranks, rank {r}: second order"
+            );
+            g_gamma = g_gamma + &result.g_gamma;
+            g_beta = g_beta + &result.g_beta;
+        }
+        // Parameter gradients are each rank's own sums; over the ranks they add up to the batch's.
+        assert!(close(&g_gamma, &whole.g_gamma, 1e-12), "{ranks} ranks: gamma");
+        assert!(close(&g_beta, &whole.g_beta, 1e-12), "{ranks} ranks: beta");
+        assert!(!close(&results[0].g_beta, &whole.g_beta, 1e-3), "one rank's sums are not the batch's");
+    }
+}
+
+#[test]
+#[should_panic(expected = "second derivatives of batch norm synchronised over ranks")]
+fn synchronised_batch_norm_refuses_the_composed_second_order_terms() {
+    // Both ranks reach the check before any gather, so neither waits for the other.
+    let comms = csgn_nn::ThreadGroup::new(2);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = comms
+            .iter()
+            .map(|comm| {
+                s.spawn(move || {
+                    let x = Tensor::parameter(filled(&[2, 2, 3], 7));
+                    let mut layer = BatchNorm::<f64>::new(2);
+                    layer.set_communicator(Some(comm));
+                    let y = layer.forward(&x);
+                    let gx = csgn_nn::grad(&[y.square().sum_all()], std::slice::from_ref(&x), None, true)[0]
+                        .clone()
+                        .expect("first order");
+                    csgn_nn::grad(&[gx.square().sum_all()], &[x], None, false);
+                })
+            })
+            .collect();
+        let panicked = handles.into_iter().filter_map(|h| h.join().err()).next();
+        if let Some(payload) = panicked {
+            std::panic::resume_unwind(payload);
+        }
+    });
+}

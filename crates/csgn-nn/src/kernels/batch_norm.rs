@@ -69,49 +69,96 @@ fn sum8<T: Float>(values: &[T], f: impl Fn(usize, T) -> T) -> T {
     total
 }
 
+/// How per-sample partial sums reach every rank of a data-parallel run: every rank's buffer, in rank
+/// order (the identity for one process). [`GATHER_NONE`] is the one-process gather.
+pub type Gather<'a> = &'a dyn Fn(&[f64]) -> Vec<f64>;
+
+/// The gather of one process: its own buffer.
+pub const GATHER_NONE: Gather<'static> = &|local: &[f64]| local.to_vec();
+
 /// For every channel, `sum_rows f(row of x, row of g)` in `f64`, rows in sample order; one thread per
-/// channel.
+/// channel. With a data-parallel `gather` the rows are every rank's samples in rank order, so the
+/// sums are those of the whole batch, bitwise, when the ranks hold consecutive slices of it. Returns
+/// the sums and the number of samples they cover.
 fn channel_sums<T: Float>(
     x: &[T],
     g: Option<&[T]>,
     (n_batch, n_channels, row_len): (usize, usize, usize),
     row_sum: impl Fn(usize, &[T], Option<&[T]>) -> [f64; 2] + Sync,
-) -> Vec<[f64; 2]> {
+    gather: Gather<'_>,
+) -> (Vec<[f64; 2]>, usize) {
     let per_channel = |c: usize| {
-        let mut total = [0.0f64; 2];
-        for n in 0..n_batch {
-            let start = (n * n_channels + c) * row_len;
-            let gx = g.map(|g| &g[start..start + row_len]);
-            let [a, b] = row_sum(c, &x[start..start + row_len], gx);
-            total[0] += a;
-            total[1] += b;
-        }
-        total
+        (0..n_batch)
+            .map(|n| {
+                let start = (n * n_channels + c) * row_len;
+                let gx = g.map(|g| &g[start..start + row_len]);
+                row_sum(c, &x[start..start + row_len], gx)
+            })
+            .collect::<Vec<[f64; 2]>>()
     };
-    if x.len() >= PARALLEL_LEN {
+    let rows: Vec<Vec<[f64; 2]>> = if x.len() >= PARALLEL_LEN {
         (0..n_channels).into_par_iter().map(per_channel).collect()
     } else {
         (0..n_channels).map(per_channel).collect()
+    };
+    // Sample-major `[n][c][2]`, so that the ranks' buffers in rank order are the batch's samples in
+    // order.
+    let mut local = Vec::with_capacity(n_batch * n_channels * 2);
+    for n in 0..n_batch {
+        for channel in &rows {
+            local.extend_from_slice(&channel[n]);
+        }
     }
+    let all = gather(&local);
+    let per_sample = (n_channels * 2).max(1);
+    let total_batch = all.len() / per_sample;
+    let sums = (0..n_channels)
+        .map(|c| {
+            let mut total = [0.0f64; 2];
+            for n in 0..total_batch {
+                total[0] += all[n * per_sample + 2 * c];
+                total[1] += all[n * per_sample + 2 * c + 1];
+            }
+            total
+        })
+        .collect();
+    (sums, total_batch)
 }
 
 /// The batch statistics of `x` `(N, C, ...)` (two passes: the mean, then the centred squares).
 ///
 /// Panics if `x` has fewer than two axes.
 pub fn batch_stats<T: Float>(x: ArrayViewD<'_, T>, eps: f64) -> BatchStats<T> {
+    batch_stats_gathered(x, eps, GATHER_NONE)
+}
+
+/// [`batch_stats`] of the batch whose slices the ranks of `gather` hold (consecutive slices in rank
+/// order, each `(N_r, C, ...)` with the same `C` and trailing axes): the statistics of the whole
+/// batch, on every rank, bitwise those of one process holding it all; `count` is the whole batch's.
+pub fn batch_stats_gathered<T: Float>(x: ArrayViewD<'_, T>, eps: f64, gather: Gather<'_>) -> BatchStats<T> {
     let (n_batch, n_channels, row_len) = dims("batch_stats", x.shape());
-    let count = n_batch * row_len;
     let x = standard_cow(x);
     let xs = x.as_slice().expect("standard layout");
+    let (sums, total_batch) = channel_sums(
+        xs,
+        None,
+        (n_batch, n_channels, row_len),
+        |_, row, _| [sum8(row, |_, v| v).as_f64(), 0.0],
+        gather,
+    );
+    let count = total_batch * row_len;
     let scale = 1.0 / count.max(1) as f64;
-    let sums = channel_sums(xs, None, (n_batch, n_channels, row_len), |_, row, _| {
-        [sum8(row, |_, v| v).as_f64(), 0.0]
-    });
     let mean: Vec<T> = sums.iter().map(|s| T::from_f64(s[0] * scale)).collect();
-    let sq = channel_sums(xs, None, (n_batch, n_channels, row_len), |c, row, _| {
-        let m = mean[c];
-        [sum8(row, |_, v| (v - m) * (v - m)).as_f64(), 0.0]
-    });
+    let (sq, _) = channel_sums(
+        xs,
+        None,
+        (n_batch, n_channels, row_len),
+        |c, row, _| {
+            let m = mean[c];
+            [sum8(row, |_, v| (v - m) * (v - m)).as_f64(), 0.0]
+        },
+        gather,
+    );
     let var_f64: Vec<f64> = sq.iter().map(|s| s[0] * scale).collect();
     let var = var_f64.iter().map(|&v| T::from_f64(v)).collect();
     let rstd = var_f64.iter().map(|&v| T::from_f64(1.0 / (v + eps).sqrt())).collect();
@@ -202,18 +249,20 @@ pub fn channel_affine<T: Float>(x: ArrayViewD<'_, T>, scale: &[T], shift: &[T]) 
     y
 }
 
-/// Per-channel `(sum g, sum g (x - mu))` in `f64`.
+/// Per-channel `(sum g, sum g (x - mu))` in `f64`, over the rows `gather` brings together.
 fn grad_sums<T: Float>(
     xs: &[T],
     gs: &[T],
     dims3: (usize, usize, usize),
     stats: &BatchStats<T>,
+    gather: Gather<'_>,
 ) -> Vec<[f64; 2]> {
-    channel_sums(xs, Some(gs), dims3, |c, row, g| {
+    let row_sum = |c: usize, row: &[T], g: Option<&[T]>| {
         let g = g.expect("gradient rows");
         let m = stats.mean[c];
         [sum8(g, |_, v| v).as_f64(), sum8(g, |j, v| v * (row[j] - m)).as_f64()]
-    })
+    };
+    channel_sums(xs, Some(gs), dims3, row_sum, gather).0
 }
 
 fn check_same_shape(op: &str, x: &[usize], g: &[usize]) {
@@ -229,10 +278,23 @@ pub fn batch_norm_param_sums<T: Float>(
     g: ArrayViewD<'_, T>,
     stats: &BatchStats<T>,
 ) -> Array2<T> {
+    batch_norm_param_sums_gathered(x, g, stats, GATHER_NONE)
+}
+
+/// [`batch_norm_param_sums`] over the whole batch whose consecutive slices the ranks of `gather`
+/// hold (`stats` being the whole batch's, from [`batch_stats_gathered`]): the same on every rank, and
+/// bitwise those of one process holding the whole batch.
+pub fn batch_norm_param_sums_gathered<T: Float>(
+    x: ArrayViewD<'_, T>,
+    g: ArrayViewD<'_, T>,
+    stats: &BatchStats<T>,
+    gather: Gather<'_>,
+) -> Array2<T> {
     check_same_shape("batch_norm_param_sums", x.shape(), g.shape());
     let dims3 = dims("batch_norm_param_sums", x.shape());
     let (x, g) = (standard_cow(x), standard_cow(g));
-    let sums = grad_sums(x.as_slice().expect("standard"), g.as_slice().expect("standard"), dims3, stats);
+    let sums =
+        grad_sums(x.as_slice().expect("standard"), g.as_slice().expect("standard"), dims3, stats, gather);
     Array2::from_shape_fn((2, dims3.1), |(row, c)| {
         let value = if row == 0 { sums[c][0] } else { sums[c][1] * stats.rstd[c].as_f64() };
         T::from_f64(value)
@@ -276,9 +338,10 @@ pub fn batch_norm_input_grad<T: Float>(
                 })
                 .collect()
         }
-        None => {
-            grad_sums(xs, gs, dims3, stats).iter().map(|s| [s[0] * inv_count, s[1] * inv_count]).collect()
-        }
+        None => grad_sums(xs, gs, dims3, stats, GATHER_NONE)
+            .iter()
+            .map(|s| [s[0] * inv_count, s[1] * inv_count])
+            .collect(),
     };
     // gx = k1 g - k2 x + k3 with k1 = gamma r, k2 = gamma r^3 mean(g (x - mu)),
     // k3 = -k1 mean(g) + k2 mu.

@@ -4,7 +4,8 @@ use ndarray::{ArrayD, IxDyn};
 use rand::Rng;
 
 use crate::autograd::no_grad;
-use crate::nn::functional::{batch_norm_with_stats, channel_affine};
+use crate::collective::Communicator;
+use crate::nn::functional::{batch_norm_synced, channel_affine};
 use crate::nn::module::{Buffer, Init, Module, Parameter, default_uniform};
 use crate::tensor::{Float, Tensor};
 
@@ -81,6 +82,9 @@ pub struct BatchNorm<T: Float = f32> {
     /// Added to the variance (1e-5 by default).
     pub eps: f64,
     training: bool,
+    /// The ranks whose batch slices are normalised together (synchronised batch norm); `None`: this
+    /// process's batch alone.
+    sync: Option<Communicator>,
 }
 
 impl<T: Float> BatchNorm<T> {
@@ -94,6 +98,7 @@ impl<T: Float> BatchNorm<T> {
             momentum: 0.1,
             eps: 1e-5,
             training: true,
+            sync: None,
         }
     }
 
@@ -112,7 +117,14 @@ impl<T: Float> BatchNorm<T> {
         );
         if self.training {
             // The fused primitive normalises and applies the affine map in one pass.
-            let (y, stats) = batch_norm_with_stats(x, &self.weight.tensor(), &self.bias.tensor(), self.eps);
+            // Synchronised, the statistics (and so the running ones) are the whole batch's on every rank.
+            let (y, stats) = batch_norm_synced(
+                x,
+                &self.weight.tensor(),
+                &self.bias.tensor(),
+                self.eps,
+                self.sync.as_ref(),
+            );
             no_grad(|| {
                 let count = stats.count;
                 let m = T::from_f64(self.momentum);
@@ -152,6 +164,10 @@ impl<T: Float> Module<T> for BatchNorm<T> {
 
     fn set_training(&mut self, training: bool) {
         self.training = training;
+    }
+
+    fn set_communicator(&mut self, comm: Option<&Communicator>) {
+        self.sync = comm.cloned();
     }
 }
 

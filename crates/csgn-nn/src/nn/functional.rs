@@ -28,6 +28,7 @@ use std::sync::Arc;
 use ndarray::{Ix2, Ix3, Ix4, Ix5};
 
 use crate::autograd::rules;
+use crate::collective::Communicator;
 use crate::kernels::ConvGeometry;
 use crate::kernels::batch_norm::{self as bn_kernels, BatchStats};
 use crate::kernels::graph_agg;
@@ -252,22 +253,35 @@ rules! {
     const BATCH_NORM_RULES;
     /// `bn(x, gamma, beta)`; rule: `(bn_input_grad(x, gamma, g), sum g xhat, sum g)`, the sums being
     /// the rows of `bn_param_grad(x, g)`.
-    BatchNormOp<T> { stats: Arc<BatchStats<T>>, eps: f64 } = "batch_norm", |op, c| {
+    ///
+    /// Synchronised over the ranks of `sync` (a data-parallel batch), the parameter sums stay this
+    /// rank's (the trainer sums parameter gradients over the ranks) while the input gradient takes
+    /// the whole batch's sums.
+    BatchNormOp<T> { stats: Arc<BatchStats<T>>, eps: f64, sync: RankSync } = "batch_norm", |op, c| {
         let (x, gamma, g) = (c.input(0), c.input(1), c.g());
-        // The sums serve the parameter gradients and save the input gradient a pass.
-        let sums = param_grad_with(x, g, &op.stats, op.eps);
-        let g_x = c.grad(0, || input_grad_with(x, gamma, g, &op.stats, op.eps, Some(&sums)));
+        // The sums serve the parameter gradients and, in one process, save the input gradient a pass.
+        let sums = param_grad_with(x, g, &op.stats, op.eps, &op.sync);
+        let local = op.sync.is_none().then_some(&sums);
+        let g_x = c.grad(0, || input_grad_with(x, gamma, g, &op.stats, op.eps, &op.sync, local));
         let g_gamma = c.grad(1, || sums_row(&sums, 1));
         let g_beta = c.grad(2, || sums_row(&sums, 0));
         vec![g_x, g_gamma, g_beta]
     };
     /// `bn_param_grad(x, gy)`; rule, with the rows `(w_beta, w_gamma)` of `g`:
-    /// `(bn_input_grad(x, w_gamma, gy), bn(x, w_gamma, w_beta))`.
-    BatchNormParamGradOp<T> { stats: Arc<BatchStats<T>>, eps: f64 } = "batch_norm_param_grad", |op, c| {
+    /// `(bn_input_grad(x, w_gamma, gy), bn(x, w_gamma, w_beta))`. Synchronised, each rank's
+    /// `w_gamma` weighs its own samples: `bn_input_grad(x, 1, w_gamma gy)` over the whole batch.
+    BatchNormParamGradOp<T> { stats: Arc<BatchStats<T>>, eps: f64, sync: RankSync } = "batch_norm_param_grad", |op, c| {
         let (x, gy) = (c.input(0), c.input(1));
         let (w_beta, w_gamma) = (sums_row(c.g(), 0), sums_row(c.g(), 1));
-        let g_x = c.grad(0, || input_grad_with(x, &w_gamma, gy, &op.stats, op.eps, None));
-        let g_gy = c.grad(1, || batch_norm_with(x, &w_gamma, &w_beta, &op.stats, op.eps));
+        let g_x = c.grad(0, || match &op.sync {
+            None => input_grad_with(x, &w_gamma, gy, &op.stats, op.eps, &None, None),
+            Some(_) => {
+                let weighted = gy.mul(&w_gamma.reshape(&channel_shape(x)));
+                let ones = Tensor::ones(&[x.shape()[1]]);
+                input_grad_with(x, &ones, &weighted, &op.stats, op.eps, &op.sync, None)
+            }
+        });
+        let g_gy = c.grad(1, || batch_norm_with(x, &w_gamma, &w_beta, &op.stats, op.eps, &op.sync));
         vec![g_x, g_gy]
     };
     /// `bn_input_grad(x, gamma, g)` differentiated along `u` (the output gradient): with
@@ -276,17 +290,25 @@ rules! {
     /// `dS/dg = gx(x, gamma, u)`, `dS/dgamma = M r q` and
     /// `dS/dx = -gamma r^2 (xhat (q - 2 a_u a_g) + a_g (u - mean(u)) + a_u (g - mean(g)))`,
     /// composed from the closed set and elementwise ops, so every order stays differentiable.
-    BatchNormInputGradOp<T> { stats: Arc<BatchStats<T>>, eps: f64 } = "batch_norm_input_grad", |op, c| {
+    /// Synchronised over ranks, only `dS/dg` is available: the composed `x` and `gamma` terms take
+    /// means of this rank's samples alone, so asking for them panics (no trainer does: the critic,
+    /// whose double backward the gradient penalty takes, has no batch norm).
+    BatchNormInputGradOp<T> { stats: Arc<BatchStats<T>>, eps: f64, sync: RankSync } = "batch_norm_input_grad", |op, c| {
         let (x, gamma, g, u) = (c.input(0), c.input(1), c.input(2), c.g());
-        let g_g = c.grad(2, || input_grad_with(x, gamma, u, &op.stats, op.eps, None));
+        let g_g = c.grad(2, || input_grad_with(x, gamma, u, &op.stats, op.eps, &op.sync, None));
         if !c.needs(0) && !c.needs(1) {
             return vec![None, None, g_g];
         }
+        assert!(
+            op.sync.is_none(),
+            "batch_norm_input_grad: second derivatives of batch norm synchronised over ranks with respect \
+             to its input or scale are not available"
+        );
         let axes = non_channel_axes(x);
         let shape = channel_shape(x);
         let inv_count = T::one() / T::from_f64(op.stats.count.max(1) as f64);
-        let sums_u = param_grad_with(x, u, &op.stats, op.eps);
-        let sums_g = param_grad_with(x, g, &op.stats, op.eps);
+        let sums_u = param_grad_with(x, u, &op.stats, op.eps, &None);
+        let sums_g = param_grad_with(x, g, &op.stats, op.eps, &None);
         let mean_u = sums_row(&sums_u, 0).mul_scalar(inv_count);
         let mean_g = sums_row(&sums_g, 0).mul_scalar(inv_count);
         let a_u = sums_row(&sums_u, 1).mul_scalar(inv_count);
@@ -301,7 +323,7 @@ rules! {
             let n_channels = x.shape()[1];
             let ones = Tensor::ones(&[n_channels]);
             let zeros = Tensor::zeros(&[n_channels]);
-            let xhat = batch_norm_with(x, &ones, &zeros, &op.stats, op.eps);
+            let xhat = batch_norm_with(x, &ones, &zeros, &op.stats, op.eps, &None);
             let coef = q.sub(&a_ug.mul_scalar(T::from_f64(2.0)));
             let term = xhat
                 .mul(&coef.reshape(&shape))
@@ -323,53 +345,77 @@ rules! {
     };
 }
 
+/// The ranks a batch norm is synchronised over (`None`: one process, the batch is all here).
+type RankSync = Option<Communicator>;
+
+/// The whole-batch gather of `sync`'s ranks for the kernels (this rank's rows alone without one).
+fn gather_of(sync: &RankSync) -> impl Fn(&[f64]) -> Vec<f64> + '_ {
+    move |local: &[f64]| match sync {
+        Some(comm) => comm.all_gather_f64(local),
+        None => local.to_vec(),
+    }
+}
+
 fn batch_norm_with<T: Float>(
     x: &Tensor<T>,
     gamma: &Tensor<T>,
     beta: &Tensor<T>,
     stats: &Arc<BatchStats<T>>,
     eps: f64,
+    sync: &RankSync,
 ) -> Tensor<T> {
     let gamma_values = channel_values("batch_norm", "gamma", gamma, x);
     let beta_values = channel_values("batch_norm", "beta", beta, x);
     let value = bn_kernels::batch_norm_forward(x.view(), &gamma_values, &beta_values, stats);
     Tensor::from_op(
         value,
-        BatchNormOp { stats: Arc::clone(stats), eps },
+        BatchNormOp { stats: Arc::clone(stats), eps, sync: sync.clone() },
         vec![x.clone(), gamma.clone(), beta.clone()],
     )
 }
 
+/// This rank's parameter sums `(sum g, sum g xhat)` (the whole batch's in one process).
 fn param_grad_with<T: Float>(
     x: &Tensor<T>,
     g: &Tensor<T>,
     stats: &Arc<BatchStats<T>>,
     eps: f64,
+    sync: &RankSync,
 ) -> Tensor<T> {
     check_same_shape("batch_norm_param_grad", x, g);
     let value = bn_kernels::batch_norm_param_sums(x.view(), g.view(), stats);
     Tensor::from_op(
         value.into_dyn(),
-        BatchNormParamGradOp { stats: Arc::clone(stats), eps },
+        BatchNormParamGradOp { stats: Arc::clone(stats), eps, sync: sync.clone() },
         vec![x.clone(), g.clone()],
     )
 }
 
+/// The input gradient with the whole batch's means of `g` and `g xhat`: from `sums` when given (one
+/// process), else from this rank's rows gathered with every other rank's.
 fn input_grad_with<T: Float>(
     x: &Tensor<T>,
     gamma: &Tensor<T>,
     g: &Tensor<T>,
     stats: &Arc<BatchStats<T>>,
     eps: f64,
+    sync: &RankSync,
     sums: Option<&Tensor<T>>,
 ) -> Tensor<T> {
     check_same_shape("batch_norm_input_grad", x, g);
     let gamma_values = channel_values("batch_norm_input_grad", "gamma", gamma, x);
-    let sums_value = sums.map(|s| s.view().into_dimensionality::<Ix2>().expect("sums are (2, C)"));
+    let gathered = sync
+        .as_ref()
+        .map(|_| bn_kernels::batch_norm_param_sums_gathered(x.view(), g.view(), stats, &gather_of(sync)));
+    let sums_value = match (&gathered, sums) {
+        (Some(whole), _) => Some(whole.view()),
+        (None, Some(s)) => Some(s.view().into_dimensionality::<Ix2>().expect("sums are (2, C)")),
+        (None, None) => None,
+    };
     let value = bn_kernels::batch_norm_input_grad(x.view(), &gamma_values, g.view(), stats, sums_value);
     Tensor::from_op(
         value,
-        BatchNormInputGradOp { stats: Arc::clone(stats), eps },
+        BatchNormInputGradOp { stats: Arc::clone(stats), eps, sync: sync.clone() },
         vec![x.clone(), gamma.clone(), g.clone()],
     )
 }
@@ -394,9 +440,29 @@ pub fn batch_norm_with_stats<T: Float>(
     beta: &Tensor<T>,
     eps: f64,
 ) -> (Tensor<T>, BatchStats<T>) {
+    batch_norm_synced(x, gamma, beta, eps, None)
+}
+
+/// [`batch_norm_with_stats`] of a batch split over the ranks of `sync` (synchronised batch norm):
+/// `x` is this rank's consecutive slice of the batch, rank 0's first, and every rank calls it (and
+/// later its backward pass) in the same order. The statistics, `count` and the input gradient's means
+/// are the whole batch's, bitwise those of one process holding it all; the parameter gradients are
+/// this rank's sums, to be summed over the ranks with the other parameter gradients. With `None`
+/// (or one rank) it is [`batch_norm_with_stats`] itself.
+///
+/// Panics (in the backward pass) when second derivatives with respect to `x` or `gamma` are asked
+/// of a synchronised batch norm.
+pub fn batch_norm_synced<T: Float>(
+    x: &Tensor<T>,
+    gamma: &Tensor<T>,
+    beta: &Tensor<T>,
+    eps: f64,
+    sync: Option<&Communicator>,
+) -> (Tensor<T>, BatchStats<T>) {
     assert!(x.ndim() >= 2, "batch_norm: expected an (N, C, ...) input, got {:?}", x.shape());
-    let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
-    let y = batch_norm_with(x, gamma, beta, &stats, eps);
+    let sync: RankSync = sync.filter(|c| c.is_parallel()).cloned();
+    let stats = Arc::new(bn_kernels::batch_stats_gathered(x.view(), eps, &gather_of(&sync)));
+    let y = batch_norm_with(x, gamma, beta, &stats, eps, &sync);
     (y, (*stats).clone())
 }
 
@@ -404,7 +470,7 @@ pub fn batch_norm_with_stats<T: Float>(
 pub fn batch_norm<T: Float>(x: &Tensor<T>, gamma: &Tensor<T>, beta: &Tensor<T>, eps: f64) -> Tensor<T> {
     assert!(x.ndim() >= 2, "batch_norm: expected an (N, C, ...) input, got {:?}", x.shape());
     let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
-    batch_norm_with(x, gamma, beta, &stats, eps)
+    batch_norm_with(x, gamma, beta, &stats, eps, &None)
 }
 
 /// The parameter gradients of [`batch_norm`] for an output gradient `g` (fused primitive): a `(2, C)`
@@ -414,7 +480,7 @@ pub fn batch_norm<T: Float>(x: &Tensor<T>, gamma: &Tensor<T>, beta: &Tensor<T>, 
 pub fn batch_norm_param_grad<T: Float>(x: &Tensor<T>, g: &Tensor<T>, eps: f64) -> Tensor<T> {
     assert!(x.ndim() >= 2, "batch_norm_param_grad: expected an (N, C, ...) input, got {:?}", x.shape());
     let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
-    param_grad_with(x, g, &stats, eps)
+    param_grad_with(x, g, &stats, eps, &None)
 }
 
 /// The input gradient of [`batch_norm`] for an output gradient `g` (fused primitive):
@@ -429,7 +495,7 @@ pub fn batch_norm_input_grad<T: Float>(
 ) -> Tensor<T> {
     assert!(x.ndim() >= 2, "batch_norm_input_grad: expected an (N, C, ...) input, got {:?}", x.shape());
     let stats = Arc::new(bn_kernels::batch_stats(x.view(), eps));
-    input_grad_with(x, gamma, g, &stats, eps, None)
+    input_grad_with(x, gamma, g, &stats, eps, &None, None)
 }
 
 /// One affine map per channel (fused primitive; batch normalisation in eval mode): for `x` of shape

@@ -16,9 +16,10 @@ pub mod temporal;
 
 pub use dense::{BatchNorm, GruCell, LayerNorm, Linear, LstmCell};
 pub use functional::{
-    batch_norm, batch_norm_input_grad, batch_norm_param_grad, batch_norm_with_stats, channel_affine,
-    graph_aggregate, graph_aggregate_transpose, graph_aggregate_weight_grad, minibatch_stddev, temporal_conv,
-    temporal_conv_composed, temporal_conv_transpose, temporal_conv_weight_grad,
+    batch_norm, batch_norm_input_grad, batch_norm_param_grad, batch_norm_synced, batch_norm_with_stats,
+    channel_affine, graph_aggregate, graph_aggregate_transpose, graph_aggregate_weight_grad,
+    minibatch_stddev, temporal_conv, temporal_conv_composed, temporal_conv_transpose,
+    temporal_conv_weight_grad,
 };
 pub use graph::{GraphConv, SpatiallyVaryingGraphConv, VertexMap};
 pub use module::{Buffer, Init, Module, Parameter, fans, prefixed};

@@ -6,6 +6,7 @@ use ndarray::{ArrayD, IxDyn};
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::collective::Communicator;
 use crate::tensor::{Float, Tensor};
 
 /// A trainable tensor shared between the module that reads it in `forward` and the optimizer that
@@ -132,6 +133,13 @@ pub trait Module<T: Float> {
     /// Switches training mode (batch-norm statistics, dropout) on or off, recursively.
     fn set_training(&mut self, training: bool) {
         let _ = training;
+    }
+
+    /// Synchronises batch normalisation in training mode over the ranks of `comm` (each rank holding
+    /// a consecutive slice of the batch), recursively; `None` normalises over this process's batch.
+    /// Modules without batch norm ignore it.
+    fn set_communicator(&mut self, comm: Option<&Communicator>) {
+        let _ = comm;
     }
 
     /// Number of trainable scalars.
