@@ -124,6 +124,13 @@ pub enum TrainError {
         /// What is wrong, naming the data.
         message: String,
     },
+    /// Another rank of a data-parallel run failed or disagrees with this one, so this rank stops
+    /// too ([`crate::parallel`]).
+    #[error("data-parallel run: {message}")]
+    Ranks {
+        /// What happened, naming the ranks.
+        message: String,
+    },
 }
 
 impl From<csgn_fs::WriteError> for TrainError {

@@ -11,6 +11,8 @@
 //!   critic steps, GP latents, the cycle-consistency loss of `H`, JSON-lines logs, atomic checkpoints
 //!   and bitwise-exact resume.
 //! - [`checkpoint`]: the checkpoint file format.
+//! - [`parallel`]: data-parallel training over the ranks of a [`csgn_nn::Communicator`] (each rank a
+//!   slice of every batch, gradients and batch-norm statistics summed over the ranks).
 //! - [`run_folder`]: a run folder's files, logs, checkpoint pointer and pruning, and recovery from
 //!   interrupted writes (CSGN and the baselines alike).
 //! - [`labels`]: the action labels of a `.npy` training file from its label file, for conditional
@@ -47,6 +49,7 @@ pub mod error;
 pub mod generate;
 pub mod labels;
 pub mod model;
+pub mod parallel;
 mod penalty;
 pub mod progress;
 pub mod run_folder;

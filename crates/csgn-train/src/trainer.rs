@@ -23,7 +23,7 @@ use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
 use csgn_nn::optim::{Adam, AdamConfig, Optimizer};
-use csgn_nn::{Tensor, no_grad};
+use csgn_nn::{Communicator, Tensor, no_grad};
 use ndarray::{Array2, Array3, Array4, ArrayD, IxDyn};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,6 +35,7 @@ use crate::data::ClipPool;
 use crate::diagnostics::{DataReference, SampleDiagnostics};
 use crate::error::{Result, TrainError};
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig, OutputHead};
+use crate::parallel::DataParallel;
 use crate::penalty::critic_objective;
 use crate::run_folder::{
     ResumeReport, append_line, clear_run_without_checkpoint, commit_checkpoint, create_run_folder, files,
@@ -117,6 +118,8 @@ pub struct Trainer {
     /// The factor of the critic's velocity channels (`training.critic_velocities`): the training
     /// clips' position spread over their velocity spread; 1 without velocity channels.
     velocity_scale: f32,
+    /// The ranks of a data-parallel run ([`crate::parallel`]); `None` on one process.
+    parallel: Option<DataParallel>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -341,7 +344,29 @@ impl Trainer {
     /// is created (it must not hold a run already) and the configuration, command, normaliser and
     /// data statistics are written into it; with `None` nothing is written (tests, benchmarks).
     pub fn new(config: TrainConfig, run_dir: Option<PathBuf>, command: &[String]) -> Result<Trainer> {
-        Trainer::start(config, run_dir, command, false)
+        Trainer::start(config, run_dir, command, false, None)
+    }
+
+    /// [`Trainer::new`] as one rank of the data-parallel run over the ranks of `comm`
+    /// ([`crate::parallel`]): every rank calls it with the same arguments; rank 0 alone writes the run
+    /// folder. A group of one rank is [`Trainer::new`].
+    pub fn new_on(
+        config: TrainConfig,
+        run_dir: Option<PathBuf>,
+        command: &[String],
+        comm: Communicator,
+    ) -> Result<Trainer> {
+        Trainer::start(config, run_dir, command, false, DataParallel::new(comm))
+    }
+
+    /// [`Trainer::restart`] as one rank of the data-parallel run over the ranks of `comm`.
+    pub fn restart_on(
+        config: TrainConfig,
+        run_dir: PathBuf,
+        command: &[String],
+        comm: Communicator,
+    ) -> Result<Trainer> {
+        Trainer::start(config, Some(run_dir), command, true, DataParallel::new(comm))
     }
 
     /// A fresh run of `config` in `run_dir`, which may already hold a run that never wrote a
@@ -349,7 +374,7 @@ impl Trainer {
     /// configuration, logs and temporary files are replaced. A folder with a checkpoint is refused;
     /// `csgn resume` continues it.
     pub fn restart(config: TrainConfig, run_dir: PathBuf, command: &[String]) -> Result<Trainer> {
-        Trainer::start(config, Some(run_dir), command, true)
+        Trainer::start(config, Some(run_dir), command, true, None)
     }
 
     fn start(
@@ -357,15 +382,34 @@ impl Trainer {
         run_dir: Option<PathBuf>,
         command: &[String],
         restart: bool,
+        parallel: Option<DataParallel>,
+    ) -> Result<Trainer> {
+        let Some(ranks) = parallel else {
+            return Trainer::start_here(config, run_dir, command, restart, None);
+        };
+        // Every rank learns whether any failed, so that none waits for a rank that stopped.
+        let started = ranks
+            .check_config(&config)
+            .and_then(|()| Trainer::start_here(config, run_dir, command, restart, Some(ranks.clone())));
+        ranks.agree(started)
+    }
+
+    fn start_here(
+        config: TrainConfig,
+        run_dir: Option<PathBuf>,
+        command: &[String],
+        restart: bool,
+        parallel: Option<DataParallel>,
     ) -> Result<Trainer> {
         config.validate()?;
         preflight(&config)?;
-        if let (true, Some(dir)) = (restart, &run_dir) {
+        let writer = parallel.as_ref().is_none_or(DataParallel::is_writer);
+        if let (true, true, Some(dir)) = (writer, restart, &run_dir) {
             clear_run_without_checkpoint(dir, &[files::CONFIG])?;
         }
         let pool = ClipPool::load(&config.data.source, config.data.seq_len)?;
-        let trainer = Trainer::build(config, run_dir, pool)?;
-        if let Some(dir) = &trainer.run_dir {
+        let trainer = Trainer::build(config, run_dir, pool, parallel)?;
+        if let Some(dir) = trainer.writes_to() {
             create_run_folder(dir, &[files::CONFIG], files::CONFIG, &trainer.config.to_toml_string())?;
             let info = RunInfo {
                 command: command.to_vec(),
@@ -386,12 +430,40 @@ impl Trainer {
     /// same numbers as a fresh start with its seed). Stale temporary files of interrupted writes are
     /// removed first. [`Trainer::resume_report`] says which of these happened.
     pub fn resume(run_dir: &Path) -> Result<Trainer> {
+        Trainer::resume_here(run_dir, None)
+    }
+
+    /// [`Trainer::resume`] as one rank of the data-parallel run over the ranks of `comm`: rank 0
+    /// resumes first (removing temporaries, truncating the logs), then the others load the same
+    /// checkpoint without writing. The checkpoint may come from a run on any number of ranks.
+    pub fn resume_on(run_dir: &Path, comm: Communicator) -> Result<Trainer> {
+        let Some(ranks) = DataParallel::new(comm) else { return Trainer::resume(run_dir) };
+        let first =
+            if ranks.is_writer() { Some(Trainer::resume_here(run_dir, Some(ranks.clone()))) } else { None };
+        let first = ranks.agree(first.transpose())?;
+        let trainer = match first {
+            Some(trainer) => Ok(trainer),
+            None => Trainer::resume_here(run_dir, Some(ranks.clone())),
+        };
+        let trainer = ranks.agree(trainer)?;
+        ranks.check_same_step(trainer.step)?;
+        Ok(trainer)
+    }
+
+    fn resume_here(run_dir: &Path, parallel: Option<DataParallel>) -> Result<Trainer> {
+        let writer = parallel.as_ref().is_none_or(DataParallel::is_writer);
         let config = run_config(run_dir)?;
-        let removed_temporaries = remove_stale_temporaries(run_dir)?;
+        if let Some(ranks) = &parallel {
+            ranks.check_config(&config)?;
+        }
+        let removed_temporaries = if writer { remove_stale_temporaries(run_dir)? } else { Vec::new() };
         preflight(&config)?;
         let pool = resume_pool(run_dir, &config.data.source, config.data.seq_len)?;
-        let mut trainer = Trainer::build(config, Some(run_dir.to_path_buf()), pool)?;
+        let mut trainer = Trainer::build(config, Some(run_dir.to_path_buf()), pool, parallel)?;
         let (checkpoint, skipped) = load_newest_intact(run_dir, |path| trainer.load_checkpoint(path))?;
+        if !writer {
+            return Ok(trainer);
+        }
         if checkpoint.is_none() {
             fs::create_dir_all(run_dir.join(files::CHECKPOINTS))
                 .map_err(|e| TrainError::io(run_dir, "create the checkpoints folder", &e))?;
@@ -409,7 +481,12 @@ impl Trainer {
         self.resume_report.as_ref()
     }
 
-    fn build(config: TrainConfig, run_dir: Option<PathBuf>, pool: ClipPool) -> Result<Trainer> {
+    fn build(
+        config: TrainConfig,
+        run_dir: Option<PathBuf>,
+        pool: ClipPool,
+        parallel: Option<DataParallel>,
+    ) -> Result<Trainer> {
         let model = config.model.resolve()?;
         // Only a conditional model keeps the data's labels: everything downstream takes labels in the
         // pool to mean conditioning.
@@ -438,7 +515,8 @@ impl Trainer {
             if config.training.critic_velocities { position_over_velocity_spread(clips)? } else { 1.0 };
         let seed = config.run.seed;
         let mut init_rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, 0));
-        let generator = Generator::new(&model, &pyramid, &mut init_rng)?;
+        let mut generator = Generator::new(&model, &pyramid, &mut init_rng)?;
+        generator.set_communicator(parallel.as_ref().map(DataParallel::communicator));
         set_data_bone_lengths(&generator, clips);
         // With `training.pack = m` the critic reads m clips stacked along the channels, each with its
         // velocities beside its positions under `training.critic_velocities`.
@@ -492,6 +570,7 @@ impl Trainer {
             last_checkpoint: None,
             resume_report: None,
             velocity_scale,
+            parallel,
         })
     }
 
@@ -664,25 +743,72 @@ impl Trainer {
         // A conditional critic judges real clips and generated ones with the same labels.
         let (real, steps) = self.real_labelled_batch(batch);
         let z = self.latent_batch(batch)?;
+        // A data-parallel rank keeps its slice of what the one-rank run draws.
+        let (real, steps, z) = match &self.parallel {
+            Some(ranks) => (ranks.slice(&real), ranks.slice_steps(steps), ranks.slice(&z)),
+            None => (real, steps, z),
+        };
+        let (local, first) = (real.shape()[0], self.parallel.as_ref().map_or(0, |r| r.rows(batch).start));
         let fake = no_grad(|| self.clip_of(self.generate(&self.generator, &z, steps.as_ref())));
         // One critic input per pack of `training.pack` clips: the penalty's interpolation weight and
         // gradient norm are per pack, and the gradient is taken with respect to the clips.
         let pack = self.config.training.pack;
-        let groups = batch / pack;
-        let eps: Vec<f32> = (0..groups).map(|_| self.rng.random::<f32>()).collect();
-        let eps: Vec<f32> = (0..batch).map(|i| eps[i / pack]).collect();
-        let eps = ArrayD::from_shape_vec(IxDyn(&[batch, 1, 1, 1]), eps).expect("eps fills its shape");
+        let groups = local / pack;
+        let eps: Vec<f32> = (0..batch / pack).map(|_| self.rng.random::<f32>()).collect();
+        let eps: Vec<f32> = (0..local).map(|i| eps[(first + i) / pack]).collect();
+        let eps = ArrayD::from_shape_vec(IxDyn(&[local, 1, 1, 1]), eps).expect("eps fills its shape");
         let one_minus = eps.mapv(|e| 1.0 - e);
         let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
         let x_hat = Tensor::parameter(mixed.to_array());
         let critic = |x: &Tensor<f32>| self.critic_value(&self.critic_input(x), steps.as_ref());
         let objective = critic_objective(&critic, &real, &fake, &x_hat, groups, gp_target, gp_weight);
         let step = self.step + 1;
-        let loss_value = finite(step, "critic loss", scalar(&objective.loss), &self.last_checkpoint)?;
-        let grads = objective.loss.backward_wrt(&self.critic.parameter_tensors());
+        let mut values = [
+            scalar(&objective.loss),
+            scalar(&objective.d_real) - scalar(&objective.d_fake),
+            scalar(&objective.penalty),
+            objective.mean_norm(),
+        ];
+        self.mean_values(&mut values);
+        let loss_value = finite(step, "critic loss", values[0], &self.last_checkpoint)?;
+        let grads = self.mean_gradients(objective.loss.backward_wrt(&self.critic.parameter_tensors()));
         self.opt_d.step(&grads);
-        let w = scalar(&objective.d_real) - scalar(&objective.d_fake);
-        Ok((loss_value, w, scalar(&objective.penalty), objective.mean_norm()))
+        Ok((loss_value, values[1], values[2], values[3]))
+    }
+
+    /// The whole batch's value of losses that are means over this rank's slice: their mean over the
+    /// ranks (unchanged on one process).
+    fn mean_values(&self, values: &mut [f64]) {
+        if let Some(ranks) = &self.parallel {
+            ranks.mean_values(values);
+        }
+    }
+
+    /// The whole batch's gradients from this rank's ([`DataParallel::mean_gradients`]; unchanged on one
+    /// process).
+    fn mean_gradients(&self, grads: Vec<Tensor<f32>>) -> Vec<Tensor<f32>> {
+        match &self.parallel {
+            Some(ranks) => ranks.mean_gradients(grads),
+            None => grads,
+        }
+    }
+
+    /// This rank's slice of a latent batch and its labels (all of them on one process).
+    fn local_latents(
+        &self,
+        z: Tensor<f32>,
+        steps: Option<Array2<usize>>,
+    ) -> (Tensor<f32>, Option<Array2<usize>>) {
+        match &self.parallel {
+            Some(ranks) => (ranks.slice(&z), ranks.slice_steps(steps)),
+            None => (z, steps),
+        }
+    }
+
+    /// The run folder when this process writes it: always on one process, on rank 0 of a
+    /// data-parallel run.
+    fn writes_to(&self) -> Option<&Path> {
+        self.run_dir.as_deref().filter(|_| self.parallel.as_ref().is_none_or(DataParallel::is_writer))
     }
 
     /// One update of H from the cycle losses on `(z, G(z))` and a real batch; returns `L_H`.
@@ -692,13 +818,16 @@ impl Trainer {
         let mut loss = self.inverse.forward(fake).sub(&self.clip_latent(z)).abs().mean_all().mul_scalar(w_z);
         if w_x > 0.0 {
             let (real, steps) = self.real_labelled_batch(self.config.training.batch_size);
+            let (real, steps) = self.local_latents(real, steps);
             let z_real = self.inverse.forward(&real);
             // H recovers the clip's own latent steps: no edge margin to pad the labels over.
             let rebuilt = generate_with(&self.generator, &z_real, steps.as_ref(), 0, self.model.classes);
             loss = loss.add(&rebuilt.sub(&real).abs().mean_all().mul_scalar(w_x));
         }
-        let value = finite(self.step.max(1), "cycle loss", scalar(&loss), &self.last_checkpoint)?;
-        let grads = loss.backward_wrt(&self.inverse.parameter_tensors());
+        let mut value = [scalar(&loss)];
+        self.mean_values(&mut value);
+        let value = finite(self.step.max(1), "cycle loss", value[0], &self.last_checkpoint)?;
+        let grads = self.mean_gradients(loss.backward_wrt(&self.inverse.parameter_tensors()));
         self.opt_h.step(&grads);
         Ok(value)
     }
@@ -737,10 +866,13 @@ impl Trainer {
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
         let steps = self.fake_step_labels(batch);
+        let (z, steps) = self.local_latents(z, steps);
         let fake = self.clip_of(self.generate(&self.generator, &z, steps.as_ref()));
         let loss_g = self.critic_value(&self.critic_input(&fake), steps.as_ref()).mean_all().neg();
-        let loss_g_value = finite(self.step + 1, "generator loss", scalar(&loss_g), &self.last_checkpoint)?;
-        let grads = loss_g.backward_wrt(&self.generator.parameter_tensors());
+        let mut value = [scalar(&loss_g)];
+        self.mean_values(&mut value);
+        let loss_g_value = finite(self.step + 1, "generator loss", value[0], &self.last_checkpoint)?;
+        let grads = self.mean_gradients(loss_g.backward_wrt(&self.generator.parameter_tensors()));
         self.opt_g.step(&grads);
         if let Some(ema) = &self.generator_ema {
             let decay = ema_decay(self.config.training.generator_ema, self.step + 1);
@@ -770,6 +902,7 @@ impl Trainer {
         let batch = self.config.training.batch_size;
         let z = self.latent_batch(batch)?;
         let steps = self.fake_step_labels(batch);
+        let (z, steps) = self.local_latents(z, steps);
         let fake = no_grad(|| self.clip_of(self.generate(&self.generator, &z, steps.as_ref())));
         self.inverse_step += 1;
         self.inverse_update(&z, &fake)
@@ -854,7 +987,8 @@ impl Trainer {
     }
 
     /// Writes a checkpoint of the current state into the run folder (atomically) and prunes old ones;
-    /// returns its path. Fails without a run folder.
+    /// returns its path. Fails without a run folder. In a data-parallel run only rank 0 calls it
+    /// (the state is the same on every rank).
     pub fn save_checkpoint(&mut self) -> Result<PathBuf> {
         let dir = self.run_dir.clone().ok_or_else(|| {
             TrainError::config("run", "this trainer has no run folder to write checkpoints to")
@@ -914,7 +1048,7 @@ impl Trainer {
                 self.inverse_step()
                     .map_err(|e| with_run_advice(e, self.run_dir.as_deref(), files::CONFIG, "training.lr"))?;
             }
-            if self.run_dir.is_some() {
+            if self.writes_to().is_some() {
                 self.save_checkpoint()?;
             }
         }
@@ -944,7 +1078,7 @@ impl crate::run_loop::StepTrainer for Trainer {
     }
 
     fn folder(&self) -> Option<&Path> {
-        self.run_dir.as_deref()
+        self.writes_to()
     }
 
     fn message(log: &StepLog) -> String {
@@ -953,7 +1087,7 @@ impl crate::run_loop::StepTrainer for Trainer {
 
     fn after_step(&mut self) -> Result<()> {
         let every = self.config.training.diagnostics_every;
-        if every == 0 || !self.step.is_multiple_of(every) || self.run_dir.is_none() {
+        if every == 0 || !self.step.is_multiple_of(every) || self.writes_to().is_none() {
             return Ok(());
         }
         let line = DiagnosticsLog { step: self.step, diagnostics: self.diagnostics()? };

@@ -487,4 +487,10 @@ impl Module<f32> for Generator {
             block.bn.set_training(training);
         }
     }
+
+    fn set_communicator(&mut self, comm: Option<&csgn_nn::Communicator>) {
+        for block in &mut self.blocks {
+            block.bn.set_communicator(comm);
+        }
+    }
 }
