@@ -25,6 +25,7 @@ pub mod eval;
 pub mod export;
 pub mod generate;
 pub mod plot;
+pub mod ranks;
 pub mod render;
 pub mod train;
 
@@ -109,6 +110,33 @@ pub fn error_line(error: &anyhow::Error) -> String {
     line
 }
 
+impl Command {
+    /// The command as the user typed it (`csgn train`), for messages.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Command::Data(_) => "csgn data",
+            Command::Train(_) => "csgn train",
+            Command::Resume(_) => "csgn resume",
+            Command::Baselines(_) => "csgn baselines",
+            Command::Params(_) => "csgn params",
+            Command::Sample(_) => "csgn sample",
+            Command::Predict(_) => "csgn predict",
+            Command::Complete(_) => "csgn complete",
+            Command::Interpolate(_) => "csgn interpolate",
+            Command::Render(_) => "csgn render",
+            Command::Plot(_) => "csgn plot",
+            Command::Classifier(_) => "csgn classifier",
+            Command::Eval(_) => "csgn eval",
+            Command::Export(_) => "csgn export",
+        }
+    }
+
+    /// Whether the command splits its work over MPI ranks (`mpirun -np K csgn ...`).
+    pub fn splits_over_ranks(&self) -> bool {
+        matches!(self, Command::Train(_) | Command::Resume(_))
+    }
+}
+
 /// Runs the parsed command line.
 pub fn run(cli: &Cli) -> Result<()> {
     match &cli.command {
@@ -134,6 +162,17 @@ pub fn run(cli: &Cli) -> Result<()> {
 /// error with exit status 1.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    let launched = ranks::launched_ranks(|name| std::env::var(name).ok());
+    let refused = ranks::refuse_unsupported_ranks(
+        launched.as_ref(),
+        cli.command.splits_over_ranks(),
+        cfg!(feature = "mpi"),
+        cli.command.name(),
+    );
+    if let Some(message) = refused {
+        eprintln!("error: {message}");
+        return ExitCode::FAILURE;
+    }
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

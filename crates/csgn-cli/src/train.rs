@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::nn::Module;
@@ -12,6 +12,8 @@ use csgn_train::model::{Generator, table4_variants};
 use csgn_train::run_folder::ResumeReport;
 use csgn_train::trainer::Trainer;
 use rand::SeedableRng;
+
+use crate::ranks::{Ranks, launched_ranks};
 
 /// Train a CSGN model (generator, critic and inverse mapping) with WGAN-GP.
 #[derive(Debug, Args)]
@@ -96,30 +98,54 @@ pub fn run_train(args: &TrainArgs) -> Result<()> {
     let config = TrainConfig::load(path)?;
     let run_dir = config.run_dir();
     let command: Vec<String> = std::env::args().collect();
+    // Declared before the trainer, so that MPI is finalised after the trainer is gone.
+    let ranks = Ranks::start()?;
     let started = if args.restart {
-        Trainer::restart(config, run_dir.clone(), &command)
+        Trainer::restart_on(config, run_dir.clone(), &command, ranks.communicator())
     } else {
-        Trainer::new(config, Some(run_dir.clone()), &command)
+        Trainer::new_on(config, Some(run_dir.clone()), &command, ranks.communicator())
     };
     let mut trainer = started.with_context(|| format!("cannot start the run in {}", run_dir.display()))?;
-    eprintln!(
-        "csgn train: run folder {}; G {} / D {} / H {} parameters",
-        run_dir.display(),
-        trainer.generator().num_parameters(),
-        trainer.critic().num_parameters(),
-        trainer.inverse().num_parameters()
-    );
-    trainer.run(!args.no_progress)?;
-    eprintln!(
-        "csgn train: done at step {}; checkpoints in {}/checkpoints",
-        trainer.step(),
-        run_dir.display()
-    );
+    if ranks.is_leader() {
+        eprintln!(
+            "csgn train: run folder {}; G {} / D {} / H {} parameters{}",
+            run_dir.display(),
+            trainer.generator().num_parameters(),
+            trainer.critic().num_parameters(),
+            trainer.inverse().num_parameters(),
+            rank_note(&ranks)
+        );
+    }
+    trainer.run(!args.no_progress && ranks.is_leader())?;
+    if ranks.is_leader() {
+        eprintln!(
+            "csgn train: done at step {}; checkpoints in {}/checkpoints",
+            trainer.step(),
+            run_dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// `; batches split over K ranks` for a data-parallel run, nothing on one process.
+fn rank_note(ranks: &Ranks) -> String {
+    if ranks.size() > 1 { format!("; batches split over {} MPI ranks", ranks.size()) } else { String::new() }
+}
+
+/// Refuses a baseline under several MPI ranks: only CSGN's trainer splits its batches.
+fn baselines_on_one_rank() -> Result<()> {
+    if let Some((n, variable)) = launched_ranks(|name| std::env::var(name).ok()).filter(|(n, _)| *n > 1) {
+        bail!(
+            "the Table 2 baselines train on one process, but this one was started as one of {n} ranks \
+             ({variable}); start it without mpirun"
+        );
+    }
     Ok(())
 }
 
 /// Runs `csgn train --model erd|aclstm|hpgan|two-stage`.
 fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
+    baselines_on_one_rank()?;
     let kind: BaselineKind = model.parse()?;
     if args.print_example_config {
         print!("{}", BaselineConfig::example(kind, &args.preset)?);
@@ -171,6 +197,7 @@ fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
 /// Runs `csgn resume`.
 pub fn run_resume(args: &ResumeArgs) -> Result<()> {
     if is_baseline_run(&args.run_dir) {
+        baselines_on_one_rank()?;
         let mut trainer = BaselineTrainer::resume(&args.run_dir)
             .with_context(|| format!("cannot resume the baseline run in {}", args.run_dir.display()))?;
         report_resume(trainer.resume_report());
@@ -184,12 +211,22 @@ pub fn run_resume(args: &ResumeArgs) -> Result<()> {
         eprintln!("csgn resume: done at step {}", trainer.step());
         return Ok(());
     }
-    let mut trainer = Trainer::resume(&args.run_dir)
+    let ranks = Ranks::start()?;
+    let mut trainer = Trainer::resume_on(&args.run_dir, ranks.communicator())
         .with_context(|| format!("cannot resume the run in {}", args.run_dir.display()))?;
-    report_resume(trainer.resume_report());
-    eprintln!("csgn resume: continuing {} from step {}", args.run_dir.display(), trainer.step());
-    trainer.run(!args.no_progress)?;
-    eprintln!("csgn resume: done at step {}", trainer.step());
+    if ranks.is_leader() {
+        report_resume(trainer.resume_report());
+        eprintln!(
+            "csgn resume: continuing {} from step {}{}",
+            args.run_dir.display(),
+            trainer.step(),
+            rank_note(&ranks)
+        );
+    }
+    trainer.run(!args.no_progress && ranks.is_leader())?;
+    if ranks.is_leader() {
+        eprintln!("csgn resume: done at step {}", trainer.step());
+    }
     Ok(())
 }
 
