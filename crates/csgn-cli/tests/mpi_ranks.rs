@@ -5,8 +5,8 @@
 //! (`.ci/run`):
 //!
 //! ```text
-//! cargo build -p csgn-cli --features mpi
-//! CSGN_MPI_BIN=target/debug/csgn cargo test -p csgn-cli --test mpi_ranks -- --ignored
+//! cargo build -p csgn-cli --features mpi && cp target/debug/csgn target/csgn-mpi
+//! CSGN_MPI_BIN=target/csgn-mpi cargo test --workspace --test mpi_ranks -- --ignored
 //! ```
 
 mod common;
@@ -46,7 +46,8 @@ fn mpi_binary() -> PathBuf {
     let Some(path) = std::env::var_os("CSGN_MPI_BIN") else {
         panic!("set CSGN_MPI_BIN to a csgn built with `cargo build -p csgn-cli --features mpi`");
     };
-    PathBuf::from(path)
+    std::fs::canonicalize(&path)
+        .unwrap_or_else(|e| panic!("CSGN_MPI_BIN={}: {e}", PathBuf::from(&path).display()))
 }
 
 /// Runs the MPI-built `csgn` with `args` in `dir`: directly for one rank, under
@@ -93,7 +94,8 @@ fn checkpoint_difference(a: &Path, b: &Path) -> Result<(f64, String)> {
             (Some(NpzArray::I64(u)), Some(NpzArray::I64(v))) if u == v => 0.0,
             _ => bail!("{name} differs in type, shape or (integers) value"),
         };
-        if !(difference <= worst.0) {
+        // A NaN difference counts as the worst.
+        if difference.is_nan() || difference > worst.0 {
             worst = (difference, name.to_string());
         }
     }

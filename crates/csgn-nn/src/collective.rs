@@ -127,7 +127,7 @@ struct Shared {
     barrier: Barrier,
 }
 
-/// K ranks as K threads of one process: [`ThreadGroup::new`] gives one [`Communicator`] per rank, to
+/// K ranks as K threads of one process: [`ThreadGroup::ranks`] gives one [`Communicator`] per rank, to
 /// be moved into its thread. Gathers go through shared memory behind two barrier waits. Meant for
 /// tests of data-parallel code without MPI; every rank must run in its own thread.
 #[derive(Debug)]
@@ -141,7 +141,7 @@ impl ThreadGroup {
     /// The communicators of a group of `size` ranks, rank 0's first.
     ///
     /// Panics if `size` is 0.
-    pub fn new(size: usize) -> Vec<Communicator> {
+    pub fn ranks(size: usize) -> Vec<Communicator> {
         assert!(size > 0, "ThreadGroup: a group needs at least one rank");
         let shared =
             Arc::new(Shared { slots: Mutex::new(vec![Vec::new(); size]), barrier: Barrier::new(size) });
@@ -197,7 +197,7 @@ mod tests {
 
     #[test]
     fn thread_group_sums_in_rank_order_and_agrees_on_every_rank() {
-        let comms = ThreadGroup::new(3);
+        let comms = ThreadGroup::ranks(3);
         let results: Vec<(Vec<f64>, Vec<f32>, Vec<f64>)> = std::thread::scope(|s| {
             let handles: Vec<_> = comms
                 .iter()

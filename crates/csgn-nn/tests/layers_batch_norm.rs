@@ -200,7 +200,7 @@ fn batch_norm_rank(x: &ArrayD<f64>, w: &ArrayD<f64>, comm: Option<&csgn_nn::Comm
     let y = layer.forward(&xt);
     let loss = y.mul(&Tensor::from_array(w.clone())).sum_all();
     let params = [xt.clone(), layer.weight.tensor(), layer.bias.tensor()];
-    let g = csgn_nn::grad(&[loss.clone()], &params, None, false);
+    let g = csgn_nn::grad(std::slice::from_ref(&loss), &params, None, false);
     let get = |i: usize| g[i].as_ref().expect("a gradient").to_array();
     let g_gamma = csgn_nn::grad(&[loss], &[layer.weight.tensor()], None, true)[0].clone().expect("dL/dgamma");
     let v = Tensor::from_array(filled(&[n_channels], 5));
@@ -226,7 +226,7 @@ fn synchronised_batch_norm_over_ranks_is_the_whole_batch_norm() {
     let whole = batch_norm_rank(&x, &w, None);
     for ranks in [2usize, 3] {
         let per = shape[0] / ranks;
-        let comms = csgn_nn::ThreadGroup::new(ranks);
+        let comms = csgn_nn::ThreadGroup::ranks(ranks);
         let results: Vec<RankResult> = std::thread::scope(|s| {
             let handles: Vec<_> = comms
                 .iter()
@@ -254,8 +254,8 @@ fn synchronised_batch_norm_over_ranks_is_the_whole_batch_norm() {
                 close(&result.second, &cut(&whole.second, r), 1e-10),
                 "{ranks} ranks, rank {r}: second order"
             );
-            g_gamma = g_gamma + &result.g_gamma;
-            g_beta = g_beta + &result.g_beta;
+            g_gamma += &result.g_gamma;
+            g_beta += &result.g_beta;
         }
         // Parameter gradients are each rank's own sums; over the ranks they add up to the batch's.
         assert!(close(&g_gamma, &whole.g_gamma, 1e-12), "{ranks} ranks: gamma");
@@ -268,7 +268,7 @@ fn synchronised_batch_norm_over_ranks_is_the_whole_batch_norm() {
 #[should_panic(expected = "second derivatives of batch norm synchronised over ranks")]
 fn synchronised_batch_norm_refuses_the_composed_second_order_terms() {
     // Both ranks reach the check before any gather, so neither waits for the other.
-    let comms = csgn_nn::ThreadGroup::new(2);
+    let comms = csgn_nn::ThreadGroup::ranks(2);
     std::thread::scope(|s| {
         let handles: Vec<_> = comms
             .iter()

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use std::path::Path;
 
 use anyhow::Result;
 use common::{TempDir, tiny_config};
@@ -54,7 +54,7 @@ fn max_abs_difference(a: &[(String, Vec<f32>)], b: &[(String, Vec<f32>)]) -> (f3
 
 /// The configuration the tests train: the tiny preset with every part a data-parallel step touches
 /// (the data cycle through G's batch norm, packs of two, the moving average, velocities).
-fn parallel_config(dir: &std::path::Path, name: &str, steps: u64) -> TrainConfig {
+fn parallel_config(dir: &Path, name: &str, steps: u64) -> TrainConfig {
     let mut config = tiny_config(dir, name);
     config.training.steps = steps;
     config.training.checkpoint_every = 1;
@@ -66,7 +66,7 @@ fn parallel_config(dir: &std::path::Path, name: &str, steps: u64) -> TrainConfig
 
 /// Runs `f` on each rank of a `ranks`-rank thread group and returns the results, rank 0's first.
 fn on_ranks<R: Send>(ranks: usize, f: impl Fn(Communicator) -> R + Sync) -> Vec<R> {
-    let comms = ThreadGroup::new(ranks);
+    let comms = ThreadGroup::ranks(ranks);
     std::thread::scope(|s| {
         let handles: Vec<_> = comms.into_iter().map(|comm| s.spawn(|| f(comm))).collect();
         handles.into_iter().map(|h| h.join().expect("a rank panicked")).collect()
@@ -132,7 +132,7 @@ fn a_group_of_one_rank_is_the_one_process_run_bitwise() -> Result<()> {
 }
 
 /// The run folder's checkpoint files, by name.
-fn checkpoint_names(dir: &std::path::Path) -> Vec<String> {
+fn checkpoint_names(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir.join(files::CHECKPOINTS))
         .expect("a checkpoints folder")
         .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
@@ -142,7 +142,7 @@ fn checkpoint_names(dir: &std::path::Path) -> Vec<String> {
 }
 
 /// Raises the step target of the run in `dir`, as a user would before `csgn resume`.
-fn raise_steps(dir: &std::path::Path, steps: u64) -> Result<()> {
+fn raise_steps(dir: &Path, steps: u64) -> Result<()> {
     let path = dir.join(files::CONFIG);
     let mut config = TrainConfig::load(&path)?;
     config.training.steps = steps;
@@ -151,10 +151,10 @@ fn raise_steps(dir: &std::path::Path, steps: u64) -> Result<()> {
 }
 
 /// Trains the run in `dir` (fresh with `config` or resumed) on `ranks` ranks; returns rank 0's values.
-fn train_on(ranks: usize, config: Option<&TrainConfig>, dir: &PathBuf) -> Result<Vec<(String, Vec<f32>)>> {
+fn train_on(ranks: usize, config: Option<&TrainConfig>, dir: &Path) -> Result<Vec<(String, Vec<f32>)>> {
     let results = on_ranks(ranks, |comm| -> Result<_, TrainError> {
         let mut trainer = match config {
-            Some(config) => Trainer::new_on(config.clone(), Some(dir.clone()), &[], comm)?,
+            Some(config) => Trainer::new_on(config.clone(), Some(dir.to_path_buf()), &[], comm)?,
             None => Trainer::resume_on(dir, comm)?,
         };
         trainer.run(false)?;
