@@ -102,7 +102,8 @@ mod mpi_world {
 
     use super::Ranks;
 
-    /// `MPI_COMM_WORLD` as a [`Collective`]: gathers are `MPI_Allgather` of equal counts. The handle
+    /// `MPI_COMM_WORLD` as a [`Collective`]: gathers are `MPI_Allgather` of equal counts; the
+    /// gradient sums ([`Collective::sum_f32`]) a reduce-scatter and gather of blocks. The handle
     /// is taken anew for each call (MPI's world handle is a process-wide constant), so the value
     /// holds no MPI object and may be shared; every call comes from the main thread (MPI is started
     /// with `MPI_THREAD_FUNNELED`, the compute threads never call MPI).
@@ -135,6 +136,36 @@ mod mpi_world {
 
         fn barrier(&self) {
             SimpleCommunicator::world().barrier();
+        }
+
+        /// The trait's sum (rank order, `f64`, rounded once), with the traffic of an allreduce instead
+        /// of a gather: rank `r` receives block `r` of every rank's buffer (`MPI_Alltoall`), adds them
+        /// in rank order and the ranks gather the summed blocks (`MPI_Allgather`), so each rank
+        /// receives about `2 (K - 1) / K` buffers instead of `K - 1`. Every element is added in the
+        /// same order as the gathered sum, so the result is bitwise the same.
+        fn sum_f32(&self, values: &mut [f32]) {
+            let (k, n) = (self.size, values.len());
+            if k == 1 || n == 0 {
+                return;
+            }
+            let block = n.div_ceil(k);
+            let mut send = vec![0.0f32; k * block];
+            send[..n].copy_from_slice(values);
+            let mut received = vec![0.0f32; k * block];
+            let world = SimpleCommunicator::world();
+            world.all_to_all_into(&send[..], &mut received[..]);
+            let mine: Vec<f32> = (0..block)
+                .map(|i| {
+                    let mut total = f64::from(received[i]);
+                    for from in 1..k {
+                        total += f64::from(received[from * block + i]);
+                    }
+                    total as f32
+                })
+                .collect();
+            let mut summed = vec![0.0f32; k * block];
+            world.all_gather_into(&mine[..], &mut summed[..]);
+            values.copy_from_slice(&summed[..n]);
         }
     }
 

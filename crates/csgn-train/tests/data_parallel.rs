@@ -224,3 +224,90 @@ fn a_rank_that_fails_to_start_stops_the_others() {
     assert!(errors[0].is_some(), "rank 0 fails");
     assert!(rank1.contains("rank(s) 0 of 2 failed"), "{rank1}");
 }
+
+/// A collective that counts what this rank contributes to each gather, by element type.
+#[derive(Debug)]
+struct Counting {
+    inner: Communicator,
+    f32_values: std::sync::atomic::AtomicUsize,
+    f64_values: std::sync::atomic::AtomicUsize,
+    gathers: std::sync::atomic::AtomicUsize,
+}
+
+impl csgn_nn::Collective for Counting {
+    fn rank(&self) -> usize {
+        self.inner.rank()
+    }
+
+    fn size(&self) -> usize {
+        self.inner.size()
+    }
+
+    fn all_gather_f32(&self, local: &[f32]) -> Vec<f32> {
+        self.f32_values.fetch_add(local.len(), std::sync::atomic::Ordering::Relaxed);
+        self.gathers.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.inner.all_gather_f32(local)
+    }
+
+    fn all_gather_f64(&self, local: &[f64]) -> Vec<f64> {
+        self.f64_values.fetch_add(local.len(), std::sync::atomic::Ordering::Relaxed);
+        self.gathers.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.inner.all_gather_f64(local)
+    }
+
+    fn barrier(&self) {
+        self.inner.barrier();
+    }
+}
+
+/// BENCHMARKS.md, "Data-parallel training": what one rank of two contributes to the gathers of one
+/// training step on the tiny and paper-ntu presets (batch 32 of 64 frames, 5 critic steps, the
+/// paper's setting, as the csgn_step bench).
+/// `cargo test --release -p csgn-train --test data_parallel -- --ignored --nocapture bytes_per_step`
+#[test]
+#[ignore = "a measurement for BENCHMARKS.md (paper-ntu steps take tens of seconds)"]
+fn bytes_per_step() -> Result<()> {
+    let tmp = TempDir::new("parallel-bytes");
+    for preset in ["tiny", "paper-ntu"] {
+        let mut config = tiny_config(&tmp.0, preset);
+        config.model =
+            csgn_train::config::ModelSection { preset: Some(preset.to_string()), ..Default::default() };
+        config.data.seq_len = 64;
+        config.training.batch_size = 32;
+        config.training.n_critic = 5;
+        config.training.steps = 1;
+        let counts = on_ranks(2, |comm| -> Result<_, TrainError> {
+            let counting = std::sync::Arc::new(Counting {
+                inner: comm,
+                f32_values: 0.into(),
+                f64_values: 0.into(),
+                gathers: 0.into(),
+            });
+            let mut trainer = Trainer::new_on(config.clone(), None, &[], counting.clone())?;
+            let parameters = [
+                trainer.generator().num_parameters(),
+                trainer.critic().num_parameters(),
+                trainer.inverse().num_parameters(),
+            ];
+            let start = [&counting.f32_values, &counting.f64_values, &counting.gathers]
+                .map(|c| c.load(std::sync::atomic::Ordering::Relaxed));
+            let started = std::time::Instant::now();
+            trainer.train_step()?;
+            let seconds = started.elapsed().as_secs_f64();
+            let end = [&counting.f32_values, &counting.f64_values, &counting.gathers]
+                .map(|c| c.load(std::sync::atomic::Ordering::Relaxed));
+            Ok((parameters, [end[0] - start[0], end[1] - start[1], end[2] - start[2]], seconds))
+        });
+        let (parameters, [f32s, f64s, gathers], seconds) = counts.into_iter().next().expect("rank 0")?;
+        eprintln!(
+            "{preset}: G {} D {} H {} parameters; per step rank 0 contributes {f32s} f32 ({:.2} MB, gradients and \
+             losses) and {f64s} f64 ({:.3} MB, batch-norm row sums of 16 clips) in {gathers} gathers; {seconds:.1} s",
+            parameters[0],
+            parameters[1],
+            parameters[2],
+            f32s as f64 * 4.0 / 1e6,
+            f64s as f64 * 8.0 / 1e6
+        );
+    }
+    Ok(())
+}
