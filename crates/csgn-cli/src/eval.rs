@@ -28,6 +28,8 @@ It trains on the data the generator does not use, and reports top-1 and top-5 ac
 clips:\n\n  \
 synthetic  the embedded synthetic NTU-25 actions: the classifier's own clips (disjoint from the \
 generator's), and another disjoint set held out\n  \
+synthetic-clean  the same without the sensor jitter (what generators trained with noise = false learn \
+from; the reference for their motion statistics, such as --script's boundary acceleration)\n  \
 ntu:DIR    an ST-GCN-style folder (e.g. data/ntu/xsub from `csgn data convert-ntu`): its val part, as \
 the paper does for NTU; a seeded fifth of it is held out\n  \
 npy:FILE   PREFIX_data.npy with PREFIX_label.pkl beside it (as `csgn data synth` writes): the second \
@@ -124,7 +126,9 @@ pub struct ClassifierInfo {
 /// The class names of `spec`'s labels, where known: the synthetic actions (by label).
 fn class_names_of(spec: &DataSpec) -> Vec<String> {
     match spec {
-        DataSpec::Synthetic => SynthAction::ALL.iter().map(|action| action.name().to_string()).collect(),
+        DataSpec::Synthetic | DataSpec::SyntheticClean => {
+            SynthAction::ALL.iter().map(|action| action.name().to_string()).collect()
+        }
         DataSpec::Ntu(_) | DataSpec::Npy(_) => Vec::new(),
     }
 }
@@ -139,7 +143,8 @@ pub fn info_path(checkpoint: &Path) -> PathBuf {
 /// Arguments of `csgn classifier train`.
 #[derive(Debug, Args)]
 pub struct ClassifierTrainArgs {
-    /// Labelled data: synthetic, ntu:DIR (ST-GCN-style folder, val part) or npy:FILE (PREFIX_data.npy).
+    /// Labelled data: synthetic, synthetic-clean, ntu:DIR (ST-GCN-style folder, val part) or npy:FILE
+    /// (PREFIX_data.npy).
     #[arg(long, value_name = "SPEC", default_value = "synthetic")]
     pub data: DataSpec,
     /// The classifier configuration: tiny, small or full (ST-GCN's 10 blocks).
@@ -257,7 +262,7 @@ pub struct EvalArgs {
     /// The protocols, comma-separated: short, ensemble, time.
     #[arg(long, default_value = "short,ensemble,time")]
     pub protocol: String,
-    /// The real data (synthetic, ntu:DIR, npy:FILE); default: the data in CK.json.
+    /// The real data (synthetic, synthetic-clean, ntu:DIR, npy:FILE); default: the data in CK.json.
     #[arg(long, value_name = "REAL")]
     pub real: Option<DataSpec>,
     /// Frames between snippet starts (default: the snippet length, back to back).

@@ -40,11 +40,15 @@ fn data(context: String, source: csgn_data::DataError) -> TrainError {
     TrainError::Data { context, source }
 }
 
-/// Labelled data for the classifier: `synthetic`, `ntu:DIR` or `npy:FILE`.
+/// Labelled data for the classifier: `synthetic`, `synthetic-clean`, `ntu:DIR` or `npy:FILE`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DataSpec {
-    /// The embedded synthetic NTU-25 actions.
+    /// The embedded synthetic NTU-25 actions, with sensor-like jitter and joint dropouts.
     Synthetic,
+    /// The same actions without the sensor noise: what generators trained on the synthetic sources
+    /// with `noise = false` (every `cargo xtask reproduce` generator) learn from, so the right
+    /// reference for their motion statistics (the jitter alone multiplies the joints' acceleration).
+    SyntheticClean,
     /// An ST-GCN-style folder (`val_data.npy`, `val_label.pkl`).
     Ntu(PathBuf),
     /// `PREFIX_data.npy` with `PREFIX_label.pkl` beside it.
@@ -55,13 +59,15 @@ impl FromStr for DataSpec {
     type Err = String;
 
     fn from_str(text: &str) -> std::result::Result<DataSpec, String> {
-        if text == "synthetic" {
-            return Ok(DataSpec::Synthetic);
+        match text {
+            "synthetic" => return Ok(DataSpec::Synthetic),
+            "synthetic-clean" => return Ok(DataSpec::SyntheticClean),
+            _ => {}
         }
         match text.split_once(':') {
             Some(("ntu", path)) if !path.is_empty() => Ok(DataSpec::Ntu(PathBuf::from(path))),
             Some(("npy", path)) if !path.is_empty() => Ok(DataSpec::Npy(PathBuf::from(path))),
-            _ => Err(format!("`{text}` is not one of synthetic, ntu:DIR, npy:FILE")),
+            _ => Err(format!("`{text}` is not one of synthetic, synthetic-clean, ntu:DIR, npy:FILE")),
         }
     }
 }
@@ -70,6 +76,7 @@ impl std::fmt::Display for DataSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             DataSpec::Synthetic => write!(f, "synthetic"),
+            DataSpec::SyntheticClean => write!(f, "synthetic-clean"),
             DataSpec::Ntu(path) => write!(f, "ntu:{}", path.display()),
             DataSpec::Npy(path) => write!(f, "npy:{}", path.display()),
         }
@@ -113,11 +120,6 @@ pub fn synthetic_clip_set(
 ) -> Result<ClipDataset> {
     let (clips, labels) = SynthGenerator::new(config, seed).labelled_clips(first_clip, n_clips, n_frames);
     Ok(ClipDataset::new(name, clips, labels, SynthAction::COUNT)?)
-}
-
-/// The synthetic clips of a [`SplitSettings`] (the default synthetic configuration).
-fn synthetic_set(name: &str, settings: &SplitSettings, offset: u64, n_clips: usize) -> Result<ClipDataset> {
-    synthetic_clip_set(name, SynthConfig::default(), settings.seed, offset, n_clips, settings.frames)
 }
 
 /// Splits labelled clips into training and held-out sets: a seeded fifth (at least one) is held out.
@@ -216,7 +218,7 @@ pub fn classifier_split(
     snippet_len: usize,
 ) -> Result<ClassifierSplit> {
     match spec {
-        DataSpec::Synthetic => {
+        DataSpec::Synthetic | DataSpec::SyntheticClean => {
             if settings.frames < snippet_len {
                 return Err(invalid(format!(
                     "--frames {} is shorter than the classifier's {snippet_len}-frame input",
@@ -224,9 +226,23 @@ pub fn classifier_split(
                 )));
             }
             let held = (settings.clips / 4).max(24);
+            let (config, name) = match spec {
+                DataSpec::SyntheticClean => (SynthConfig::clean(), "synthetic-clean"),
+                _ => (SynthConfig::default(), "synthetic"),
+            };
+            let set = |part: &str, offset, n| {
+                synthetic_clip_set(
+                    &format!("{name}/{part}"),
+                    config.clone(),
+                    settings.seed,
+                    offset,
+                    n,
+                    settings.frames,
+                )
+            };
             Ok(ClassifierSplit {
-                train: synthetic_set("synthetic/classifier", settings, CLASSIFIER_OFFSET, settings.clips)?,
-                held_out: synthetic_set("synthetic/held-out", settings, HELD_OUT_OFFSET, held)?,
+                train: set("classifier", CLASSIFIER_OFFSET, settings.clips)?,
+                held_out: set("held-out", HELD_OUT_OFFSET, held)?,
             })
         }
         DataSpec::Ntu(dir) => {
@@ -261,19 +277,44 @@ pub fn classifier_split(
 
 #[cfg(test)]
 mod tests {
-    use super::{DataSpec, SplitSettings, classifier_split, synthetic_clip_set};
+    use super::{ClipDataset, DataSpec, SplitSettings, classifier_split, synthetic_clip_set};
     use csgn_data::synth::SynthConfig;
+    use ndarray::s;
     use std::path::PathBuf;
 
     #[test]
     fn specs_parse_and_print_back() {
-        for text in ["synthetic", "ntu:data/ntu/xsub", "npy:data/synth/train_data.npy"] {
+        for text in ["synthetic", "synthetic-clean", "ntu:data/ntu/xsub", "npy:data/synth/train_data.npy"] {
             let spec: DataSpec = text.parse().unwrap();
             assert_eq!(spec.to_string(), text);
         }
         assert_eq!("ntu:d".parse::<DataSpec>().unwrap(), DataSpec::Ntu(PathBuf::from("d")));
         let error = "npy:".parse::<DataSpec>().unwrap_err();
-        assert_eq!(error, "`npy:` is not one of synthetic, ntu:DIR, npy:FILE");
+        assert_eq!(error, "`npy:` is not one of synthetic, synthetic-clean, ntu:DIR, npy:FILE");
+    }
+
+    #[test]
+    fn the_clean_split_is_the_noisy_one_without_its_jitter() {
+        let settings = SplitSettings { seed: 1, clips: 8, frames: 40 };
+        let noisy = classifier_split(&DataSpec::Synthetic, &settings, 32).unwrap();
+        let clean = classifier_split(&DataSpec::SyntheticClean, &settings, 32).unwrap();
+        assert_eq!(noisy.held_out.labels, clean.held_out.labels, "the same clips and actions");
+        assert!(clean.held_out.name.starts_with("synthetic-clean/"), "{}", clean.held_out.name);
+        // Mean squared second difference of every coordinate: the jitter dominates it.
+        let acceleration = |set: &ClipDataset| -> f64 {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for clip in &set.clips {
+                for t in 1..clip.shape()[1] - 1 {
+                    let a = &clip.slice(s![.., t + 1, ..]) - &(2.0 * &clip.slice(s![.., t, ..]))
+                        + clip.slice(s![.., t - 1, ..]);
+                    sum += a.iter().map(|&v| f64::from(v * v)).sum::<f64>();
+                    n += a.len();
+                }
+            }
+            sum / n as f64
+        };
+        let (a_noisy, a_clean) = (acceleration(&noisy.held_out), acceleration(&clean.held_out));
+        assert!(a_noisy > 2.0 * a_clean, "noisy {a_noisy} against clean {a_clean}");
     }
 
     #[test]
