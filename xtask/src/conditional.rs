@@ -14,8 +14,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use csgn_data::synth::{SynthConfig, SynthGenerator};
 use csgn_metrics::conditional::{
-    ConditionalReplicates, DiversityConfig, Segment, TransitionSmoothness, conditional_replicates,
-    flatten_snippets, repeat_labels, segment_accuracy, transition_smoothness,
+    ConditionalReplicates, DiversityConfig, Segment, TransitionSmoothness, boundaries_of,
+    conditional_replicates, flatten_snippets, repeat_labels, segment_accuracy, transition_smoothness,
 };
 use csgn_metrics::{
     ConditionalReport, EvalConfig, LabelledSnippets, Protocol, SnippetConfig, bootstrap, score_conditional,
@@ -382,22 +382,7 @@ fn predicted_snippets(
 ) -> Result<Vec<Vec<usize>>> {
     let snippet_len = evaluator.classifier.config().snippet_len;
     let config = EvalConfig { snippets: SnippetConfig { snippet_len, stride }, ..EvalConfig::default() };
-    let features = snippet_features(&evaluator.classifier, positions.view(), &config)?;
-    Ok(features
-        .probabilities
-        .outer_iter()
-        .map(|sequence| {
-            sequence
-                .outer_iter()
-                .map(|p| {
-                    p.iter()
-                        .enumerate()
-                        .fold((0, f32::NEG_INFINITY), |best, (i, &v)| if v > best.1 { (i, v) } else { best })
-                        .0
-                })
-                .collect()
-        })
-        .collect())
+    Ok(snippet_features(&evaluator.classifier, positions.view(), &config)?.predicted_classes())
 }
 
 /// Generates every script of [`script_classes`] `per_script` times and scores the sequences; writes
@@ -472,17 +457,8 @@ fn score_model_scripts(
         protocol.blend_steps
     );
     let seed = sample_seed.wrapping_add(1);
-    summarise_scripts(
-        evaluator,
-        &positions,
-        &all_segments,
-        &owners,
-        &names,
-        protocol,
-        real,
-        description,
-        seed,
-    )
+    let set = ScriptSet { positions, segments: all_segments, owners, names, description };
+    summarise_scripts(evaluator, &set, protocol, real, seed)
 }
 
 /// Scores `protocol.real_sequences` held-out synthetic choreographies (csgn-data's long sequences of
@@ -520,34 +496,34 @@ fn score_real_choreographies(
     let names = vec!["real choreographies".to_string()];
     let positions = stack_clips(&sequences)?;
     let seed = sample_seed.wrapping_add(2);
-    summarise_scripts(
-        evaluator,
-        &positions,
-        &all_segments,
-        &owners,
-        &names,
-        protocol,
-        real,
-        description,
-        seed,
-    )
+    let set = ScriptSet { positions, segments: all_segments, owners, names, description };
+    summarise_scripts(evaluator, &set, protocol, real, seed)
 }
 
-/// Per-segment accuracy and smoothness of scripted `positions` with their segments, pooled and per
-/// part (`owners[i]` is sequence `i`'s part), with bootstrap replicates over the sequences (seed
-/// `seed`).
-#[allow(clippy::too_many_arguments)]
+/// Scripted sequences and what they should show.
+struct ScriptSet {
+    /// The sequences `(N, C, T, V)` as the classifier sees them.
+    positions: Array4<f32>,
+    /// The segments of every sequence.
+    segments: Vec<Vec<Segment>>,
+    /// The part (script) of every sequence, an index into `names`.
+    owners: Vec<usize>,
+    /// The parts' names.
+    names: Vec<String>,
+    /// What the set is, for the notes.
+    description: String,
+}
+
+/// Per-segment accuracy and smoothness of a script set, pooled and per part, with bootstrap
+/// replicates over the sequences (seed `seed`).
 fn summarise_scripts(
     evaluator: &Evaluator,
-    positions: &Array4<f32>,
-    segments: &[Vec<Segment>],
-    owners: &[usize],
-    names: &[String],
+    set: &ScriptSet,
     protocol: &ConditionalProtocol,
     real: &[ArrayView3<'_, f32>],
-    description: String,
     seed: u64,
 ) -> Result<ScriptSummary> {
+    let ScriptSet { positions, segments, owners, names, description } = set;
     let predicted = predicted_snippets(evaluator, positions, protocol.script_stride)?;
     let snippet_len = evaluator.classifier.config().snippet_len;
     let snippets = SnippetConfig { snippet_len, stride: protocol.script_stride };
@@ -563,8 +539,7 @@ fn summarise_scripts(
     let correct: usize = per_sequence.iter().map(|c| c.0).sum();
     let scored: usize = per_sequence.iter().map(|c| c.1).sum();
     let sequences: Vec<ArrayView3<'_, f32>> = positions.outer_iter().collect();
-    let boundaries: Vec<Vec<usize>> =
-        segments.iter().map(|s| s.iter().skip(1).map(|seg| seg.start).collect()).collect();
+    let boundaries: Vec<Vec<usize>> = segments.iter().map(|s| boundaries_of(s)).collect();
     let smoothness = transition_smoothness(&sequences, &boundaries, real, protocol.boundary_window).ok();
     let boot = bootstrap_config(seed);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(boot.seed);
@@ -587,7 +562,7 @@ fn summarise_scripts(
         }
     }
     Ok(ScriptSummary {
-        description,
+        description: description.clone(),
         scored,
         correct,
         fraction: (scored > 0).then(|| correct as f64 / scored as f64),

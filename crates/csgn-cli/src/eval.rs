@@ -416,11 +416,7 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         report.conditional = Some(conditional);
     }
     if let (Some(script_path), Some(segments)) = (&args.script, script_segments) {
-        let predicted: Vec<Vec<usize>> = features
-            .probabilities
-            .outer_iter()
-            .map(|sequence| sequence.outer_iter().map(|p| argmax(p.iter().copied())).collect())
-            .collect();
+        let predicted = features.predicted_classes();
         let split = classifier_split(&real_spec, &settings, config.snippet_len)?;
         let real_clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
         let sequences: Vec<_> = samples.outer_iter().collect();
@@ -446,11 +442,6 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         eprintln!("csgn eval: wrote {}", path.display());
     }
     Ok(())
-}
-
-/// The index of the largest value (the first of equal ones).
-fn argmax(values: impl Iterator<Item = f32>) -> usize {
-    values.enumerate().fold((0, f32::NEG_INFINITY), |best, (i, v)| if v > best.1 { (i, v) } else { best }).0
 }
 
 /// The segments of a `csgn sample --script` record (`{"segments": [{"label", "start", "frames"}]}`),

@@ -457,6 +457,23 @@ impl SnippetFeatures {
     pub fn class_shares(&self) -> Vec<f64> {
         class_shares(self.probabilities.view())
     }
+
+    /// The predicted class of every snippet of every sequence, `[n][m]` (ties go to the lower class),
+    /// what per-segment accuracy votes with.
+    pub fn predicted_classes(&self) -> Vec<Vec<usize>> {
+        self.probabilities
+            .outer_iter()
+            .map(|sequence| sequence.outer_iter().map(|p| predicted_class(p.iter().copied())).collect())
+            .collect()
+    }
+}
+
+/// The index of the largest class probability (the lower class of equal ones).
+fn predicted_class(probabilities: impl Iterator<Item = f32>) -> usize {
+    probabilities
+        .enumerate()
+        .fold((0, f32::NEG_INFINITY), |best, (k, p)| if p > best.1 { (k, p) } else { best })
+        .0
 }
 
 /// [`SnippetFeatures::class_shares`] of class probabilities `(N, M, K)`: ties go to the lower class.
@@ -465,11 +482,7 @@ pub fn class_shares(probabilities: ndarray::ArrayView3<'_, f32>) -> Vec<f64> {
     let mut counts = vec![0usize; n_classes];
     if n_classes > 0 {
         for snippet in probabilities.rows() {
-            let best = snippet
-                .iter()
-                .enumerate()
-                .fold((0, f32::NEG_INFINITY), |best, (k, &p)| if p > best.1 { (k, p) } else { best });
-            counts[best.0] += 1;
+            counts[predicted_class(snippet.iter().copied())] += 1;
         }
     }
     let total: usize = counts.iter().sum();
