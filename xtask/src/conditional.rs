@@ -9,6 +9,7 @@
 //! resamples), as the paper's tables have; the snippets of one sequence are resampled together.
 
 use std::fs;
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -234,6 +235,26 @@ pub const SCRIPT_SAMPLE: &str = "sample-conditional.npy";
 /// sequence).
 pub const SCRIPT_SAMPLE_LABELS: &str = "sample-conditional-labels.json";
 
+/// What one conditional evaluation scores: a run folder's newest checkpoint (a table's row), or one
+/// saved checkpoint of it (a milestone of `cargo xtask learning-curve --conditional`).
+#[derive(Debug, Clone, Copy)]
+pub struct Checkpointed<'a> {
+    /// The run folder.
+    pub run: &'a Path,
+    /// The checkpoint (`None`: the run's newest).
+    pub checkpoint: Option<&'a Path>,
+    /// Where the cached evaluation and the scripted sample go: the run folder for its newest
+    /// checkpoint, the checkpoint's folder otherwise.
+    pub out: &'a Path,
+}
+
+impl<'a> Checkpointed<'a> {
+    /// The newest checkpoint of the run folder `run`, evaluated into it.
+    pub fn newest(run: &'a Path) -> Checkpointed<'a> {
+        Checkpointed { run, checkpoint: None, out: run }
+    }
+}
+
 /// Evaluates the conditional run `spec` (trained) with `evaluator`; cached in the run folder by a
 /// hash of the classifier, the protocol and the seed.
 pub fn evaluate(
@@ -246,23 +267,45 @@ pub fn evaluate(
     progress: &Progress,
 ) -> Result<ConditionalEvaluation> {
     let dir = run_dir(spec);
+    evaluate_checkpoint(Checkpointed::newest(&dir), label, evaluator, data, settings, sample_seed, progress)
+}
+
+/// Evaluates `target` with `evaluator`; cached in `target.out` by a hash of the classifier, the
+/// protocol, the seed and (for a saved checkpoint) the checkpoint's file name.
+pub fn evaluate_checkpoint(
+    target: Checkpointed<'_>,
+    label: &str,
+    evaluator: &Evaluator,
+    data: &PreparedData,
+    settings: &ScaleSettings,
+    sample_seed: u64,
+    progress: &Progress,
+) -> Result<ConditionalEvaluation> {
     let protocol = ConditionalProtocol::of(settings);
-    let key = config_hash(&(
+    let base_key = (
         CONDITIONAL_EVALUATION_VERSION,
         evaluator.classifier.fingerprint(),
         evaluator.real.n_samples,
         &protocol,
         sample_seed,
         bootstrap_config(sample_seed),
-    ));
-    let cache = dir.join(format!("eval-conditional-{key}.json"));
+    );
+    // A table row's key is the one it has always had, so that its cached evaluations stay valid.
+    let key = match target.checkpoint {
+        None => config_hash(&base_key),
+        Some(checkpoint) => {
+            let name = checkpoint.file_name().map(|n| n.to_string_lossy().into_owned());
+            config_hash(&(base_key, name))
+        }
+    };
+    let cache = target.out.join(format!("eval-conditional-{key}.json"));
     if let Ok(text) = fs::read_to_string(&cache)
         && let Ok(evaluation) = serde_json::from_str::<ConditionalEvaluation>(&text)
     {
         return Ok(evaluation);
     }
     let started = Instant::now();
-    let model = Model::load(&dir, None)?;
+    let model = Model::load(target.run, target.checkpoint)?;
     let classes = model.classes().to_vec();
     let k = classes.len();
     let n_classes = evaluator.classifier.config().n_classes;
@@ -331,8 +374,9 @@ pub fn evaluate(
         .and_then(|stats| csgn_metrics::stats::frechet_distance(&stats, &evaluator.real).ok());
     progress.advance(1, 0.0);
 
-    let script = score_model_scripts(&dir, &model, &classes, &protocol, evaluator, &held_out, sample_seed)
-        .with_context(|| format!("{label}: scripted sequences"))?;
+    let script =
+        score_model_scripts(target.out, &model, &classes, &protocol, evaluator, &held_out, sample_seed)
+            .with_context(|| format!("{label}: scripted sequences"))?;
     progress.advance(1, 0.0);
     let real_script = match &data.calibration {
         CalibrationSource::Synthetic { seed } => {
@@ -388,7 +432,7 @@ fn predicted_snippets(
 /// Generates every script of [`script_classes`] `per_script` times and scores the sequences; writes
 /// the first sequence of each script into `run_dir` ([`SCRIPT_SAMPLE`], [`SCRIPT_SAMPLE_LABELS`]).
 fn score_model_scripts(
-    run_dir: &std::path::Path,
+    run_dir: &Path,
     model: &Model,
     classes: &[String],
     protocol: &ConditionalProtocol,

@@ -25,6 +25,7 @@ pub mod baselines;
 pub mod calibration;
 pub mod classifier;
 pub mod conditional;
+pub mod conditional_curve;
 pub mod dataset;
 pub mod figures;
 pub mod options;

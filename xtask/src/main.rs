@@ -52,7 +52,12 @@ Table 2's CSGN configuration) is trained once, resumably, and evaluated at every
 frozen sequences), beside reference rows (held-out real long sequences, the same frozen at their first frame \
 and shuffled in time). Recipes: default, margin, bones, bones-margin, bones-margin-ttur, ttur, data-4096, \
 bones-margin-small.\n\n\
-Examples:\n\n  cargo xtask learning-curve\n  cargo xtask learning-curve --recipe bones --milestones 200,500,1000"
+With --conditional, the recipes are action-conditioned CSGNs (projection, projection-cbn, \
+projection-cbn-data-4096, auxiliary-cbn-g1), each milestone evaluated as the conditional table evaluates a \
+row (recognition accuracy, diversity, FID short, per-segment accuracy of scripts), written to \
+OUT/CONDITIONAL-LEARNING.md; give a `reproduce` output folder as OUT to share its data and classifier.\n\n\
+Examples:\n\n  cargo xtask learning-curve\n  cargo xtask learning-curve --recipe bones --milestones 200,500,1000\n  \
+cargo xtask learning-curve --conditional --recipe projection-cbn --milestones 1000,2000,3000 --out target/repro"
     )]
     LearningCurve(LearningCurveArgs),
     /// Fuzz the file parsers in process: structure-aware mutations of the committed seed files,
@@ -180,18 +185,38 @@ struct LearningCurveArgs {
     /// Train nothing: report the milestones already evaluated or checkpointed.
     #[arg(long)]
     report_only: bool,
+    /// The conditional recipes (action-conditioned CSGN, evaluated as the conditional table
+    /// evaluates a row) instead of the unconditional ones.
+    #[arg(long)]
+    conditional: bool,
 }
 
 fn learning_curve(args: LearningCurveArgs) -> Result<()> {
+    let milestones = parse_milestones(&args.milestones)?;
+    if args.conditional {
+        use xtask::conditional_curve::{CONDITIONAL_RECIPES, ConditionalStudyOptions, conditional_recipe};
+        let recipes = match &args.recipe {
+            Some(list) => {
+                list.split(',').map(|n| conditional_recipe(n.trim())).collect::<Result<Vec<_>>>()?
+            }
+            None => CONDITIONAL_RECIPES.to_vec(),
+        };
+        let options = ConditionalStudyOptions {
+            recipes,
+            milestones,
+            out: args.out,
+            seed: args.seed,
+            progress: !args.no_progress,
+            train: !args.report_only,
+        };
+        xtask::conditional_curve::conditional_learning_curve(&options)?;
+        eprintln!("learning-curve: wrote {}", options.out.join("CONDITIONAL-LEARNING.md").display());
+        return Ok(());
+    }
     let recipes = match &args.recipe {
         Some(list) => list.split(',').map(|n| xtask::study::recipe(n.trim())).collect::<Result<Vec<_>>>()?,
         None => xtask::study::RECIPES.to_vec(),
     };
-    let milestones = args
-        .milestones
-        .split(',')
-        .map(|m| m.trim().parse::<u64>().map_err(|e| anyhow::anyhow!("--milestones: `{m}`: {e}")))
-        .collect::<Result<Vec<_>>>()?;
     let options = xtask::study::StudyOptions {
         recipes,
         milestones,
@@ -203,6 +228,13 @@ fn learning_curve(args: LearningCurveArgs) -> Result<()> {
     xtask::study::learning_curve(&options)?;
     eprintln!("learning-curve: wrote {}", options.out.join("LEARNING.md").display());
     Ok(())
+}
+
+/// The step counts of `--milestones`.
+fn parse_milestones(list: &str) -> Result<Vec<u64>> {
+    list.split(',')
+        .map(|m| m.trim().parse::<u64>().map_err(|e| anyhow::anyhow!("--milestones: `{m}`: {e}")))
+        .collect()
 }
 
 fn main() -> Result<()> {

@@ -477,13 +477,13 @@ fn point_of(
     })
 }
 
-fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
+pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
     serde_json::from_str(&fs::read_to_string(path).ok()?).ok()
 }
 
 /// The training cost up to `step` from the run's log: (critic clips seen, CPU seconds, wall seconds).
 /// Steps logged without a CPU time count their wall time.
-fn budget_at(logs: &[StepLog], step: u64, config: &TrainConfig) -> (u64, f64, f64) {
+pub(crate) fn budget_at(logs: &[StepLog], step: u64, config: &TrainConfig) -> (u64, f64, f64) {
     let upto = logs.iter().filter(|l| l.step <= step);
     let (cpu, wall) =
         upto.fold((0.0, 0.0), |(c, w), l| (c + l.cpu_time_s.unwrap_or(l.step_time_s), w + l.step_time_s));
@@ -585,40 +585,15 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
                 continue;
             }
             if !checkpoint.exists() {
-                let t = match trainer.take() {
-                    Some(t) => t,
-                    None if dir.join(files::CONFIG).exists() && dir.join(files::LATEST).exists() => {
-                        Trainer::resume(&dir).with_context(|| format!("cannot resume {}", dir.display()))?
-                    }
-                    None => {
-                        if dir.exists() {
-                            fs::remove_dir_all(&dir)?;
-                        }
-                        Trainer::new(config.clone(), Some(dir.clone()), &[])?
-                    }
-                };
-                let mut t = t;
-                anyhow::ensure!(
-                    t.step() <= milestone,
-                    "{} is at step {} beyond milestone {milestone} without its checkpoint; remove the folder",
-                    dir.display(),
-                    t.step()
-                );
-                progress.println(&format!(
-                    "[learning-curve] {}: training steps {}..{milestone}",
+                let milestone = Milestone { step: milestone, checkpoint: &checkpoint };
+                train_to_milestone(
                     recipe.name,
-                    t.step()
-                ));
-                let started = Instant::now();
-                t.run_until(milestone, options.progress)?;
-                fs::create_dir_all(&milestone_dir)?;
-                t.save_checkpoint_to(&checkpoint)?;
-                progress.println(&format!(
-                    "[learning-curve] {}: step {milestone} after {:.0} s",
-                    recipe.name,
-                    started.elapsed().as_secs_f64()
-                ));
-                trainer = Some(t);
+                    &config,
+                    milestone,
+                    &mut trainer,
+                    &progress,
+                    options.progress,
+                )?;
             }
             let model = Model::load(&dir, Some(&checkpoint))?;
             let sample_seed = options.seed + 500;
@@ -648,6 +623,61 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
     write_atomic(&out.join("LEARNING.md"), &markdown(&points, options))?;
     write_curves(&points, options, &out.join("learning.svg"))?;
     Ok(points)
+}
+
+/// A milestone of a recipe's run: the step and the checkpoint saved there.
+#[derive(Debug, Clone, Copy)]
+pub struct Milestone<'a> {
+    /// Generator steps.
+    pub step: u64,
+    /// Where its checkpoint is saved.
+    pub checkpoint: &'a Path,
+}
+
+/// Trains the run of `config` (recipe `name`) up to `milestone` and saves the milestone's
+/// checkpoint. It continues `trainer` (the previous milestone's), else resumes the run folder's
+/// newest checkpoint, else starts the run afresh; `trainer` keeps the trainer for the next milestone.
+pub fn train_to_milestone(
+    name: &str,
+    config: &TrainConfig,
+    milestone: Milestone<'_>,
+    trainer: &mut Option<Trainer>,
+    progress: &Progress,
+    draw: bool,
+) -> Result<()> {
+    let dir = config.run_dir();
+    let mut t = match trainer.take() {
+        Some(t) => t,
+        None if dir.join(files::CONFIG).exists() && dir.join(files::LATEST).exists() => {
+            Trainer::resume(&dir).with_context(|| format!("cannot resume {}", dir.display()))?
+        }
+        None => {
+            if dir.exists() {
+                fs::remove_dir_all(&dir)?;
+            }
+            Trainer::new(config.clone(), Some(dir.clone()), &[])?
+        }
+    };
+    let step = milestone.step;
+    anyhow::ensure!(
+        t.step() <= step,
+        "{} is at step {} beyond milestone {step} without its checkpoint; remove the folder",
+        dir.display(),
+        t.step()
+    );
+    progress.println(&format!("[learning-curve] {name}: training steps {}..{step}", t.step()));
+    let started = Instant::now();
+    t.run_until(step, draw)?;
+    if let Some(parent) = milestone.checkpoint.parent() {
+        fs::create_dir_all(parent)?;
+    }
+    t.save_checkpoint_to(milestone.checkpoint)?;
+    progress.println(&format!(
+        "[learning-curve] {name}: step {step} after {:.0} s",
+        started.elapsed().as_secs_f64()
+    ));
+    *trainer = Some(t);
+    Ok(())
 }
 
 /// One number of a point, drawn as a curve.

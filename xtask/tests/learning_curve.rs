@@ -30,6 +30,53 @@ fn the_default_scale_trains_the_chosen_recipe() -> Result<()> {
     Ok(())
 }
 
+/// The conditional study's first two recipes are the conditional table's rows: their milestone at
+/// the table's step count is that row's run, trained on another checkpoint schedule.
+#[test]
+fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
+    use xtask::conditional::{self, DESIGNS};
+    use xtask::conditional_curve::{self, CONDITIONAL_RECIPES, conditional_recipe};
+    let settings = ScaleSettings::of(Scale::Default);
+    let out = std::env::temp_dir().join(format!("csgn-conditional-plan-{}", std::process::id()));
+    let data = xtask::dataset::prepare(&DatasetArg::Synthetic, &settings, 1, &out)?;
+    let base = xtask::base_config(&settings, &data, 1);
+    let classes = conditional::classes_of(&base.data.source).expect("the synthetic data has labels");
+    for (name, design) in [("projection", DESIGNS[0]), ("projection-cbn", DESIGNS[2])] {
+        let mut from_table = conditional::configure(&base, classes, design);
+        let mut from_study =
+            conditional_curve::recipe_config(&conditional_recipe(name)?, &settings, &data, 1)?;
+        for config in [&mut from_table, &mut from_study] {
+            (config.training.checkpoint_every, config.training.steps) = (0, 0);
+        }
+        assert_eq!(from_table, from_study, "{name}");
+    }
+    // The other recipes change what they say they change.
+    let cbn = conditional_curve::recipe_config(&conditional_recipe("projection-cbn")?, &settings, &data, 1)?;
+    let more = conditional_curve::recipe_config(
+        &conditional_recipe("projection-cbn-data-4096")?,
+        &settings,
+        &data,
+        1,
+    )?;
+    assert_eq!(more.data.source.synthetic_clip_count(), Some(4096));
+    assert_eq!((cbn.model.clone(), cbn.training.clone()), (more.model.clone(), more.training.clone()));
+    let aux =
+        conditional_curve::recipe_config(&conditional_recipe("auxiliary-cbn-g1")?, &settings, &data, 1)?;
+    assert_eq!(aux.training.aux_weights(), (1.0, 1.0));
+    assert_eq!(aux.model.label_norm, Some(true));
+    let mut names: Vec<&str> = CONDITIONAL_RECIPES.iter().map(|r| r.name).collect();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), CONDITIONAL_RECIPES.len());
+    let error = conditional_recipe("bones").unwrap_err().to_string();
+    assert!(
+        error.contains("unknown conditional recipe `bones`") && error.contains("projection-cbn"),
+        "{error}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+    Ok(())
+}
+
 fn reference<'a>(points: &'a [Point], name: &str) -> &'a Point {
     points.iter().find(|p| p.recipe == name).unwrap_or_else(|| panic!("no reference row `{name}`"))
 }

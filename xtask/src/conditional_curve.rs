@@ -1,0 +1,297 @@
+//! `cargo xtask learning-curve --conditional`: how the action-conditioned CSGN learns to show the
+//! requested action, per training step and CPU-second.
+//!
+//! Every recipe is a conditional row of the conditional table (`reproduce --table conditional`) at the
+//! default scale, possibly changed (more data, a stronger classifier gradient). Each is trained once
+//! with csgn-train's `Trainer` in its own run folder (named by the hash of its configuration,
+//! resumable) and at every milestone step its checkpoint is evaluated exactly as the table evaluates
+//! a row ([`crate::conditional::evaluate_checkpoint`]): recognition accuracy, diversity,
+//! multimodality, FID short and per-segment accuracy of three-action scripts, each with its 95 %
+//! bootstrap interval, with the table's evaluation classifier. The milestone of a table row's step
+//! count is that row: the run does not depend on its step target or checkpoint interval. The results
+//! go to `conditional-learning.json` and `CONDITIONAL-LEARNING.md` in the output folder.
+
+use std::fmt::Write as _;
+use std::fs;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use csgn_train::config::TrainConfig;
+use csgn_train::data::DataSource;
+use csgn_train::model::CriticConditioning;
+use csgn_train::trainer::Trainer;
+use serde::{Deserialize, Serialize};
+
+use crate::classifier;
+use crate::conditional::{self, Checkpointed, ConditionalDesign, ConditionalEvaluation};
+use crate::dataset;
+use crate::options::{DatasetArg, Scale};
+use crate::plan::{RunSpec, ScaleSettings};
+use crate::progress::Progress;
+use crate::runs::{read_log, write_atomic};
+use crate::study::{Milestone, STUDY_STEPS, budget_at, read_json, train_to_milestone};
+
+/// A conditional training recipe: a design of the conditional table and a change to its
+/// configuration.
+#[derive(Debug, Clone, Copy)]
+pub struct ConditionalRecipe {
+    /// The name given to `--recipe`.
+    pub name: &'static str,
+    /// What it is, for the report.
+    pub description: &'static str,
+    /// The table's design it starts from.
+    pub design: ConditionalDesign,
+    /// The change to the design's configuration.
+    pub apply: fn(&mut TrainConfig),
+}
+
+const PROJECTION: ConditionalDesign = conditional::DESIGNS[0];
+const PROJECTION_CBN: ConditionalDesign = conditional::DESIGNS[2];
+const AUXILIARY_CBN: ConditionalDesign =
+    ConditionalDesign { critic: CriticConditioning::Auxiliary, label_norm: true };
+
+fn unchanged(_: &mut TrainConfig) {}
+
+/// The conditional recipes, in report order.
+pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 4] = [
+    ConditionalRecipe {
+        name: "projection",
+        description: "the table's first row: projection critic, label embedding added to the latent",
+        design: PROJECTION,
+        apply: unchanged,
+    },
+    ConditionalRecipe {
+        name: "projection-cbn",
+        description: "the table's third row: projection critic and class-conditional batch norm in G",
+        design: PROJECTION_CBN,
+        apply: unchanged,
+    },
+    ConditionalRecipe {
+        name: "projection-cbn-data-4096",
+        description: "projection-cbn on 4096 training windows instead of 512",
+        design: PROJECTION_CBN,
+        apply: data_4096,
+    },
+    ConditionalRecipe {
+        name: "auxiliary-cbn-g1",
+        description: "auxiliary classifier and conditional batch norm, G's class loss weighted 1 instead of 0.1",
+        design: AUXILIARY_CBN,
+        apply: generator_class_weight_1,
+    },
+];
+
+fn data_4096(config: &mut TrainConfig) {
+    if let DataSource::SyntheticLong { n_clips, .. } | DataSource::Synthetic { n_clips, .. } =
+        &mut config.data.source
+    {
+        *n_clips = 4096;
+    }
+}
+
+fn generator_class_weight_1(config: &mut TrainConfig) {
+    config.training.aux_generator_weight = Some(1.0);
+}
+
+/// The conditional recipe called `name`.
+pub fn conditional_recipe(name: &str) -> Result<ConditionalRecipe> {
+    CONDITIONAL_RECIPES.iter().copied().find(|r| r.name == name).with_context(|| {
+        let names: Vec<&str> = CONDITIONAL_RECIPES.iter().map(|r| r.name).collect();
+        format!("--recipe: unknown conditional recipe `{name}`; choose from {}", names.join(", "))
+    })
+}
+
+/// What `cargo xtask learning-curve --conditional` is asked to do.
+#[derive(Debug, Clone)]
+pub struct ConditionalStudyOptions {
+    /// The recipes, in order.
+    pub recipes: Vec<ConditionalRecipe>,
+    /// Generator steps at which each recipe is evaluated (ascending).
+    pub milestones: Vec<u64>,
+    /// The output folder (a `reproduce` output folder shares its data and classifier).
+    pub out: PathBuf,
+    /// The master seed (data, classifier, initialisation), as `reproduce --seed`.
+    pub seed: u64,
+    /// Draw the progress display.
+    pub progress: bool,
+    /// Train missing milestones (`false`: report the milestones evaluated or checkpointed already).
+    pub train: bool,
+}
+
+/// One evaluated milestone of one conditional recipe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConditionalPoint {
+    /// The recipe.
+    pub recipe: String,
+    /// Generator steps trained.
+    pub step: u64,
+    /// Real clips the critic has seen.
+    pub critic_clips_seen: u64,
+    /// CPU seconds of training up to `step` (every thread; from the run's log).
+    pub train_cpu_s: f64,
+    /// Wall-clock seconds of training up to `step`.
+    pub train_wall_s: f64,
+    /// The table's evaluation of the checkpoint.
+    pub evaluation: ConditionalEvaluation,
+}
+
+/// The configuration a conditional recipe trains: its design's row of the conditional table at the
+/// default scale, changed by the recipe, checkpointed every 100 steps, with [`STUDY_STEPS`] steps.
+pub fn recipe_config(
+    recipe: &ConditionalRecipe,
+    settings: &ScaleSettings,
+    data: &dataset::PreparedData,
+    seed: u64,
+) -> Result<TrainConfig> {
+    let base = crate::base_config(settings, data, seed);
+    let classes = conditional::classes_of(&base.data.source)
+        .with_context(|| conditional::unlabelled_reason(&base.data.source))?;
+    let mut config = conditional::configure(&base, classes, recipe.design);
+    (recipe.apply)(&mut config);
+    config.training.checkpoint_every = 100;
+    config.training.steps = STUDY_STEPS;
+    Ok(config)
+}
+
+/// Runs the conditional study.
+pub fn conditional_learning_curve(options: &ConditionalStudyOptions) -> Result<Vec<ConditionalPoint>> {
+    if options.milestones.is_empty() || options.milestones.windows(2).any(|w| w[0] >= w[1]) {
+        bail!("--milestones: give ascending step counts, e.g. 1000,2000,3000");
+    }
+    let last = *options.milestones.last().expect("checked non-empty");
+    if last > STUDY_STEPS {
+        bail!("--milestones: the study trains at most {STUDY_STEPS} steps per recipe, got {last}");
+    }
+    let progress = Progress::new(0.0, options.progress, false);
+    let settings = ScaleSettings::of(Scale::Default);
+    let out = &options.out;
+    fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let data = dataset::prepare(&DatasetArg::Synthetic, &settings, options.seed, &out.join("data"))?;
+    let spec = classifier::spec(&data, &settings, options.seed)?;
+    let evaluator = classifier::prepare(&data, &spec, out, 30.0, &progress)?;
+    let sample_seed = options.seed + 500;
+    let mut points = Vec::new();
+    for recipe in &options.recipes {
+        let config = recipe_config(recipe, &settings, &data, options.seed)?;
+        let spec = RunSpec::csgn(&format!("conditional-study-{}", recipe.name), config, &out.join("runs"));
+        let config = crate::runs::csgn_config(&spec).expect("a CSGN run").clone();
+        let dir = config.run_dir();
+        let milestone_dir = dir.join("milestones");
+        let mut trainer: Option<Trainer> = None;
+        for &step in &options.milestones {
+            let checkpoint = milestone_dir.join(format!("step-{step:08}.npz"));
+            let point_path = milestone_dir
+                .join(format!("conditional-point-{step:08}-{}.json", evaluator.info.fingerprint));
+            if let Some(point) = read_json::<ConditionalPoint>(&point_path) {
+                points.push(point);
+                continue;
+            }
+            if !checkpoint.exists() {
+                if !options.train {
+                    continue;
+                }
+                let milestone = Milestone { step, checkpoint: &checkpoint };
+                train_to_milestone(
+                    recipe.name,
+                    &config,
+                    milestone,
+                    &mut trainer,
+                    &progress,
+                    options.progress,
+                )?;
+            }
+            let target = Checkpointed { run: &dir, checkpoint: Some(&checkpoint), out: &milestone_dir };
+            let label = format!("{} step {step}", recipe.name);
+            let evaluation = conditional::evaluate_checkpoint(
+                target,
+                &label,
+                &evaluator,
+                &data,
+                &settings,
+                sample_seed,
+                &progress,
+            )?;
+            let (critic_clips_seen, train_cpu_s, train_wall_s) = budget_at(&read_log(&dir)?, step, &config);
+            let point = ConditionalPoint {
+                recipe: recipe.name.to_string(),
+                step,
+                critic_clips_seen,
+                train_cpu_s,
+                train_wall_s,
+                evaluation,
+            };
+            write_atomic(&point_path, &serde_json::to_string_pretty(&point)?)?;
+            let cells = conditional::model_cells(&point.evaluation);
+            progress.println(&format!(
+                "[learning-curve] {label}: top-1 {} %, per-segment {} %, FID short {}",
+                cells[0].text_with(1),
+                cells[6].text_with(1),
+                cells[4].text_with(2)
+            ));
+            points.push(point);
+        }
+    }
+    write_atomic(&out.join("conditional-learning.json"), &serde_json::to_string_pretty(&points)?)?;
+    write_atomic(&out.join("CONDITIONAL-LEARNING.md"), &markdown(&points, options))?;
+    Ok(points)
+}
+
+/// The columns of the study's table, from [`conditional::model_cells`]: (header, cell index,
+/// decimals).
+const COLUMNS: [(&str, usize, usize); 5] = [
+    ("top-1 %", 0, 1),
+    ("per-segment %", 6, 1),
+    ("diversity", 2, 2),
+    ("FID short", 4, 2),
+    ("boundary accel.", 7, 2),
+];
+
+/// The study's report: one row per milestone, the real reference first.
+pub fn markdown(points: &[ConditionalPoint], options: &ConditionalStudyOptions) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "# Conditional learning curves\n");
+    let milestones: Vec<String> = options.milestones.iter().map(u64::to_string).collect();
+    let recipes: Vec<&str> = options.recipes.iter().map(|r| r.name).collect();
+    let _ = writeln!(
+        out,
+        "`cargo xtask learning-curve --conditional --recipe {} --milestones {} --out {}`\n",
+        recipes.join(","),
+        milestones.join(","),
+        options.out.display()
+    );
+    let _ = writeln!(
+        out,
+        "Each milestone is evaluated as the conditional table evaluates a row (95 % bootstrap intervals over \
+         the generated sequences). Targets of the default scale: top-1 at least 80 % of the real clips', \
+         diversity within 20 % of the real data's, per-segment accuracy at least 70 %.\n"
+    );
+    let header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
+    let _ =
+        writeln!(out, "| recipe | step | CPU s | {} | speed / data's | classes shown |", header.join(" | "));
+    let _ = writeln!(out, "|---|---:|---:|{}---:|---:|", "---:|".repeat(COLUMNS.len()));
+    if let Some(first) = points.first() {
+        let real = conditional::real_cells(&first.evaluation);
+        let cells: Vec<String> = COLUMNS.iter().map(|&(_, i, d)| real[i].text_with(d)).collect();
+        let _ = writeln!(out, "| held-out real | | | {} | 1.00 | |", cells.join(" | "));
+    }
+    for point in points {
+        let cells = conditional::model_cells(&point.evaluation);
+        let text: Vec<String> = COLUMNS.iter().map(|&(_, i, d)| cells[i].text_with(d)).collect();
+        let shares = &point.evaluation.class_shares;
+        let made = csgn_metrics::classes_covered(shares);
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.0} | {} | {:.2} | {made} of {} |",
+            point.recipe,
+            point.step,
+            point.train_cpu_s,
+            text.join(" | "),
+            point.evaluation.diagnostics.speed_ratio,
+            shares.len()
+        );
+    }
+    let _ = writeln!(out, "\nRecipes:\n");
+    for recipe in &options.recipes {
+        let _ = writeln!(out, "- `{}`: {}.", recipe.name, recipe.description);
+    }
+    out
+}
