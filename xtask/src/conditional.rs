@@ -39,43 +39,94 @@ use crate::progress::Progress;
 use crate::report::{Cell, Estimate, RowResult, TableResult};
 use crate::runs::{bootstrap_config, root_centred, run_dir, write_atomic};
 
-/// One conditional design of the table: how the critic reads the label, and whether G's batch
-/// norms are class-conditional (`model.label_norm`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// One conditional design of the table: how the critic reads the label, whether G's batch norms
+/// are class-conditional (`model.label_norm`), and how much longer than the scale's CSGN runs it
+/// trains on how much more data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ConditionalDesign {
     /// The critic's conditioning.
     pub critic: CriticConditioning,
     /// Class-conditional batch norm in G.
     pub label_norm: bool,
+    /// Training windows, a multiple of the scale's (`data.n_clips`).
+    pub data_factor: usize,
+    /// Generator steps, a multiple of the scale's (`training.steps`).
+    pub step_factor: u64,
+}
+
+impl Default for ConditionalDesign {
+    fn default() -> Self {
+        DESIGNS[0]
+    }
 }
 
 /// The designs the table compares, in row order: the two critics the issue asks to measure and
-/// choose between, then the projection critic with class-conditional batch norm in G (the
-/// generator of Miyato and Koyama's projection cGAN).
-pub const DESIGNS: [ConditionalDesign; 3] = [
-    ConditionalDesign { critic: CriticConditioning::Projection, label_norm: false },
-    ConditionalDesign { critic: CriticConditioning::Auxiliary, label_norm: false },
-    ConditionalDesign { critic: CriticConditioning::Projection, label_norm: true },
+/// choose between; the projection critic with class-conditional batch norm in G (the generator of
+/// Miyato and Koyama's projection cGAN); and that design with the budget that the conditional
+/// learning curve (`cargo xtask learning-curve --conditional`) measured to reach the targets: 8 times
+/// the training windows and 4 times the steps.
+pub const DESIGNS: [ConditionalDesign; 4] = [
+    ConditionalDesign {
+        critic: CriticConditioning::Projection,
+        label_norm: false,
+        data_factor: 1,
+        step_factor: 1,
+    },
+    ConditionalDesign {
+        critic: CriticConditioning::Auxiliary,
+        label_norm: false,
+        data_factor: 1,
+        step_factor: 1,
+    },
+    ConditionalDesign {
+        critic: CriticConditioning::Projection,
+        label_norm: true,
+        data_factor: 1,
+        step_factor: 1,
+    },
+    ConditionalDesign {
+        critic: CriticConditioning::Projection,
+        label_norm: true,
+        data_factor: 8,
+        step_factor: 4,
+    },
 ];
 
+impl ConditionalDesign {
+    /// Whether it trains with more data or steps than the scale's CSGN runs.
+    pub fn trains_longer(&self) -> bool {
+        self.data_factor > 1 || self.step_factor > 1
+    }
+}
+
 /// The row label of a conditional CSGN of `design`.
-pub fn row_label(design: ConditionalDesign) -> &'static str {
-    match (design.critic, design.label_norm) {
+pub fn row_label(design: ConditionalDesign) -> String {
+    let mut label = match (design.critic, design.label_norm) {
         (CriticConditioning::Projection, false) => "CSGN, projection critic",
         (CriticConditioning::Auxiliary, false) => "CSGN, auxiliary classifier",
         (CriticConditioning::Projection, true) => "CSGN, projection critic, conditional BN",
         (CriticConditioning::Auxiliary, true) => "CSGN, auxiliary classifier, conditional BN",
     }
+    .to_string();
+    if design.trains_longer() {
+        label.push_str(&format!(", {}x windows, {}x steps", design.data_factor, design.step_factor));
+    }
+    label
 }
 
 /// The run slug of a conditional CSGN of `design`.
-pub fn slug(design: ConditionalDesign) -> &'static str {
-    match (design.critic, design.label_norm) {
+pub fn slug(design: ConditionalDesign) -> String {
+    let mut slug = match (design.critic, design.label_norm) {
         (CriticConditioning::Projection, false) => "csgn-conditional-projection",
         (CriticConditioning::Auxiliary, false) => "csgn-conditional-auxiliary",
         (CriticConditioning::Projection, true) => "csgn-conditional-projection-cbn",
         (CriticConditioning::Auxiliary, true) => "csgn-conditional-auxiliary-cbn",
     }
+    .to_string();
+    if design.trains_longer() {
+        slug.push_str(&format!("-data{}x-steps{}x", design.data_factor, design.step_factor));
+    }
+    slug
 }
 
 /// The label of the real reference row.
@@ -104,7 +155,8 @@ pub fn unlabelled_reason(source: &DataSource) -> String {
 
 /// The configuration of the conditional row of `design`: `base` with `model.classes`, for the
 /// auxiliary classifier `model.critic_conditioning` and for conditional batch norm
-/// `model.label_norm` (defaults are left unset, so that the hashes of the first rows stay).
+/// `model.label_norm` (defaults are left unset, so that the hashes of the first rows stay), and its
+/// multiples of the scale's steps and training windows.
 pub fn configure(
     base: &csgn_train::config::TrainConfig,
     classes: usize,
@@ -114,6 +166,12 @@ pub fn configure(
     config.model.classes = Some(classes);
     config.model.critic_conditioning = (!design.critic.is_projection()).then_some(design.critic);
     config.model.label_norm = design.label_norm.then_some(true);
+    config.training.steps *= design.step_factor;
+    if let DataSource::Synthetic { n_clips, .. } | DataSource::SyntheticLong { n_clips, .. } =
+        &mut config.data.source
+    {
+        *n_clips *= design.data_factor;
+    }
     config
 }
 
@@ -785,7 +843,13 @@ pub fn choose(table: &TableResult) -> Vec<String> {
         .iter()
         .filter_map(|&design| find(design))
         .map(|other| {
-            let what = if other.label.ends_with("conditional BN") { "conditional batch norm" } else { "critic" };
+            let what = if other.label.contains("windows") {
+                "budget"
+            } else if other.label.ends_with("conditional BN") {
+                "conditional batch norm"
+            } else {
+                "critic"
+            };
             compare(&table.columns, first, other).map_or_else(
                 || {
                     format!(

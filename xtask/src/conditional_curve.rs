@@ -17,7 +17,6 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use csgn_train::config::TrainConfig;
-use csgn_train::data::DataSource;
 use csgn_train::model::CriticConditioning;
 use csgn_train::trainer::Trainer;
 use serde::{Deserialize, Serialize};
@@ -47,8 +46,12 @@ pub struct ConditionalRecipe {
 
 const PROJECTION: ConditionalDesign = conditional::DESIGNS[0];
 const PROJECTION_CBN: ConditionalDesign = conditional::DESIGNS[2];
-const AUXILIARY_CBN: ConditionalDesign =
-    ConditionalDesign { critic: CriticConditioning::Auxiliary, label_norm: true };
+const AUXILIARY_CBN: ConditionalDesign = ConditionalDesign {
+    critic: CriticConditioning::Auxiliary,
+    label_norm: true,
+    data_factor: 1,
+    step_factor: 1,
+};
 
 fn unchanged(_: &mut TrainConfig) {}
 
@@ -68,9 +71,10 @@ pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 4] = [
     },
     ConditionalRecipe {
         name: "projection-cbn-data-4096",
-        description: "projection-cbn on 4096 training windows instead of 512",
-        design: PROJECTION_CBN,
-        apply: data_4096,
+        description: "projection-cbn on 8 times the training windows (4096 instead of 512): the table's fourth row, \
+                      whose 4 times the steps are the study's milestone 4000",
+        design: conditional::DESIGNS[3],
+        apply: unchanged,
     },
     ConditionalRecipe {
         name: "auxiliary-cbn-g1",
@@ -79,14 +83,6 @@ pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 4] = [
         apply: generator_class_weight_1,
     },
 ];
-
-fn data_4096(config: &mut TrainConfig) {
-    if let DataSource::SyntheticLong { n_clips, .. } | DataSource::Synthetic { n_clips, .. } =
-        &mut config.data.source
-    {
-        *n_clips = 4096;
-    }
-}
 
 fn generator_class_weight_1(config: &mut TrainConfig) {
     config.training.aux_generator_weight = Some(1.0);
@@ -262,7 +258,9 @@ pub fn markdown(points: &[ConditionalPoint], options: &ConditionalStudyOptions) 
         out,
         "Each milestone is evaluated as the conditional table evaluates a row (95 % bootstrap intervals over \
          the generated sequences). Targets of the default scale: top-1 at least 80 % of the real clips', \
-         diversity within 20 % of the real data's, per-segment accuracy at least 70 %.\n"
+         diversity within 20 % of the real data's, per-segment accuracy at least 70 %. The real row scores the \
+         held-out clips, and for per-segment accuracy and boundary acceleration held-out choreographies, the same \
+         way; its joint speed is the reference of the others.\n"
     );
     let header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
     let _ =
@@ -271,7 +269,7 @@ pub fn markdown(points: &[ConditionalPoint], options: &ConditionalStudyOptions) 
     if let Some(first) = points.first() {
         let real = conditional::real_cells(&first.evaluation);
         let cells: Vec<String> = COLUMNS.iter().map(|&(_, i, d)| real[i].text_with(d)).collect();
-        let _ = writeln!(out, "| held-out real | | | {} | 1.00 | |", cells.join(" | "));
+        let _ = writeln!(out, "| held-out real | | | {} | | |", cells.join(" | "));
     }
     for point in points {
         let cells = conditional::model_cells(&point.evaluation);

@@ -663,13 +663,13 @@ impl Plan {
                             Some(classes) => {
                                 let config = crate::conditional::configure(base, classes, design);
                                 let slug = crate::conditional::slug(design);
-                                RowSource::Trained(vec![self.add_run(RunSpec::csgn(slug, config, runs_dir))])
+                                RowSource::Trained(vec![self.add_run(RunSpec::csgn(&slug, config, runs_dir))])
                             }
                             None => {
                                 RowSource::Missing(crate::conditional::unlabelled_reason(&base.data.source))
                             }
                         };
-                        push(&mut rows, table, "", label, source, None);
+                        push(&mut rows, table, "", &label, source, None);
                     }
                 }
                 TableId::Table4 => {

@@ -30,8 +30,8 @@ fn the_default_scale_trains_the_chosen_recipe() -> Result<()> {
     Ok(())
 }
 
-/// The conditional study's first two recipes are the conditional table's rows: their milestone at
-/// the table's step count is that row's run, trained on another checkpoint schedule.
+/// The conditional study's recipes of table designs are the conditional table's rows: their milestone
+/// at a row's step count is that row's run, trained on another checkpoint schedule.
 #[test]
 fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
     use xtask::conditional::{self, DESIGNS};
@@ -41,7 +41,12 @@ fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
     let data = xtask::dataset::prepare(&DatasetArg::Synthetic, &settings, 1, &out)?;
     let base = xtask::base_config(&settings, &data, 1);
     let classes = conditional::classes_of(&base.data.source).expect("the synthetic data has labels");
-    for (name, design) in [("projection", DESIGNS[0]), ("projection-cbn", DESIGNS[2])] {
+    let table_rows = [
+        ("projection", DESIGNS[0]),
+        ("projection-cbn", DESIGNS[2]),
+        ("projection-cbn-data-4096", DESIGNS[3]),
+    ];
+    for (name, design) in table_rows {
         let mut from_table = conditional::configure(&base, classes, design);
         let mut from_study =
             conditional_curve::recipe_config(&conditional_recipe(name)?, &settings, &data, 1)?;
@@ -59,6 +64,9 @@ fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
         1,
     )?;
     assert_eq!(more.data.source.synthetic_clip_count(), Some(4096));
+    let longer = conditional::configure(&base, classes, DESIGNS[3]);
+    assert_eq!(longer.training.steps, 4 * base.training.steps);
+    assert_eq!(longer.data.source.synthetic_clip_count(), Some(4096));
     assert_eq!((cbn.model.clone(), cbn.training.clone()), (more.model.clone(), more.training.clone()));
     let aux =
         conditional_curve::recipe_config(&conditional_recipe("auxiliary-cbn-g1")?, &settings, &data, 1)?;

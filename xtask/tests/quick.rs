@@ -387,7 +387,10 @@ fn the_conditional_table_scores_the_requested_actions_against_the_real_clips() {
     let f = fixture();
     let conditional = table(&f.third, TableId::Conditional);
     let labels: Vec<&str> = conditional.rows.iter().map(|r| r.label.as_str()).collect();
-    assert_eq!(labels, [xtask::conditional::row_label(Default::default()), xtask::conditional::REAL_ROW]);
+    assert_eq!(
+        labels,
+        [xtask::conditional::row_label(Default::default()).as_str(), xtask::conditional::REAL_ROW]
+    );
     let columns = &conditional.columns;
     let real = conditional.row(xtask::conditional::REAL_ROW).unwrap();
     let top1 = real.cell(columns, "Top-1 (%)").unwrap();
