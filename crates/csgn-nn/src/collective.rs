@@ -6,7 +6,10 @@
 //! optional [`Communicator`]). [`Collective`] is what they need: every rank's buffer of the same
 //! length, gathered in rank order. The sums built on it ([`Collective::sum_f64`],
 //! [`Collective::sum_f32`], [`all_sum`]) add the ranks' values in rank order in `f64`, so that they
-//! are the same on every rank and the same from run to run, whatever the transport.
+//! are the same on every rank and the same from run to run, whatever the transport. Work that is
+//! split rather than summed (sampling and evaluation over ranks) takes a [`balanced_block`] of the
+//! items on each rank and gathers the blocks with [`Collective::all_gather_varied_f32`]; every rank
+//! reports its failure through [`Collective::failed_ranks`] before a gather.
 //!
 //! Two implementations live here: [`SingleProcess`] (one rank; the sums return their input) and
 //! [`ThreadGroup`] (K ranks as K threads of one process, for tests). The MPI implementation lives in
@@ -14,6 +17,7 @@
 //! there is no process-wide one.
 
 use std::fmt;
+use std::ops::Range;
 use std::sync::{Arc, Barrier, Mutex};
 
 use crate::tensor::Float;
@@ -62,6 +66,42 @@ pub trait Collective: Send + Sync + fmt::Debug {
     fn is_parallel(&self) -> bool {
         self.size() > 1
     }
+
+    /// Every rank's `local`, of any length, in rank order (one buffer per rank). Built on the
+    /// equal-length gathers: the lengths first, then every buffer padded to the longest.
+    fn all_gather_varied_f32(&self, local: &[f32]) -> Vec<Vec<f32>> {
+        if self.size() == 1 {
+            return vec![local.to_vec()];
+        }
+        // Lengths travel as f64, exact up to 2^53.
+        let lengths: Vec<usize> =
+            self.all_gather_f64(&[local.len() as f64]).into_iter().map(|n| n as usize).collect();
+        let longest = lengths.iter().copied().max().unwrap_or(0);
+        let mut padded = local.to_vec();
+        padded.resize(longest, 0.0);
+        let all = self.all_gather_f32(&padded);
+        lengths.iter().enumerate().map(|(r, &n)| all[r * longest..r * longest + n].to_vec()).collect()
+    }
+
+    /// The ranks whose `failed` is true, in order, the same list on every rank: what each rank
+    /// calls at the same point so that one rank's failure stops all of them instead of leaving the
+    /// others waiting in the next gather.
+    fn failed_ranks(&self, failed: bool) -> Vec<usize> {
+        if self.size() == 1 {
+            return if failed { vec![0] } else { Vec::new() };
+        }
+        let flags = self.all_gather_f64(&[f64::from(u8::from(failed))]);
+        flags.iter().enumerate().filter(|(_, f)| **f > 0.0).map(|(r, _)| r).collect()
+    }
+}
+
+/// The contiguous block of `0..n` that `rank` of `size` ranks takes: `rank n / size .. (rank + 1) n
+/// / size`, so that the blocks are in rank order, cover `0..n` and differ in length by at most one.
+///
+/// Panics if `rank` is not below `size`.
+pub fn balanced_block(n: usize, size: usize, rank: usize) -> Range<usize> {
+    assert!(rank < size, "balanced_block: rank {rank} of {size} ranks");
+    rank * n / size..(rank + 1) * n / size
 }
 
 /// A shared handle on a [`Collective`], as layers and trainers hold it.
@@ -223,6 +263,47 @@ mod tests {
             assert_eq!(narrow, &vec![3.75f32, -3.0]);
             assert_eq!(gathered, &vec![0.0, 10.0, 20.0]);
         }
+    }
+
+    #[test]
+    fn varied_gathers_and_failures_come_back_in_rank_order_on_every_rank() {
+        let comms = ThreadGroup::ranks(3);
+        let results: Vec<(Vec<Vec<f32>>, Vec<usize>)> = std::thread::scope(|s| {
+            let handles: Vec<_> = comms
+                .iter()
+                .map(|comm| {
+                    s.spawn(move || {
+                        // Rank r sends r values r.5, r + 1.5, ...; rank 0 sends none.
+                        let r = comm.rank();
+                        let local: Vec<f32> = (0..r).map(|i| (r + i) as f32 + 0.5).collect();
+                        let gathered = comm.all_gather_varied_f32(&local);
+                        (gathered, comm.failed_ranks(r == 2))
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("rank thread")).collect()
+        });
+        for (gathered, failed) in &results {
+            assert_eq!(gathered, &vec![vec![], vec![1.5f32], vec![2.5, 3.5]]);
+            assert_eq!(failed, &vec![2]);
+        }
+        assert_eq!(SingleProcess.all_gather_varied_f32(&[1.0, 2.0]), vec![vec![1.0f32, 2.0]]);
+        assert_eq!(SingleProcess.failed_ranks(true), vec![0]);
+        assert!(SingleProcess.failed_ranks(false).is_empty());
+    }
+
+    #[test]
+    fn balanced_blocks_cover_the_range_in_rank_order() {
+        for (n, size) in [(0, 1), (1, 3), (7, 3), (8, 2), (64, 5)] {
+            let blocks: Vec<Range<usize>> = (0..size).map(|r| balanced_block(n, size, r)).collect();
+            assert_eq!(blocks[0].start, 0);
+            assert_eq!(blocks[size - 1].end, n);
+            assert!(blocks.windows(2).all(|w| w[0].end == w[1].start), "{blocks:?}");
+            let lengths: Vec<usize> = blocks.iter().map(|b| b.len()).collect();
+            let (lo, hi) = (lengths.iter().min().unwrap(), lengths.iter().max().unwrap());
+            assert!(hi - lo <= 1, "{n} over {size}: {lengths:?}");
+        }
+        assert_eq!(balanced_block(7, 3, 1), 2..4);
     }
 
     #[test]

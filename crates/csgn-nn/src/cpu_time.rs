@@ -20,3 +20,31 @@ pub fn process_cpu_seconds() -> Option<f64> {
     let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
     Some(ticks / 100.0)
 }
+
+/// CPU time (user + system) in seconds of this process's children that have ended and been waited
+/// for, and of their own waited-for descendants (the ranks an `mpirun` child started), from
+/// `/proc/self/stat` (Linux; `None` elsewhere or if the file cannot be read).
+pub fn children_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // cutime and cstime are fields 16 and 17 of proc(5).
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(13)?.parse::<f64>().ok()? + fields.get(14)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_waited_child_adds_its_cpu_time() {
+        let Some(before) = super::children_cpu_seconds() else { return };
+        // A child that spins for about 0.3 s of CPU.
+        let status = std::process::Command::new("sh")
+            .args(["-c", "i=0; while [ $i -lt 200000 ]; do i=$((i+1)); done"])
+            .status()
+            .expect("sh runs");
+        assert!(status.success());
+        let after = super::children_cpu_seconds().expect("readable again");
+        assert!(after > before, "children CPU {before} -> {after}");
+    }
+}

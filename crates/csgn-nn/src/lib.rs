@@ -37,8 +37,8 @@ pub mod tensor;
 pub use autograd::{
     BackwardOp, GradModeGuard, Vjp, enable_grad, grad, is_grad_enabled, no_grad, no_grad_guard,
 };
-pub use collective::{Collective, Communicator, SingleProcess, ThreadGroup};
-pub use cpu_time::process_cpu_seconds;
+pub use collective::{Collective, Communicator, SingleProcess, ThreadGroup, balanced_block};
+pub use cpu_time::{children_cpu_seconds, process_cpu_seconds};
 pub use error::NnError;
 pub use pool::{pooled_bytes, release_pooled_buffers};
 pub use tensor::{Float, Tensor};
