@@ -29,7 +29,7 @@ use csgn_gp::{GpPrior, GpSampler, Observations};
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::io::NpzBundle;
 use csgn_nn::nn::Module;
-use csgn_nn::{Tensor, no_grad};
+use csgn_nn::{Collective, SingleProcess, Tensor, balanced_block, no_grad};
 use ndarray::{Array2, Array3, Array4, ArrayView2, ArrayView3, Axis, s};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -39,6 +39,7 @@ use crate::config::TrainConfig;
 use crate::data::Normalizer;
 use crate::error::{Result, TrainError};
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig};
+use crate::parallel::agree;
 use crate::run_folder::{load_newest_intact, read_normalizer, run_config};
 use crate::script::Script;
 use crate::trainer::{preflight, stream_seed};
@@ -472,15 +473,72 @@ impl Model {
         n_frames: usize,
         seed: u64,
         request: &Request,
+        on_done: impl FnMut(usize),
+    ) -> Result<()> {
+        self.sample_requested_to_npy_on(&SingleProcess, path, n, n_frames, seed, request, on_done)
+    }
+
+    /// [`Model::sample_requested_to_npy`] split over the ranks of `comm`, every rank calling it with
+    /// the same arguments: rank `r` generates the sequences of its [`balanced_block`] of `0..n`
+    /// (each sequence is a pure function of `seed` and its index, so the split changes no value),
+    /// the ranks gather one sequence of each block per round, and rank 0 alone writes the file
+    /// (atomically), its own block as it goes and the others' blocks after it, in rank order: the
+    /// same bytes as one process writes. Rank 0 holds the other ranks' blocks until the end. A
+    /// failure on any rank stops every rank before the next gather (the others return
+    /// [`TrainError::Ranks`]); `on_done` receives the sequences done on all ranks, on rank 0 only.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_requested_to_npy_on(
+        &self,
+        comm: &dyn Collective,
+        path: &Path,
+        n: usize,
+        n_frames: usize,
+        seed: u64,
+        request: &Request,
         mut on_done: impl FnMut(usize),
     ) -> Result<()> {
         let n_frames = request.frames(n_frames);
         let (c, v) = (self.model.out_channels, self.skeleton.n_joints());
-        let mut writer = NpyWriter::create(path, &[n, c, n_frames, v])?;
-        for i in 0..n {
-            let x = self.sample_requested(seed, i as u64, n_frames, request)?;
-            writer.extend(x.iter().copied())?;
-            on_done(i + 1);
+        let (rank, size) = (comm.rank(), comm.size());
+        let created = (rank == 0).then(|| NpyWriter::create(path, &[n, c, n_frames, v])).transpose();
+        let mut writer = agree(comm, created.map_err(TrainError::from))?;
+        let blocks: Vec<Range<usize>> = (0..size).map(|r| balanced_block(n, size, r)).collect();
+        let rounds = blocks.iter().map(Range::len).max().unwrap_or(0);
+        let mut held: Vec<Vec<f32>> = vec![Vec::new(); size];
+        let mut done = 0;
+        // Rank 0's write error of one round joins the next round's agreement.
+        let mut wrote: Result<()> = Ok(());
+        for round in 0..rounds {
+            let index = blocks[rank].start + round;
+            let local = std::mem::replace(&mut wrote, Ok(())).and_then(|()| {
+                if index < blocks[rank].end {
+                    let x = self.sample_requested(seed, index as u64, n_frames, request)?;
+                    Ok(x.iter().copied().collect())
+                } else {
+                    Ok(Vec::new())
+                }
+            });
+            let local: Vec<f32> = agree(comm, local)?;
+            let gathered = comm.all_gather_varied_f32(&local);
+            let Some(writer) = writer.as_mut() else { continue };
+            for (from, sequence) in gathered.into_iter().enumerate() {
+                // Every sequence holds values; an empty buffer is a block that has run out.
+                if sequence.is_empty() {
+                    continue;
+                }
+                done += 1;
+                if from == 0 {
+                    wrote = wrote.and_then(|()| Ok(writer.extend(sequence)?));
+                } else {
+                    held[from].extend(sequence);
+                }
+            }
+            on_done(done);
+        }
+        wrote?;
+        let Some(mut writer) = writer else { return Ok(()) };
+        for block in held {
+            writer.extend(block)?;
         }
         Ok(writer.finish()?)
     }

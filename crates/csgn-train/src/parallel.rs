@@ -18,7 +18,7 @@
 
 use std::ops::Range;
 
-use csgn_nn::{Communicator, Tensor};
+use csgn_nn::{Collective, Communicator, Tensor};
 use ndarray::{Array2, s};
 
 use crate::config::TrainConfig;
@@ -138,21 +138,7 @@ impl DataParallel {
     /// succeeded, an error naming the ranks that failed. Every rank calls it at the same point, so
     /// that one rank's failure stops all of them instead of leaving them waiting.
     pub fn agree<T>(&self, result: Result<T>) -> Result<T> {
-        let failed = self.comm.all_gather_f64(&[f64::from(u8::from(result.is_err()))]);
-        let ranks: Vec<String> =
-            failed.iter().enumerate().filter(|(_, f)| **f > 0.0).map(|(r, _)| r.to_string()).collect();
-        match result {
-            Err(e) => Err(e),
-            Ok(_) if !ranks.is_empty() => Err(TrainError::Ranks {
-                message: format!(
-                    "rank(s) {} of {} failed (their error is on their standard error); rank {} stops too",
-                    ranks.join(", "),
-                    self.size(),
-                    self.rank()
-                ),
-            }),
-            Ok(value) => Ok(value),
-        }
+        agree(self.comm.as_ref(), result)
     }
 
     /// Checks that every rank stands at the same step (after a resume).
@@ -169,5 +155,24 @@ impl DataParallel {
                 list.join(", ")
             ),
         })
+    }
+}
+
+/// `result` on this rank if every rank of `comm` succeeded; otherwise this rank's error, or, on a
+/// rank that succeeded, an error naming the ranks that failed. Every rank calls it at the same point
+/// ([`DataParallel::agree`]; split sampling before each gather). One rank agrees with itself.
+pub fn agree<T>(comm: &dyn Collective, result: Result<T>) -> Result<T> {
+    let failed = comm.failed_ranks(result.is_err());
+    match result {
+        Err(e) => Err(e),
+        Ok(_) if !failed.is_empty() => Err(TrainError::Ranks {
+            message: format!(
+                "rank(s) {} of {} failed (their error is on their standard error); rank {} stops too",
+                failed.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "),
+                comm.size(),
+                comm.rank()
+            ),
+        }),
+        Ok(value) => Ok(value),
     }
 }

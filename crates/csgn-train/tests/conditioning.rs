@@ -10,7 +10,7 @@ use anyhow::Result;
 use common::{TempDir, tiny_config};
 use csgn_graph::{GraphPyramid, Skeleton};
 use csgn_nn::nn::Module;
-use csgn_nn::{Tensor, no_grad};
+use csgn_nn::{Tensor, ThreadGroup, no_grad};
 use csgn_train::config::TrainConfig;
 use csgn_train::data::DataSource;
 use csgn_train::generate::{Model, Request};
@@ -390,6 +390,80 @@ fn a_conditional_model_samples_a_class_and_follows_a_script_frame_for_frame() ->
     assert_eq!(model.requested_labels(3, &request), None);
     let error = model.sample_class(3, 0, 80, 12).unwrap_err().to_string();
     assert!(error.contains("label 12"), "{error}");
+    Ok(())
+}
+
+#[test]
+fn sampling_split_over_ranks_writes_the_bytes_of_one_process_in_every_mode() -> Result<()> {
+    let tmp = TempDir::new("sample-ranks");
+    let mut config = conditional_config(&tmp.0, "run");
+    config.training.steps = 1;
+    Trainer::new(config, Some(tmp.0.join("run")), &[])?.run(false)?;
+    let run = tmp.0.join("run");
+    let model = Model::load(&run, None)?;
+    let script = Script::parse("wave:20,squat:30", 30.0, model.classes())?;
+    let requests = [Request::Any, Request::Class(3), Request::Script { script, blend_steps: 1 }];
+    for (mode, request) in requests.iter().enumerate() {
+        // Five sequences over 2 and 3 ranks (blocks of 2 + 3 and 1 + 2 + 2), two over 3 (one empty).
+        for (n, size) in [(5, 2), (5, 3), (2, 3)] {
+            let one = tmp.0.join(format!("one-{mode}-{n}.npy"));
+            model.sample_requested_to_npy(&one, n, 40, 9, request, |_| {})?;
+            let split = tmp.0.join(format!("split-{mode}-{n}-{size}.npy"));
+            let reported: Vec<Vec<usize>> = std::thread::scope(|s| {
+                let handles: Vec<_> = ThreadGroup::ranks(size)
+                    .into_iter()
+                    .map(|comm| {
+                        let (run, split) = (&run, &split);
+                        s.spawn(move || -> Result<Vec<usize>> {
+                            let model = Model::load(run, None)?;
+                            let mut done = Vec::new();
+                            model.sample_requested_to_npy_on(
+                                comm.as_ref(),
+                                split,
+                                n,
+                                40,
+                                9,
+                                request,
+                                |d| done.push(d),
+                            )?;
+                            Ok(done)
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().expect("rank thread")).collect::<Result<_>>()
+            })?;
+            assert_eq!(fs::read(&split)?, fs::read(&one)?, "mode {mode}, {n} sequences on {size} ranks");
+            assert_eq!(reported[0].last(), Some(&n), "rank 0 counts every rank's sequences");
+            assert!(reported[1..].iter().all(Vec::is_empty), "only rank 0 reports progress");
+        }
+    }
+    // Rank 0 cannot write: every rank stops, the others naming it.
+    let missing = tmp.0.join("no-such-folder/out.npy");
+    let errors: Vec<String> = std::thread::scope(|s| {
+        let handles: Vec<_> = ThreadGroup::ranks(2)
+            .into_iter()
+            .map(|comm| {
+                let (run, missing) = (&run, &missing);
+                s.spawn(move || {
+                    let model = Model::load(run, None).expect("the model loads");
+                    let result = model.sample_requested_to_npy_on(
+                        comm.as_ref(),
+                        missing,
+                        3,
+                        40,
+                        9,
+                        &Request::Any,
+                        |_| {},
+                    );
+                    result.expect_err("no rank succeeds").to_string()
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("rank thread")).collect()
+    });
+    assert!(errors[0].contains("no-such-folder"), "{}", errors[0]);
+    assert!(errors[1].contains("rank(s) 0 of 2 failed"), "{}", errors[1]);
+    assert!(!missing.exists());
     Ok(())
 }
 
