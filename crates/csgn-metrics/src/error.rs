@@ -38,6 +38,12 @@ pub enum MetricsError {
         /// The flat index of the first offending value.
         index: usize,
     },
+    /// Another rank of an evaluation split over ranks failed, so this rank stops too.
+    #[error("{message}")]
+    Ranks {
+        /// Which ranks failed.
+        message: String,
+    },
     /// A value is outside its allowed range.
     #[error("{op}: invalid {what}: {message}")]
     InvalidValue {

@@ -1,7 +1,8 @@
 //! Evaluation of generated sequences: snippets through a feature model in batches, the protocols of
 //! [`crate::protocol`], and a [`Report`] that renders like the paper's Table 2 and serialises to JSON.
 
-use ndarray::{Array2, Array3, Array4, ArrayView4, s};
+use csgn_nn::{Collective, SingleProcess, balanced_block};
+use ndarray::{Array2, Array3, ArrayView4, s};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -506,6 +507,84 @@ pub fn snippet_features<M: SnippetModel + ?Sized>(
     samples: ArrayView4<'_, f32>,
     config: &EvalConfig,
 ) -> Result<SnippetFeatures> {
+    snippet_features_on(&SingleProcess, model, samples, config)
+}
+
+/// [`snippet_features`] split over the ranks of `comm`, every rank calling it with the same
+/// arguments, and the same result on every rank. The inference batches are those of one process
+/// (`config.batch_size` snippets, in the sequence order, never across a chunk of
+/// `16 batch_size / M` sequences); rank `r` classifies the batches of its [`balanced_block`] of
+/// them, a contiguous run of sequences, and the ranks gather the features and probabilities in
+/// rank order. Every batch holds the same snippets as in one process, so every value is bitwise
+/// the one-process value (a batch's values may depend on the batch's size, never on the rank).
+/// A failure on any rank stops every rank before the gather ([`MetricsError::Ranks`] on the others).
+///
+/// Errors: as [`evaluate`].
+pub fn snippet_features_on<M: SnippetModel + ?Sized>(
+    comm: &dyn Collective,
+    model: &M,
+    samples: ArrayView4<'_, f32>,
+    config: &EvalConfig,
+) -> Result<SnippetFeatures> {
+    const OP: &str = "snippet_features";
+    let local = local_snippet_features(comm, model, samples, config);
+    let failed = comm.failed_ranks(local.is_err());
+    let (used, n_snippets, features, probabilities) = match local {
+        Err(e) => return Err(e),
+        Ok(_) if !failed.is_empty() => {
+            let list: Vec<String> = failed.iter().map(ToString::to_string).collect();
+            return Err(MetricsError::Ranks {
+                message: format!(
+                    "rank(s) {} of {} failed (their error is on their standard error); rank {} stops too",
+                    list.join(", "),
+                    comm.size(),
+                    comm.rank()
+                ),
+            });
+        }
+        Ok(local) => local,
+    };
+    let rows = samples.shape()[0] * used;
+    let features: Vec<f32> = comm.all_gather_varied_f32(&features).concat();
+    let probabilities: Vec<f32> = comm.all_gather_varied_f32(&probabilities).concat();
+    if rows == 0 {
+        return Err(MetricsError::TooFewSamples { op: OP, needed: 2, got: 0 });
+    }
+    let (d, k) = (features.len() / rows, probabilities.len() / rows);
+    let shape = |width| (samples.shape()[0], used, width);
+    Ok(SnippetFeatures {
+        features: Array3::from_shape_vec(shape(d), features).expect("every rank's rows of D features"),
+        probabilities: Array3::from_shape_vec(shape(k), probabilities)
+            .expect("every rank's rows of K probabilities"),
+        n_snippets,
+        classifier: model.fingerprint(),
+    })
+}
+
+/// The inference batches of one process over `n_sequences` sequences of `used` snippets: ranges of
+/// flat snippet indices (sequence-major), `batch_size` long except at the end of a chunk of
+/// sequences.
+fn inference_batches(n_sequences: usize, used: usize, batch_size: usize) -> Vec<std::ops::Range<usize>> {
+    let batch_size = batch_size.max(1);
+    let chunk = (batch_size * 16 / used.max(1)).max(1);
+    let mut batches = Vec::new();
+    for start in (0..n_sequences).step_by(chunk) {
+        let (lo, hi) = (start * used, (start + chunk).min(n_sequences) * used);
+        for batch_start in (lo..hi).step_by(batch_size) {
+            batches.push(batch_start..(batch_start + batch_size).min(hi));
+        }
+    }
+    batches
+}
+
+/// This rank's part of [`snippet_features_on`]: the snippets used per sequence, the snippets that
+/// fit, and the features and probabilities of this rank's batches, row after row.
+fn local_snippet_features<M: SnippetModel + ?Sized>(
+    comm: &dyn Collective,
+    model: &M,
+    samples: ArrayView4<'_, f32>,
+    config: &EvalConfig,
+) -> Result<(usize, usize, Vec<f32>, Vec<f32>)> {
     const OP: &str = "snippet_features";
     let (n_sequences, c, n_frames, v) = samples.dim();
     for (what, expected, got) in [
@@ -523,33 +602,21 @@ pub fn snippet_features<M: SnippetModel + ?Sized>(
     let n_snippets = config.snippets.count(n_frames)?;
     let only_short = config.protocols.iter().all(|&p| p == Protocol::Short);
     let used = if only_short { 1 } else { n_snippets };
-    // Snippets are cut and classified a few sequences at a time; only features and probabilities
-    // (`f32`, N M (D + K) values) are kept for all sequences.
-    let mut features: Option<Array3<f32>> = None;
-    let mut probabilities: Option<Array3<f32>> = None;
-    let chunk = (config.batch_size.max(1) * 16 / used).max(1);
-    for start in (0..n_sequences).step_by(chunk) {
-        let end = (start + chunk).min(n_sequences);
-        let snippets: Array4<f32> =
-            cut_snippets(samples.slice(s![start..end, .., .., ..]), &config.snippets, Some(used))?;
-        for batch_start in (0..snippets.shape()[0]).step_by(config.batch_size.max(1)) {
-            let batch_end = (batch_start + config.batch_size.max(1)).min(snippets.shape()[0]);
-            let out = model.infer(snippets.slice(s![batch_start..batch_end, .., .., ..]))?;
-            let (d, k) = (out.features.ncols(), out.probabilities.ncols());
-            let all_f = features.get_or_insert_with(|| Array3::zeros((n_sequences, used, d)));
-            let all_p = probabilities.get_or_insert_with(|| Array3::zeros((n_sequences, used, k)));
-            for row in 0..batch_end - batch_start {
-                let flat = start * used + batch_start + row;
-                let (n, m) = (flat / used, flat % used);
-                all_f.slice_mut(s![n, m, ..]).assign(&out.features.row(row));
-                all_p.slice_mut(s![n, m, ..]).assign(&out.probabilities.row(row));
-            }
-        }
+    // Snippets are cut and classified one batch at a time; only features and probabilities
+    // (`f32`, N M (D + K) values) are kept.
+    let batches = inference_batches(n_sequences, used, config.batch_size);
+    let mine = balanced_block(batches.len(), comm.size(), comm.rank());
+    let (mut features, mut probabilities) = (Vec::new(), Vec::new());
+    for batch in &batches[mine] {
+        let (first, last) = (batch.start / used, (batch.end - 1) / used);
+        let snippets =
+            cut_snippets(samples.slice(s![first..=last, .., .., ..]), &config.snippets, Some(used))?;
+        let offset = first * used;
+        let out = model.infer(snippets.slice(s![batch.start - offset..batch.end - offset, .., .., ..]))?;
+        features.extend(out.features.iter().copied());
+        probabilities.extend(out.probabilities.iter().copied());
     }
-    let (Some(features), Some(probabilities)) = (features, probabilities) else {
-        return Err(MetricsError::TooFewSamples { op: OP, needed: 2, got: 0 });
-    };
-    Ok(SnippetFeatures { features, probabilities, n_snippets, classifier: model.fingerprint() })
+    Ok((used, n_snippets, features, probabilities))
 }
 
 /// Scores the protocols of `config` on snippet features against the real statistics `real` (the

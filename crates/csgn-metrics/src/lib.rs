@@ -9,7 +9,8 @@
 //! - [`train`]: training with the reference recipe (csgn-nn's SGD, momentum 0.9, lr 0.1 step decay,
 //!   weight decay 1e-4, random 32-frame crops) and top-1/top-5 accuracy.
 //! - [`eval`]: [`evaluate`] generated sequences into a [`Report`] (Markdown like Table 2, JSON), in two
-//!   halves: [`snippet_features`] (the classifier) and [`score_features`] (the protocols).
+//!   halves: [`snippet_features`] (the classifier; [`snippet_features_on`] splits it over ranks) and
+//!   [`score_features`] (the protocols).
 //! - [`bootstrap`]: percentile bootstrap intervals of every protocol's FID and IS over the generated
 //!   sequences, and the bias-corrected FID_inf of Chong and Forsyth (CVPR 2020).
 //! - [`conditional`]: the metrics of action-conditioned generation (Action2Motion, ACM MM 2020;
@@ -72,7 +73,7 @@ pub use error::{MetricsError, Result};
 pub use eval::{
     ConditionalReport, EvalConfig, LabelledSnippets, RandomProjection, Report, SnippetFeatures, SnippetModel,
     class_shares, classes_covered, evaluate, infer_batched, real_stats, score_conditional, score_features,
-    snippet_features,
+    snippet_features, snippet_features_on,
 };
 pub use protocol::{
     Protocol, ProtocolScores, SnippetConfig, back_to_back_snippets, cut_snippets, score_protocol,
