@@ -12,12 +12,14 @@ use csgn_metrics::conditional::{ScriptScoring, Segment, score_script};
 use csgn_metrics::train::{TrainConfig as ClassifierConfig, accuracy};
 use csgn_metrics::{
     Accuracy, DiversityConfig, EvalConfig, LabelledSnippets, Protocol, SnippetConfig, StgcnClassifier,
-    StgcnConfig, real_stats, score_conditional, score_features, snippet_features, train_classifier,
+    StgcnConfig, real_stats, score_conditional, score_features, snippet_features_on, train_classifier,
 };
 use csgn_train::classifier_data::{DataSpec, SplitSettings, classifier_split};
 use csgn_train::progress::Progress;
 use csgn_train::script::ScriptRecord;
 use serde::{Deserialize, Serialize};
+
+use crate::ranks::{self, Ranks};
 
 /// The long help of `csgn classifier train`.
 const CLASSIFIER_TRAIN_HELP: &str = "Train the ST-GCN action classifier that the metrics use (paper section \
@@ -65,6 +67,9 @@ With --script FILE (the <out>.script.json of `csgn sample --script`, which every
 report adds per-segment accuracy (a segment is correct when most snippets wholly inside it, away from \
 --blend-margin frames of each shared boundary, show its action) and the mean joint acceleration within \
 --boundary-window frames of the boundaries against the held-out real clips' (1: as smooth as the data).\n\n\
+Under `mpirun -np K` (a csgn built with the `mpi` feature) the ranks share the inference batches of \
+--batch-size snippets in sequence order and rank 0 alone scores, prints and writes the report and the \
+cache: the same numbers as one process.\n\n\
 Examples:\n\n  csgn eval --classifier runs/classifier.npz --samples samples.npy\n  \
 csgn eval --classifier runs/classifier.npz --samples samples.npy --labels labels.txt\n  \
 csgn eval --classifier runs/classifier.npz --samples scripted.npy --script scripted.script.json --snippet-stride 8\n  \
@@ -268,6 +273,10 @@ pub struct EvalArgs {
     /// Frames between snippet starts (default: the snippet length, back to back).
     #[arg(long, value_name = "S")]
     pub snippet_stride: Option<usize>,
+    /// Snippets per inference batch (memory and speed); under `mpirun -np K` the ranks share the
+    /// batches, so K ranks need at least K batches to all work.
+    #[arg(long, value_name = "B", default_value_t = 256, value_parser = clap::value_parser!(u64).range(1..))]
+    pub batch_size: u64,
     /// Also check that the samples' skeleton (ntu25, mmd46 or a spec file) is the classifier's.
     #[arg(long)]
     pub skeleton: Option<String>,
@@ -300,104 +309,25 @@ pub struct EvalArgs {
     pub boundary_window: usize,
 }
 
-/// Runs `csgn eval`.
+/// Runs `csgn eval`. Under `mpirun -np K` (feature `mpi`) every rank classifies the snippets of a
+/// block of the sequences and rank 0 scores, prints and writes the report (and the real statistics'
+/// cache), the same report as one process.
 pub fn run_eval(args: &EvalArgs) -> Result<()> {
-    let classifier = StgcnClassifier::load(&args.classifier)
-        .with_context(|| format!("cannot load the classifier {}", args.classifier.display()))?;
-    let config = classifier.config().clone();
-    let (samples, note) = csgn_data::stgcn::read_samples(&args.samples, config.snippet_len)?;
-    if let Some(note) = note {
-        eprintln!("csgn eval: {note}");
-    }
-    let shape = samples.shape().to_vec();
-    let wants = format!(
-        "(N, {}, T >= {}, {}) for skeleton {}",
-        config.in_channels,
-        config.snippet_len,
-        classifier.n_joints(),
-        classifier.skeleton_name()
-    );
-    if shape[1] != config.in_channels || shape[3] != classifier.n_joints() {
-        bail!(
-            "{}: samples have shape (N, C, T, V) = {shape:?}, but the classifier {} wants {wants}",
-            args.samples.display(),
-            args.classifier.display()
-        );
-    }
-    if shape[2] < config.snippet_len {
-        bail!(
-            "{}: samples have {} frames (shape {shape:?}), shorter than one {}-frame snippet of the classifier {} ({wants})",
-            args.samples.display(),
-            shape[2],
-            config.snippet_len,
-            args.classifier.display()
-        );
-    }
-    if let Some(name) = &args.skeleton {
-        let skeleton = skeleton_by_name(name)?;
-        classifier.check_skeleton(&skeleton).with_context(|| {
-            format!(
-                "{}: skeleton {name} does not match the classifier {}",
-                args.samples.display(),
-                args.classifier.display()
-            )
-        })?;
-    }
-    let info: Option<ClassifierInfo> =
-        classifier.training().and_then(|record| serde_json::from_value(record.source.clone()).ok());
-    // The labels are checked before any real data is read or scored.
-    let class_names = info.as_ref().map(|i| i.class_names.clone()).unwrap_or_default();
-    let labels = args
-        .labels
-        .as_deref()
-        .map(|path| read_sequence_labels(path, &args.samples, shape[0], config.n_classes, &class_names))
-        .transpose()?
-        .map(|labels| (labels, class_names));
-    let script_segments = args
-        .script
-        .as_deref()
-        .map(|path| read_script_segments(path, shape[2], config.n_classes))
-        .transpose()?;
-    let real_spec = match (&args.real, &info) {
-        (Some(spec), _) => spec.clone(),
-        (None, Some(info)) => info.data.parse().map_err(anyhow::Error::msg)?,
-        (None, None) => bail!(
-            "no real data: give --real SPEC ({} records no data `csgn classifier train` split{})",
-            args.classifier.display(),
-            classifier.training().map_or(String::new(), |t| format!("; it was trained on {}", t.data))
-        ),
-    };
-    let settings = info.as_ref().map_or(SplitSettings { seed: 1, clips: 600, frames: 44 }, |i| i.split);
-    let protocols = Protocol::parse_list(&args.protocol)?;
-    let snippets = SnippetConfig {
-        snippet_len: config.snippet_len,
-        stride: args.snippet_stride.unwrap_or(config.snippet_len),
-    };
-    let cache_dir = args.cache_dir.clone().unwrap_or_else(|| {
-        args.classifier.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf()
-    });
-    let dataset_key = format!(
-        "{real_spec}/held-out/seed-{}/clips-{}/frames-{}/snippets-{}",
-        settings.seed, settings.clips, settings.frames, config.snippet_len
-    );
-    let (real, cached) = cached_real_stats(&cache_dir, &dataset_key, &classifier.fingerprint(), || {
-        let split = classifier_split(&real_spec, &settings, config.snippet_len)
-            .map_err(|e| csgn_metrics::MetricsError::invalid("csgn eval", "real data", format!("{e:#}")))?;
-        let clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
-        let snippets = csgn_metrics::back_to_back_snippets(&clips, config.snippet_len)?;
-        real_stats(&classifier, snippets.view(), 256)
-    })
-    .with_context(|| format!("real statistics of {real_spec}"))?;
-    eprintln!(
-        "csgn eval: {} sequences of {} frames; real statistics of {real_spec} ({} snippets{})",
-        shape[0],
-        shape[2],
-        real.n_samples,
-        if cached { ", cached" } else { "" }
-    );
-    let eval_config = EvalConfig { protocols, snippets, ..EvalConfig::default() };
+    let ranks = Ranks::start()?;
+    let comm = ranks.communicator();
+    let setup = ranks::agree(comm.as_ref(), eval_setup(args, ranks.is_leader()))?;
+    let EvalSetup { classifier, samples, eval_config, leader } = setup;
     let evaluating = || format!("evaluating {}", args.samples.display());
-    let features = snippet_features(&classifier, samples.view(), &eval_config).with_context(evaluating)?;
+    let features = snippet_features_on(comm.as_ref(), &classifier, samples.view(), &eval_config)
+        .with_context(evaluating)?;
+    let Some(LeaderSetup { real, labels, script_segments, real_spec, settings }) = leader else {
+        return Ok(());
+    };
+    if ranks.size() > 1 {
+        eprintln!("csgn eval: the snippets were classified on {} MPI ranks", ranks.size());
+    }
+    let (config, shape, snippets) =
+        (classifier.config().clone(), samples.shape().to_vec(), eval_config.snippets);
     let mut report = score_features(&features, &real, &eval_config).with_context(evaluating)?;
     if let (Some(labels_path), Some((labels, class_names))) = (&args.labels, labels) {
         let reference = real_labelled_snippets(&classifier, &real_spec, &settings)
@@ -442,6 +372,130 @@ pub fn run_eval(args: &EvalArgs) -> Result<()> {
         eprintln!("csgn eval: wrote {}", path.display());
     }
     Ok(())
+}
+
+/// What every rank of `csgn eval` reads: the classifier, the samples and the configuration, and on
+/// rank 0 (`leader`) what only it needs for scoring.
+struct EvalSetup {
+    classifier: StgcnClassifier,
+    samples: ndarray::Array4<f32>,
+    eval_config: EvalConfig,
+    leader: Option<LeaderSetup>,
+}
+
+/// What rank 0 of `csgn eval` reads before the snippets are classified: the real statistics (cached),
+/// the labels and the script's segments, the real data and its split.
+struct LeaderSetup {
+    real: csgn_metrics::FeatureStats,
+    labels: Option<(Vec<usize>, Vec<String>)>,
+    script_segments: Option<Vec<Segment>>,
+    real_spec: DataSpec,
+    settings: SplitSettings,
+}
+
+/// Loads and checks what `csgn eval` scores (every rank), and on the `leader` its labels, script
+/// and the real statistics (computed and cached by the leader alone).
+fn eval_setup(args: &EvalArgs, leader: bool) -> Result<EvalSetup> {
+    let classifier = StgcnClassifier::load(&args.classifier)
+        .with_context(|| format!("cannot load the classifier {}", args.classifier.display()))?;
+    let config = classifier.config().clone();
+    let (samples, note) = csgn_data::stgcn::read_samples(&args.samples, config.snippet_len)?;
+    if let Some(note) = note.filter(|_| leader) {
+        eprintln!("csgn eval: {note}");
+    }
+    let shape = samples.shape().to_vec();
+    let wants = format!(
+        "(N, {}, T >= {}, {}) for skeleton {}",
+        config.in_channels,
+        config.snippet_len,
+        classifier.n_joints(),
+        classifier.skeleton_name()
+    );
+    if shape[1] != config.in_channels || shape[3] != classifier.n_joints() {
+        bail!(
+            "{}: samples have shape (N, C, T, V) = {shape:?}, but the classifier {} wants {wants}",
+            args.samples.display(),
+            args.classifier.display()
+        );
+    }
+    if shape[2] < config.snippet_len {
+        bail!(
+            "{}: samples have {} frames (shape {shape:?}), shorter than one {}-frame snippet of the classifier {} ({wants})",
+            args.samples.display(),
+            shape[2],
+            config.snippet_len,
+            args.classifier.display()
+        );
+    }
+    if let Some(name) = &args.skeleton {
+        let skeleton = skeleton_by_name(name)?;
+        classifier.check_skeleton(&skeleton).with_context(|| {
+            format!(
+                "{}: skeleton {name} does not match the classifier {}",
+                args.samples.display(),
+                args.classifier.display()
+            )
+        })?;
+    }
+    let protocols = Protocol::parse_list(&args.protocol)?;
+    let snippets = SnippetConfig {
+        snippet_len: config.snippet_len,
+        stride: args.snippet_stride.unwrap_or(config.snippet_len),
+    };
+    let batch_size = usize::try_from(args.batch_size).context("--batch-size does not fit in memory")?;
+    let eval_config = EvalConfig { protocols, snippets, batch_size, ..EvalConfig::default() };
+    if !leader {
+        return Ok(EvalSetup { classifier, samples, eval_config, leader: None });
+    }
+    let info: Option<ClassifierInfo> =
+        classifier.training().and_then(|record| serde_json::from_value(record.source.clone()).ok());
+    // The labels are checked before any real data is read or scored.
+    let class_names = info.as_ref().map(|i| i.class_names.clone()).unwrap_or_default();
+    let labels = args
+        .labels
+        .as_deref()
+        .map(|path| read_sequence_labels(path, &args.samples, shape[0], config.n_classes, &class_names))
+        .transpose()?
+        .map(|labels| (labels, class_names));
+    let script_segments = args
+        .script
+        .as_deref()
+        .map(|path| read_script_segments(path, shape[2], config.n_classes))
+        .transpose()?;
+    let real_spec = match (&args.real, &info) {
+        (Some(spec), _) => spec.clone(),
+        (None, Some(info)) => info.data.parse().map_err(anyhow::Error::msg)?,
+        (None, None) => bail!(
+            "no real data: give --real SPEC ({} records no data `csgn classifier train` split{})",
+            args.classifier.display(),
+            classifier.training().map_or(String::new(), |t| format!("; it was trained on {}", t.data))
+        ),
+    };
+    let settings = info.as_ref().map_or(SplitSettings { seed: 1, clips: 600, frames: 44 }, |i| i.split);
+    let cache_dir = args.cache_dir.clone().unwrap_or_else(|| {
+        args.classifier.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf()
+    });
+    let dataset_key = format!(
+        "{real_spec}/held-out/seed-{}/clips-{}/frames-{}/snippets-{}",
+        settings.seed, settings.clips, settings.frames, config.snippet_len
+    );
+    let (real, cached) = cached_real_stats(&cache_dir, &dataset_key, &classifier.fingerprint(), || {
+        let split = classifier_split(&real_spec, &settings, config.snippet_len)
+            .map_err(|e| csgn_metrics::MetricsError::invalid("csgn eval", "real data", format!("{e:#}")))?;
+        let clips: Vec<_> = split.held_out.clips.iter().map(|clip| clip.view()).collect();
+        let snippets = csgn_metrics::back_to_back_snippets(&clips, config.snippet_len)?;
+        real_stats(&classifier, snippets.view(), 256)
+    })
+    .with_context(|| format!("real statistics of {real_spec}"))?;
+    eprintln!(
+        "csgn eval: {} sequences of {} frames; real statistics of {real_spec} ({} snippets{})",
+        shape[0],
+        shape[2],
+        real.n_samples,
+        if cached { ", cached" } else { "" }
+    );
+    let leader = LeaderSetup { real, labels, script_segments, real_spec, settings };
+    Ok(EvalSetup { classifier, samples, eval_config, leader: Some(leader) })
 }
 
 /// The segments of a `csgn sample --script` record (`{"segments": [{"label", "start", "frames"}]}`),

@@ -10,6 +10,8 @@ use csgn_train::generate::{DEFAULT_EDGE_MARGIN, Model, Request, read_sequence_np
 use csgn_train::script::{Script, ScriptRecord};
 use ndarray::Array3;
 
+use crate::ranks::Ranks;
+
 /// Where a given sequence comes from.
 #[derive(Debug, Args)]
 pub struct SequenceInput {
@@ -238,9 +240,20 @@ pub struct InterpolateArgs {
 }
 
 fn load_model(run_dir: &Path, checkpoint: Option<&Path>, margin: Option<&EdgeMarginArg>) -> Result<Model> {
+    load_model_quietly(run_dir, checkpoint, margin, false)
+}
+
+/// [`load_model`], without the warnings about skipped checkpoints when `quiet` (the ranks other
+/// than 0 of a split run).
+fn load_model_quietly(
+    run_dir: &Path,
+    checkpoint: Option<&Path>,
+    margin: Option<&EdgeMarginArg>,
+    quiet: bool,
+) -> Result<Model> {
     let model = Model::load(run_dir, checkpoint)
         .with_context(|| format!("cannot load the trained model of {}", run_dir.display()))?;
-    for (path, reason) in model.skipped_checkpoints() {
+    for (path, reason) in model.skipped_checkpoints().iter().filter(|_| !quiet) {
         eprintln!("warning: skipped the unreadable checkpoint {}: {reason}", path.display());
     }
     Ok(match margin {
@@ -249,23 +262,39 @@ fn load_model(run_dir: &Path, checkpoint: Option<&Path>, margin: Option<&EdgeMar
     })
 }
 
-/// Runs `csgn sample`.
+/// Runs `csgn sample`. Under `mpirun -np K` (feature `mpi`) every rank generates a block of the
+/// sequences and rank 0 writes the files, the same bytes as one process.
 pub fn run_sample(args: &SampleArgs) -> Result<()> {
     if csgn_train::baselines::is_baseline_run(&args.run_dir) {
+        crate::train::baselines_on_one_rank("sample")?;
         return run_sample_baseline(args);
     }
-    let model = load_model(&args.run_dir, args.checkpoint.as_deref(), Some(&args.margin))?;
+    let ranks = Ranks::start()?;
+    let leader = ranks.is_leader();
+    let model = load_model_quietly(&args.run_dir, args.checkpoint.as_deref(), Some(&args.margin), !leader)?;
     if args.frames == 0 || args.n == 0 {
         bail!("--n and --frames must be at least 1");
     }
     let request = sample_request(&model, args)?;
-    let bar = csgn_train::progress::Progress::new("csgn sample", "sequences", args.n as u64, true);
-    model.sample_requested_to_npy(&args.out, args.n, args.frames, args.seed, &request, |done| {
-        bar.set_position(done as u64)
-    })?;
+    let bar = csgn_train::progress::Progress::new("csgn sample", "sequences", args.n as u64, leader);
+    let comm = ranks.communicator();
+    model.sample_requested_to_npy_on(
+        comm.as_ref(),
+        &args.out,
+        args.n,
+        args.frames,
+        args.seed,
+        &request,
+        |done| bar.set_position(done as u64),
+    )?;
     bar.finish();
+    if !leader {
+        return Ok(());
+    }
     let frames = request.frames(args.frames);
-    eprintln!("csgn sample: wrote {} sequences of {frames} frames to {}", args.n, args.out.display());
+    let split =
+        if ranks.size() > 1 { format!(" (split over {} MPI ranks)", ranks.size()) } else { String::new() };
+    eprintln!("csgn sample: wrote {} sequences of {frames} frames to {}{split}", args.n, args.out.display());
     if let Some(labels) = model.requested_labels(args.n, &request) {
         let path = args.out.with_extension("labels.txt");
         let text: String = labels.iter().map(|&l| format!("{}\n", model.classes()[l])).collect();

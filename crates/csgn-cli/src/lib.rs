@@ -131,9 +131,10 @@ impl Command {
         }
     }
 
-    /// Whether the command splits its work over MPI ranks (`mpirun -np K csgn ...`).
+    /// Whether the command splits its work over MPI ranks (`mpirun -np K csgn ...`): training's
+    /// batches, the sequences of `csgn sample` and the snippets of `csgn eval`.
     pub fn splits_over_ranks(&self) -> bool {
-        matches!(self, Command::Train(_) | Command::Resume(_))
+        matches!(self, Command::Train(_) | Command::Resume(_) | Command::Sample(_) | Command::Eval(_))
     }
 }
 
@@ -203,5 +204,19 @@ mod tests {
         let io = std::io::Error::other("disk full\nretry");
         let line = error_line(&anyhow::Error::new(io).context("writing x.npy"));
         assert_eq!(line, "writing x.npy: disk full retry");
+    }
+
+    #[test]
+    fn training_sampling_and_evaluation_split_over_ranks_and_nothing_else() {
+        use clap::Parser;
+        let splits =
+            |args: &[&str]| crate::Cli::try_parse_from(args).expect("parses").command.splits_over_ranks();
+        assert!(splits(&["csgn", "train", "--config", "c.toml"]));
+        assert!(splits(&["csgn", "resume", "runs/r"]));
+        assert!(splits(&["csgn", "sample", "runs/r", "--out", "s.npy"]));
+        assert!(splits(&["csgn", "eval", "--classifier", "c.npz", "--samples", "s.npy"]));
+        assert!(!splits(&["csgn", "params"]));
+        assert!(!splits(&["csgn", "predict", "runs/r", "--synthetic-clip", "0", "--out", "p.npy"]));
+        assert!(!splits(&["csgn", "render", "--input", "s.npy", "--out", "s.gif"]));
     }
 }

@@ -4,10 +4,11 @@
 //! A launcher announces its ranks in the environment ([`launched_ranks`]). A binary built without
 //! `mpi` that finds itself one of several ranks refuses to run ([`refuse_unsupported_ranks`]), since
 //! its K copies would otherwise each train the same run alone and write the same folder; so does any
-//! command other than `csgn train` and `csgn resume`.
+//! command other than `csgn train`, `csgn resume`, `csgn sample` and `csgn eval` (the commands that
+//! split their work: batches of training, sequences of sampling and evaluation).
 
-use anyhow::Result;
-use csgn_nn::{Communicator, SingleProcess};
+use anyhow::{Result, anyhow};
+use csgn_nn::{Collective, Communicator, SingleProcess};
 
 /// Environment variables in which MPI launchers give the number of ranks: Open MPI, MPICH / Intel MPI
 /// / Slurm's PMI, MVAPICH2.
@@ -48,10 +49,26 @@ pub fn refuse_unsupported_ranks(
     }
     (!splits_over_ranks).then(|| {
         format!(
-            "{command} runs on one process; of the commands only `csgn train` and `csgn resume` split their work \
-             over MPI ranks, so start it without mpirun (it was started as one of {ranks} ranks, {variable})"
+            "{command} runs on one process; of the commands only `csgn train`, `csgn resume`, `csgn sample` and \
+             `csgn eval` split their work over MPI ranks, so start it without mpirun (it was started as one of {ranks} ranks, {variable})"
         )
     })
+}
+
+/// `result` on this rank if every rank of `comm` succeeded; otherwise this rank's error, or, on a
+/// rank that succeeded, an error naming the ranks that failed (csgn-train's `parallel::agree` for
+/// the binary's own steps). Every rank calls it at the same point, before the next collective.
+pub fn agree<T>(comm: &dyn Collective, result: Result<T>) -> Result<T> {
+    let failed = comm.failed_ranks(result.is_err());
+    match result {
+        Ok(_) if !failed.is_empty() => Err(anyhow!(
+            "rank(s) {} of {} failed (their error is on their standard error); rank {} stops too",
+            failed.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "),
+            comm.size(),
+            comm.rank()
+        )),
+        result => result,
+    }
 }
 
 /// The ranks of this process's run: MPI's world under a launcher with the `mpi` feature (MPI is
@@ -77,7 +94,7 @@ impl Ranks {
         })
     }
 
-    /// The communicator of the trainers.
+    /// The communicator of the commands that split their work (training, sampling, evaluation).
     pub fn communicator(&self) -> Communicator {
         std::sync::Arc::clone(&self.comm)
     }
@@ -210,6 +227,7 @@ mod tests {
         assert!(refuse_unsupported_ranks(Some(&two), true, true, "csgn train").is_none());
         let other = refuse_unsupported_ranks(Some(&two), false, true, "csgn render").expect("refused");
         assert!(other.contains("csgn render runs on one process"), "{other}");
+        assert!(other.contains("`csgn sample` and `csgn eval` split their work"), "{other}");
         assert!(refuse_unsupported_ranks(Some(&one), false, false, "csgn render").is_none());
         assert!(refuse_unsupported_ranks(None, false, false, "csgn render").is_none());
     }

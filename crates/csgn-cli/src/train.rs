@@ -132,11 +132,12 @@ fn rank_note(ranks: &Ranks) -> String {
     if ranks.size() > 1 { format!("; batches split over {} MPI ranks", ranks.size()) } else { String::new() }
 }
 
-/// Refuses a baseline under several MPI ranks: only CSGN's trainer splits its batches.
-fn baselines_on_one_rank() -> Result<()> {
+/// Refuses a baseline under several MPI ranks: only CSGN's trainer and sampler split their work;
+/// `what` is what the baselines do (`train`, `sample`).
+pub(crate) fn baselines_on_one_rank(what: &str) -> Result<()> {
     if let Some((n, variable)) = launched_ranks(|name| std::env::var(name).ok()).filter(|(n, _)| *n > 1) {
         bail!(
-            "the Table 2 baselines train on one process, but this one was started as one of {n} ranks \
+            "the Table 2 baselines {what} on one process, but this one was started as one of {n} ranks \
              ({variable}); start it without mpirun"
         );
     }
@@ -145,7 +146,7 @@ fn baselines_on_one_rank() -> Result<()> {
 
 /// Runs `csgn train --model erd|aclstm|hpgan|two-stage`.
 fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
-    baselines_on_one_rank()?;
+    baselines_on_one_rank("train")?;
     let kind: BaselineKind = model.parse()?;
     if args.print_example_config {
         print!("{}", BaselineConfig::example(kind, &args.preset)?);
@@ -197,7 +198,7 @@ fn run_train_baseline(args: &TrainArgs, model: &str) -> Result<()> {
 /// Runs `csgn resume`.
 pub fn run_resume(args: &ResumeArgs) -> Result<()> {
     if is_baseline_run(&args.run_dir) {
-        baselines_on_one_rank()?;
+        baselines_on_one_rank("train")?;
         let mut trainer = BaselineTrainer::resume(&args.run_dir)
             .with_context(|| format!("cannot resume the baseline run in {}", args.run_dir.display()))?;
         report_resume(trainer.resume_report());

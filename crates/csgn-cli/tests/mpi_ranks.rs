@@ -1,7 +1,8 @@
 //! `csgn` under an MPI launcher. Without the `mpi` feature (the default build these tests run on) a
 //! process that is one of several ranks refuses to start. With it, `mpirun -np 2 csgn train` trains
-//! the one-rank parameters within a tolerance and runs resume across rank counts: that test is
-//! ignored by default, since it needs Open MPI and a binary built with `--features mpi`; CI runs it
+//! the one-rank parameters within a tolerance and runs resume across rank counts, and `mpirun -np 2`
+//! `csgn sample` and `csgn eval` write the one-rank files and report: those tests are ignored by
+//! default, since it needs Open MPI and a binary built with `--features mpi`; CI runs it
 //! (`.ci/run`):
 //!
 //! ```text
@@ -48,6 +49,15 @@ fn mpi_binary() -> PathBuf {
     };
     std::fs::canonicalize(&path)
         .unwrap_or_else(|e| panic!("CSGN_MPI_BIN={}: {e}", PathBuf::from(&path).display()))
+}
+
+/// Runs the default-build `csgn` (no MPI) with `args` in `dir`.
+fn csgn_in(dir: &Path, args: &[&str]) -> Result<()> {
+    let out = Command::new(env!("CARGO_BIN_EXE_csgn")).args(args).current_dir(dir).output()?;
+    if !out.status.success() {
+        bail!("{args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    Ok(())
 }
 
 /// Runs the MPI-built `csgn` with `args` in `dir`: directly for one rank, under
@@ -171,5 +181,93 @@ fn mpirun_two_ranks_train_and_resume_as_one_rank_does() -> Result<()> {
     // Commands that do not split their work refuse several ranks.
     let refused = run_ranks(2, &dir("one"), &["params"]).expect_err("params refuses 2 ranks").to_string();
     assert!(refused.contains("csgn params runs on one process"), "{refused}");
+    Ok(())
+}
+
+#[test]
+#[ignore = "needs Open MPI and CSGN_MPI_BIN, a csgn built with --features mpi (CI runs it)"]
+fn mpirun_two_ranks_sample_and_evaluate_as_one_rank_does() -> Result<()> {
+    let tmp = TempDir::new("mpi-sample-eval");
+    let dir = tmp.0.as_path();
+    let mut config = tiny_config(Path::new("runs"), "run");
+    config.data.source = csgn_train::data::DataSource::Synthetic { n_clips: 8, seed: 7, noise: false };
+    config.training.batch_size = 4;
+    config.training.steps = 1;
+    std::fs::write(dir.join("tiny.toml"), config.to_toml_string())?;
+    run_ranks(1, dir, &["train", "--config", "tiny.toml", "--no-progress"])?;
+
+    // Seven sequences: blocks of 3 and 4.
+    let sample =
+        |out: &str| ["sample", "runs/run", "--n", "7", "--frames", "96", "--seed", "3", "--out", out];
+    run_ranks(1, dir, &sample("one.npy"))?;
+    let said = run_ranks(2, dir, &sample("two.npy"))?;
+    assert!(said.contains("split over 2 MPI ranks"), "{said}");
+    assert_eq!(said.matches("csgn sample: wrote").count(), 1, "rank 0 alone reports: {said}");
+    let (one, two) = (std::fs::read(dir.join("one.npy"))?, std::fs::read(dir.join("two.npy"))?);
+    assert!(one.len() > 7 * 3 * 96 * 25 * 4, "{} bytes", one.len());
+    assert!(one == two, "mpirun -np 2 csgn sample wrote other bytes than one rank");
+
+    // A small classifier from the optimised default build (its features vary little: the FIDs are
+    // about 1e-6, but every digit depends on every feature); the evaluation on the MPI build, in
+    // batches of 8 snippets (35 snippets: 5 batches, 2 and 3 per rank), each run with its own cache.
+    csgn_in(
+        dir,
+        &[
+            "classifier",
+            "train",
+            "--data",
+            "synthetic",
+            "--preset",
+            "tiny",
+            "--clips",
+            "48",
+            "--frames",
+            "40",
+            "--epochs",
+            "2",
+            "--batch-size",
+            "8",
+            "--seed",
+            "3",
+            "--out",
+            "classifier.npz",
+            "--no-progress",
+        ],
+    )?;
+    let eval = |json: &'static str, cache: &'static str| {
+        [
+            "eval",
+            "--classifier",
+            "classifier.npz",
+            "--samples",
+            "one.npy",
+            "--snippet-stride",
+            "16",
+            "--batch-size",
+            "8",
+            "--json",
+            json,
+            "--cache-dir",
+            cache,
+        ]
+    };
+    run_ranks(1, dir, &eval("one.json", "cache-one"))?;
+    let said = run_ranks(2, dir, &eval("two.json", "cache-two"))?;
+    assert!(said.contains("classified on 2 MPI ranks"), "{said}");
+    assert_eq!(said.matches("csgn eval: wrote").count(), 1, "rank 0 alone writes: {said}");
+    let report = |name: &str| -> Result<serde_json::Value> {
+        Ok(serde_json::from_str(&std::fs::read_to_string(dir.join(name))?)?)
+    };
+    let (one, two) = (report("one.json")?, report("two.json")?);
+    assert_eq!(one["n_sequences"], 7);
+    assert!(one["scores"][0]["fid"].as_f64().is_some_and(|fid| fid.is_finite() && fid > 0.0), "{one}");
+    assert_eq!(one, two, "mpirun -np 2 csgn eval reported other numbers than one rank");
+    // Rank 0 alone wrote the real statistics: one file, no temporaries.
+    let cached: Vec<_> = std::fs::read_dir(dir.join("cache-two"))?.collect::<std::io::Result<_>>()?;
+    assert_eq!(cached.len(), 1, "{cached:?}");
+    assert_eq!(std::fs::read(cached[0].path())?, {
+        let first = std::fs::read_dir(dir.join("cache-one"))?.next().context("a cache file")??;
+        std::fs::read(first.path())?
+    });
     Ok(())
 }
