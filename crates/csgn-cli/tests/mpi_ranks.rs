@@ -198,7 +198,7 @@ fn mpirun_two_ranks_sample_and_evaluate_as_one_rank_does() -> Result<()> {
 
     // Seven sequences: blocks of 3 and 4.
     let sample =
-        |out: &str| ["sample", "runs/run", "--n", "7", "--frames", "96", "--seed", "3", "--out", out];
+        |out: &'static str| ["sample", "runs/run", "--n", "7", "--frames", "96", "--seed", "3", "--out", out];
     run_ranks(1, dir, &sample("one.npy"))?;
     let said = run_ranks(2, dir, &sample("two.npy"))?;
     assert!(said.contains("split over 2 MPI ranks"), "{said}");

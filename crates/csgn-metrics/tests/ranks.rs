@@ -8,7 +8,7 @@ use csgn_metrics::{
     snippet_features_on,
 };
 use csgn_nn::ThreadGroup;
-use ndarray::{Array4, ArrayView4};
+use ndarray::{Array4, ArrayView4, Axis};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -52,6 +52,8 @@ fn split_features_are_bitwise_those_of_one_process() {
             ..EvalConfig::default()
         };
         let one = snippet_features(&classifier, view, &config).unwrap();
+        // The features tell the sequences apart, so that an exchanged block would show.
+        assert_ne!(one.features.index_axis(Axis(0), 0), one.features.index_axis(Axis(0), 6));
         for size in 1..=4 {
             let split = on_ranks(size, |comm| snippet_features_on(comm, &classifier, view, &config).unwrap());
             for (rank, features) in split.iter().enumerate() {
