@@ -23,17 +23,19 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Task {
-    /// Reproduce the paper's Tables 2, 3 and 4 end to end.
+    /// Reproduce the paper's Tables 2, 3 and 4 and the conditional table end to end.
     #[command(
-        long_about = "Reproduce the paper's Tables 2, 3 and 4 end to end: train the ST-GCN evaluation \
+        long_about = "Reproduce the paper's Tables 2, 3 and 4 and the conditional table (not in the paper) end \
+to end: train the ST-GCN evaluation \
 classifier on data no generator sees, train every generator configuration the tables need (Table 2: CSGN, \
-plus the baselines once csgn-train has them; Table 3: the length-scale rows; Table 4: the six designs), \
+plus the baselines; Table 3: the length-scale rows; Table 4: the six designs; the conditional table: \
+action-conditioned CSGNs), \
 generate N long sequences from each, score the short, mean-ensemble and mean-time FID and IS, and write \
 REPORT.md, the tables as CSV and JSON, and the figures into OUT.\n\n\
 Every run is cached in OUT/runs/<name>-<hash of its configuration>: running the command again skips \
 finished work and resumes unfinished training from its last checkpoint.\n\n\
 Scales: `quick` (a smoke run on a reduced table set, a few minutes), `default` (the tiny preset trained \
-for the learning-curve study's budget: about 4 hours for all three tables on 2 cores; --dry-run prints \
+for the learning-curve studies' budgets: about 4 hours for the paper's three tables and 2 more for the conditional table on 2 cores; --dry-run prints \
 the estimate for this machine), `paper` (the paper's model size, epochs and N = M = 1000; prints its estimated duration \
 and needs --yes).\n\n\
 Examples:\n\n  cargo xtask reproduce\n  cargo xtask reproduce --scale quick --table 2\n  \
@@ -131,8 +133,9 @@ fn fuzz(args: FuzzArgs) -> Result<()> {
 
 #[derive(Debug, clap::Args)]
 struct ReproduceArgs {
-    /// The tables, comma-separated.
-    #[arg(long, default_value = "2,3,4", value_name = "LIST")]
+    /// The tables, comma-separated: 2, 3, 4 (the paper's) and `conditional` (the action-conditioned
+    /// table).
+    #[arg(long, default_value = "2,3,4,conditional", value_name = "LIST")]
     table: String,
     /// `synthetic`, `ntu:PATH` (raw .skeleton folder or ST-GCN's xsub files), `bvh:DIR` or `mmd:DIR`
     /// (a folder `csgn data convert-mmd` wrote).

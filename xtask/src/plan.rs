@@ -652,8 +652,8 @@ impl Plan {
                     }
                 }
                 TableId::Conditional => {
-                    // Both critics and conditional batch norm: the table measures which to use; the
-                    // quick scale, a smoke test, trains the first design only.
+                    // Both critics, conditional batch norm and the longer budget: the table measures
+                    // which to use; the quick scale, a smoke test, trains the first design only.
                     for design in crate::conditional::DESIGNS {
                         if quick && design != crate::conditional::DESIGNS[0] {
                             continue;
