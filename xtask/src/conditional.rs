@@ -99,34 +99,40 @@ impl ConditionalDesign {
     }
 }
 
+/// The row label and run slug of the critic and batch norm of `design`.
+fn base_names(design: ConditionalDesign) -> (&'static str, &'static str) {
+    match (design.critic, design.label_norm) {
+        (CriticConditioning::Projection, false) => ("CSGN, projection critic", "csgn-conditional-projection"),
+        (CriticConditioning::Auxiliary, false) => {
+            ("CSGN, auxiliary classifier", "csgn-conditional-auxiliary")
+        }
+        (CriticConditioning::Projection, true) => {
+            ("CSGN, projection critic, conditional BN", "csgn-conditional-projection-cbn")
+        }
+        (CriticConditioning::Auxiliary, true) => {
+            ("CSGN, auxiliary classifier, conditional BN", "csgn-conditional-auxiliary-cbn")
+        }
+    }
+}
+
 /// The row label of a conditional CSGN of `design`.
 pub fn row_label(design: ConditionalDesign) -> String {
-    let mut label = match (design.critic, design.label_norm) {
-        (CriticConditioning::Projection, false) => "CSGN, projection critic",
-        (CriticConditioning::Auxiliary, false) => "CSGN, auxiliary classifier",
-        (CriticConditioning::Projection, true) => "CSGN, projection critic, conditional BN",
-        (CriticConditioning::Auxiliary, true) => "CSGN, auxiliary classifier, conditional BN",
-    }
-    .to_string();
+    let label = base_names(design).0;
     if design.trains_longer() {
-        label.push_str(&format!(", {}x windows, {}x steps", design.data_factor, design.step_factor));
+        format!("{label}, {}x windows, {}x steps", design.data_factor, design.step_factor)
+    } else {
+        label.to_string()
     }
-    label
 }
 
 /// The run slug of a conditional CSGN of `design`.
 pub fn slug(design: ConditionalDesign) -> String {
-    let mut slug = match (design.critic, design.label_norm) {
-        (CriticConditioning::Projection, false) => "csgn-conditional-projection",
-        (CriticConditioning::Auxiliary, false) => "csgn-conditional-auxiliary",
-        (CriticConditioning::Projection, true) => "csgn-conditional-projection-cbn",
-        (CriticConditioning::Auxiliary, true) => "csgn-conditional-auxiliary-cbn",
-    }
-    .to_string();
+    let slug = base_names(design).1;
     if design.trains_longer() {
-        slug.push_str(&format!("-data{}x-steps{}x", design.data_factor, design.step_factor));
+        format!("{slug}-data{}x-steps{}x", design.data_factor, design.step_factor)
+    } else {
+        slug.to_string()
     }
-    slug
 }
 
 /// The label of the real reference row.
@@ -841,11 +847,11 @@ pub fn choose(table: &TableResult) -> Vec<String> {
     let Some(first) = find(DESIGNS[0]) else { return Vec::new() };
     DESIGNS[1..]
         .iter()
-        .filter_map(|&design| find(design))
-        .map(|other| {
-            let what = if other.label.contains("windows") {
+        .filter_map(|&design| find(design).map(|row| (design, row)))
+        .map(|(design, other)| {
+            let what = if design.trains_longer() {
                 "budget"
-            } else if other.label.ends_with("conditional BN") {
+            } else if design.label_norm {
                 "conditional batch norm"
             } else {
                 "critic"

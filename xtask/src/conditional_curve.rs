@@ -13,7 +13,6 @@
 
 use std::fmt::Write as _;
 use std::fs;
-use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use csgn_train::config::TrainConfig;
@@ -27,8 +26,9 @@ use crate::dataset;
 use crate::options::{DatasetArg, Scale};
 use crate::plan::{RunSpec, ScaleSettings};
 use crate::progress::Progress;
+use crate::report::{CONDITIONAL_COLUMNS, Cell};
 use crate::runs::{read_log, write_atomic};
-use crate::study::{Milestone, STUDY_STEPS, budget_at, read_json, train_to_milestone};
+use crate::study::{Milestone, STUDY_STEPS, StudyOptions, budget_at, read_json, train_to_milestone};
 
 /// A conditional training recipe: a design of the conditional table and a change to its
 /// configuration.
@@ -97,21 +97,7 @@ pub fn conditional_recipe(name: &str) -> Result<ConditionalRecipe> {
 }
 
 /// What `cargo xtask learning-curve --conditional` is asked to do.
-#[derive(Debug, Clone)]
-pub struct ConditionalStudyOptions {
-    /// The recipes, in order.
-    pub recipes: Vec<ConditionalRecipe>,
-    /// Generator steps at which each recipe is evaluated (ascending).
-    pub milestones: Vec<u64>,
-    /// The output folder (a `reproduce` output folder shares its data and classifier).
-    pub out: PathBuf,
-    /// The master seed (data, classifier, initialisation), as `reproduce --seed`.
-    pub seed: u64,
-    /// Draw the progress display.
-    pub progress: bool,
-    /// Train missing milestones (`false`: report the milestones evaluated or checkpointed already).
-    pub train: bool,
-}
+pub type ConditionalStudyOptions = StudyOptions<ConditionalRecipe>;
 
 /// One evaluated milestone of one conditional recipe.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -219,9 +205,9 @@ pub fn conditional_learning_curve(options: &ConditionalStudyOptions) -> Result<V
             let cells = conditional::model_cells(&point.evaluation);
             progress.println(&format!(
                 "[learning-curve] {label}: top-1 {} %, per-segment {} %, FID short {}",
-                cells[0].text_with(1),
-                cells[6].text_with(1),
-                cells[4].text_with(2)
+                cell_text(&cells, "Top-1 (%)", 1),
+                cell_text(&cells, "Per-segment accuracy (%)", 1),
+                cell_text(&cells, "FID Short", 2)
             ));
             points.push(point);
         }
@@ -231,15 +217,24 @@ pub fn conditional_learning_curve(options: &ConditionalStudyOptions) -> Result<V
     Ok(points)
 }
 
-/// The columns of the study's table, from [`conditional::model_cells`]: (header, cell index,
-/// decimals).
-const COLUMNS: [(&str, usize, usize); 5] = [
-    ("top-1 %", 0, 1),
-    ("per-segment %", 6, 1),
-    ("diversity", 2, 2),
-    ("FID short", 4, 2),
-    ("boundary accel.", 7, 2),
+/// The columns of the study's table, from the cells of [`conditional::model_cells`]: (header, the
+/// conditional table's column, decimals).
+const COLUMNS: [(&str, &str, usize); 5] = [
+    ("top-1 %", "Top-1 (%)", 1),
+    ("per-segment %", "Per-segment accuracy (%)", 1),
+    ("diversity", "Diversity", 2),
+    ("FID short", "FID Short", 2),
+    ("boundary accel.", "Boundary / real acceleration", 2),
 ];
+
+/// The text of the conditional table's column `column` in a row's `cells`.
+fn cell_text(cells: &[Cell], column: &str, decimals: usize) -> String {
+    CONDITIONAL_COLUMNS
+        .iter()
+        .position(|c| *c == column)
+        .and_then(|i| cells.get(i))
+        .map_or_else(|| "?".to_string(), |cell| cell.text_with(decimals))
+}
 
 /// The study's report: one row per milestone, the real reference first.
 pub fn markdown(points: &[ConditionalPoint], options: &ConditionalStudyOptions) -> String {
@@ -268,12 +263,12 @@ pub fn markdown(points: &[ConditionalPoint], options: &ConditionalStudyOptions) 
     let _ = writeln!(out, "|---|---:|---:|{}---:|---:|", "---:|".repeat(COLUMNS.len()));
     if let Some(first) = points.first() {
         let real = conditional::real_cells(&first.evaluation);
-        let cells: Vec<String> = COLUMNS.iter().map(|&(_, i, d)| real[i].text_with(d)).collect();
+        let cells: Vec<String> = COLUMNS.iter().map(|&(_, c, d)| cell_text(&real, c, d)).collect();
         let _ = writeln!(out, "| held-out real | | | {} | | |", cells.join(" | "));
     }
     for point in points {
         let cells = conditional::model_cells(&point.evaluation);
-        let text: Vec<String> = COLUMNS.iter().map(|&(_, i, d)| cells[i].text_with(d)).collect();
+        let text: Vec<String> = COLUMNS.iter().map(|&(_, c, d)| cell_text(&cells, c, d)).collect();
         let shares = &point.evaluation.class_shares;
         let made = csgn_metrics::classes_covered(shares);
         let _ = writeln!(

@@ -195,42 +195,42 @@ struct LearningCurveArgs {
 }
 
 fn learning_curve(args: LearningCurveArgs) -> Result<()> {
+    use xtask::conditional_curve::{CONDITIONAL_RECIPES, conditional_recipe};
     let milestones = parse_milestones(&args.milestones)?;
-    if args.conditional {
-        use xtask::conditional_curve::{CONDITIONAL_RECIPES, ConditionalStudyOptions, conditional_recipe};
-        let recipes = match &args.recipe {
-            Some(list) => {
-                list.split(',').map(|n| conditional_recipe(n.trim())).collect::<Result<Vec<_>>>()?
-            }
-            None => CONDITIONAL_RECIPES.to_vec(),
-        };
-        let options = ConditionalStudyOptions {
+    // A generic function, not a closure: the two kinds of recipe give two option types.
+    fn with<R>(
+        args: &LearningCurveArgs,
+        milestones: &[u64],
+        recipes: Vec<R>,
+    ) -> xtask::study::StudyOptions<R> {
+        xtask::study::StudyOptions {
             recipes,
-            milestones,
-            out: args.out,
+            milestones: milestones.to_vec(),
+            out: args.out.clone(),
             seed: args.seed,
             progress: !args.no_progress,
             train: !args.report_only,
-        };
-        xtask::conditional_curve::conditional_learning_curve(&options)?;
-        eprintln!("learning-curve: wrote {}", options.out.join("CONDITIONAL-LEARNING.md").display());
-        return Ok(());
+        }
     }
-    let recipes = match &args.recipe {
-        Some(list) => list.split(',').map(|n| xtask::study::recipe(n.trim())).collect::<Result<Vec<_>>>()?,
-        None => xtask::study::RECIPES.to_vec(),
+    let written = if args.conditional {
+        let recipes = parse_recipes(args.recipe.as_deref(), conditional_recipe, &CONDITIONAL_RECIPES)?;
+        xtask::conditional_curve::conditional_learning_curve(&with(&args, &milestones, recipes))?;
+        "CONDITIONAL-LEARNING.md"
+    } else {
+        let recipes = parse_recipes(args.recipe.as_deref(), xtask::study::recipe, &xtask::study::RECIPES)?;
+        xtask::study::learning_curve(&with(&args, &milestones, recipes))?;
+        "LEARNING.md"
     };
-    let options = xtask::study::StudyOptions {
-        recipes,
-        milestones,
-        out: args.out,
-        seed: args.seed,
-        progress: !args.no_progress,
-        train: !args.report_only,
-    };
-    xtask::study::learning_curve(&options)?;
-    eprintln!("learning-curve: wrote {}", options.out.join("LEARNING.md").display());
+    eprintln!("learning-curve: wrote {}", args.out.join(written).display());
     Ok(())
+}
+
+/// The recipes of `--recipe LIST` (each looked up by `find`), or `all` without it.
+fn parse_recipes<R: Copy>(list: Option<&str>, find: fn(&str) -> Result<R>, all: &[R]) -> Result<Vec<R>> {
+    match list {
+        Some(list) => list.split(',').map(|n| find(n.trim())).collect(),
+        None => Ok(all.to_vec()),
+    }
 }
 
 /// The step counts of `--milestones`.

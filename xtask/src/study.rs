@@ -358,11 +358,12 @@ pub fn recipe(name: &str) -> Result<Recipe> {
     })
 }
 
-/// What `cargo xtask learning-curve` is asked to do.
+/// What `cargo xtask learning-curve` is asked to do (`R`: the kind of recipe, unconditional or
+/// [`crate::conditional_curve::ConditionalRecipe`]).
 #[derive(Debug, Clone)]
-pub struct StudyOptions {
+pub struct StudyOptions<R = Recipe> {
     /// The recipes, in order.
-    pub recipes: Vec<Recipe>,
+    pub recipes: Vec<R>,
     /// Generator steps at which each recipe is evaluated (ascending).
     pub milestones: Vec<u64>,
     /// The output folder.

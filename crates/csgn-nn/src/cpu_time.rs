@@ -12,25 +12,27 @@
 /// }
 /// ```
 pub fn process_cpu_seconds() -> Option<f64> {
+    // utime and stime are fields 14 and 15 of proc(5).
+    stat_seconds(14)
+}
+
+/// The sum of fields `field` and `field + 1` (1-based, as proc(5) numbers them) of
+/// `/proc/self/stat`, clock ticks of 1/100 s, in seconds.
+fn stat_seconds(field: usize) -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the command name, which is in parentheses and may hold spaces; utime and stime
-    // are fields 14 and 15 of proc(5), in clock ticks of 1/100 s.
+    // The fields after the command name (field 2, in parentheses, may hold spaces) start at field 3.
     let rest = stat.get(stat.rfind(')')? + 2..)?;
     let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
+    let at = |f: usize| fields.get(f - 3)?.parse::<f64>().ok();
+    Some((at(field)? + at(field + 1)?) / 100.0)
 }
 
 /// CPU time (user + system) in seconds of this process's children that have ended and been waited
 /// for, and of their own waited-for descendants (the ranks an `mpirun` child started), from
 /// `/proc/self/stat` (Linux; `None` elsewhere or if the file cannot be read).
 pub fn children_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     // cutime and cstime are fields 16 and 17 of proc(5).
-    let rest = stat.get(stat.rfind(')')? + 2..)?;
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = fields.get(13)?.parse::<f64>().ok()? + fields.get(14)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
+    stat_seconds(16)
 }
 
 #[cfg(test)]
