@@ -56,7 +56,7 @@ const AUXILIARY_CBN: ConditionalDesign = ConditionalDesign {
 fn unchanged(_: &mut TrainConfig) {}
 
 /// The conditional recipes, in report order.
-pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 4] = [
+pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 5] = [
     ConditionalRecipe {
         name: "projection",
         description: "the table's first row: projection critic, label embedding added to the latent",
@@ -77,12 +77,23 @@ pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 4] = [
         apply: unchanged,
     },
     ConditionalRecipe {
+        name: "projection-cbn-data-4096-seed-2",
+        description: "the fourth row with the training seed 2 instead of 1 (initial weights, latent and label \
+                      draws, batch order; data and classifier unchanged): the spread of the row's trajectory",
+        design: conditional::DESIGNS[3],
+        apply: training_seed_2,
+    },
+    ConditionalRecipe {
         name: "auxiliary-cbn-g1",
         description: "auxiliary classifier and conditional batch norm, G's class loss weighted 1 instead of 0.1",
         design: AUXILIARY_CBN,
         apply: generator_class_weight_1,
     },
 ];
+
+fn training_seed_2(config: &mut TrainConfig) {
+    config.run.seed = 2;
+}
 
 fn generator_class_weight_1(config: &mut TrainConfig) {
     config.training.aux_generator_weight = Some(1.0);

@@ -79,7 +79,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 28] = [
+pub const RECIPES: [Recipe; 30] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -271,6 +271,29 @@ pub const RECIPES: [Recipe; 28] = [
             beta1_0(c);
             set_clip_frames(c, 128);
             c.training.batch_size = 8;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the training \
+                      seed 2 instead of 1 (initial weights, latent draws, batch order; data and classifier \
+                      unchanged): the spread of the chosen recipe's trajectory",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.batch_size = 8;
+            c.run.seed = 2;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-data-4096",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, on 8 times the \
+                      training windows (4096 instead of 512), as the conditional table's fourth row",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.batch_size = 8;
+            set_clips(c, 4096);
         },
     },
     Recipe {
