@@ -782,10 +782,14 @@ impl Trainer {
         let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
         let x_hat = Tensor::parameter(mixed.to_array());
         let critic = |x: &Tensor<f32>| self.critic_value(&self.critic_input(x), steps.as_ref());
-        let objective = critic_objective(&critic, &real, &fake, &x_hat, groups, gp_target, gp_weight);
+        // An auxiliary classifier learns the labels of real clips (AC-GAN's critic term), from the
+        // same pass over them that gives the critic's values.
+        let (real_values, class_loss) = match self.class_loss(&real, steps.as_ref()) {
+            Some((values, loss)) => (values, Some(loss)),
+            None => (critic(&real), None),
+        };
+        let objective = critic_objective(&critic, real_values, &fake, &x_hat, groups, gp_target, gp_weight);
         let step = self.step + 1;
-        // An auxiliary classifier learns the labels of real clips (AC-GAN's critic term).
-        let class_loss = self.class_loss(&real, steps.as_ref()).map(|(_, loss)| loss);
         let loss = match &class_loss {
             Some(ce) => objective.loss.add(&ce.mul_scalar(self.config.training.aux_weights().0 as f32)),
             None => objective.loss.clone(),

@@ -249,8 +249,15 @@ fn critic_update(
         PenaltyMode::PerFrame => batch * len,
     };
     debug_assert_eq!(x_hat.len(), batch * len * dim);
-    let objective =
-        critic_objective(critic, &constant(real), &constant(fake), &x_hat, rows, 1.0, gp_weight as f32);
+    let objective = critic_objective(
+        critic,
+        critic(&constant(real)),
+        &constant(fake),
+        &x_hat,
+        rows,
+        1.0,
+        gp_weight as f32,
+    );
     let loss_value = finite(step, "critic loss", scalar(&objective.loss), last)?;
     let grads = objective.loss.backward_wrt(params);
     opt.step(&grads);
