@@ -449,8 +449,15 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
     let mut statuses = Vec::new();
     for (i, (spec, step_seconds)) in plan.runs.iter().zip(&estimate.step_seconds).enumerate() {
         let label = run_label(&plan, i);
-        let status =
-            runs::ensure_trained(spec, &label, &mut budget, *step_seconds, &progress, &options.command)?;
+        let status = runs::ensure_trained(
+            spec,
+            &label,
+            &mut budget,
+            *step_seconds,
+            &progress,
+            &options.command,
+            options.mpi.as_ref(),
+        )?;
         // The next run's tensors have other sizes: hand csgn-nn's pooled buffers back.
         csgn_nn::release_pooled_buffers();
         match &status {

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use xtask::options::{DatasetArg, ReproduceOptions, Scale, TableId};
 
@@ -166,6 +166,17 @@ struct ReproduceArgs {
     /// Do not draw the progress display.
     #[arg(long)]
     no_progress: bool,
+    /// Train each CSGN run on K MPI ranks, as a child `mpirun -n K csgn resume RUN_DIR` (baselines,
+    /// the classifier and the evaluations stay in this process; the run folders are the same).
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..=4096), conflicts_with = "max_steps")]
+    mpi: Option<u64>,
+    /// The csgn that --mpi launches, built with `cargo build --release -p csgn-cli --features mpi`.
+    #[arg(long, value_name = "PATH", default_value = "target/release/csgn", requires = "mpi")]
+    mpi_bin: PathBuf,
+    /// The launcher of --mpi with its own arguments, split at spaces (`mpirun --allow-run-as-root`,
+    /// `srun --mpi=pmix`); `-n K` follows them.
+    #[arg(long, value_name = "CMD", default_value = "mpirun", requires = "mpi")]
+    mpi_launcher: String,
 }
 
 #[derive(Debug, clap::Args)]
@@ -256,6 +267,20 @@ fn main() -> Result<()> {
     options.dry_run = args.dry_run;
     options.progress = !args.no_progress;
     options.command = std::env::args().collect();
+    if let Some(ranks) = args.mpi {
+        let launcher: Vec<String> = args.mpi_launcher.split_whitespace().map(String::from).collect();
+        anyhow::ensure!(!launcher.is_empty(), "--mpi-launcher: name the launcher (mpirun, srun)");
+        anyhow::ensure!(
+            args.mpi_bin.is_file(),
+            "--mpi-bin {}: no such file; build it with `cargo build --release -p csgn-cli --features mpi`",
+            args.mpi_bin.display()
+        );
+        options.mpi = Some(xtask::options::MpiTraining {
+            ranks: usize::try_from(ranks).context("--mpi: too many ranks")?,
+            binary: std::fs::canonicalize(&args.mpi_bin)?,
+            launcher,
+        });
+    }
     let outcome = xtask::reproduce(&options)?;
     if !outcome.complete && !args.dry_run {
         eprintln!("reproduce: interrupted by --max-steps; run the same command again to resume");

@@ -221,6 +221,38 @@ pub struct ReproduceOptions {
     pub dry_run: bool,
     /// The command line recorded in the report.
     pub command: Vec<String>,
+    /// Train the CSGN runs on MPI ranks in a child process (`--mpi K`) instead of in this one.
+    pub mpi: Option<MpiTraining>,
+}
+
+/// How `reproduce --mpi K` trains a CSGN run: `LAUNCHER -n K BINARY resume RUN_DIR --no-progress`
+/// (`-n` is the rank count of Open MPI's and MPICH's `mpirun` and of Slurm's `srun`),
+/// after this process has started the run folder (configuration, step-0 state and checkpoint), so
+/// that the folder is the one in-process training makes. Baselines, the classifier and every
+/// evaluation stay in this process.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpiTraining {
+    /// The ranks, `K`.
+    pub ranks: usize,
+    /// A `csgn` built with `--features mpi`.
+    pub binary: PathBuf,
+    /// The launcher and its own arguments (`mpirun`, `mpirun --allow-run-as-root`, `srun`).
+    pub launcher: Vec<String>,
+}
+
+impl MpiTraining {
+    /// The command that trains the run in `run_dir` from its newest checkpoint to its last step.
+    pub fn command(&self, run_dir: &Path) -> std::process::Command {
+        let mut command = std::process::Command::new(&self.launcher[0]);
+        command
+            .args(&self.launcher[1..])
+            .args(["-n", &self.ranks.to_string()])
+            .arg(&self.binary)
+            .arg("resume")
+            .arg(run_dir)
+            .arg("--no-progress");
+        command
+    }
 }
 
 impl ReproduceOptions {
@@ -239,6 +271,7 @@ impl ReproduceOptions {
             progress: true,
             dry_run: false,
             command: Vec::new(),
+            mpi: None,
         }
     }
 }

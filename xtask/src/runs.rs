@@ -25,6 +25,7 @@ use ndarray::{Array4, Axis, s, stack};
 use serde::{Deserialize, Serialize};
 
 use crate::classifier::Evaluator;
+use crate::options::MpiTraining;
 
 /// The process CPU time helper shared with the Rust bench commands.
 use crate::plan::{RunKind, RunSpec, ScaleSettings, config_hash};
@@ -93,19 +94,25 @@ struct CpuMeter<'a> {
 
 impl<'a> CpuMeter<'a> {
     fn start(dir: &'a Path, fresh: bool) -> CpuMeter<'a> {
-        CpuMeter { dir, mark: csgn_nn::process_cpu_seconds(), fresh }
+        CpuMeter { dir, mark: cpu_seconds_with_children(), fresh }
     }
 
     /// Records the CPU time since the last record; returns the run's total when every invocation
     /// since step 0 was recorded.
     fn record(&mut self) -> Result<Option<f64>> {
-        let now = csgn_nn::process_cpu_seconds();
+        let now = cpu_seconds_with_children();
         let spent = now.zip(self.mark).map(|(now, mark)| now - mark);
         let total = add_cpu_seconds(self.dir, spent, self.fresh)?;
         self.fresh = false;
         self.mark = now;
         Ok(total)
     }
+}
+
+/// The CPU time of this process and of its waited-for children (an `mpirun` of `--mpi` and its
+/// ranks), so that a run trained in a child process records its CPU-seconds as one trained here.
+fn cpu_seconds_with_children() -> Option<f64> {
+    csgn_nn::process_cpu_seconds().zip(csgn_nn::children_cpu_seconds()).map(|(own, children)| own + children)
 }
 
 /// How `ensure_trained` left a run.
@@ -257,6 +264,10 @@ fn ensure_baseline_trained(
 /// Trains the run of `spec` to its configured steps, skipping a finished run and resuming an
 /// unfinished one. `budget` counts generator steps left for this invocation (`None`: no limit) and is
 /// decremented; `step_seconds` is the estimated time per step for the progress display.
+///
+/// With `mpi`, a CSGN run is started here (configuration, step-0 state and checkpoint) and trained to
+/// its end by the child `mpirun -n K csgn resume RUN_DIR` ([`MpiTraining::command`]); the budget
+/// must then be `None`.
 pub fn ensure_trained(
     spec: &RunSpec,
     label: &str,
@@ -264,6 +275,7 @@ pub fn ensure_trained(
     step_seconds: f64,
     progress: &Progress,
     command: &[String],
+    mpi: Option<&MpiTraining>,
 ) -> Result<TrainStatus> {
     let config: &TrainConfig = match &spec.kind {
         RunKind::Csgn(config) => config,
@@ -307,6 +319,32 @@ pub fn ensure_trained(
     progress.skip(trainer.step() as f64 * step_seconds);
     let mut trained_now = 0;
     let mut cpu = CpuMeter::start(&dir, resumed_from.is_none());
+    if let Some(mpi) = mpi {
+        anyhow::ensure!(budget.is_none(), "--mpi trains every run to its end: it takes no --max-steps");
+        let step = trainer.step();
+        // The child reads the run folder; this process holds nothing of it while it trains.
+        drop(trainer);
+        if step < total {
+            progress.println(&format!(
+                "[reproduce] {label}: training steps {}..={total} on {} MPI ranks ({})",
+                step + 1,
+                mpi.ranks,
+                mpi.binary.display()
+            ));
+            let status = mpi
+                .command(&dir)
+                .status()
+                .with_context(|| format!("cannot start {} (is MPI installed?)", mpi.launcher[0]))?;
+            anyhow::ensure!(
+                status.success(),
+                "{label}: the MPI training of {} failed ({status})",
+                dir.display()
+            );
+        }
+        trained_now = total - step;
+        progress.advance(trained_now, trained_now as f64 * step_seconds);
+        return finish_run(&dir, total, trained_now, resumed_from, cpu);
+    }
     let every = config.training.checkpoint_every.max(1);
     while trainer.step() < total {
         // csgn-train's one loop trains up to the next checkpoint (logs, diagnostics, the checkpoint),
@@ -333,8 +371,19 @@ pub fn ensure_trained(
         }
         progress.advance(done, done as f64 * step_seconds);
     }
+    finish_run(&dir, total, trained_now, resumed_from, cpu)
+}
+
+/// Records a CSGN run trained to its `total` steps: the CPU time, then `done.json` from its log.
+fn finish_run(
+    dir: &Path,
+    total: u64,
+    trained_now: u64,
+    resumed_from: Option<u64>,
+    mut cpu: CpuMeter<'_>,
+) -> Result<TrainStatus> {
     let cpu_seconds = cpu.record()?;
-    let logs = read_log(&dir)?;
+    let logs = read_log(dir)?;
     let train_seconds: f64 = logs.iter().map(|l| l.step_time_s).sum();
     let info = DoneInfo {
         steps: total,
@@ -626,6 +675,30 @@ mod tests {
         let restarted = fresh.record().unwrap().unwrap();
         assert!(restarted < three, "a fresh run keeps {restarted} of the old {three}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn mpi_training_resumes_the_run_folder_under_the_launcher() {
+        let mpi = crate::options::MpiTraining {
+            ranks: 4,
+            binary: std::path::PathBuf::from("/opt/csgn-mpi"),
+            launcher: vec!["mpirun".into(), "--allow-run-as-root".into()],
+        };
+        let command = mpi.command(std::path::Path::new("out/runs/csgn-0123"));
+        assert_eq!(command.get_program(), "mpirun");
+        let args: Vec<_> = command.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+        assert_eq!(
+            args,
+            [
+                "--allow-run-as-root",
+                "-n",
+                "4",
+                "/opt/csgn-mpi",
+                "resume",
+                "out/runs/csgn-0123",
+                "--no-progress"
+            ]
+        );
     }
 
     #[test]

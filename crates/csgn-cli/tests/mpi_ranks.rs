@@ -16,8 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use anyhow::{Context, Result, bail};
-use common::{TempDir, tiny_config};
-use csgn_nn::io::{NpzArray, NpzBundle};
+use common::{TempDir, checkpoint_difference, tiny_config};
 
 /// Runs the default-build `csgn` with one extra environment variable.
 fn csgn_with_env(name: &str, value: &str, args: &[&str]) -> Output {
@@ -82,34 +81,6 @@ fn run_ranks(ranks: usize, dir: &Path, args: &[&str]) -> Result<String> {
         bail!("{ranks} rank(s) {args:?} failed: {err}");
     }
     Ok(err)
-}
-
-/// The largest absolute difference between the float arrays of two checkpoints, and where; every
-/// integer array (step, random-generator state, texts) must be equal.
-fn checkpoint_difference(a: &Path, b: &Path) -> Result<(f64, String)> {
-    let (x, y) = (NpzBundle::load(a)?, NpzBundle::load(b)?);
-    let names: Vec<&str> = x.names().collect();
-    if names != y.names().collect::<Vec<_>>() {
-        bail!("{} and {} hold different arrays", a.display(), b.display());
-    }
-    let mut worst = (0.0f64, String::new());
-    for name in names {
-        let difference = match (x.get(name), y.get(name)) {
-            (Some(NpzArray::F32(u)), Some(NpzArray::F32(v))) if u.shape() == v.shape() => {
-                u.iter().zip(v).map(|(p, q)| f64::from((p - q).abs())).fold(0.0, f64::max)
-            }
-            (Some(NpzArray::F64(u)), Some(NpzArray::F64(v))) if u.shape() == v.shape() => {
-                u.iter().zip(v).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
-            }
-            (Some(NpzArray::I64(u)), Some(NpzArray::I64(v))) if u == v => 0.0,
-            _ => bail!("{name} differs in type, shape or (integers) value"),
-        };
-        // A NaN difference counts as the worst.
-        if difference.is_nan() || difference > worst.0 {
-            worst = (difference, name.to_string());
-        }
-    }
-    Ok(worst)
 }
 
 /// The tolerance of the 2-rank run against the one-rank run (csgn-train's `tests/data_parallel.rs`
