@@ -65,9 +65,19 @@ fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
     )?;
     assert_eq!(more.data.source.synthetic_clip_count(), Some(4096));
     let longer = conditional::configure(&base, classes, DESIGNS[3]);
-    assert_eq!(longer.training.steps, 4 * base.training.steps);
+    assert_eq!(longer.training.steps, 5 * base.training.steps);
     assert_eq!(longer.data.source.synthetic_clip_count(), Some(4096));
     assert_eq!((cbn.model.clone(), cbn.training.clone()), (more.model.clone(), more.training.clone()));
+    // The second seed of the fourth row differs from it in the training seed alone.
+    let mut reseeded = conditional_curve::recipe_config(
+        &conditional_recipe("projection-cbn-data-4096-seed-2")?,
+        &settings,
+        &data,
+        1,
+    )?;
+    assert_eq!((more.run.seed, reseeded.run.seed), (1, 2));
+    reseeded.run.seed = more.run.seed;
+    assert_eq!(reseeded, more);
     let aux =
         conditional_curve::recipe_config(&conditional_recipe("auxiliary-cbn-g1")?, &settings, &data, 1)?;
     assert_eq!(aux.training.aux_weights(), (1.0, 1.0));
