@@ -335,6 +335,8 @@ pub fn ensure_trained(
                 .command(&dir)
                 .status()
                 .with_context(|| format!("cannot start {} (is MPI installed?)", mpi.launcher[0]))?;
+            // A failed child's CPU time counts too, so that the run's total stays whole on resume.
+            cpu.record()?;
             anyhow::ensure!(
                 status.success(),
                 "{label}: the MPI training of {} failed ({status})",
