@@ -64,7 +64,7 @@ impl Default for ConditionalDesign {
 /// choose between; the projection critic with class-conditional batch norm in G (the generator of
 /// Miyato and Koyama's projection cGAN); and that design with the budget that the conditional
 /// learning curve (`cargo xtask learning-curve --conditional`) measured to reach the targets: 8 times
-/// the training windows and 5 times the steps (the study's milestone 5000 at the default scale).
+/// the training windows and 6 times the steps (the study's milestone 6000 at the default scale).
 pub const DESIGNS: [ConditionalDesign; 4] = [
     ConditionalDesign {
         critic: CriticConditioning::Projection,
@@ -88,7 +88,7 @@ pub const DESIGNS: [ConditionalDesign; 4] = [
         critic: CriticConditioning::Projection,
         label_norm: true,
         data_factor: 8,
-        step_factor: 5,
+        step_factor: 6,
     },
 ];
 

@@ -72,7 +72,7 @@ pub const CONDITIONAL_RECIPES: [ConditionalRecipe; 5] = [
     ConditionalRecipe {
         name: "projection-cbn-data-4096",
         description: "projection-cbn on 8 times the training windows (4096 instead of 512): the table's fourth row, \
-                      whose 5 times the steps are the study's milestone 5000",
+                      whose 6 times the steps are the study's milestone 6000",
         design: conditional::DESIGNS[3],
         apply: unchanged,
     },

@@ -65,7 +65,7 @@ fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
     )?;
     assert_eq!(more.data.source.synthetic_clip_count(), Some(4096));
     let longer = conditional::configure(&base, classes, DESIGNS[3]);
-    assert_eq!(longer.training.steps, 5 * base.training.steps);
+    assert_eq!(longer.training.steps, 6 * base.training.steps);
     assert_eq!(longer.data.source.synthetic_clip_count(), Some(4096));
     assert_eq!((cbn.model.clone(), cbn.training.clone()), (more.model.clone(), more.training.clone()));
     // The second seed of the fourth row differs from it in the training seed alone.

@@ -91,7 +91,7 @@ fn every_generator_row_has_k_runs_and_repeat_0_is_the_single_run() {
         }
     }
     // Table 2 (CSGN, four baselines, untrained), Table 3 (ten priors), Table 4 (six designs), the
-    // conditional table (two critics, conditional batch norm, and it with 8x windows and 5x steps).
+    // conditional table (two critics, conditional batch norm, and it with 8x windows and 6x steps).
     assert_eq!(generator_rows, 6 + 10 + 6 + 4);
 
     // One classifier and one data set for every repeat.
