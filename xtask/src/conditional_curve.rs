@@ -28,7 +28,7 @@ use crate::plan::{RunSpec, ScaleSettings};
 use crate::progress::Progress;
 use crate::report::{CONDITIONAL_COLUMNS, Cell};
 use crate::runs::{read_log, write_atomic};
-use crate::study::{Milestone, STUDY_STEPS, StudyOptions, budget_at, read_json, train_to_milestone};
+use crate::study::{Milestone, STUDY_STEPS, StudyOptions, budget_at, reach_milestone, read_json};
 
 /// A conditional training recipe: a design of the conditional table and a change to its
 /// configuration.
@@ -178,19 +178,17 @@ pub fn conditional_learning_curve(options: &ConditionalStudyOptions) -> Result<V
                 points.push(point);
                 continue;
             }
-            if !checkpoint.exists() {
-                if !options.train {
-                    continue;
-                }
-                let milestone = Milestone { step, checkpoint: &checkpoint };
-                train_to_milestone(
-                    recipe.name,
-                    &config,
-                    milestone,
-                    &mut trainer,
-                    &progress,
-                    options.progress,
-                )?;
+            let milestone = Milestone { step, checkpoint: &checkpoint };
+            if !reach_milestone(
+                recipe.name,
+                &config,
+                milestone,
+                &mut trainer,
+                &progress,
+                options.progress,
+                options.train,
+            )? {
+                continue;
             }
             let target = Checkpointed { run: &dir, checkpoint: Some(&checkpoint), out: &milestone_dir };
             let label = format!("{} step {step}", recipe.name);

@@ -605,19 +605,17 @@ pub fn learning_curve(options: &StudyOptions) -> Result<Vec<Point>> {
                 continue;
             }
             let checkpoint = milestone_dir.join(format!("step-{milestone:08}.npz"));
-            if !checkpoint.exists() && !options.train {
+            let target = Milestone { step: milestone, checkpoint: &checkpoint };
+            if !reach_milestone(
+                recipe.name,
+                &config,
+                target,
+                &mut trainer,
+                &progress,
+                options.progress,
+                options.train,
+            )? {
                 continue;
-            }
-            if !checkpoint.exists() {
-                let milestone = Milestone { step: milestone, checkpoint: &checkpoint };
-                train_to_milestone(
-                    recipe.name,
-                    &config,
-                    milestone,
-                    &mut trainer,
-                    &progress,
-                    options.progress,
-                )?;
             }
             let model = Model::load(&dir, Some(&checkpoint))?;
             let sample_seed = options.seed + 500;
@@ -658,17 +656,25 @@ pub struct Milestone<'a> {
     pub checkpoint: &'a Path,
 }
 
-/// Trains the run of `config` (recipe `name`) up to `milestone` and saves the milestone's
-/// checkpoint. It continues `trainer` (the previous milestone's), else resumes the run folder's
-/// newest checkpoint, else starts the run afresh; `trainer` keeps the trainer for the next milestone.
-pub fn train_to_milestone(
+/// Whether the checkpoint of `milestone` is there: saved before, or (with `train`) trained now.
+/// Training takes the run of `config` (recipe `name`) up to the milestone and saves its checkpoint:
+/// it continues `trainer` (the previous milestone's), else resumes the run folder's newest
+/// checkpoint, else starts the run afresh; `trainer` keeps the trainer for the next milestone.
+pub fn reach_milestone(
     name: &str,
     config: &TrainConfig,
     milestone: Milestone<'_>,
     trainer: &mut Option<Trainer>,
     progress: &Progress,
     draw: bool,
-) -> Result<()> {
+    train: bool,
+) -> Result<bool> {
+    if milestone.checkpoint.exists() {
+        return Ok(true);
+    }
+    if !train {
+        return Ok(false);
+    }
     let dir = config.run_dir();
     let mut t = match trainer.take() {
         Some(t) => t,
@@ -701,7 +707,7 @@ pub fn train_to_milestone(
         started.elapsed().as_secs_f64()
     ));
     *trainer = Some(t);
-    Ok(())
+    Ok(true)
 }
 
 /// One number of a point, drawn as a curve.

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use common::{TempDir, checkpoint_difference, tiny_config};
+use csgn_train::config::TrainConfig;
 use csgn_train::data::DataSource;
 use xtask::options::MpiTraining;
 use xtask::plan::RunSpec;
@@ -32,6 +33,16 @@ fn mpi_binary() -> Result<PathBuf> {
     std::fs::canonicalize(&path).with_context(|| format!("CSGN_MPI_BIN={}", PathBuf::from(&path).display()))
 }
 
+/// The tiny preset on 16 clean synthetic clips in batches of 4 (2 per rank), for `steps` steps; the
+/// run folder is set by `RunSpec::csgn`.
+fn small_config(steps: u64) -> TrainConfig {
+    let mut config = tiny_config(Path::new("unused"), "unused");
+    config.data.source = DataSource::Synthetic { n_clips: 16, seed: 7, noise: false };
+    config.training.batch_size = 4;
+    config.training.steps = steps;
+    config
+}
+
 /// The run's newest checkpoint.
 fn last_checkpoint(dir: &Path, step: u64) -> PathBuf {
     dir.join(format!("checkpoints/step-{step:08}.npz"))
@@ -41,10 +52,7 @@ fn last_checkpoint(dir: &Path, step: u64) -> PathBuf {
 #[ignore = "needs Open MPI and CSGN_MPI_BIN, a csgn built with --features mpi (CI runs it)"]
 fn reproduce_trains_a_run_on_mpi_ranks_as_it_trains_one_in_process() -> Result<()> {
     let tmp = TempDir::new("xtask-mpi");
-    let mut config = tiny_config(Path::new("unused"), "unused");
-    config.data.source = DataSource::Synthetic { n_clips: 16, seed: 7, noise: false };
-    config.training.batch_size = 4;
-    config.training.steps = 3;
+    let mut config = small_config(3);
     config.training.checkpoint_every = 1;
     let in_process = RunSpec::csgn("csgn-mpi-test", config.clone(), &tmp.0.join("one/runs"));
     let on_ranks = RunSpec::csgn("csgn-mpi-test", config, &tmp.0.join("two/runs"));
@@ -92,11 +100,7 @@ fn reproduce_trains_a_run_on_mpi_ranks_as_it_trains_one_in_process() -> Result<(
 #[test]
 fn a_launcher_that_cannot_start_names_itself() -> Result<()> {
     let tmp = TempDir::new("xtask-mpi-missing");
-    let mut config = tiny_config(Path::new("unused"), "unused");
-    config.data.source = DataSource::Synthetic { n_clips: 16, seed: 7, noise: false };
-    config.training.batch_size = 4;
-    config.training.steps = 1;
-    let spec = RunSpec::csgn("csgn-mpi-test", config, &tmp.0.join("runs"));
+    let spec = RunSpec::csgn("csgn-mpi-test", small_config(1), &tmp.0.join("runs"));
     let mpi = MpiTraining {
         ranks: 2,
         binary: PathBuf::from("/nonexistent/csgn"),
