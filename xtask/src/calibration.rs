@@ -15,7 +15,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use csgn_data::synth::{SynthConfig, SynthGenerator};
-use csgn_metrics::EvalConfig;
+use csgn_metrics::{EvalConfig, Interval, Protocol, difference_interval};
 use csgn_train::generate::write_npy;
 use ndarray::{Array3, Array4, Axis, s, stack};
 use rand::seq::SliceRandom;
@@ -27,6 +27,7 @@ use crate::classifier::Evaluator;
 use crate::dataset::{CalibrationSource, PreparedData};
 use crate::plan::ScaleSettings;
 use crate::progress::Progress;
+use crate::report::{RowResult, TableResult};
 use crate::runs::{self, Evaluation, Scored};
 
 /// Offset of the master seed for the synthetic held-out long sequences (distinct from the data splits'
@@ -298,12 +299,147 @@ pub fn note(calibrations: &Calibrations, settings: &ScaleSettings) -> String {
     )
 }
 
+/// What a difference interval says: below or above 0 beyond the resampling noise, or not separated.
+pub fn separation(interval: &Interval) -> &'static str {
+    if interval.high < 0.0 {
+        "below"
+    } else if interval.low > 0.0 {
+        "above"
+    } else {
+        "not separated"
+    }
+}
+
+/// A row's FID Short and its bootstrap replicates, where it has both.
+fn short_fid_and_replicates(row: &RowResult) -> Option<(f64, &[f64])> {
+    let fid = row.evaluation.as_ref()?.score(Protocol::Short)?.fid;
+    let replicates = &row.bootstrap.as_ref()?.of(Protocol::Short)?.fid_replicates;
+    Some((fid, replicates.as_slice()))
+}
+
+/// The note under a paper table on every generator row's FID Short against the frozen pose and the
+/// shuffled frames: the row's FID minus the calibration row's, with the 95 % basic bootstrap interval
+/// of the difference ([`csgn_metrics::difference_interval`], repeat 0's replicates). `None` when the
+/// table has no generator row with replicates or lacks either calibration row.
+pub fn difference_note(table: &TableResult) -> Option<String> {
+    let short = short_fid_and_replicates;
+    let reference = |kind: Calibration| {
+        table.rows.iter().find(|r| r.group == GROUP && r.label == kind.label()).and_then(short)
+    };
+    let (frozen, shuffled) = (reference(Calibration::Frozen)?, reference(Calibration::Shuffled)?);
+    let against = |(fid, replicates): (f64, &[f64]), (ref_fid, ref_replicates): (f64, &[f64])| {
+        let interval = difference_interval(fid, replicates, ref_fid, ref_replicates, 0.95).ok()?;
+        Some(format!(
+            "{:+.2} [{:+.2}, {:+.2}] ({})",
+            fid - ref_fid,
+            interval.low,
+            interval.high,
+            separation(&interval)
+        ))
+    };
+    let rows: Vec<String> = table
+        .rows
+        .iter()
+        .filter(|r| r.group != GROUP)
+        .filter_map(|r| {
+            let own = short(r)?;
+            Some(format!("{} {} and {}", r.label, against(own, frozen)?, against(own, shuffled)?))
+        })
+        .collect();
+    if rows.is_empty() {
+        return None;
+    }
+    Some(format!(
+        "FID Short against `{}` and `{}` (the row's minus the calibration row's, with the 95 % basic \
+         bootstrap interval of the difference over both rows' sequences; *below* means lower beyond the \
+         resampling noise, a sharper test than whether the two rows' own intervals overlap): {}.",
+        Calibration::Frozen.label(),
+        Calibration::Shuffled.label(),
+        rows.join("; ")
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn ramp() -> Array4<f32> {
         Array4::from_shape_fn((2, 3, 8, 4), |(n, c, t, v)| (100 * n + 10 * t + c) as f32 + 0.1 * v as f32)
+    }
+
+    /// A row whose FID Short is `fid` with the replicates `fid + shift + sign 0.03 (i - 50)`,
+    /// `i = 0..=100`: the percentile interval `fid + shift -+ 1.425`.
+    fn row_with_short_fid(group: &str, label: &str, fid: f64, shift: f64, sign: f64) -> RowResult {
+        use csgn_metrics::bootstrap::{Bootstrap, BootstrapConfig, ProtocolBootstrap, percentile_interval};
+        use csgn_metrics::{ProtocolScores, Report, SnippetConfig};
+        let mut row = RowResult::new(group, label);
+        let score = ProtocolScores {
+            protocol: Protocol::Short,
+            fid,
+            fid_std: 0.0,
+            inception: 1.0,
+            inception_std: 0.0,
+            n_groups: 1,
+            group_size: 64,
+        };
+        row.evaluation = Some(Report {
+            n_sequences: 64,
+            n_snippets: 1,
+            snippets: SnippetConfig::default(),
+            classifier: "test".into(),
+            real_samples: 64,
+            scores: vec![score],
+            conditional: None,
+            script: None,
+        });
+        let replicates: Vec<f64> = (0..=100).map(|i| fid + shift + sign * 0.03 * (i as f64 - 50.0)).collect();
+        row.bootstrap = Some(Bootstrap {
+            config: BootstrapConfig { resamples: 101, ..BootstrapConfig::default() },
+            protocols: vec![ProtocolBootstrap {
+                protocol: Protocol::Short,
+                fid: percentile_interval(&replicates, 0.95),
+                inception: Interval { low: 1.0, high: 1.0 },
+                fid_replicates: replicates,
+                inception_replicates: vec![1.0; 101],
+            }],
+        });
+        row
+    }
+
+    #[test]
+    fn the_difference_note_separates_rows_by_the_interval_of_their_difference() {
+        use crate::options::TableId;
+        use crate::report::{columns, paper_columns, title};
+        let rows = vec![
+            // Replicates 1.5 above the estimate, the frozen pose's 0.5 above: their own intervals
+            // ([1.075, 3.925] and [2.075, 4.925]) overlap.
+            row_with_short_fid("", "CSGN", 1.0, 1.5, 1.0),
+            row_with_short_fid("", "ERD", 2.6, 0.5, 1.0),
+            row_with_short_fid(GROUP, Calibration::Frozen.label(), 3.0, 0.5, -1.0),
+            row_with_short_fid(GROUP, Calibration::Shuffled.label(), 5.0, 0.0, -1.0),
+        ];
+        let table = TableResult {
+            table: TableId::Table2,
+            title: title(TableId::Table2).into(),
+            columns: columns(TableId::Table2),
+            paper_columns: paper_columns(TableId::Table2),
+            paper_dataset: "NTU-RGB+D".into(),
+            rows,
+            notes: Vec::new(),
+            seed_spread: None,
+        };
+        let note = difference_note(&table).expect("a note");
+        // CSGN - frozen: d = -2, the replicates' differences -1 + 0.06 (i - 50), percentiles
+        // [-3.85, 1.85]; the basic interval [2 d - 1.85, 2 d + 3.85].
+        assert!(note.contains("CSGN -2.00 [-5.85, -0.15] (below)"), "{note}");
+        // CSGN - shuffled: d = -4, the differences -2.5 + 0.06 (i - 50).
+        assert!(note.contains("and -4.00 [-8.35, -2.65] (below)"), "{note}");
+        // ERD - frozen: d = -0.4, the differences centred on it: the percentile interval itself.
+        assert!(note.contains("ERD -0.40 [-3.25, +2.45] (not separated)"), "{note}");
+        // Without a frozen row there is no note.
+        let mut without = table.clone();
+        without.rows.retain(|r| r.label != Calibration::Frozen.label());
+        assert!(difference_note(&without).is_none());
     }
 
     #[test]

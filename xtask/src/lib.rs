@@ -523,6 +523,9 @@ pub fn reproduce(options: &ReproduceOptions) -> Result<Outcome> {
             notes.push(calibration::note(&calibrations, &plan.settings));
         }
         notes.extend(fid_inf_note);
+        if table.table.in_paper() {
+            notes.extend(calibration::difference_note(table));
+        }
         notes.extend(notes_for(table, &plan));
         table.notes = notes;
         if plan.repeats() > 1 {
@@ -598,6 +601,7 @@ fn calibration_row(
     result.fid_inf_cells = fid_inf_cells(table, &scores, columns, &evaluation.fid_inf);
     result.cells.extend(scores);
     result.diagnostic_cells = report::diagnostic_cells(evaluation);
+    result.bootstrap = Some(evaluation.bootstrap.clone());
     result.evaluation = Some(evaluation.report.clone());
     result.diagnostics = Some(evaluation.diagnostics.clone());
     result
@@ -694,6 +698,7 @@ fn evaluate_row(
         diagnostic_cells.push(report::diagnostic_cells(&evaluation));
         let run = format!("runs/{}", spec.folder_name());
         if repeat == 0 {
+            result.bootstrap = Some(evaluation.bootstrap.clone());
             result.run = Some(run.clone());
             result.evaluation = Some(evaluation.report.clone());
             result.diagnostics = Some(evaluation.diagnostics.clone());

@@ -276,6 +276,10 @@ pub struct RowResult {
     /// report shows them as columns where the calibration calls for it ([`add_fid_inf_columns`]).
     #[serde(skip)]
     pub fid_inf_cells: Vec<Cell>,
+    /// Repeat 0's bootstrap replicates, for the differences against the calibration rows
+    /// ([`crate::calibration::difference_note`]).
+    #[serde(skip)]
+    pub bootstrap: Option<Bootstrap>,
 }
 
 /// What a generator row's training cost: steps, clips and frames seen and CPU time.
@@ -336,6 +340,7 @@ impl RowResult {
             repeats: Vec::new(),
             budget: None,
             fid_inf_cells: Vec::new(),
+            bootstrap: None,
         }
     }
 

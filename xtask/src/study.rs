@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use csgn_metrics::{EvalConfig, Protocol, Report};
+use csgn_metrics::{EvalConfig, Interval, Protocol, Report};
 use csgn_train::config::TrainConfig;
 use csgn_train::diagnostics::SampleDiagnostics;
 use csgn_train::generate::Model;
@@ -79,7 +79,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 30] = [
+pub const RECIPES: [Recipe; 33] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -286,6 +286,38 @@ pub const RECIPES: [Recipe; 30] = [
         },
     },
     Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the training \
+                      seed 3: with seeds 1 and 2, the seed spread of the chosen recipe",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.batch_size = 8;
+            c.run.seed = 3;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-16",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, in batches of 16: \
+                      twice the clips per critic step, and the CPU time, of a default step",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.batch_size = 16;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-16-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-16` with the training seed 3, the seed whose \
+                      default-recipe run dropped the most actions",
+        apply: |c| {
+            beta1_0(c);
+            set_clip_frames(c, 128);
+            c.training.batch_size = 16;
+            c.run.seed = 3;
+        },
+    },
+    Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-data-4096",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, on 8 times the \
                       training windows (4096 instead of 512), as the conditional table's fourth row",
@@ -436,12 +468,30 @@ pub struct Point {
     /// before it was recorded).
     #[serde(default)]
     pub class_shares: Vec<f64>,
+    /// The bootstrap replicates of the FID of every protocol of `report`, in its order (empty in
+    /// points evaluated before they were recorded).
+    #[serde(default)]
+    pub fid_replicates: Vec<Vec<f64>>,
 }
 
 impl Point {
     /// The FID of `protocol`.
     pub fn fid(&self, protocol: Protocol) -> f64 {
         self.report.score(protocol).map_or(f64::NAN, |s| s.fid)
+    }
+
+    /// The bootstrap replicates of the FID of `protocol`, where they were recorded.
+    fn replicates(&self, protocol: Protocol) -> Option<&[f64]> {
+        let index = self.report.scores.iter().position(|s| s.protocol == protocol)?;
+        self.fid_replicates.get(index).map(Vec::as_slice).filter(|r| !r.is_empty())
+    }
+
+    /// The 95 % basic bootstrap interval of this point's FID of `protocol` minus `other`'s
+    /// ([`csgn_metrics::difference_interval`]): below 0 means this point scores lower, beyond the
+    /// resampling noise. `None` where either lacks the replicates.
+    pub fn fid_difference(&self, other: &Point, protocol: Protocol) -> Option<Interval> {
+        let (a, b) = (self.replicates(protocol)?, other.replicates(protocol)?);
+        csgn_metrics::difference_interval(self.fid(protocol), a, other.fid(protocol), b, 0.95).ok()
     }
 }
 
@@ -485,6 +535,12 @@ fn point_of(
         .iter()
         .map(|score| scored.bootstrap.of(score.protocol).map_or([f64::NAN; 2], |b| [b.fid.low, b.fid.high]))
         .collect();
+    let fid_replicates = scored
+        .report
+        .scores
+        .iter()
+        .map(|score| scored.bootstrap.of(score.protocol).map_or(Vec::new(), |b| b.fid_replicates.clone()))
+        .collect();
     let (frozen_sequences, parts) = frozen_and_parts(samples, evaluator);
     Ok(Point {
         recipe: recipe.to_string(),
@@ -498,6 +554,7 @@ fn point_of(
         frozen_sequences,
         parts,
         class_shares: scored.class_shares,
+        fid_replicates,
     })
 }
 
@@ -765,16 +822,29 @@ pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
          bone std: relative std of bone lengths over time, mean over bones; speed: joint speed over the \
          data's). CPU: training CPU-seconds, every thread. Edges: speed ratio of the first / middle / last \
          32 frames. Classes: how many of the classifier's actions get at least half of a fair share of the \
-         snippets, and the largest share (real data: all, near 1 / K).\n",
+         snippets, and the largest share (real data: all, near 1 / K). Minus frozen / minus shuffled: FID \
+         Short minus that of the real sequences frozen at their first frame / shuffled in time, with the \
+         95 % basic bootstrap interval of the difference; an interval below 0 means the row scores lower \
+         beyond the resampling noise.\n",
         options.seed
     );
     for recipe in &options.recipes {
         let _ = writeln!(md, "- `{}`: {}", recipe.name, recipe.description);
     }
     md.push_str(
-        "\n| recipe | step | CPU s | FID Short (95 % CI) | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) | classes (largest share) |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|\n",
+        "\n| recipe | step | CPU s | FID Short (95 % CI) | minus frozen | minus shuffled | FID Ens. | FID Time | IS Short | bone error | bone std | speed | frozen | edges (speed) | classes (largest share) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|\n",
     );
+    let by_label = |kind: Calibration| points.iter().find(|p| p.step == 0 && p.recipe == kind.label());
+    let against = |p: &Point, kind: Calibration| match by_label(kind) {
+        Some(r) if r.recipe != p.recipe => {
+            p.fid_difference(r, Protocol::Short).map_or("-".to_string(), |i| {
+                let d = p.fid(Protocol::Short) - r.fid(Protocol::Short);
+                format!("{d:+.2} [{:+.2}, {:+.2}] {}", i.low, i.high, calibration::separation(&i))
+            })
+        }
+        _ => "-".to_string(),
+    };
     for p in points {
         let is = p.report.score(Protocol::Short).map_or(f64::NAN, |s| s.inception);
         let classes = if p.class_shares.is_empty() {
@@ -789,13 +859,15 @@ pub fn markdown(points: &[Point], options: &StudyOptions) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {:.0} | {:.2} ({:.2}-{:.2}) | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} | {} |",
+            "| {} | {} | {:.0} | {:.2} ({:.2}-{:.2}) | {} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {:.2} / {:.2} / {:.2} | {} |",
             p.recipe,
             p.step,
             p.train_cpu_s,
             p.fid(Protocol::Short),
             p.fid_interval.first().map_or(f64::NAN, |i| i[0]),
             p.fid_interval.first().map_or(f64::NAN, |i| i[1]),
+            against(p, Calibration::Frozen),
+            against(p, Calibration::Shuffled),
             p.fid(Protocol::Ensemble),
             p.fid(Protocol::Time),
             is,

@@ -99,9 +99,12 @@ fn reference<'a>(points: &'a [Point], name: &str) -> &'a Point {
     points.iter().find(|p| p.recipe == name).unwrap_or_else(|| panic!("no reference row `{name}`"))
 }
 
-/// Trains the default scale's recipe for the default scale's steps and checks the targets of a clean
-/// generator. Takes about 19 CPU-minutes; run by hand:
-/// `cargo test --release -p xtask --test learning_curve -- --ignored`.
+/// Trains the default scale's recipe for the default scale's steps (training seed 1) and checks the
+/// targets of a clean generator: FID Short below the frozen pose and the shuffled frames beyond the
+/// resampling noise (the interval of the difference below 0), exact bones, the data's speed, no frozen
+/// sequence, edges like the middle. Takes about 19 CPU-minutes; run by hand:
+/// `cargo test --release -p xtask --test learning_curve -- --ignored`. Seed 1 meets them; seeds 2 and 3
+/// of the same recipe do not all (BENCHMARKS.md, csgn-train, "Session 15").
 #[test]
 #[ignore = "trains for the default budget (about 19 CPU-minutes); run by hand with --ignored"]
 fn the_default_recipe_learns_clean_motion_within_the_default_budget() -> Result<()> {
@@ -126,6 +129,18 @@ fn the_default_recipe_learns_clean_motion_within_the_default_budget() -> Result<
         frozen.fid(Protocol::Short),
         shuffled.fid(Protocol::Short)
     );
+    // Below beyond the resampling noise: the interval of the difference lies below 0.
+    for reference in [frozen, shuffled] {
+        let difference = trained.fid_difference(reference, Protocol::Short).expect("replicates of both");
+        assert!(
+            difference.high < 0.0,
+            "FID short minus `{}`'s: {:.2} [{:.2}, {:.2}], not below 0",
+            reference.recipe,
+            fid - reference.fid(Protocol::Short),
+            difference.low,
+            difference.high
+        );
+    }
     let d = &trained.diagnostics;
     assert!(d.bone_length_error_weighted <= 0.10, "bone error {}", d.bone_length_error_weighted);
     assert!(d.bone_rel_std_mean <= 0.05, "bone std {}", d.bone_rel_std_mean);

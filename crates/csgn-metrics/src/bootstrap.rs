@@ -90,6 +90,52 @@ pub fn percentile_interval(values: &[f64], level: f64) -> Interval {
     Interval { low: quantile((1.0 - level) / 2.0), high: quantile((1.0 + level) / 2.0) }
 }
 
+/// The basic bootstrap interval at coverage `level` of the difference `a - b` of two scores of
+/// independent sample sets, from their estimates and their replicates, replicate `i` of each drawn from
+/// its own set: with `d = a - b` and `d*_i = a*_i - b*_i`, the interval is `[2 d - q_hi, 2 d - q_lo]`,
+/// `q` the percentile interval of the `d*` (Davison and Hinkley, "Bootstrap Methods and their
+/// Application", 1997, eq. 5.6).
+///
+/// Two rows differ when this interval excludes 0. That is the test the question asks; whether their
+/// own intervals overlap is a stricter one (two 95 % intervals that just touch mean a difference
+/// significant far beyond 5 %). The basic interval, rather than the percentile one, because the
+/// replicates of FID sit above the estimate by a resampling bias (duplicated sequences) that is not
+/// the same for two sets of different spread; the basic interval subtracts the replicates' shift from
+/// the estimate instead of carrying it over.
+///
+/// Errors: no replicate, unequal replicate counts, a level outside `(0, 1)`, or a non-finite value.
+pub fn difference_interval(
+    estimate_a: f64,
+    replicates_a: &[f64],
+    estimate_b: f64,
+    replicates_b: &[f64],
+    level: f64,
+) -> Result<Interval> {
+    const OP: &str = "difference_interval";
+    if replicates_a.is_empty() || replicates_a.len() != replicates_b.len() {
+        return Err(MetricsError::invalid(
+            OP,
+            "replicates",
+            format!(
+                "need as many replicates of each, at least 1, got {} and {}",
+                replicates_a.len(),
+                replicates_b.len()
+            ),
+        ));
+    }
+    if !(level > 0.0 && level < 1.0) {
+        return Err(MetricsError::invalid(OP, "level", format!("{level} is not in (0, 1)")));
+    }
+    let all = [estimate_a, estimate_b].into_iter().chain(replicates_a.iter().chain(replicates_b).copied());
+    if all.clone().any(|v| !v.is_finite()) {
+        return Err(MetricsError::invalid(OP, "values", "an estimate or a replicate is not finite"));
+    }
+    let d = estimate_a - estimate_b;
+    let replicates: Vec<f64> = replicates_a.iter().zip(replicates_b).map(|(a, b)| a - b).collect();
+    let q = percentile_interval(&replicates, level);
+    Ok(Interval { low: 2.0 * d - q.high, high: 2.0 * d - q.low })
+}
+
 /// The bootstrap of one protocol.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProtocolBootstrap {
@@ -538,6 +584,38 @@ mod tests {
             / 10.0;
         let got = b.protocols[0].fid_replicates[0];
         assert!((got - expected).abs() < 1e-9 * expected, "{got} vs {expected}");
+    }
+
+    #[test]
+    fn difference_intervals_reflect_the_replicates_about_the_estimate() {
+        // d = 1 - 3 = -2; the replicates' differences are 0..=100 shifted: -1.0, -0.99, ..., 0.0, so
+        // that their percentile interval is [-0.975, -0.025] and the basic one [-3.975, -3.025].
+        let a: Vec<f64> = (0..=100).map(|i| 2.0 + i as f64 / 100.0).collect();
+        let b: Vec<f64> = vec![3.0; 101];
+        let i = difference_interval(1.0, &a, 3.0, &b, 0.95).unwrap();
+        assert!((i.low + 3.975).abs() < 1e-12 && (i.high + 3.025).abs() < 1e-12, "{i:?}");
+        // Replicates centred on the estimate give the percentile interval itself.
+        let c: Vec<f64> = (0..=100).map(|i| -0.5 + i as f64 / 100.0).collect();
+        let zero = vec![0.0; 101];
+        let j = difference_interval(0.0, &c, 0.0, &zero, 0.9).unwrap();
+        let p = percentile_interval(&c, 0.9);
+        assert!((j.low - p.low).abs() < 1e-12 && (j.high - p.high).abs() < 1e-12, "{j:?} {p:?}");
+        // A common shift of both sets' replicates cancels.
+        let shifted: Vec<f64> = c.iter().map(|v| v + 7.0).collect();
+        let sevens = vec![7.0; 101];
+        let k = difference_interval(0.0, &shifted, 0.0, &sevens, 0.9).unwrap();
+        assert!((k.low - j.low).abs() < 1e-12 && (k.high - j.high).abs() < 1e-12, "{k:?} {j:?}");
+    }
+
+    #[test]
+    fn difference_intervals_refuse_bad_input() {
+        let one = [1.0];
+        assert!(difference_interval(0.0, &[], 0.0, &[], 0.95).is_err());
+        assert!(difference_interval(0.0, &one, 0.0, &[1.0, 2.0], 0.95).is_err());
+        assert!(difference_interval(0.0, &one, 0.0, &one, 1.0).is_err());
+        assert!(difference_interval(f64::NAN, &one, 0.0, &one, 0.95).is_err());
+        let error = difference_interval(0.0, &[f64::INFINITY], 0.0, &one, 0.95).unwrap_err().to_string();
+        assert!(error.contains("difference_interval") && error.contains("not finite"), "{error}");
     }
 
     #[test]

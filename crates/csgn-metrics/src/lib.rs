@@ -62,7 +62,8 @@ pub mod stgcn;
 pub mod train;
 
 pub use bootstrap::{
-    Bootstrap, BootstrapConfig, FidInfinity, FidInfinityConfig, Interval, bootstrap, fid_infinity,
+    Bootstrap, BootstrapConfig, FidInfinity, FidInfinityConfig, Interval, bootstrap, difference_interval,
+    fid_infinity,
 };
 pub use conditional::{
     ConditionalScores, Diversity, DiversityConfig, Multimodality, PerClassFid, Segment, SegmentAccuracy,
