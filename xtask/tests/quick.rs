@@ -365,6 +365,11 @@ fn calibration_rows_intervals_budgets_and_the_verdict_are_written() {
     assert!(report.contains("Budgets of the generator rows"), "{report}");
     let t2 = table(&f.third, TableId::Table2);
     assert_eq!(t2.row("CSGN, untrained").and_then(|r| r.budget.as_ref()).map(|b| b.steps), Some(0));
+    // Every generator row against the frozen pose by the interval of the difference: the untrained
+    // generator lies above it beyond the noise.
+    let against = t2.notes.iter().find(|n| n.starts_with("FID Short against")).expect("the difference note");
+    assert!(against.contains("CSGN, untrained +") && against.contains("(above)"), "{against}");
+    assert!(report.contains(against.as_str()), "{report}");
     // The verdict comes first, with its one-line count.
     let claims = report.find("## The paper's claims").expect("a verdict section");
     assert!(claims < report.find("## Data and protocol").unwrap());

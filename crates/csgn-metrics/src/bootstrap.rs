@@ -126,8 +126,9 @@ pub fn difference_interval(
     if !(level > 0.0 && level < 1.0) {
         return Err(MetricsError::invalid(OP, "level", format!("{level} is not in (0, 1)")));
     }
-    let all = [estimate_a, estimate_b].into_iter().chain(replicates_a.iter().chain(replicates_b).copied());
-    if all.clone().any(|v| !v.is_finite()) {
+    let mut all =
+        [estimate_a, estimate_b].into_iter().chain(replicates_a.iter().chain(replicates_b).copied());
+    if all.any(|v| !v.is_finite()) {
         return Err(MetricsError::invalid(OP, "values", "an estimate or a replicate is not finite"));
     }
     let d = estimate_a - estimate_b;
