@@ -268,9 +268,7 @@ pub const RECIPES: [Recipe; 33] = [
         description: "`bones-kernel-9-beta1-0` on clips of 128 frames in batches of 8: twice the frames, and \
                       the CPU time, of a default step",
         apply: |c| {
-            beta1_0(c);
-            set_clip_frames(c, 128);
-            c.training.batch_size = 8;
+            default_recipe(c);
         },
     },
     Recipe {
@@ -279,9 +277,7 @@ pub const RECIPES: [Recipe; 33] = [
                       seed 2 instead of 1 (initial weights, latent draws, batch order; data and classifier \
                       unchanged): the spread of the chosen recipe's trajectory",
         apply: |c| {
-            beta1_0(c);
-            set_clip_frames(c, 128);
-            c.training.batch_size = 8;
+            default_recipe(c);
             c.run.seed = 2;
         },
     },
@@ -290,9 +286,7 @@ pub const RECIPES: [Recipe; 33] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the training \
                       seed 3: with seeds 1 and 2, the seed spread of the chosen recipe",
         apply: |c| {
-            beta1_0(c);
-            set_clip_frames(c, 128);
-            c.training.batch_size = 8;
+            default_recipe(c);
             c.run.seed = 3;
         },
     },
@@ -301,8 +295,7 @@ pub const RECIPES: [Recipe; 33] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, in batches of 16: \
                       twice the clips per critic step, and the CPU time, of a default step",
         apply: |c| {
-            beta1_0(c);
-            set_clip_frames(c, 128);
+            default_recipe(c);
             c.training.batch_size = 16;
         },
     },
@@ -311,8 +304,7 @@ pub const RECIPES: [Recipe; 33] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-16` with the training seed 3, the seed whose \
                       default-recipe run dropped the most actions",
         apply: |c| {
-            beta1_0(c);
-            set_clip_frames(c, 128);
+            default_recipe(c);
             c.training.batch_size = 16;
             c.run.seed = 3;
         },
@@ -322,9 +314,7 @@ pub const RECIPES: [Recipe; 33] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, on 8 times the \
                       training windows (4096 instead of 512), as the conditional table's fourth row",
         apply: |c| {
-            beta1_0(c);
-            set_clip_frames(c, 128);
-            c.training.batch_size = 8;
+            default_recipe(c);
             set_clips(c, 4096);
         },
     },
@@ -375,6 +365,14 @@ pub const RECIPES: [Recipe; 33] = [
 fn kernel_9(config: &mut TrainConfig) {
     bones(config);
     config.model.temporal_kernel = Some(9);
+}
+
+/// `bones-kernel-9-beta1-0-len-128-batch-8`, the recipe the default scale trains: its variants
+/// change one thing after it.
+fn default_recipe(config: &mut TrainConfig) {
+    beta1_0(config);
+    set_clip_frames(config, 128);
+    config.training.batch_size = 8;
 }
 
 fn beta1_0(config: &mut TrainConfig) {
@@ -529,18 +527,17 @@ fn point_of(
     seed: u64,
 ) -> Result<Point> {
     let scored = score_samples(samples.clone(), evaluator, &EvalConfig::default(), seed)?;
-    let fid_interval = scored
+    let (fid_interval, fid_replicates) = scored
         .report
         .scores
         .iter()
-        .map(|score| scored.bootstrap.of(score.protocol).map_or([f64::NAN; 2], |b| [b.fid.low, b.fid.high]))
-        .collect();
-    let fid_replicates = scored
-        .report
-        .scores
-        .iter()
-        .map(|score| scored.bootstrap.of(score.protocol).map_or(Vec::new(), |b| b.fid_replicates.clone()))
-        .collect();
+        .map(|score| {
+            scored
+                .bootstrap
+                .of(score.protocol)
+                .map_or(([f64::NAN; 2], Vec::new()), |b| ([b.fid.low, b.fid.high], b.fid_replicates.clone()))
+        })
+        .unzip();
     let (frozen_sequences, parts) = frozen_and_parts(samples, evaluator);
     Ok(Point {
         recipe: recipe.to_string(),
