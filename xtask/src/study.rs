@@ -71,6 +71,7 @@ fn before_study(config: &mut TrainConfig) {
     t.pack = 1;
     t.critic_velocities = false;
     t.critic_minibatch_std = 0;
+    t.mode_seeking = 0.0;
     t.betas = (0.5, 0.999);
 }
 
@@ -79,7 +80,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 33] = [
+pub const RECIPES: [Recipe; 37] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -319,6 +320,29 @@ pub const RECIPES: [Recipe; 33] = [
         },
     },
     Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the mode-seeking \
+                      term of weight 1 in G's loss (Mao et al., CVPR 2019): G is rewarded for keeping the clips \
+                      of distant latents apart, against the dropped actions",
+        apply: |c| mode_seeking(c, 1.0, 1),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1` with the training seed 2",
+        apply: |c| mode_seeking(c, 1.0, 2),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1` with the training seed 3",
+        apply: |c| mode_seeking(c, 1.0, 3),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-quarter-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the mode-seeking \
+                      term of weight 0.25 and the training seed 3",
+        apply: |c| mode_seeking(c, 0.25, 3),
+    },
+    Recipe {
         name: "bones-kernel-9-beta1-0-len-128-seed-2",
         description: "`bones-kernel-9-beta1-0-len-128` with the training seed 2 instead of 1 (G's, D's and H's \
                       initial weights, the latent draws and the batch order; data and classifier unchanged): \
@@ -373,6 +397,13 @@ fn default_recipe(config: &mut TrainConfig) {
     beta1_0(config);
     set_clip_frames(config, 128);
     config.training.batch_size = 8;
+}
+
+/// The default recipe with the mode-seeking term of weight `lambda` and training seed `seed`.
+fn mode_seeking(config: &mut TrainConfig, lambda: f64, seed: u64) {
+    default_recipe(config);
+    config.training.mode_seeking = lambda;
+    config.run.seed = seed;
 }
 
 fn beta1_0(config: &mut TrainConfig) {

@@ -61,6 +61,7 @@ lr = 0.0002
 # pack = 2                     # the critic judges 2 clips at a time (PacGAN); default: 1, the paper
 # critic_velocities = true     # the critic also reads joint velocities; default: false, the paper
 # critic_minibatch_std = 4      # the critic sees each group of 4 inputs' feature spread; default: 0, off
+# mode_seeking = 1.0           # weight of G's mode-seeking term (MSGAN); default: 0, off, the paper
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
@@ -268,6 +269,10 @@ fn is_zero(value: &usize) -> bool {
     *value == 0
 }
 
+fn is_zero_f64(value: &f64) -> bool {
+    *value == 0.0
+}
+
 fn is_one(value: &usize) -> bool {
     *value == 1
 }
@@ -281,6 +286,9 @@ pub const MAX_PACK: usize = 8;
 
 /// The largest `training.critic_minibatch_std` group.
 pub const MAX_MINIBATCH_STD: usize = 64;
+
+/// The largest `training.mode_seeking` weight.
+pub const MAX_MODE_SEEKING: f64 = 100.0;
 
 fn default_single_scale() -> f64 {
     1.0
@@ -361,6 +369,13 @@ pub struct TrainingSection {
     /// configuration when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub critic_minibatch_std: usize,
+    /// Weight `lambda` of the mode-seeking term in G's loss (Mao et al., "Mode Seeking Generative
+    /// Adversarial Networks for Diverse Image Synthesis", CVPR 2019, eq. 3):
+    /// `L_G += lambda / (mean |G(z_a) - G(z_b)| / mean |z_a - z_b| + 1e-5)` over the batch's first half
+    /// paired with its second, so that distant latents make distant clips. 0: off, the paper. At
+    /// most [`MAX_MODE_SEEKING`]. Left out of the serialised configuration when 0.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub mode_seeking: f64,
     /// Weight of the auxiliary classifier's cross-entropy on real clips in the critic's loss
     /// (`model.critic_conditioning = "auxiliary"`); unset: 1, the `ACGAN_SCALE` of Gulrajani et al.'s
     /// conditional CIFAR-10 WGAN-GP. Left out of the serialised configuration when unset.
@@ -571,6 +586,11 @@ impl TrainConfig {
                 format!("must be at most {MAX_MINIBATCH_STD} (0: off), got {}", t.critic_minibatch_std),
             ));
         }
+        positive(
+            "mode_seeking",
+            t.mode_seeking.is_finite() && (0.0..=MAX_MODE_SEEKING).contains(&t.mode_seeking),
+            &format!("must be between 0 (off) and {MAX_MODE_SEEKING}, got {}", t.mode_seeking),
+        )?;
         if !(1..=MAX_PACK).contains(&t.pack) || !t.batch_size.is_multiple_of(t.pack) {
             return Err(TrainError::config(
                 "training.pack",

@@ -48,6 +48,7 @@ pub mod diagnostics;
 pub mod error;
 pub mod generate;
 pub mod labels;
+mod mode_seeking;
 pub mod model;
 pub mod parallel;
 mod penalty;

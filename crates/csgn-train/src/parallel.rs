@@ -80,6 +80,13 @@ impl DataParallel {
                  data-parallel run splits over ranks; set it to 0 (the paper's critic) or train on one rank",
             ));
         }
+        if t.mode_seeking > 0.0 {
+            return Err(TrainError::config(
+                "training.mode_seeking",
+                "the mode-seeking term pairs clips across the whole batch, which a data-parallel run \
+                 splits over ranks; set it to 0 (the paper's loss) or train on one rank",
+            ));
+        }
         Ok(())
     }
 

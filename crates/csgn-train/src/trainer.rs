@@ -7,7 +7,8 @@
 //! - critic: `L_D = mean D(G(z)) - mean D(x) + lambda mean_i (|grad_x D(x_hat_i)| - gamma)^2` with
 //!   `x_hat = eps x + (1 - eps) G(z)`, `eps ~ U(0, 1)` per clip (Gulrajani et al. 2017), `lambda = 10`
 //!   and `gamma = 0.1` (section 6: "we let the gradient norm regress to 0.1");
-//! - generator: `L_G = -mean D(G(z))`;
+//! - generator: `L_G = -mean D(G(z))`, plus the mode-seeking term of `training.mode_seeking` when it
+//!   is set (`mode_seeking.rs`);
 //! - inverse: `L_H = w_z mean |H(G(z)) - z| + w_x mean |G(H(x)) - x|` (the Cycle-GAN cycle losses of
 //!   section 4; only H is updated by it).
 //!
@@ -34,6 +35,7 @@ use crate::config::{InverseSchedule, TrainConfig};
 use crate::data::ClipPool;
 use crate::diagnostics::{DataReference, SampleDiagnostics};
 use crate::error::{Result, TrainError};
+use crate::mode_seeking::mode_seeking_loss;
 use crate::model::{Encoder, EncoderHead, Generator, ModelConfig, OutputHead};
 use crate::parallel::DataParallel;
 use crate::penalty::critic_objective;
@@ -911,6 +913,12 @@ impl Trainer {
                 (value.mean_all().neg().add(&ce.mul_scalar(weight)), Some(ce))
             }
             None => (self.critic_value(&self.critic_input(&fake), steps.as_ref()).mean_all().neg(), None),
+        };
+        // The mode-seeking term rewards G for keeping distant latents' clips apart.
+        let weight = self.config.training.mode_seeking;
+        let loss_g = match (weight > 0.0).then(|| mode_seeking_loss(&fake, &self.clip_latent(&z), weight)) {
+            Some(Some(term)) => loss_g.add(&term),
+            _ => loss_g,
         };
         let mut value = [scalar(&loss_g), generator_class_loss.as_ref().map_or(0.0, scalar)];
         self.mean_values(&mut value);
