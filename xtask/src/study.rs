@@ -72,6 +72,8 @@ fn before_study(config: &mut TrainConfig) {
     t.critic_velocities = false;
     t.critic_minibatch_std = 0;
     t.mode_seeking = 0.0;
+    t.mode_seeking_window = 1;
+    t.generator_cycle_weight = 0.0;
     t.betas = (0.5, 0.999);
 }
 
@@ -80,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 37] = [
+pub const RECIPES: [Recipe; 43] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -324,23 +326,69 @@ pub const RECIPES: [Recipe; 37] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the mode-seeking \
                       term of weight 1 in G's loss (Mao et al., CVPR 2019): G is rewarded for keeping the clips \
                       of distant latents apart, against the dropped actions",
-        apply: |c| mode_seeking(c, 1.0, 1),
+        apply: |c| mode_seeking(c, 1.0, 1, 1),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1-seed-2",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1` with the training seed 2",
-        apply: |c| mode_seeking(c, 1.0, 2),
+        apply: |c| mode_seeking(c, 1.0, 1, 2),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-1` with the training seed 3",
-        apply: |c| mode_seeking(c, 1.0, 3),
+        apply: |c| mode_seeking(c, 1.0, 1, 3),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-quarter-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the mode-seeking \
                       term of weight 0.25 and the training seed 3",
-        apply: |c| mode_seeking(c, 0.25, 3),
+        apply: |c| mode_seeking(c, 0.25, 1, 3),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-window-16",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the mode-seeking \
+                      term of weight 1 on the clips' means over windows of 16 frames (one latent step), which \
+                      jitter does not raise",
+        apply: |c| mode_seeking(c, 1.0, 16, 1),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-window-16-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-window-16` with the training seed 2",
+        apply: |c| mode_seeking(c, 1.0, 16, 2),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-window-16-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-mode-seeking-window-16` with the training seed 3",
+        apply: |c| mode_seeking(c, 1.0, 16, 3),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the latent cycle loss \
+                      `|H(G(z)) - z|` of weight 1 in G's loss too (VEEGAN's reconstructor, Srivastava et al. \
+                      2017): G must keep its latents readable from its clips",
+        apply: |c| {
+            default_recipe(c);
+            c.training.generator_cycle_weight = 1.0;
+            c.run.seed = 1;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 2",
+        apply: |c| {
+            default_recipe(c);
+            c.training.generator_cycle_weight = 1.0;
+            c.run.seed = 2;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 3",
+        apply: |c| {
+            default_recipe(c);
+            c.training.generator_cycle_weight = 1.0;
+            c.run.seed = 3;
+        },
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-seed-2",
@@ -399,10 +447,12 @@ fn default_recipe(config: &mut TrainConfig) {
     config.training.batch_size = 8;
 }
 
-/// The default recipe with the mode-seeking term of weight `lambda` and training seed `seed`.
-fn mode_seeking(config: &mut TrainConfig, lambda: f64, seed: u64) {
+/// The default recipe with the mode-seeking term of weight `lambda` on windows of `window` frames,
+/// and the training seed `seed`.
+fn mode_seeking(config: &mut TrainConfig, lambda: f64, window: usize, seed: u64) {
     default_recipe(config);
     config.training.mode_seeking = lambda;
+    config.training.mode_seeking_window = window;
     config.run.seed = seed;
 }
 

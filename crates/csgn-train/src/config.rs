@@ -62,6 +62,7 @@ lr = 0.0002
 # critic_velocities = true     # the critic also reads joint velocities; default: false, the paper
 # critic_minibatch_std = 4      # the critic sees each group of 4 inputs' feature spread; default: 0, off
 # mode_seeking = 1.0           # weight of G's mode-seeking term (MSGAN); default: 0, off, the paper
+# mode_seeking_window = 16     # ... comparing clips by their 16-frame means; default: 1, frames
 betas = [0.5, 0.999]
 gp_weight = 10.0               # WGAN-GP penalty weight
 gp_target = 0.1                # the penalty pulls the critic's input-gradient norm towards this
@@ -81,6 +82,7 @@ inverse = "joint"              # train H with G ("joint") or after G ("after", f
 inverse_steps = 0
 cycle_weight = 1.0             # L1 latent cycle |H(G(z)) - z|
 data_cycle_weight = 0.0        # L1 data cycle |G(H(x)) - x| (updates H only)
+# generator_cycle_weight = 1.0 # |H(G(z)) - z| in G's loss too (VEEGAN); default: 0, the paper
 checkpoint_every = 100
 keep_checkpoints = 3
 diagnostics_every = 50
@@ -376,6 +378,12 @@ pub struct TrainingSection {
     /// most [`MAX_MODE_SEEKING`]. Left out of the serialised configuration when 0.
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub mode_seeking: f64,
+    /// Frames per window of the mode-seeking term's distance: the clips are compared by their means
+    /// over consecutive windows of this many frames, so that jitter faster than the window does not
+    /// count as diversity. 1: frame by frame, MSGAN's form. Must divide `data.seq_len`. Left out of
+    /// the serialised configuration when 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub mode_seeking_window: usize,
     /// Weight of the auxiliary classifier's cross-entropy on real clips in the critic's loss
     /// (`model.critic_conditioning = "auxiliary"`); unset: 1, the `ACGAN_SCALE` of Gulrajani et al.'s
     /// conditional CIFAR-10 WGAN-GP. Left out of the serialised configuration when unset.
@@ -412,6 +420,13 @@ pub struct TrainingSection {
     pub cycle_weight: f64,
     /// Weight of the data cycle loss `|G(H(x)) - x|_1` (trains `H` only).
     pub data_cycle_weight: f64,
+    /// Weight of the latent cycle loss `|H(G(z)) - z|_1` in G's own loss, so that G keeps its latents
+    /// recoverable from its clips and cannot map distant latents to one action: the reconstructor
+    /// term of VEEGAN (Srivastava et al., NeurIPS 2017) with the inverse network H as the
+    /// reconstructor. G alone is updated by it (H by `cycle_weight`). 0: off, the paper (whose cycle
+    /// loss trains H only). Needs `inverse = "joint"`. Left out of the serialised configuration when 0.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub generator_cycle_weight: f64,
     /// Steps between checkpoints.
     pub checkpoint_every: u64,
     /// Checkpoints kept (the oldest are deleted).
@@ -591,6 +606,15 @@ impl TrainConfig {
             t.mode_seeking.is_finite() && (0.0..=MAX_MODE_SEEKING).contains(&t.mode_seeking),
             &format!("must be between 0 (off) and {MAX_MODE_SEEKING}, got {}", t.mode_seeking),
         )?;
+        if t.mode_seeking_window == 0 || !self.data.seq_len.is_multiple_of(t.mode_seeking_window) {
+            return Err(TrainError::config(
+                "training.mode_seeking_window",
+                format!(
+                    "must be at least 1 and divide data.seq_len = {}, got {}",
+                    self.data.seq_len, t.mode_seeking_window
+                ),
+            ));
+        }
         if !(1..=MAX_PACK).contains(&t.pack) || !t.batch_size.is_multiple_of(t.pack) {
             return Err(TrainError::config(
                 "training.pack",
@@ -661,6 +685,16 @@ impl TrainConfig {
             "data_cycle_weight",
             t.data_cycle_weight.is_finite() && t.data_cycle_weight >= 0.0,
             "must be finite and >= 0",
+        )?;
+        positive(
+            "generator_cycle_weight",
+            t.generator_cycle_weight.is_finite() && t.generator_cycle_weight >= 0.0,
+            "must be finite and >= 0",
+        )?;
+        positive(
+            "generator_cycle_weight",
+            t.generator_cycle_weight == 0.0 || t.inverse == InverseSchedule::Joint,
+            "needs training.inverse = \"joint\": H must learn beside G to read G's latents back",
         )?;
         positive("checkpoint_every", t.checkpoint_every >= 1, "must be at least 1")?;
         positive("keep_checkpoints", t.keep_checkpoints >= 1, "must be at least 1")?;

@@ -7,8 +7,8 @@
 //! - critic: `L_D = mean D(G(z)) - mean D(x) + lambda mean_i (|grad_x D(x_hat_i)| - gamma)^2` with
 //!   `x_hat = eps x + (1 - eps) G(z)`, `eps ~ U(0, 1)` per clip (Gulrajani et al. 2017), `lambda = 10`
 //!   and `gamma = 0.1` (section 6: "we let the gradient norm regress to 0.1");
-//! - generator: `L_G = -mean D(G(z))`, plus the mode-seeking term of `training.mode_seeking` when it
-//!   is set (`mode_seeking.rs`);
+//! - generator: `L_G = -mean D(G(z))`, plus the mode-seeking term of `training.mode_seeking`
+//!   (`mode_seeking.rs`) and `w_g mean |H(G(z)) - z|` (`training.generator_cycle_weight`) when set;
 //! - inverse: `L_H = w_z mean |H(G(z)) - z| + w_x mean |G(H(x)) - x|` (the Cycle-GAN cycle losses of
 //!   section 4; only H is updated by it).
 //!
@@ -915,10 +915,19 @@ impl Trainer {
             None => (self.critic_value(&self.critic_input(&fake), steps.as_ref()).mean_all().neg(), None),
         };
         // The mode-seeking term rewards G for keeping distant latents' clips apart.
-        let weight = self.config.training.mode_seeking;
-        let loss_g = match (weight > 0.0).then(|| mode_seeking_loss(&fake, &self.clip_latent(&z), weight)) {
+        let (weight, window) = (self.config.training.mode_seeking, self.config.training.mode_seeking_window);
+        let term = (weight > 0.0).then(|| mode_seeking_loss(&fake, &self.clip_latent(&z), weight, window));
+        let loss_g = match term {
             Some(Some(term)) => loss_g.add(&term),
             _ => loss_g,
+        };
+        // With a generator cycle weight G also keeps its latents readable by H (VEEGAN's reconstructor).
+        let cycle_weight = self.config.training.generator_cycle_weight;
+        let loss_g = if cycle_weight > 0.0 {
+            let cycle = self.inverse.forward(&fake).sub(&self.clip_latent(&z)).abs().mean_all();
+            loss_g.add(&cycle.mul_scalar(cycle_weight as f32))
+        } else {
+            loss_g
         };
         let mut value = [scalar(&loss_g), generator_class_loss.as_ref().map_or(0.0, scalar)];
         self.mean_values(&mut value);
