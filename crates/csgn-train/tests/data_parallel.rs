@@ -206,6 +206,13 @@ fn batches_that_do_not_split_over_the_ranks_are_refused_on_every_rank() {
     for error in errors {
         assert!(error.expect("refused").contains("training.critic_minibatch_std"));
     }
+    let mut config = tiny_config(&tmp.0, "seeking");
+    config.training.mode_seeking = 1.0;
+    let errors =
+        on_ranks(2, |comm| Trainer::new_on(config.clone(), None, &[], comm).err().map(|e| e.to_string()));
+    for error in errors {
+        assert!(error.expect("refused").contains("training.mode_seeking"));
+    }
 }
 
 #[test]

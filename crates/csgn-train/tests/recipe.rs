@@ -321,3 +321,51 @@ fn a_minibatch_std_critic_scores_each_input_with_its_groups_spread() -> Result<(
     assert!(error.contains("training.critic_minibatch_std"), "{error}");
     Ok(())
 }
+
+#[test]
+fn mode_seeking_and_the_generator_cycle_change_only_gs_loss_and_are_checked() -> Result<()> {
+    let tmp = TempDir::new("diversity-terms");
+    let plain = tiny_config(&tmp.0, "plain");
+    let text = plain.to_toml_string();
+    for field in ["mode_seeking", "generator_cycle_weight"] {
+        assert!(!text.contains(field), "{field} is serialised when off");
+    }
+    let mut with_terms = plain.clone();
+    with_terms.training.mode_seeking = 1.0;
+    with_terms.training.mode_seeking_window = 16;
+    with_terms.training.generator_cycle_weight = 0.5;
+    let text = with_terms.to_toml_string();
+    for line in ["mode_seeking = 1.0", "mode_seeking_window = 16", "generator_cycle_weight = 0.5"] {
+        assert!(text.contains(line), "{line} missing from\n{text}");
+    }
+    // The first critic updates are the plain run's; G's loss differs by the two terms.
+    let mut a = Trainer::new(plain.clone(), None, &[])?;
+    let mut b = Trainer::new(with_terms.clone(), None, &[])?;
+    let (log_a, log_b) = (a.train_step()?, b.train_step()?);
+    assert_eq!(log_a.critic_loss, log_b.critic_loss);
+    assert!(
+        log_b.generator_loss.is_finite() && log_b.generator_loss > log_a.generator_loss,
+        "{log_a:?} {log_b:?}"
+    );
+
+    let refused = |edit: fn(&mut csgn_train::config::TrainConfig), field: &str| {
+        let mut config = plain.clone();
+        edit(&mut config);
+        let error = config.validate().unwrap_err().to_string();
+        assert!(error.contains(field), "{error}");
+    };
+    refused(|c| c.training.mode_seeking = -1.0, "training.mode_seeking");
+    refused(|c| c.training.mode_seeking = f64::NAN, "training.mode_seeking");
+    refused(|c| c.training.mode_seeking = 1e3, "training.mode_seeking");
+    refused(|c| c.training.mode_seeking_window = 0, "training.mode_seeking_window");
+    refused(|c| c.training.mode_seeking_window = 5, "training.mode_seeking_window");
+    refused(|c| c.training.generator_cycle_weight = f64::INFINITY, "training.generator_cycle_weight");
+    refused(
+        |c| {
+            c.training.generator_cycle_weight = 1.0;
+            c.training.inverse = csgn_train::config::InverseSchedule::After;
+        },
+        "training.generator_cycle_weight",
+    );
+    Ok(())
+}
