@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 43] = [
+pub const RECIPES: [Recipe; 46] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -387,6 +387,34 @@ pub const RECIPES: [Recipe; 43] = [
         apply: |c| {
             default_recipe(c);
             c.training.generator_cycle_weight = 1.0;
+            c.run.seed = 3;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with half its learning rate \
+                      (Adam 5e-4 for G, D and H): slower players, against the swings between checkpoints",
+        apply: |c| {
+            default_recipe(c);
+            c.training.lr = 5e-4;
+            c.run.seed = 1;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4` with the training seed 2",
+        apply: |c| {
+            default_recipe(c);
+            c.training.lr = 5e-4;
+            c.run.seed = 2;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4` with the training seed 3",
+        apply: |c| {
+            default_recipe(c);
+            c.training.lr = 5e-4;
             c.run.seed = 3;
         },
     },
