@@ -30,7 +30,12 @@ pub(crate) fn mode_seeking_loss<T: Float>(
 ) -> Option<Tensor<T>> {
     let shape = fake.shape().to_vec();
     let half = shape[0] / 2;
-    if half == 0 || z.shape()[0] != shape[0] || shape.len() != 4 || window == 0 || shape[2] % window != 0 {
+    if half == 0
+        || z.shape()[0] != shape[0]
+        || shape.len() != 4
+        || window == 0
+        || !shape[2].is_multiple_of(window)
+    {
         return None;
     }
     let fake = if window == 1 {
