@@ -845,11 +845,17 @@ impl Trainer {
         self.run_dir.as_deref().filter(|_| self.parallel.as_ref().is_none_or(DataParallel::is_writer))
     }
 
+    /// The latent cycle loss `mean |H(G(z)) - z|` of the clips `fake = G(z)`, over the latent steps the
+    /// clips show: H's loss, and G's too under `training.generator_cycle_weight`.
+    fn latent_cycle(&self, fake: &Tensor<f32>, z: &Tensor<f32>) -> Tensor<f32> {
+        self.inverse.forward(fake).sub(&self.clip_latent(z)).abs().mean_all()
+    }
+
     /// One update of H from the cycle losses on `(z, G(z))` and a real batch; returns `L_H`.
     fn inverse_update(&mut self, z: &Tensor<f32>, fake: &Tensor<f32>) -> Result<f64> {
         let t = &self.config.training;
         let (w_z, w_x) = (t.cycle_weight as f32, t.data_cycle_weight as f32);
-        let mut loss = self.inverse.forward(fake).sub(&self.clip_latent(z)).abs().mean_all().mul_scalar(w_z);
+        let mut loss = self.latent_cycle(fake, z).mul_scalar(w_z);
         if w_x > 0.0 {
             let (real, steps) = self.real_labelled_batch(self.config.training.batch_size);
             let (real, steps) = self.local_latents(real, steps);
@@ -924,8 +930,7 @@ impl Trainer {
         // With a generator cycle weight G also keeps its latents readable by H (VEEGAN's reconstructor).
         let cycle_weight = self.config.training.generator_cycle_weight;
         let loss_g = if cycle_weight > 0.0 {
-            let cycle = self.inverse.forward(&fake).sub(&self.clip_latent(&z)).abs().mean_all();
-            loss_g.add(&cycle.mul_scalar(cycle_weight as f32))
+            loss_g.add(&self.latent_cycle(&fake, &z).mul_scalar(cycle_weight as f32))
         } else {
             loss_g
         };
