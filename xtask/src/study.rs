@@ -366,57 +366,33 @@ pub const RECIPES: [Recipe; 46] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the latent cycle loss \
                       `|H(G(z)) - z|` of weight 1 in G's loss too (VEEGAN's reconstructor, Srivastava et al. \
                       2017): G must keep its latents readable from its clips",
-        apply: |c| {
-            default_recipe(c);
-            c.training.generator_cycle_weight = 1.0;
-            c.run.seed = 1;
-        },
+        apply: |c| generator_cycle(c, 1),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-2",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 2",
-        apply: |c| {
-            default_recipe(c);
-            c.training.generator_cycle_weight = 1.0;
-            c.run.seed = 2;
-        },
+        apply: |c| generator_cycle(c, 2),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 3",
-        apply: |c| {
-            default_recipe(c);
-            c.training.generator_cycle_weight = 1.0;
-            c.run.seed = 3;
-        },
+        apply: |c| generator_cycle(c, 3),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with half its learning rate \
                       (Adam 5e-4 for G, D and H): slower players, against the swings between checkpoints",
-        apply: |c| {
-            default_recipe(c);
-            c.training.lr = 5e-4;
-            c.run.seed = 1;
-        },
+        apply: |c| half_lr(c, 1),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4-seed-2",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4` with the training seed 2",
-        apply: |c| {
-            default_recipe(c);
-            c.training.lr = 5e-4;
-            c.run.seed = 2;
-        },
+        apply: |c| half_lr(c, 2),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4` with the training seed 3",
-        apply: |c| {
-            default_recipe(c);
-            c.training.lr = 5e-4;
-            c.run.seed = 3;
-        },
+        apply: |c| half_lr(c, 3),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-seed-2",
@@ -481,6 +457,20 @@ fn mode_seeking(config: &mut TrainConfig, lambda: f64, window: usize, seed: u64)
     default_recipe(config);
     config.training.mode_seeking = lambda;
     config.training.mode_seeking_window = window;
+    config.run.seed = seed;
+}
+
+/// The default recipe with the latent cycle of weight 1 in G's loss, and the training seed `seed`.
+fn generator_cycle(config: &mut TrainConfig, seed: u64) {
+    default_recipe(config);
+    config.training.generator_cycle_weight = 1.0;
+    config.run.seed = seed;
+}
+
+/// The default recipe at half its learning rate (Adam 5e-4), with the training seed `seed`.
+fn half_lr(config: &mut TrainConfig, seed: u64) {
+    default_recipe(config);
+    config.training.lr = 5e-4;
     config.run.seed = seed;
 }
 

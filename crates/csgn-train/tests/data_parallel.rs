@@ -199,19 +199,20 @@ fn batches_that_do_not_split_over_the_ranks_are_refused_on_every_rank() {
         let error = error.expect("refused");
         assert!(error.contains("training.batch_size") && error.contains("3 ranks"), "{error}");
     }
-    let mut config = tiny_config(&tmp.0, "std");
-    config.training.critic_minibatch_std = 2;
-    let errors =
-        on_ranks(2, |comm| Trainer::new_on(config.clone(), None, &[], comm).err().map(|e| e.to_string()));
-    for error in errors {
-        assert!(error.expect("refused").contains("training.critic_minibatch_std"));
-    }
-    let mut config = tiny_config(&tmp.0, "seeking");
-    config.training.mode_seeking = 1.0;
-    let errors =
-        on_ranks(2, |comm| Trainer::new_on(config.clone(), None, &[], comm).err().map(|e| e.to_string()));
-    for error in errors {
-        assert!(error.expect("refused").contains("training.mode_seeking"));
+    // Settings that mix clips across the whole batch are refused on several ranks.
+    type Edit = fn(&mut TrainConfig);
+    let whole_batch: [(&str, Edit); 2] = [
+        ("training.critic_minibatch_std", |c| c.training.critic_minibatch_std = 2),
+        ("training.mode_seeking", |c| c.training.mode_seeking = 1.0),
+    ];
+    for (field, edit) in whole_batch {
+        let mut config = tiny_config(&tmp.0, "whole-batch");
+        edit(&mut config);
+        let errors =
+            on_ranks(2, |comm| Trainer::new_on(config.clone(), None, &[], comm).err().map(|e| e.to_string()));
+        for error in errors {
+            assert!(error.expect("refused").contains(field));
+        }
     }
 }
 
