@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 46] = [
+pub const RECIPES: [Recipe; 48] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -377,6 +377,16 @@ pub const RECIPES: [Recipe; 46] = [
         name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 3",
         apply: |c| generator_cycle(c, 3),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-4",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 4",
+        apply: |c| generator_cycle(c, 4),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1-seed-5",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-generator-cycle-1` with the training seed 5",
+        apply: |c| generator_cycle(c, 5),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
