@@ -112,6 +112,10 @@ fn base_names(design: ConditionalDesign) -> (&'static str, &'static str) {
         (CriticConditioning::Auxiliary, true) => {
             ("CSGN, auxiliary classifier, conditional BN", "csgn-conditional-auxiliary-cbn")
         }
+        (CriticConditioning::Info, false) => ("CSGN, InfoGAN code", "csgn-conditional-info"),
+        (CriticConditioning::Info, true) => {
+            ("CSGN, InfoGAN code, conditional BN", "csgn-conditional-info-cbn")
+        }
     }
 }
 

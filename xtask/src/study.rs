@@ -22,7 +22,7 @@ use csgn_metrics::{EvalConfig, Interval, Protocol, Report};
 use csgn_train::config::TrainConfig;
 use csgn_train::diagnostics::SampleDiagnostics;
 use csgn_train::generate::Model;
-use csgn_train::model::OutputHead;
+use csgn_train::model::{CriticConditioning, OutputHead};
 use csgn_train::run_folder::files;
 use csgn_train::trainer::{StepLog, Trainer};
 use csgn_viz::curves::{CurveOptions, Series, write_curves_svg};
@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 48] = [
+pub const RECIPES: [Recipe; 50] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -389,6 +389,19 @@ pub const RECIPES: [Recipe; 48] = [
         apply: |c| generator_cycle(c, 5),
     },
     Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-info-12",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with InfoGAN's categorical \
+                      code of 12 categories learnt without labels (Chen et al. 2016): G is told a code drawn per clip, \
+                      the critic's auxiliary head reads it back from G's clips, both with weight 1",
+        apply: |c| info_code(c, 12, 1.0, 1),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-info-12-generator-weight-0.1",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-info-12` with G's weight on the code 0.1 (AC-GAN's \
+                      `ACGAN_SCALE_G` for WGAN-GP) instead of 1",
+        apply: |c| info_code(c, 12, 0.1, 1),
+    },
+    Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with half its learning rate \
                       (Adam 5e-4 for G, D and H): slower players, against the swings between checkpoints",
@@ -474,6 +487,17 @@ fn mode_seeking(config: &mut TrainConfig, lambda: f64, window: usize, seed: u64)
 fn generator_cycle(config: &mut TrainConfig, seed: u64) {
     default_recipe(config);
     config.training.generator_cycle_weight = 1.0;
+    config.run.seed = seed;
+}
+
+/// The default recipe with an InfoGAN code of `k` categories, G's weight on it `generator_weight`
+/// (the critic's 1), and the training seed `seed`.
+fn info_code(config: &mut TrainConfig, k: usize, generator_weight: f64, seed: u64) {
+    default_recipe(config);
+    config.model.classes = Some(k);
+    config.model.critic_conditioning = Some(CriticConditioning::Info);
+    config.training.aux_weight = Some(1.0);
+    config.training.aux_generator_weight = Some(generator_weight);
     config.run.seed = seed;
 }
 

@@ -37,7 +37,9 @@ preset = "tiny"                # paper-ntu, paper-miku, narrow, small, tiny; the
 # classes = 12                 # action-conditioned: one label per latent step (a class embedding in
                                # G, a projection critic); needs a labelled source (the synthetic
                                # ones); `csgn sample --class NAME` or `--script "wave:5s,squat:3s"`
-# critic_conditioning = "projection"  # or "auxiliary": an AC-GAN classifier head in the critic
+# critic_conditioning = "projection"  # or "auxiliary": an AC-GAN classifier head in the critic;
+                               # or "info": InfoGAN's categorical code of `classes` categories,
+                               # drawn for G and read back by the critic, no data labels needed
 # label_norm = true            # class-conditional batch norm in G (a gain and shift per label)
 
 [data]
@@ -384,9 +386,11 @@ pub struct TrainingSection {
     /// the serialised configuration when 1.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub mode_seeking_window: usize,
-    /// Weight of the auxiliary classifier's cross-entropy on real clips in the critic's loss
-    /// (`model.critic_conditioning = "auxiliary"`); unset: 1, the `ACGAN_SCALE` of Gulrajani et al.'s
-    /// conditional CIFAR-10 WGAN-GP. Left out of the serialised configuration when unset.
+    /// Weight of the auxiliary classifier's cross-entropy in the critic's loss: on real clips and
+    /// their labels (`model.critic_conditioning = "auxiliary"`), or on G's clips and their codes
+    /// (`"info"`, InfoGAN's `Q` loss); unset: 1, the `ACGAN_SCALE` of Gulrajani et al.'s conditional
+    /// CIFAR-10 WGAN-GP and InfoGAN's `lambda` for discrete codes. Left out of the serialised
+    /// configuration when unset.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub aux_weight: Option<f64>,
     /// Weight of the auxiliary classifier's cross-entropy on generated clips in G's loss; unset: 0.1,
@@ -633,7 +637,8 @@ impl TrainConfig {
             if model.critic_conditioning.is_projection() {
                 return Err(TrainError::config(
                     format!("training.{name}"),
-                    "weighs the auxiliary classifier, which needs model.critic_conditioning = \"auxiliary\"",
+                    "weighs the auxiliary classifier, which needs model.critic_conditioning = \"auxiliary\" \
+                     or \"info\"",
                 ));
             }
             positive(name, weight.is_finite() && weight >= 0.0, "must be finite and >= 0, or left out")?;
@@ -696,6 +701,19 @@ impl TrainConfig {
             t.generator_cycle_weight == 0.0 || t.inverse == InverseSchedule::Joint,
             "needs training.inverse = \"joint\": H must learn beside G to read G's latents back",
         )?;
+        if model.critic_conditioning.is_latent_code() {
+            positive(
+                "data_cycle_weight",
+                t.data_cycle_weight == 0.0,
+                "must be 0 with model.critic_conditioning = \"info\": G(H(x)) needs the code of a real clip, \
+                 which an InfoGAN model does not know",
+            )?;
+            positive(
+                "pack",
+                t.pack == 1,
+                "must be 1 with model.critic_conditioning = \"info\": the critic reads each clip's code back",
+            )?;
+        }
         positive("checkpoint_every", t.checkpoint_every >= 1, "must be at least 1")?;
         positive("keep_checkpoints", t.keep_checkpoints >= 1, "must be at least 1")?;
         positive("diagnostics_batch", t.diagnostics_batch >= 2, "must be at least 2")?;

@@ -30,22 +30,22 @@ impl CriticObjective {
     }
 }
 
-/// The critic objective from the critic's values `real_values` on the real clips (computed by the
-/// caller, which may need the same pass for another output) and `critic` on `fake` and the
-/// interpolates `x_hat` (a parameter tensor, so that the penalty can differentiate through
-/// `grad D(x_hat)`), the gradient norm taken over `rows` rows, with target norm `target` and weight
-/// `weight`.
+/// The critic objective from the critic's values `real_values` on the real clips and `fake_values`
+/// on the generated ones (computed by the caller, which may need the same passes for another
+/// output) and `critic` on the interpolates `x_hat` (a parameter tensor, so that the penalty can
+/// differentiate through `grad D(x_hat)`), the gradient norm taken over `rows` rows, with target
+/// norm `target` and weight `weight`.
 pub(crate) fn critic_objective(
     critic: &dyn Fn(&Tensor<f32>) -> Tensor<f32>,
     real_values: Tensor<f32>,
-    fake: &Tensor<f32>,
+    fake_values: Tensor<f32>,
     x_hat: &Tensor<f32>,
     rows: usize,
     target: f32,
     weight: f32,
 ) -> CriticObjective {
     let d_real = real_values.mean_all();
-    let d_fake = critic(fake).mean_all();
+    let d_fake = fake_values.mean_all();
     let d_hat = critic(x_hat);
     let gradient = grad(&[d_hat.sum_all()], std::slice::from_ref(x_hat), None, true)[0]
         .clone()

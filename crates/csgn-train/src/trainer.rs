@@ -109,6 +109,9 @@ pub struct Trainer {
     skeleton: Skeleton,
     pyramid: GraphPyramid,
     pool: ClipPool,
+    /// The names of a conditional model's labels: the data's action classes, or `code-1` to
+    /// `code-K` for an InfoGAN code; empty for an unconditional model.
+    class_names: Vec<String>,
     reference: DataReference,
     generator: Generator,
     /// The exponential moving average of G's weights (`training.generator_ema > 0`).
@@ -317,6 +320,11 @@ fn check_frame_labels(config: &TrainConfig, classes: usize, pool: ClipPool) -> R
     Ok(pool)
 }
 
+/// The names of the `k` categories of an InfoGAN code: `code-1` to `code-k`.
+pub fn code_names(k: usize) -> Vec<String> {
+    (1..=k).map(|i| format!("code-{i}")).collect()
+}
+
 /// The labels of a conditional model's diagnostic sequences: sequence `i` of `n` is of class
 /// `i mod classes` at each of its `steps` latent steps.
 pub fn diagnostic_step_labels(n: usize, steps: usize, classes: usize) -> Array2<usize> {
@@ -497,12 +505,17 @@ impl Trainer {
         parallel: Option<DataParallel>,
     ) -> Result<Trainer> {
         let model = config.model.resolve()?;
-        // Only a conditional model keeps the data's labels: everything downstream takes labels in the
-        // pool to mean conditioning.
-        let pool = if model.classes > 0 {
+        // Only a model conditioned on actions keeps the data's labels: everything downstream takes
+        // labels in the pool to mean conditioning. An InfoGAN model draws its codes instead.
+        let pool = if model.classes > 0 && !model.critic_conditioning.is_latent_code() {
             check_frame_labels(&config, model.classes, pool)?
         } else {
             pool.without_labels()
+        };
+        let class_names = match pool.labels() {
+            Some(labels) => labels.classes.clone(),
+            None if model.classes > 0 => code_names(model.classes),
+            None => Vec::new(),
         };
         let skeleton = config.skeleton.build()?;
         let pyramid = GraphPyramid::build(&skeleton);
@@ -564,6 +577,7 @@ impl Trainer {
             skeleton,
             pyramid,
             pool,
+            class_names,
             reference,
             generator,
             generator_ema,
@@ -583,9 +597,10 @@ impl Trainer {
         })
     }
 
-    /// The action classes of a conditional model, by label (empty for an unconditional one).
+    /// The action classes of a conditional model, or the categories of an InfoGAN code, by label
+    /// (empty for an unconditional model).
     pub fn class_names(&self) -> &[String] {
-        self.pool.labels().map_or(&[], |labels| &labels.classes)
+        &self.class_names
     }
 
     /// The configuration.
@@ -697,10 +712,16 @@ impl Trainer {
 
     /// Labels for generated clips of a conditional model: the latent-step labels of `batch` real
     /// clips drawn at random, so that generated label sequences (transitions included) follow the
-    /// data's; `None` for an unconditional model (which draws nothing).
+    /// data's; for an InfoGAN model, one code per clip drawn uniformly and held over its steps;
+    /// `None` for an unconditional model (which draws nothing).
     fn fake_step_labels(&mut self, batch: usize) -> Option<Array2<usize>> {
         if !self.generator.is_conditional() {
             return None;
+        }
+        if self.model.critic_conditioning.is_latent_code() {
+            let codes: Vec<usize> =
+                (0..batch).map(|_| self.rng.random_range(0..self.model.classes)).collect();
+            return Some(Array2::from_shape_fn((batch, self.latent_len()), |(i, _)| codes[i]));
         }
         self.real_labelled_batch(batch).1
     }
@@ -763,16 +784,22 @@ impl Trainer {
     fn critic_step(&mut self) -> Result<(f64, f64, f64, f64, Option<f64>)> {
         let t = &self.config.training;
         let (batch, gp_weight, gp_target) = (t.batch_size, t.gp_weight as f32, t.gp_target as f32);
-        // A conditional critic judges real clips and generated ones with the same labels.
+        // A conditional critic judges real clips and generated ones with the same labels; an InfoGAN
+        // critic judges real clips without a label and learns to read G's codes back.
         let (real, steps) = self.real_labelled_batch(batch);
         let z = self.latent_batch(batch)?;
+        let codes =
+            if self.model.critic_conditioning.is_latent_code() { self.fake_step_labels(batch) } else { None };
         // A data-parallel rank keeps its slice of what the one-rank run draws.
-        let (real, steps, z) = match &self.parallel {
-            Some(ranks) => (ranks.slice(&real), ranks.slice_steps(steps), ranks.slice(&z)),
-            None => (real, steps, z),
+        let (real, steps, z, codes) = match &self.parallel {
+            Some(ranks) => {
+                (ranks.slice(&real), ranks.slice_steps(steps), ranks.slice(&z), ranks.slice_steps(codes))
+            }
+            None => (real, steps, z, codes),
         };
         let (local, first) = (real.shape()[0], self.parallel.as_ref().map_or(0, |r| r.rows(batch).start));
-        let fake = no_grad(|| self.clip_of(self.generate(&self.generator, &z, steps.as_ref())));
+        let fake_labels = codes.as_ref().or(steps.as_ref());
+        let fake = no_grad(|| self.clip_of(self.generate(&self.generator, &z, fake_labels)));
         // One critic input per pack of `training.pack` clips: the penalty's interpolation weight and
         // gradient norm are per pack, and the gradient is taken with respect to the clips.
         let pack = self.config.training.pack;
@@ -784,13 +811,19 @@ impl Trainer {
         let mixed = no_grad(|| real.mul_constant(eps).add(&fake.mul_constant(one_minus)));
         let x_hat = Tensor::parameter(mixed.to_array());
         let critic = |x: &Tensor<f32>| self.critic_value(&self.critic_input(x), steps.as_ref());
-        // An auxiliary classifier learns the labels of real clips (AC-GAN's critic term), from the
-        // same pass over them that gives the critic's values.
-        let (real_values, class_loss) = match self.class_loss(&real, steps.as_ref()) {
+        // An auxiliary classifier learns the labels of real clips (AC-GAN's critic term), or the codes
+        // of G's clips (InfoGAN's Q term), from the same pass over them that gives the critic's values.
+        let (real_values, real_class_loss) = match self.class_loss(&real, steps.as_ref()) {
             Some((values, loss)) => (values, Some(loss)),
             None => (critic(&real), None),
         };
-        let objective = critic_objective(&critic, real_values, &fake, &x_hat, groups, gp_target, gp_weight);
+        let (fake_values, code_loss) = match self.class_loss(&fake, codes.as_ref()) {
+            Some((values, loss)) => (values, Some(loss)),
+            None => (critic(&fake), None),
+        };
+        let class_loss = real_class_loss.or(code_loss);
+        let objective =
+            critic_objective(&critic, real_values, fake_values, &x_hat, groups, gp_target, gp_weight);
         let step = self.step + 1;
         let loss = match &class_loss {
             Some(ce) => objective.loss.add(&ce.mul_scalar(self.config.training.aux_weights().0 as f32)),

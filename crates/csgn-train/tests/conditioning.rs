@@ -1,6 +1,7 @@
 //! Action conditioning: the class embedding changes G's output and is a pure function of (latent,
 //! labels); the projection critic reads the labels; an unconditional model is unchanged by the
-//! option's existence; conditional training trains, resumes exactly and refuses unlabelled data.
+//! option's existence; conditional training trains, resumes exactly and refuses unlabelled data; an
+//! InfoGAN code trains on unlabelled data.
 
 mod common;
 
@@ -222,6 +223,78 @@ fn an_auxiliary_classifier_critic_trains_and_logs_its_class_losses() -> Result<(
     config.training.aux_generator_weight = Some(f64::NAN);
     let error = config.validate().unwrap_err().to_string();
     assert!(error.contains("training.aux_generator_weight"), "{error}");
+    Ok(())
+}
+
+/// An InfoGAN model of 3 codes on unlabelled clips (a `.npy` without a label file).
+fn info_config(out: &std::path::Path, name: &str) -> TrainConfig {
+    let mut config = tiny_config(out, name);
+    let path = out.join(format!("{name}-clips.npy"));
+    let clips: Vec<f32> = (0..16 * 3 * 32 * 25).map(|i| (i as f32 * 0.013).sin() * 0.5).collect();
+    csgn_data::npy::write_npy(&path, &[16, 3, 32, 25], &clips).unwrap();
+    config.data.source = DataSource::Npy { path, labels: None };
+    config.model.classes = Some(3);
+    config.model.critic_conditioning = Some(CriticConditioning::Info);
+    config
+}
+
+#[test]
+fn an_infogan_code_trains_on_unlabelled_data_and_both_players_learn_to_read_it() -> Result<()> {
+    let tmp = TempDir::new("conditional-info");
+    let mut config = info_config(&tmp.0, "info");
+    config.training.steps = 2;
+    config.training.checkpoint_every = 2;
+    let run = tmp.0.join("info");
+    let mut trainer = Trainer::new(config.clone(), Some(run.clone()), &[])?;
+    assert_eq!(trainer.class_names(), ["code-1", "code-2", "code-3"]);
+    assert!(trainer.critic().has_classifier() && !trainer.critic().takes_labels());
+    for log in trainer.run(false)? {
+        let (d, g) = (log.critic_class_loss.unwrap(), log.generator_class_loss.unwrap());
+        assert!(d.is_finite() && g.is_finite() && d > 0.0 && g > 0.0, "{log:?}");
+    }
+    // The saved model samples each code by name, like a conditional model its classes.
+    let model = Model::load(&run, None)?;
+    assert_eq!(model.classes(), ["code-1", "code-2", "code-3"]);
+    let code_2 = model.sample_class(5, 0, 48, 1)?;
+    let code_3 = model.sample_class(5, 0, 48, 2)?;
+    assert_eq!(code_2.shape(), &[3, 48, 25]);
+    let difference: f32 = code_2.iter().zip(&code_3).map(|(a, b)| (a - b).abs()).sum();
+    assert!(difference > 1e-3, "two codes gave the same motion (total difference {difference})");
+
+    // The code's cross-entropy on G's clips trains the critic's reader (`aux_weight`) and G
+    // (`aux_generator_weight`); G's term leaves the critic of the first step as it was (the critic
+    // moves first, so its own term changes G's gradient too).
+    let first_step = |aux: f64, aux_g: f64| -> Result<Trainer> {
+        let mut c = info_config(&tmp.0, "weights");
+        c.training.steps = 1;
+        c.training.aux_weight = Some(aux);
+        c.training.aux_generator_weight = Some(aux_g);
+        let mut t = Trainer::new(c, None, &[])?;
+        t.run(false)?;
+        Ok(t)
+    };
+    let params = |m: &dyn Module<f32>| -> Vec<Vec<u32>> {
+        m.parameters().iter().map(|(_, p)| values(&p.tensor())).collect()
+    };
+    let (base, reader, writer) = (first_step(0.0, 0.0)?, first_step(1.0, 0.0)?, first_step(0.0, 1.0)?);
+    assert!(params(base.critic()) != params(reader.critic()), "the critic's code loss did not train it");
+    assert!(params(base.critic()) == params(writer.critic()), "G's code loss moved the critic");
+    assert!(params(base.generator()) != params(writer.generator()), "G's code loss did not train G");
+
+    // A code is not a data label: the data cycle and packed critic inputs are refused, and the
+    // reader needs codes to read.
+    let mut cycle = info_config(&tmp.0, "cycle");
+    cycle.training.data_cycle_weight = 1.0;
+    let error = cycle.validate().unwrap_err().to_string();
+    assert!(error.contains("training.data_cycle_weight") && error.contains("info"), "{error}");
+    let mut packed = info_config(&tmp.0, "packed");
+    packed.training.pack = 2;
+    let error = packed.validate().unwrap_err().to_string();
+    assert!(error.contains("training.pack") && error.contains("info"), "{error}");
+    let mut no_codes = info_config(&tmp.0, "no-codes");
+    no_codes.model.classes = None;
+    let error = no_codes.validate().unwrap_err().to_string();
+    assert!(error.contains("model.critic_conditioning") && error.contains("InfoGAN"), "{error}");
     Ok(())
 }
 

@@ -252,7 +252,7 @@ fn critic_update(
     let objective = critic_objective(
         critic,
         critic(&constant(real)),
-        &constant(fake),
+        critic(&constant(fake)),
         &x_hat,
         rows,
         1.0,

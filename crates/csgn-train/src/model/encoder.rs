@@ -151,7 +151,7 @@ impl Encoder {
                         let std = 1.0 / ((channels * steps) as f64).sqrt();
                         LabelHead::Projection(LabelEmbedding::new(config.classes, channels, std, rng))
                     }
-                    CriticConditioning::Auxiliary => {
+                    CriticConditioning::Auxiliary | CriticConditioning::Info => {
                         let std = 1.0 / (channels as f64).sqrt();
                         LabelHead::Auxiliary(AuxiliaryClassifier::new(config.classes, channels, std, rng))
                     }

@@ -190,8 +190,8 @@ pub struct ModelConfig {
     /// hashes of older configurations do not change.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub classes: usize,
-    /// How a conditional critic reads the label: a projection (the default) or an auxiliary
-    /// classifier. Left out of the serialised configuration when it is the projection, so that run
+    /// How a conditional critic reads the label: a projection (the default), an auxiliary
+    /// classifier, or InfoGAN's code reader (then `classes` counts the code's categories). Left out of the serialised configuration when it is the projection, so that run
     /// hashes of older configurations do not change.
     #[serde(default, skip_serializing_if = "CriticConditioning::is_projection")]
     pub critic_conditioning: CriticConditioning,
@@ -218,12 +218,23 @@ pub enum CriticConditioning {
     /// label; a second head classifies every latent step, trained on real clips, and the generator
     /// is rewarded for clips it classifies as their label ([`AuxiliaryClassifier`]).
     Auxiliary,
+    /// InfoGAN's categorical code (Chen et al., NeurIPS 2016), learnt without labels: G's label is a
+    /// code of `K` categories drawn uniformly for each generated clip, not a data label; the critic's
+    /// auxiliary head (InfoGAN's `Q`, sharing the critic's layers) learns to read the code back from
+    /// G's clips, and G is rewarded when it can (their lower bound on the mutual information between
+    /// code and clip). The data's labels are not used, so any data source works.
+    Info,
 }
 
 impl CriticConditioning {
     /// Whether this is the default, the projection.
     pub fn is_projection(&self) -> bool {
         *self == CriticConditioning::Projection
+    }
+
+    /// Whether the labels are InfoGAN codes drawn for G, not the data's action labels.
+    pub fn is_latent_code(&self) -> bool {
+        *self == CriticConditioning::Info
     }
 }
 
@@ -342,7 +353,8 @@ impl ModelConfig {
         if self.classes == 0 && !self.critic_conditioning.is_projection() {
             return Err(TrainError::config(
                 field("critic_conditioning"),
-                "an auxiliary-classifier critic needs a conditional model (model.classes of 2 or more)",
+                "an auxiliary-classifier or InfoGAN critic needs model.classes of 2 or more (the action \
+                 classes, or the categories of the InfoGAN code)",
             ));
         }
         if self.channels.is_empty() || self.channels.len() > 8 {
