@@ -50,6 +50,9 @@ pub struct PlainReporter {
     label: String,
     unit: String,
     start: Instant,
+    /// The position of the first line: a resumed run starts past 0, and its rate counts only the
+    /// units done since.
+    origin: Option<u64>,
     /// Time and position of the last line printed.
     last: Option<(Instant, u64)>,
 }
@@ -57,7 +60,7 @@ pub struct PlainReporter {
 impl PlainReporter {
     /// A reporter for work named `label` counted in `unit` (e.g. `steps`), started at `start`.
     pub fn new(label: &str, unit: &str, start: Instant) -> PlainReporter {
-        PlainReporter { label: label.to_string(), unit: unit.to_string(), start, last: None }
+        PlainReporter { label: label.to_string(), unit: unit.to_string(), start, origin: None, last: None }
     }
 
     /// The line to print at `now` for `position` of `total` (0: unknown), if one is due: the first
@@ -82,6 +85,7 @@ impl PlainReporter {
         };
         if due {
             self.last = Some((now, position));
+            self.origin.get_or_insert(position);
         }
         due
     }
@@ -99,8 +103,9 @@ impl PlainReporter {
         } else {
             format!("{}: {position} {}", self.label, self.unit)
         };
-        if elapsed > 0.0 && position > 0 {
-            let rate = position as f64 / elapsed;
+        let done = position.saturating_sub(self.origin.unwrap_or(0));
+        if elapsed > 0.0 && done > 0 {
+            let rate = done as f64 / elapsed;
             line += &format!(", {} {}/s, elapsed {}", significant(rate), self.unit, duration(elapsed));
             if total > position {
                 line += &format!(", ETA {}", duration((total - position) as f64 / rate));
@@ -270,6 +275,11 @@ mod tests {
         assert_eq!(r.update(0, 0, "", at(0.0)).as_deref(), Some("convert: 0 files"));
         assert!(r.update(500, 0, "", at(5.0)).is_none());
         assert!(r.update(900, 0, "", at(10.0)).is_some());
+        // A resumed run's rate and ETA count the units done since it started, not those before.
+        let mut r = PlainReporter::new("csgn train", "steps", start);
+        assert_eq!(r.update(500, 1000, "", at(0.0)).as_deref(), Some("csgn train: 500/1000 steps (50%)"));
+        let line = r.update(600, 1000, "", at(100.0)).expect("10 s passed");
+        assert_eq!(line, "csgn train: 600/1000 steps (60%), 1.0 steps/s, elapsed 1m40s, ETA 6m40s");
     }
 
     #[test]
