@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 50] = [
+pub const RECIPES: [Recipe; 51] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -400,6 +400,16 @@ pub const RECIPES: [Recipe; 50] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-info-12` with G's weight on the code 0.1 (AC-GAN's \
                       `ACGAN_SCALE_G` for WGAN-GP) instead of 1",
         apply: |c| info_code(c, 12, 0.1, 1),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, on the small preset \
+                      (64 latent channels, G's blocks 64-48-32-24-16 wide, the critic's 16-64) instead of the tiny \
+                      one: the larger generator and critic, at several times the CPU per step",
+        apply: |c| {
+            default_recipe(c);
+            c.model.preset = Some("small".into());
+        },
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",

@@ -12,7 +12,10 @@
 //!   - an auxiliary classifier (AC-GAN: Odena, Olah and Shlens, ICML 2017; with WGAN-GP as in
 //!     Gulrajani et al., NeurIPS 2017): the critic value stays `psi(phi(x))` and a second head gives
 //!     class logits per latent step, `l_t = W_A mean_v phi(x)_t + b_A` ([`AuxiliaryClassifier`]); the
-//!     critic also minimises their cross-entropy on real clips, the generator on its own.
+//!     critic also minimises their cross-entropy on real clips, the generator on its own;
+//!   - InfoGAN's categorical code (Chen et al., NeurIPS 2016): the same head, but the labels are
+//!     codes drawn uniformly for G's clips (one per clip), no data labels; critic and generator
+//!     both minimise the cross-entropy of the head's reading of G's clips against their codes.
 //!
 //! ```
 //! use csgn_train::model::{LabelEmbedding, one_hot, pool_labels};
