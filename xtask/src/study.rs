@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 51] = [
+pub const RECIPES: [Recipe; 53] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -291,6 +291,22 @@ pub const RECIPES: [Recipe; 51] = [
         apply: |c| {
             default_recipe(c);
             c.run.seed = 3;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-seed-4",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the training seed 4",
+        apply: |c| {
+            default_recipe(c);
+            c.run.seed = 4;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-seed-5",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with the training seed 5",
+        apply: |c| {
+            default_recipe(c);
+            c.run.seed = 5;
         },
     },
     Recipe {
