@@ -83,12 +83,27 @@ const TOLERANCE: f32 = 1e-4;
 #[test]
 fn two_and_four_ranks_train_the_one_rank_parameters() -> Result<()> {
     let tmp = TempDir::new("parallel");
-    let steps = 3;
-    let config = parallel_config(&tmp.0, "one", steps);
+    ranks_train_the_one_rank_parameters(&parallel_config(&tmp.0, "one", 3), &[2, 4])
+}
+
+#[test]
+fn an_infogan_code_splits_over_two_ranks_as_the_latents() -> Result<()> {
+    let tmp = TempDir::new("parallel-info");
+    let mut config = tiny_config(&tmp.0, "info");
+    config.training.steps = 2;
+    config.model.classes = Some(3);
+    config.model.critic_conditioning = Some(csgn_train::model::CriticConditioning::Info);
+    ranks_train_the_one_rank_parameters(&config, &[2])
+}
+
+/// Trains `config` on one process and on each count of `rank_counts`, and checks that every rank
+/// holds the same parameters, within [`TOLERANCE`] of the one-process run's, and logs its losses.
+fn ranks_train_the_one_rank_parameters(config: &TrainConfig, rank_counts: &[usize]) -> Result<()> {
+    let steps = config.training.steps;
     let mut one = Trainer::new(config.clone(), None, &[])?;
     let one_logs = one.run(false)?;
     let reference = all_values(&one);
-    for ranks in [2usize, 4] {
+    for &ranks in rank_counts {
         let results = on_ranks(ranks, |comm| -> Result<_, TrainError> {
             let mut trainer = Trainer::new_on(config.clone(), None, &[], comm)?;
             let logs = trainer.run(false)?;
