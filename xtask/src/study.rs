@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 53] = [
+pub const RECIPES: [Recipe; 55] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -425,6 +425,24 @@ pub const RECIPES: [Recipe; 53] = [
         apply: |c| {
             default_recipe(c);
             c.model.preset = Some("small".into());
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small` with the training seed 2",
+        apply: |c| {
+            default_recipe(c);
+            c.model.preset = Some("small".into());
+            c.run.seed = 2;
+        },
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small` with the training seed 3",
+        apply: |c| {
+            default_recipe(c);
+            c.model.preset = Some("small".into());
+            c.run.seed = 3;
         },
     },
     Recipe {
