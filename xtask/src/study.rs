@@ -422,28 +422,17 @@ pub const RECIPES: [Recipe; 55] = [
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, on the small preset \
                       (64 latent channels, G's blocks 64-48-32-24-16 wide, the critic's 16-64) instead of the tiny \
                       one: the larger generator and critic, at several times the CPU per step",
-        apply: |c| {
-            default_recipe(c);
-            c.model.preset = Some("small".into());
-        },
+        apply: |c| small(c, 1),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-small-seed-2",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-small` with the training seed 2",
-        apply: |c| {
-            default_recipe(c);
-            c.model.preset = Some("small".into());
-            c.run.seed = 2;
-        },
+        apply: |c| small(c, 2),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-small-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-small` with the training seed 3",
-        apply: |c| {
-            default_recipe(c);
-            c.model.preset = Some("small".into());
-            c.run.seed = 3;
-        },
+        apply: |c| small(c, 3),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
@@ -542,6 +531,13 @@ fn info_code(config: &mut TrainConfig, k: usize, generator_weight: f64, seed: u6
     config.model.critic_conditioning = Some(CriticConditioning::Info);
     config.training.aux_weight = Some(1.0);
     config.training.aux_generator_weight = Some(generator_weight);
+    config.run.seed = seed;
+}
+
+/// The default recipe on the small preset, with the training seed `seed`.
+fn small(config: &mut TrainConfig, seed: u64) {
+    default_recipe(config);
+    config.model.preset = Some("small".into());
     config.run.seed = seed;
 }
 
