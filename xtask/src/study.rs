@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 55] = [
+pub const RECIPES: [Recipe; 56] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -433,6 +433,11 @@ pub const RECIPES: [Recipe; 55] = [
         name: "bones-kernel-9-beta1-0-len-128-batch-8-small-seed-3",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-small` with the training seed 3",
         apply: |c| small(c, 3),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-seed-4",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small` with the training seed 4",
+        apply: |c| small(c, 4),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
