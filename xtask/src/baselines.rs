@@ -15,12 +15,3 @@ pub fn kind_of(name: &str) -> Result<BaselineKind> {
         .find(|k| k.paper_name() == name)
         .with_context(|| format!("csgn-train has no baseline named {name}"))
 }
-
-/// The baseline preset for a CSGN preset: `tiny` for `tiny`, `small` for `small`, `paper` otherwise.
-pub fn preset_for(csgn_preset: &str) -> &'static str {
-    match csgn_preset {
-        "tiny" => "tiny",
-        "small" => "small",
-        _ => "paper",
-    }
-}

@@ -163,10 +163,32 @@ pub fn unlabelled_reason(source: &DataSource) -> String {
     )
 }
 
+/// Base generator steps of the conditional table at the default scale, which each design's
+/// `step_factor` multiplies.
+pub const DEFAULT_SCALE_BASE_STEPS: u64 = 1000;
+
+/// The CSGN configuration the conditional designs start from at `settings`: the scale's (`base`),
+/// except at the default scale. There the conditional rows keep the tiny preset and
+/// [`DEFAULT_SCALE_BASE_STEPS`] base steps with which the conditional learning curve measured them to
+/// meet their targets (BENCHMARKS.md, csgn-train, "Session 14"), while the unconditional rows train
+/// the small preset for 3000 steps: told the action, the tiny generator makes all 12, and the fourth
+/// design's 6 times 3000 steps on the small preset would take about 6 CPU-hours.
+pub fn table_base(
+    base: &csgn_train::config::TrainConfig,
+    settings: &ScaleSettings,
+) -> csgn_train::config::TrainConfig {
+    let mut config = base.clone();
+    if settings.scale == Scale::Default {
+        config.model.preset = Some("tiny".into());
+        config.training.steps = DEFAULT_SCALE_BASE_STEPS;
+    }
+    config
+}
+
 /// The configuration of the conditional row of `design`: `base` with `model.classes`, for the
 /// auxiliary classifier `model.critic_conditioning` and for conditional batch norm
 /// `model.label_norm` (defaults are left unset, so that the hashes of the first rows stay), and its
-/// multiples of the scale's steps and training windows.
+/// multiples of the steps and training windows of `base` (see [`table_base`]).
 pub fn configure(
     base: &csgn_train::config::TrainConfig,
     classes: usize,

@@ -135,7 +135,7 @@ pub fn recipe_config(
     data: &dataset::PreparedData,
     seed: u64,
 ) -> Result<TrainConfig> {
-    let base = crate::base_config(settings, data, seed);
+    let base = conditional::table_base(&crate::base_config(settings, data, seed), settings);
     let classes = conditional::classes_of(&base.data.source)
         .with_context(|| conditional::unlabelled_reason(&base.data.source))?;
     let mut config = conditional::configure(&base, classes, recipe.design);

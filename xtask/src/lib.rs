@@ -112,6 +112,18 @@ impl Estimate {
 /// under load (BENCHMARKS.md, csgn-train: 0.65 s with 5 critic steps).
 const TINY_STEP_SECONDS: f64 = 0.65;
 
+/// A CSGN step's CPU time at `preset` as a multiple of the tiny preset's, for the presets that
+/// [`TINY_STEP_SECONDS`] scales to: the small preset's step took 1.48 times the tiny one's in the
+/// learning-curve study (1222-1231 CPU-seconds for 1000 steps against 829-832; BENCHMARKS.md,
+/// csgn-train, "Session 18"). `None`: a paper-size preset.
+fn preset_step_factor(preset: &str) -> Option<f64> {
+    match preset {
+        "tiny" => Some(1.0),
+        "small" => Some(1.48),
+        _ => None,
+    }
+}
+
 /// Seconds per step of the paper-ntu preset at batch 32, 64 frames, 5 critic steps (BENCHMARKS.md,
 /// csgn-train: 64.6 s); the paper-size baselines are counted at the same rate.
 const PAPER_STEP_SECONDS: f64 = 64.6;
@@ -238,9 +250,12 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
             step_seconds.push(seconds);
             continue;
         }
-        let seconds = if runs::csgn_config(spec).is_some() {
-            if s.preset == "tiny" { TINY_STEP_SECONDS * scale_factor } else { PAPER_STEP_SECONDS }
-        } else if s.preset != "tiny" {
+        let seconds = if let Some(config) = runs::csgn_config(spec) {
+            match preset_step_factor(config.model.preset.as_deref().unwrap_or(&s.preset)) {
+                Some(factor) => TINY_STEP_SECONDS * scale_factor * factor,
+                None => PAPER_STEP_SECONDS,
+            }
+        } else if s.baseline_preset() != "tiny" {
             PAPER_STEP_SECONDS
         } else {
             // The tiny baselines train at about 0.04 s per step at batch 8 (quick scale, measured).
@@ -256,7 +271,7 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
         _ => 30.0,
     };
     let classifier_seconds = 0.002 * classifier_factor * (s.classifier_clips * s.classifier_epochs) as f64;
-    let preset_factor = if s.preset == "tiny" { 1.0 } else { 50.0 };
+    let preset_factor = preset_step_factor(&s.preset).unwrap_or(50.0);
     let eval_seconds = 1e-4 * preset_factor * (s.n_sequences * s.n_frames()) as f64 + 1.0;
     let params_seconds = if plan.tables.contains(&TableId::Table4) { 5.0 } else { 0.0 };
     Ok(Estimate { step_seconds, classifier_seconds, eval_seconds, params_seconds, measured: measure })

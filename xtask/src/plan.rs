@@ -18,7 +18,8 @@ use crate::paper;
 pub struct ScaleSettings {
     /// The scale.
     pub scale: Scale,
-    /// csgn-train model preset of every generator.
+    /// csgn-train model preset of every CSGN generator (the baselines': [`ScaleSettings::baseline_preset`];
+    /// the conditional table's: `crate::conditional::table_base`).
     pub preset: String,
     /// Generator steps of every CSGN run (each with `n_critic` critic steps).
     pub steps: u64,
@@ -84,8 +85,12 @@ pub const PAPER_BETAS: (f64, f64) = (0.5, 0.999);
 /// windows of 128 frames at the default scale, 8 of 32 at the quick scale; 2 to 4 actions each).
 pub const CHOREOGRAPHY_FRAMES: usize = 256;
 
-/// Generator steps of every CSGN run at the default scale.
-pub const DEFAULT_STEPS: u64 = 1000;
+/// Generator steps of every CSGN run at the default scale (the small preset's budget in the
+/// learning-curve study of session 18).
+pub const DEFAULT_STEPS: u64 = 3000;
+
+/// The csgn-train model preset of every CSGN run at the default scale.
+pub const DEFAULT_PRESET: &str = "small";
 
 /// Clips per CSGN batch at the default scale.
 pub const DEFAULT_BATCH: usize = 8;
@@ -116,9 +121,17 @@ pub const fn equal_frames_steps(
 pub const SNIPPET_LEN: usize = 32;
 
 impl ScaleSettings {
+    /// The csgn-train baseline preset of Table 2's baselines: `paper` at the paper scale, else `tiny`
+    /// (8 clips of 32 frames per step, [`TINY_BASELINE_BATCH`] and [`TINY_BASELINE_FRAMES`], which
+    /// `baseline_steps` counts frames with), whichever CSGN preset the scale trains.
+    pub fn baseline_preset(&self) -> &'static str {
+        if self.scale == Scale::Paper { "paper" } else { "tiny" }
+    }
+
     /// The settings of `scale`. The default scale's recipe and budget come from the learning-curve
-    /// study (`cargo xtask learning-curve`; BENCHMARKS.md, csgn-train, "Learning curves"): 1000 steps of
-    /// 8 clips of 128 frames, about 1100 CPU-seconds per CSGN run on the 2-core development machine.
+    /// study (`cargo xtask learning-curve`; BENCHMARKS.md, csgn-train, "Learning curves"): the small
+    /// preset for 3000 steps of 8 clips of 128 frames, about 3800 CPU-seconds per CSGN run on the
+    /// 2-core development machine.
     pub fn of(scale: Scale) -> ScaleSettings {
         match scale {
             // The full recipe (5 critic steps, batch 16) for 100 steps: a smoke run of every phase.
@@ -160,7 +173,13 @@ impl ScaleSettings {
             },
             Scale::Default => ScaleSettings {
                 scale,
-                preset: "tiny".into(),
+                // The small preset (64 latent channels, G's blocks 64-48-32-24-16 wide, the critic's
+                // 16-64) for 3000 steps: in the learning-curve study of session 18 it was the one
+                // recipe below the frozen real pose beyond the noise on every seed measured, where
+                // the tiny preset settled at FID short about 2 from 1500 steps on and beat the frozen
+                // pose on at most one seed of three or five, up to 2000 steps (BENCHMARKS.md,
+                // csgn-train, "Session 18"). A step costs about 1.5 times the tiny preset's CPU.
+                preset: DEFAULT_PRESET.into(),
                 steps: DEFAULT_STEPS,
                 // Clips of 128 frames (8 latent steps) in batches of 8: twice the frames, and the CPU
                 // time, of the earlier 16 clips of 32 per step. At 32 frames G's latent sequence has 2
@@ -623,7 +642,7 @@ impl Plan {
                         let kind = crate::baselines::kind_of(name)?;
                         let spec = RunSpec::baseline(
                             kind,
-                            crate::baselines::preset_for(&self.settings.preset),
+                            self.settings.baseline_preset(),
                             self.settings.baseline_steps,
                             base,
                             runs_dir,
@@ -661,7 +680,8 @@ impl Plan {
                         let label = crate::conditional::row_label(design);
                         let source = match crate::conditional::classes_of(&base.data.source) {
                             Some(classes) => {
-                                let config = crate::conditional::configure(base, classes, design);
+                                let table_base = crate::conditional::table_base(base, &self.settings);
+                                let config = crate::conditional::configure(&table_base, classes, design);
                                 let slug = crate::conditional::slug(design);
                                 RowSource::Trained(vec![self.add_run(RunSpec::csgn(&slug, config, runs_dir))])
                             }
@@ -785,11 +805,14 @@ mod budget_tests {
     use crate::options::Scale;
 
     #[test]
-    fn the_baselines_see_as_many_clips_as_csgn_at_the_tiny_scales() {
+    fn the_baselines_see_as_many_clips_as_csgn_at_the_quick_and_default_scales() {
+        for scale in [Scale::Quick, Scale::Default] {
+            assert_eq!(ScaleSettings::of(scale).baseline_preset(), "tiny", "{scale:?}");
+        }
         for kind in BaselineKind::ALL {
             let config = BaselineConfig::preset(
                 kind,
-                "tiny",
+                ScaleSettings::of(Scale::Default).baseline_preset(),
                 DataSource::Synthetic { n_clips: 8, seed: 1, noise: false },
                 SkeletonSection { name: "ntu25".into() },
                 "runs".into(),

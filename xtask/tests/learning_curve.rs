@@ -11,7 +11,7 @@ use xtask::plan::ScaleSettings;
 use xtask::study::{self, Point, StudyOptions};
 
 /// The study's recipe that the default scale trains.
-const DEFAULT_RECIPE: &str = "bones-kernel-9-beta1-0-len-128-batch-8";
+const DEFAULT_RECIPE: &str = "bones-kernel-9-beta1-0-len-128-batch-8-small";
 
 #[test]
 fn the_default_scale_trains_the_chosen_recipe() -> Result<()> {
@@ -39,7 +39,9 @@ fn the_conditional_recipes_of_table_designs_train_those_rows() -> Result<()> {
     let settings = ScaleSettings::of(Scale::Default);
     let out = std::env::temp_dir().join(format!("csgn-conditional-plan-{}", std::process::id()));
     let data = xtask::dataset::prepare(&DatasetArg::Synthetic, &settings, 1, &out)?;
-    let base = xtask::base_config(&settings, &data, 1);
+    let base = conditional::table_base(&xtask::base_config(&settings, &data, 1), &settings);
+    // The conditional rows keep the tiny preset and 1000 base steps at the default scale.
+    assert_eq!((base.model.preset.as_deref(), base.training.steps), (Some("tiny"), 1000));
     let classes = conditional::classes_of(&base.data.source).expect("the synthetic data has labels");
     let table_rows = [
         ("projection", DESIGNS[0]),
@@ -102,11 +104,11 @@ fn reference<'a>(points: &'a [Point], name: &str) -> &'a Point {
 /// Trains the default scale's recipe for the default scale's steps (training seed 1) and checks the
 /// targets of a clean generator: FID Short below the frozen pose and the shuffled frames beyond the
 /// resampling noise (the interval of the difference below 0), exact bones, the data's speed, no frozen
-/// sequence, edges like the middle. Takes about 19 CPU-minutes; run by hand:
+/// sequence, edges like the middle. Takes about 63 CPU-minutes; run by hand:
 /// `cargo test --release -p xtask --test learning_curve -- --ignored`. Seed 1 meets them; seeds 2 and 3
 /// of the same recipe do not all (BENCHMARKS.md, csgn-train, "Session 15").
 #[test]
-#[ignore = "trains for the default budget (about 19 CPU-minutes); run by hand with --ignored"]
+#[ignore = "trains for the default budget (about 63 CPU-minutes); run by hand with --ignored"]
 fn the_default_recipe_learns_clean_motion_within_the_default_budget() -> Result<()> {
     let settings = ScaleSettings::of(Scale::Default);
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("learning-acceptance");
