@@ -1080,7 +1080,7 @@ fn write_outputs(
              training clip, drawn from the sampling seed; those frames are not scored. ERD, acLSTM and HP-GAN \
              generate the same N sequences of {} frames as CSGN (closed loop; HP-GAN by chaining windows); \
              Two-Stage generates its fixed length, scored with the short protocol only, as in the paper.\n",
-            s.preset,
+            s.baseline_preset(),
             s.baseline_steps,
             seed_lens.iter().map(ToString::to_string).collect::<Vec<_>>().join(" or "),
             s.n_frames()
