@@ -105,9 +105,9 @@ fn reference<'a>(points: &'a [Point], name: &str) -> &'a Point {
 /// targets of a clean generator: FID Short below the frozen pose and the shuffled frames beyond the
 /// resampling noise (the interval of the difference below 0), exact bones, the data's speed, no frozen
 /// sequence, edges like the middle. Takes about 63 CPU-minutes; run by hand:
-/// `cargo test --release -p xtask --test learning_curve -- --ignored`. Seed 1 meets them; of seeds 2 and
-/// 3 of the same recipe, which are also below the frozen pose beyond the noise, seed 2 moves too slowly
-/// (0.74 of the data's speed; BENCHMARKS.md, csgn-train, "Session 18").
+/// `cargo test --release -p xtask --test learning_curve -- --ignored`. Seed 1 meets them. Of seeds 2 to
+/// 4 of the same recipe, seed 2 moves too slowly (0.74 of the data's speed) and seed 4 is not below the
+/// frozen pose beyond the noise (BENCHMARKS.md, csgn-train, "Session 18").
 #[test]
 #[ignore = "trains for the default budget (about 63 CPU-minutes); run by hand with --ignored"]
 fn the_default_recipe_learns_clean_motion_within_the_default_budget() -> Result<()> {
