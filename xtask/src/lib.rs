@@ -271,6 +271,7 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
         _ => 30.0,
     };
     let classifier_seconds = 0.002 * classifier_factor * (s.classifier_clips * s.classifier_epochs) as f64;
+    // Generation is counted at the training step's ratio between presets (not measured on its own).
     let preset_factor = preset_step_factor(&s.preset).unwrap_or(50.0);
     let eval_seconds = 1e-4 * preset_factor * (s.n_sequences * s.n_frames()) as f64 + 1.0;
     let params_seconds = if plan.tables.contains(&TableId::Table4) { 5.0 } else { 0.0 };

@@ -175,9 +175,10 @@ impl ScaleSettings {
                 scale,
                 // The small preset (64 latent channels, G's blocks 64-48-32-24-16 wide, the critic's
                 // 16-64) for 3000 steps: in the learning-curve study of session 18 it was below the
-                // frozen real pose beyond the noise on three seeds of four, where the tiny preset settled at FID short about 2 from 1500 steps on and beat the frozen
-                // pose on at most one seed of three or five, up to 2000 steps (BENCHMARKS.md,
-                // csgn-train, "Session 18"). A step costs about 1.5 times the tiny preset's CPU.
+                // frozen real pose beyond the noise on three seeds of four, where the tiny preset
+                // settled at FID short about 2 from 1500 steps on and beat the frozen pose on at most
+                // one seed of three or five, up to 2000 steps (BENCHMARKS.md, csgn-train, "Session
+                // 18"). A step costs about 1.5 times the tiny preset's CPU.
                 preset: DEFAULT_PRESET.into(),
                 steps: DEFAULT_STEPS,
                 // Clips of 128 frames (8 latent steps) in batches of 8: twice the frames, and the CPU
