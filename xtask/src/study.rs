@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 56] = [
+pub const RECIPES: [Recipe; 58] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -440,6 +440,18 @@ pub const RECIPES: [Recipe; 56] = [
         apply: |c| small(c, 4),
     },
     Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-4",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small-seed-4` on 8 times the training windows (4096 \
+                      instead of 512): whether the small critic, wider than the tiny one, drops actions because it \
+                      learns 512 clips by heart",
+        apply: |c| small_data_4096(c, 4),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-2",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-4` with the training seed 2",
+        apply: |c| small_data_4096(c, 2),
+    },
+    Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8`, the default scale's recipe, with half its learning rate \
                       (Adam 5e-4 for G, D and H): slower players, against the swings between checkpoints",
@@ -544,6 +556,12 @@ fn small(config: &mut TrainConfig, seed: u64) {
     default_recipe(config);
     config.model.preset = Some("small".into());
     config.run.seed = seed;
+}
+
+/// The small preset's recipe on 4096 training windows instead of 512, with the training seed `seed`.
+fn small_data_4096(config: &mut TrainConfig, seed: u64) {
+    small(config, seed);
+    set_clips(config, 4096);
 }
 
 /// The default recipe at half its learning rate (Adam 5e-4), with the training seed `seed`.
