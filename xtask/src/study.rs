@@ -82,7 +82,7 @@ fn bones(config: &mut TrainConfig) {
 }
 
 /// The recipes of the study, today's default first.
-pub const RECIPES: [Recipe; 58] = [
+pub const RECIPES: [Recipe; 60] = [
     Recipe {
         name: "default",
         description: "the default scale before this study: tiny preset, 512 clips of 32 frames, Adam 1e-3 for \
@@ -450,6 +450,16 @@ pub const RECIPES: [Recipe; 58] = [
         name: "bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-2",
         description: "`bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-4` with the training seed 2",
         apply: |c| small_data_4096(c, 2),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-4` with the training seed 1",
+        apply: |c| small_data_4096(c, 1),
+    },
+    Recipe {
+        name: "bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-3",
+        description: "`bones-kernel-9-beta1-0-len-128-batch-8-small-data-4096-seed-4` with the training seed 3",
+        apply: |c| small_data_4096(c, 3),
     },
     Recipe {
         name: "bones-kernel-9-beta1-0-len-128-batch-8-lr-5e-4",
