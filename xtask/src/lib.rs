@@ -279,20 +279,39 @@ pub fn estimate(plan: &Plan, measure: bool) -> Result<Estimate> {
 }
 
 /// Seconds per training step of a run's model on this machine, in memory: the mean of two steps
-/// after one warm-up step (a Two-Stage baseline is timed in its first, pose stage).
+/// after one warm-up step. A Two-Stage baseline is timed in both stages, and its two step times are
+/// weighted by the stages' shares of the steps (its sequence stage costs far more per step).
 fn time_two_steps(kind: &plan::RunKind) -> Result<f64> {
-    let mut step: Box<dyn FnMut() -> Result<()>> = match kind {
+    use csgn_train::baselines::{BaselineConfig, BaselineTrainer, ModelSpec};
+    let time_baseline = |config: BaselineConfig| -> Result<f64> {
+        let mut trainer = BaselineTrainer::in_memory(config)?;
+        time_steps(|| trainer.train_step().map(|_| ()).map_err(Into::into))
+    };
+    match kind {
         plan::RunKind::Csgn(config) => {
             let mut probe = (**config).clone();
             probe.training.steps = 3;
             let mut trainer = Trainer::new(probe, None, &[])?;
-            Box::new(move || trainer.train_step().map(|_| ()).map_err(Into::into))
+            time_steps(|| trainer.train_step().map(|_| ()).map_err(Into::into))
         }
-        plan::RunKind::Baseline(config) => {
-            let mut trainer = csgn_train::baselines::BaselineTrainer::in_memory((**config).clone())?;
-            Box::new(move || trainer.train_step().map(|_| ()).map_err(Into::into))
-        }
-    };
+        plan::RunKind::Baseline(config) => match &config.model {
+            ModelSpec::TwoStage(spec) => {
+                let pose_share = spec.pose_fraction;
+                let pose = time_baseline((**config).clone())?;
+                let mut sequence_only = (**config).clone();
+                if let ModelSpec::TwoStage(m) = &mut sequence_only.model {
+                    m.pose_fraction = 0.0;
+                }
+                let sequence = time_baseline(sequence_only)?;
+                Ok(pose_share * pose + (1.0 - pose_share) * sequence)
+            }
+            _ => time_baseline((**config).clone()),
+        },
+    }
+}
+
+/// The mean seconds of two calls of `step` after one warm-up call.
+fn time_steps(mut step: impl FnMut() -> Result<()>) -> Result<f64> {
     step()?;
     let started = Instant::now();
     step()?;
