@@ -147,8 +147,16 @@ impl Ctx<'_> {
 }
 
 /// Whether `a` is better than `b` (lower when `lower_is_better`), by the rule of the module.
+/// Differences smaller than this fraction of the magnitudes they are taken from are floating-point
+/// rounding, not a measurement: a frozen generator's time and ensemble FID are one number computed
+/// twice (24.280841645928593 and 24.280841645928597 in a default run), and must not separate.
+const ROUNDING: f64 = 1e-9;
+
 fn compare(a: &Cell, b: &Cell, lower_is_better: bool, source: Source) -> Outcome {
     let (Some(va), Some(vb)) = (a.value(), b.value()) else { return Outcome::NotMeasured };
+    if (va - vb).abs() <= ROUNDING * (va.abs() + vb.abs()) {
+        return Outcome::NotSeparated;
+    }
     let separated = match source {
         Source::Paper => va != vb,
         Source::Ours => match (a.spread(), b.spread(), a.interval(), b.interval()) {
@@ -172,11 +180,14 @@ struct Derived {
     value: f64,
     interval: Option<Interval>,
     spread: Option<Spread>,
+    /// The sum of the terms' magnitudes, `sum |c v|`: the scale of the quantity's rounding error.
+    magnitude: f64,
 }
 
 impl Derived {
     fn of(terms: &[(f64, &Cell)]) -> Option<Derived> {
         let value = terms.iter().map(|(c, cell)| cell.value().map(|v| c * v)).sum::<Option<f64>>()?;
+        let magnitude = terms.iter().filter_map(|(c, cell)| cell.value().map(|v| (c * v).abs())).sum();
         let replicates: Option<Vec<&[f64]>> = terms.iter().map(|(_, cell)| cell.replicates()).collect();
         let interval = replicates.and_then(|reps| {
             let n = reps[0].len();
@@ -196,17 +207,20 @@ impl Derived {
                 (0..k).map(|r| terms.iter().zip(&spreads).map(|((c, _), s)| c * s.values[r]).sum()).collect();
             Spread::of(&values)
         });
-        Some(Derived { value, interval, spread })
+        Some(Derived { value, interval, spread, magnitude })
     }
 
-    /// Whether the quantity is positive, by the rule of the module.
+    /// Whether the quantity is positive, by the rule of the module; a quantity within rounding of 0
+    /// ([`ROUNDING`] of its terms' magnitudes) is never separated from it.
     fn positive(&self, source: Source) -> Outcome {
-        let separated = match (source, &self.spread, &self.interval) {
-            (Source::Paper, _, _) => self.value != 0.0,
-            (Source::Ours, Some(spread), _) => spread.mean.abs() > spread.sd,
-            (Source::Ours, None, Some(interval)) => !interval.contains(0.0),
-            (Source::Ours, None, None) => false,
-        };
+        let rounding = ROUNDING * self.magnitude;
+        let separated = self.value.abs() > rounding
+            && match (source, &self.spread, &self.interval) {
+                (Source::Paper, _, _) => true,
+                (Source::Ours, Some(spread), _) => spread.mean.abs() > spread.sd,
+                (Source::Ours, None, Some(interval)) => interval.low > rounding || interval.high < -rounding,
+                (Source::Ours, None, None) => false,
+            };
         match (separated, self.value > 0.0) {
             (false, _) => Outcome::NotSeparated,
             (true, true) => Outcome::Holds,
@@ -816,6 +830,40 @@ mod tests {
         assert_eq!(claim(&v, "The FID gap between ERD").outcome, Outcome::Contradicted);
         // CSGN's ensemble equals its short FID: the paired difference is exactly 0, within ± 1.
         assert_eq!(claim(&v, "CSGN's FID Ensemble is close").outcome, Outcome::Holds);
+    }
+
+    #[test]
+    fn a_frozen_row_whose_columns_differ_by_rounding_is_not_separated() {
+        // A frozen generator's time and ensemble FID are one number computed twice (the values of
+        // the default run of 2026-12-25): their difference, 4e-15, is rounding, not a finding.
+        let exact = |v: f64| Cell::Estimate(Estimate::from_replicates(v, vec![v; 200]));
+        let erd = [24.280841645928575, 24.280841645928593, 24.280841645928597];
+        let t = table2(vec![
+            (
+                "CSGN",
+                vec![
+                    est(1.6, 0.5),
+                    est(1.4, 0.3),
+                    est(4.1, 0.5),
+                    est(4.2, 0.3),
+                    est(4.4, 0.2),
+                    est(3.5, 0.1),
+                ],
+            ),
+            ("ERD", vec![exact(erd[0]), exact(erd[1]), exact(erd[2]), exact(1.0), exact(1.0), exact(1.0)]),
+        ]);
+        let v = Verdict::of(&[t]);
+        let c = claim(&v, "Every method's FID Ensemble");
+        assert_eq!(c.outcome, Outcome::NotSeparated, "{}", c.evidence);
+        assert!(
+            c.evidence.contains("ERD: time - ensemble = 0.00 [0.00, 0.00] (not separated)"),
+            "{}",
+            c.evidence
+        );
+        // The same comparison of exact values a measurable distance apart still separates.
+        assert_eq!(compare(&exact(24.0), &exact(24.001), true, Source::Ours), Outcome::Holds);
+        assert_eq!(compare(&exact(erd[1]), &exact(erd[2]), true, Source::Ours), Outcome::NotSeparated);
+        assert_eq!(compare(&exact(erd[1]), &exact(erd[2]), true, Source::Paper), Outcome::NotSeparated);
     }
 
     #[test]
