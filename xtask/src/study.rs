@@ -38,7 +38,7 @@ use crate::progress::Progress;
 use crate::runs::{read_log, root_centred, score_samples, write_atomic};
 
 /// A training recipe: a named change to the default scale's CSGN configuration as it was before this
-/// study ([`before_study`]).
+/// study (`before_study`).
 #[derive(Debug, Clone, Copy)]
 pub struct Recipe {
     /// The name given to `--recipe`.

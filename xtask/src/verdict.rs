@@ -9,7 +9,8 @@
 //! seeds is smaller than its mean, or else when its bootstrap interval (the replicates of one
 //! evaluation share their resample, so they pair) excludes 0. FID columns are judged on FID_inf where a
 //! table shows it ([`crate::report::verdict_column`]). The same tests run on the paper's own numbers,
-//! as exact values.
+//! as exact values. A difference within floating-point rounding (`ROUNDING`, 1e-9 of the magnitudes)
+//! separates nothing.
 
 use std::fmt::Write as _;
 
@@ -146,19 +147,20 @@ impl Ctx<'_> {
     }
 }
 
-/// Whether `a` is better than `b` (lower when `lower_is_better`), by the rule of the module.
 /// Differences smaller than this fraction of the magnitudes they are taken from are floating-point
 /// rounding, not a measurement: a frozen generator's time and ensemble FID are one number computed
 /// twice (24.280841645928593 and 24.280841645928597 in a default run), and must not separate.
 const ROUNDING: f64 = 1e-9;
 
+/// Whether `a` is better than `b` (lower when `lower_is_better`), by the rule of the module; values
+/// within [`ROUNDING`] of each other are never separated.
 fn compare(a: &Cell, b: &Cell, lower_is_better: bool, source: Source) -> Outcome {
     let (Some(va), Some(vb)) = (a.value(), b.value()) else { return Outcome::NotMeasured };
     if (va - vb).abs() <= ROUNDING * (va.abs() + vb.abs()) {
         return Outcome::NotSeparated;
     }
     let separated = match source {
-        Source::Paper => va != vb,
+        Source::Paper => true,
         Source::Ours => match (a.spread(), b.spread(), a.interval(), b.interval()) {
             (Some(sa), Some(sb), _, _) => sa.separated(sb),
             (_, _, Some(ia), Some(ib)) => !ia.overlaps(ib),
